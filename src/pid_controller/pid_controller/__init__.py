@@ -1,0 +1,1 @@
+"""pid_controller package."""
