@@ -1,0 +1,177 @@
+"""In-process closed loop: the same plant and PID core objects the ROS nodes use.
+
+This is the reference a lock-step ROS run must reproduce sample for sample. Sample ``k`` is taken
+at ``t_k = k * T`` (stamps ``k * round(T * 1e9)`` ns, ``T`` the control period):
+
+1. the plant state ``(x_k, v_k)`` is measured (what the plant node publishes in ``joint_states``);
+2. the PID computes ``u_k = pid.update(r, x_k, dt_k, measurement_rate=v_k)`` with
+   ``dt_k = (ns_k - ns_{k-1}) * 1e-9`` and ``dt_0 = 0`` (so ``u_0`` is the PID's initial command, 0);
+3. the plant advances by ``T`` with ``u_k`` held (zero-order hold), using its internal substep.
+
+The friction force reported for sample ``k`` is the one at ``t_k`` (before the step).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from lc_monitor.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """Time series of one closed-loop run (all arrays of equal length, SI units)."""
+
+    t: NDArray[np.float64]
+    """Sample times [s]."""
+    stamp_ns: NDArray[np.int64]
+    """Sample stamps [ns], as the ROS run stamps them."""
+    x: NDArray[np.float64]
+    """Position [m]."""
+    v: NDArray[np.float64]
+    """Velocity [m/s]."""
+    u: NDArray[np.float64]
+    """Control force computed from sample k and held over [t_k, t_k+1) [N]."""
+    friction: NDArray[np.float64]
+    """Friction force at t_k [N]."""
+    reference: NDArray[np.float64]
+    """Setpoint [m]."""
+    scenario: Scenario
+    wall_time: float
+    """Wall-clock seconds the run took."""
+
+
+def n_samples(duration: float, control_period: float) -> int:
+    """Number of samples ``k = 0..N-1`` covering ``[0, duration]``."""
+    return int(np.floor(duration / control_period + 1e-9)) + 1
+
+
+def simulate(
+    scenario: Scenario,
+    duration: float | None = None,
+    *,
+    progress: Callable[[float, float], None] | None = None,
+) -> SimResult:
+    """Simulate the scenario's plant + PID loop in-process.
+
+    Parameters
+    ----------
+    scenario
+        The scenario (plant, friction, PID, setpoint, control period).
+    duration
+        Simulated seconds; default the scenario's ``duration``.
+    progress
+        Called now and then as ``progress(t, duration)``; see :func:`stderr_progress`.
+
+    Returns
+    -------
+    SimResult
+
+    Raises
+    ------
+    ValueError
+        If ``duration`` is not finite and positive.
+    """
+    duration = scenario.duration if duration is None else float(duration)
+    if not np.isfinite(duration) or duration <= 0.0:
+        raise ValueError(f"duration must be finite and > 0, got duration={duration}")
+    period = scenario.control_period
+    period_ns = scenario.control_period_ns
+    n = n_samples(duration, period)
+
+    plant = scenario.make_plant()
+    pid = scenario.make_pid()
+    setpoint = scenario.setpoint
+    stamps = np.arange(n, dtype=np.int64) * period_ns
+    x = np.empty(n)
+    v = np.empty(n)
+    u = np.empty(n)
+    f = np.empty(n)
+
+    start = time.perf_counter()
+    every = max(1, n // 100)
+    prev_ns = 0
+    state = plant.state
+    for k in range(n):
+        ns = int(stamps[k])
+        dt = (ns - prev_ns) * 1e-9
+        prev_ns = ns
+        x[k] = state.x
+        v[k] = state.v
+        f[k] = state.friction_force
+        u[k] = pid.update(setpoint, state.x, dt, measurement_rate=state.v)
+        state = plant.step(u[k], period)
+        if progress is not None and k % every == 0:
+            progress(k * period, duration)
+    wall = time.perf_counter() - start
+    if progress is not None:
+        progress(duration, duration)
+    return SimResult(
+        t=stamps * 1e-9,
+        stamp_ns=stamps,
+        x=x,
+        v=v,
+        u=u,
+        friction=f,
+        reference=np.full(n, setpoint),
+        scenario=scenario,
+        wall_time=wall,
+    )
+
+
+def stderr_progress() -> Callable[[float, float], None] | None:
+    """A progress callback writing a one-line bar to stderr, or None if stderr is no terminal."""
+    if not sys.stderr.isatty():
+        return None
+
+    def report(t: float, total: float) -> None:
+        frac = min(1.0, t / total) if total > 0 else 1.0
+        end = "\n" if frac >= 1.0 else ""
+        sys.stderr.write(f"\r  simulating: t = {t:8.2f} / {total:.2f} s  [{frac:4.0%}]{end}")
+        sys.stderr.flush()
+
+    return report
+
+
+def plot_simulation(result: SimResult, path: str) -> None:
+    """Write a PNG of x, v, u and friction versus time plus the friction–displacement loop."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(11, 9), constrained_layout=True)
+    grid = fig.add_gridspec(4, 2, width_ratios=(2.2, 1))
+    series = (
+        ("position x [m]", result.x),
+        ("velocity v [m/s]", result.v),
+        ("control u [N]", result.u),
+        ("friction F [N]", result.friction),
+    )
+    first = None
+    for row, (label, y) in enumerate(series):
+        ax = fig.add_subplot(grid[row, 0], sharex=first)
+        first = first or ax
+        ax.plot(result.t, y, lw=0.8)
+        if row == 0:
+            ax.plot(result.t, result.reference, "k--", lw=0.6, label="setpoint")
+            ax.legend(loc="best", fontsize=8)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    first.set_title(f"scenario '{result.scenario.name}'")
+    ax.set_xlabel("time t [s]")
+    loop = fig.add_subplot(grid[:, 1])
+    half = len(result.t) // 2  # the steady part shows the cycle, not the transient
+    loop.plot(result.x[half:], result.friction[half:], lw=0.7)
+    loop.set_xlabel("position x [m]")
+    loop.set_ylabel("friction F [N]")
+    loop.set_title("friction vs displacement (second half)")
+    loop.grid(alpha=0.3)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
