@@ -24,7 +24,7 @@ install/.built: $(STAMP) $(SOURCES)
 	@touch $@
 
 run: build
-	@$(ENV) lcsim demo
+	@$(ENV) lcsim demo && $(ENV) lcsim simulate --scenario paper
 
 test: build
 	@$(ENV) ruff check src test
