@@ -1,0 +1,135 @@
+"""Scenario files, overrides and the CLI's handling of bad scenarios."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from lc_monitor.scenario import (
+    apply_overrides,
+    available_scenarios,
+    load_scenario,
+    read_sections,
+    resolve_scenario_path,
+)
+
+REQUIRED = ("paper", "paper-lugre", "canudas1995", "coulomb-pid")
+
+
+def test_required_scenarios_are_shipped() -> None:
+    names = available_scenarios()
+    for name in REQUIRED:
+        assert name in names
+
+
+@pytest.mark.parametrize("name", REQUIRED)
+def test_scenario_round_trips_through_its_yaml(name: str, tmp_path) -> None:
+    s = load_scenario(name)
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(s.to_yaml())
+    again = load_scenario(str(path))
+    assert again.flat_parameters() == s.flat_parameters()
+    assert again.gains == s.gains
+    assert dict(again.friction_params) == dict(s.friction_params)
+
+
+@pytest.mark.parametrize("name", REQUIRED)
+def test_numeric_parameters_are_doubles_for_ros(name: str) -> None:
+    # rclpy rejects an INTEGER value for a parameter declared DOUBLE.
+    data = yaml.safe_load(load_scenario(name, ["pid.p=5"]).to_yaml())
+    assert isinstance(data["pid"]["ros__parameters"]["p"], float)
+    for value in data["plant"]["ros__parameters"]["friction"].values():
+        assert not isinstance(value, int) or isinstance(value, bool)
+
+
+def test_paper_scenario_has_the_papers_values() -> None:
+    s = load_scenario("paper")
+    assert (s.mass, s.gains.p, s.gains.d, s.gains.i, s.setpoint) == (1.0, 3.0, 6.0, 4.0, 1.0)
+    fp = s.friction_params
+    assert s.friction_model == "paper"
+    assert (fp["Z_b"], fp["F_s"], fp["F_c"], fp["v_s"], fp["sigma"], fp["tau"]) == (
+        0.001, 1.0, 0.6, 0.01, 100.0, 0.002,
+    )
+
+
+def test_overrides_change_the_named_value() -> None:
+    s = load_scenario("paper", ["pid.p=5", "friction.F_s=1.2", "plant.mass=2", "lcsim.duration=7"])
+    assert s.gains.p == 5.0
+    assert s.friction_params["F_s"] == 1.2
+    assert s.mass == 2.0
+    assert s.duration == 7.0
+
+
+def test_changing_the_model_drops_the_old_models_parameters() -> None:
+    s = load_scenario("paper", ["friction.model=coulomb", "friction.F_c=0.5"])
+    assert s.friction_model == "coulomb"
+    assert dict(s.friction_params) == {"F_c": 0.5}
+
+
+@pytest.mark.parametrize(
+    ("overrides", "needle"),
+    [
+        (["pid.q=1"], "pid.q"),
+        (["nosuch.p=1"], "nosuch"),
+        (["pid.p"], "SECTION.KEY=VALUE"),
+        (["plant.mass=-1"], "mass"),
+        (["plant.mass=abc"], "mass"),
+        (["friction.F_c=2"], "F_c"),
+        (["friction.Z_b=0"], "Z_b"),
+        (["friction.model=nosuch"], "nosuch"),
+        (["plant.control_period=0"], "control_period"),
+    ],
+)
+def test_bad_overrides_raise_naming_the_value(overrides: list[str], needle: str) -> None:
+    with pytest.raises(ValueError, match=needle.replace(".", r"\.")):
+        load_scenario("paper", overrides)
+
+
+def test_unknown_scenario_lists_the_known_ones() -> None:
+    with pytest.raises(ValueError, match="paper-lugre"):
+        resolve_scenario_path("no-such-scenario")
+
+
+def test_bad_scenario_files_are_rejected(tmp_path) -> None:
+    bad_yaml = tmp_path / "a.yaml"
+    bad_yaml.write_text("plant: [unclosed\n")
+    with pytest.raises(ValueError, match="not valid YAML"):
+        read_sections(bad_yaml)
+    wrong_shape = tmp_path / "b.yaml"
+    wrong_shape.write_text("plant:\n  mass: 1.0\n")
+    with pytest.raises(ValueError, match="ros__parameters"):
+        read_sections(wrong_shape)
+    unknown = tmp_path / "c.yaml"
+    unknown.write_text("robot:\n  ros__parameters: {a: 1}\n")
+    with pytest.raises(ValueError, match="robot"):
+        read_sections(unknown)
+
+
+def test_apply_overrides_leaves_its_input_alone() -> None:
+    sections = read_sections(resolve_scenario_path("paper"))
+    before = yaml.safe_dump(sections)
+    apply_overrides(sections, ["pid.p=9"])
+    assert yaml.safe_dump(sections) == before
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "--scenario", "no-such-scenario"],
+        ["simulate", "--scenario", "paper", "--set", "pid.q=1"],
+        ["simulate", "--scenario", "paper", "--set", "friction.F_c=5"],
+    ],
+)
+def test_cli_exits_2_with_one_line(argv: list[str]) -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "lc_monitor.cli", *argv],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert "error" in lines[0]
+    assert "Traceback" not in proc.stderr
