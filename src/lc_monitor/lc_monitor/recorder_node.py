@@ -1,0 +1,190 @@
+"""The ``recorder`` node: records topics into a rosbag2 MCAP bag (ROS plumbing only).
+
+Parameters (the interface ``lcsim run --record DIR`` uses):
+
+``output`` (string)
+    Bag folder ``.../NAME``; the file is ``NAME_0.mcap`` inside.
+``topics`` (string array)
+    Topics to record; empty records every topic discovered. ``/clock``, ``/diagnostics``,
+    ``/parameter_events`` and ``/rosout`` are always recorded.
+``scenario_yaml`` (string)
+    The full scenario text, stored as MCAP metadata ``lcsim_scenario``.
+``use_sim_time`` (bool)
+    Log times follow ``/clock``.
+``chunk_size`` (int), ``max_chunk_age`` (float s), ``discovery_period`` (float s)
+    Writer chunk limits and how often the graph is scanned for new topics (steady clock).
+
+Subscriptions are raw (the serialized bytes go to the writer untouched), with the QoS adapted to
+the publishers' offers as rosbag2 does. SIGINT/SIGTERM finish the file (summary, index,
+``metadata.yaml``).
+"""
+
+from __future__ import annotations
+
+import importlib
+import signal
+import sys
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+
+from lc_monitor.recorder import DEFAULT_CHUNK_SIZE, BagRecorder, qos_profile
+
+ALWAYS = ("/clock", "/diagnostics", "/parameter_events", "/rosout")
+SUBSCRIPTION_DEPTH = 1000  # deep queue: a burst is buffered, not dropped
+
+
+def _policy_name(value: Any) -> str:
+    name = getattr(value, "name", str(value)).lower()
+    return name
+
+
+def _ns(duration: Any) -> int:
+    return int(getattr(duration, "nanoseconds", 0))
+
+
+def offered_qos(endpoint_qos: QoSProfile) -> dict[str, Any]:
+    """An rclpy QoS profile of a discovered publisher as rosbag2 stores it."""
+    return qos_profile(
+        history=_policy_name(endpoint_qos.history),
+        depth=int(endpoint_qos.depth),
+        reliability=_policy_name(endpoint_qos.reliability),
+        durability=_policy_name(endpoint_qos.durability),
+        deadline_ns=_ns(endpoint_qos.deadline),
+        lifespan_ns=_ns(endpoint_qos.lifespan),
+        liveliness=_policy_name(endpoint_qos.liveliness),
+        liveliness_lease_duration_ns=_ns(endpoint_qos.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(endpoint_qos.avoid_ros_namespace_conventions),
+    )
+
+
+def request_qos(offers: list[QoSProfile]) -> QoSProfile:
+    """Subscription QoS compatible with every offer (rosbag2's adapt_request_to_offers)."""
+    reliable = bool(offers) and all(o.reliability == ReliabilityPolicy.RELIABLE for o in offers)
+    latched = bool(offers) and all(
+        o.durability == DurabilityPolicy.TRANSIENT_LOCAL for o in offers)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=SUBSCRIPTION_DEPTH,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+
+
+def message_class(type_name: str) -> Any:
+    """Import the Python class of ``pkg/msg/Type``."""
+    pkg, sub, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{sub}"), name)
+
+
+class RecorderNode(Node):
+    """Discover topics and write every message received to a :class:`BagRecorder`."""
+
+    def __init__(self) -> None:
+        super().__init__("recorder")
+        self.declare_parameter("output", "", ParameterDescriptor(
+            description="bag folder; the file is NAME_0.mcap inside"))
+        # dynamic typing: an empty list from a parameter file has no string-array type.
+        self.declare_parameter("topics", [""], ParameterDescriptor(
+            dynamic_typing=True, description="topics to record; empty = all"))
+        self.declare_parameter("scenario_yaml", "", ParameterDescriptor(
+            description="scenario text stored as MCAP metadata lcsim_scenario"))
+        self.declare_parameter("chunk_size", DEFAULT_CHUNK_SIZE, ParameterDescriptor(
+            description="MCAP chunk size limit [bytes]"))
+        self.declare_parameter("max_chunk_age", 1.0, ParameterDescriptor(
+            description="write the open chunk when older than this [s, wall clock]"))
+        self.declare_parameter("discovery_period", 0.2, ParameterDescriptor(
+            description="graph scan period for new topics [s, steady clock]"))
+        output = str(self.get_parameter("output").value)
+        if not output:
+            raise ValueError("parameter output is required (bag folder), got output=''")
+        topics = self.get_parameter("topics").value
+        if isinstance(topics, str):
+            topics = [t.strip() for t in topics.split(",")]
+        wanted = [str(t) for t in (topics or []) if t]
+        self._wanted = None if not wanted else {
+            t if t.startswith("/") else "/" + t for t in wanted} | set(ALWAYS)
+        scenario = str(self.get_parameter("scenario_yaml").value) or None
+        self.recorder = BagRecorder(
+            output,
+            chunk_size=int(self.get_parameter("chunk_size").value),
+            max_chunk_age=float(self.get_parameter("max_chunk_age").value),
+            scenario_yaml=scenario,
+        )
+        self._subs: dict[str, Any] = {}
+        clock = self.get_clock()
+        self._now_ns = lambda: clock.now().nanoseconds
+        # Steady clock: under use_sim_time a ROS-time timer would not fire before /clock.
+        self._scan_timer = self.create_timer(
+            float(self.get_parameter("discovery_period").value), self._discover,
+            clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._discover()
+        self.get_logger().info(f"recording into {self.recorder.mcap_path}")
+
+    def _discover(self) -> None:
+        for name, types in self.get_topic_names_and_types():
+            if name in self._subs or not types:
+                continue
+            if self._wanted is not None and name not in self._wanted:
+                continue
+            infos = [i for i in self.get_publishers_info_by_topic(name)
+                     if i.node_name != self.get_name() or name not in ALWAYS]
+            if not infos:
+                continue  # rosbag2 too waits for a publisher (it needs the offered QoS)
+            type_name = types[0]
+            try:
+                cls = message_class(type_name)
+            except (ImportError, AttributeError, ValueError):
+                self.get_logger().warning(f"cannot record {name}: type {type_name} unknown")
+                self._subs[name] = None
+                continue
+            offers = [i.qos_profile for i in infos]
+            cid = self.recorder.add_topic(name, type_name, [offered_qos(q) for q in offers])
+            callback = self.recorder.make_callback(cid, self._now_ns)
+            self._subs[name] = self.create_subscription(
+                cls, name, callback, request_qos(offers), raw=True)
+            self.get_logger().debug(f"recording {name} [{type_name}]")
+
+    def finish(self) -> None:
+        """Finish the bag (idempotent)."""
+        meta = self.recorder.close()
+        # stderr, not the ROS logger: the context is already shut down after a signal.
+        print(f"recorder: wrote {meta['message_count']} messages to {self.recorder.folder}",
+              file=sys.stderr)
+
+
+def main(args: list[str] | None = None) -> None:
+    """Console entry point ``recorder``."""
+    rclpy.init(args=args)
+    node: RecorderNode | None = None
+    try:
+        node = RecorderNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as err:
+        print(f"recorder: error: {err}", file=sys.stderr)
+        sys.exit(2)
+    finally:
+        # Ignore further signals while the summary is written: a second SIGINT must not leave
+        # a file without its index.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        if node is not None:
+            node.finish()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
