@@ -1,0 +1,379 @@
+"""Discrete PID controller core (no rclpy), control_toolbox semantics.
+
+The control law (``e = setpoint - measurement``) is
+
+    u = p e + i ∫e dt - d v           (derivative on measurement, the default)
+    u = p e + i ∫e dt + d de/dt       (derivative on error)
+
+which with ``p = Kp``, ``i = Ki``, ``d = Kv`` and ``v = x'`` is the paper's
+``u = -Kv x' - Kp (x - x_ref) - Ki ∫(x - x_ref) dt``.
+
+Discretisation (one call of :meth:`Pid.update` per sample ``k`` at time ``t_k``, the caller
+passes ``dt_k = t_k - t_{k-1}``):
+
+* Integral: zero-order hold of the error over the interval, i.e. the exact integral of the
+  sampled-and-held error (left rectangle rule, forward Euler)::
+
+      I_k = I_{k-1} + i * e_{k-1} * dt_k  (+ anti-windup correction, see below)
+
+  so ``I_k = i * sum_{j<k} e_j (t_{j+1} - t_j)`` approximates ``i ∫_{t_0}^{t_k} e dt`` with an
+  O(dt) error, and ``u_k`` never depends on ``e_k`` through the integral. The stored
+  quantity is the *integral term* ``I`` (already multiplied by ``i``, as control_toolbox's
+  ``i_term``), so a live change of ``i`` causes no bump in the command.
+  For uniform sampling this is the same sequence control_toolbox produces (it computes the
+  command first and then adds ``i * e_k * dt`` for the next step); the one difference is the
+  first sample, which we use (see *Priming*) and control_toolbox drops.
+* Anti-windup acts on the increment of the interval that follows a saturated sample:
+
+  - ``none``: ``I_k = I_{k-1} + i e_{k-1} dt_k``.
+  - ``back_calculation`` (only when ``i != 0``): ``I_k = I_{k-1} + dt_k (i e_{k-1} +
+    (u_{k-1} - v_{k-1}) / Tt)`` with ``v`` the unclamped command and ``Tt`` the tracking
+    time constant (``tracking_time_constant``; 0 means control_toolbox's default
+    ``sqrt(d/i)`` if ``d != 0`` else ``p/i``).
+  - ``conditional_integration``: the increment is skipped when the previous sample was
+    clamped (``u_{k-1} != v_{k-1}``) and ``e_{k-1} v_{k-1} > 0`` (the error pushes further
+    into saturation).
+* Derivative: with ``measurement_rate`` ``r_k`` given, the raw derivative is ``D_k = -r_k``
+  (on measurement) or ``D_k = (s_k - s_{k-1})/dt_k - r_k`` (on error, ``s`` the setpoint);
+  without it a backward difference ``D_k = -(x_k - x_{k-1})/dt_k`` or
+  ``(e_k - e_{k-1})/dt_k``. Before a previous sample exists the difference is taken as 0
+  (no derivative kick on the first sample).
+* Derivative filter (``derivative_filter_time_constant = Tf > 0``): a first-order low-pass
+  ``Tf F' + F = D`` discretised exactly for ``D`` held over the interval::
+
+      F_k = F_{k-1} + (1 - exp(-dt_k/Tf)) (D_k - F_{k-1}),   F = 0 after reset,
+
+  unconditionally stable for any ``dt``. The derivative term is ``d * F_k``.
+* Command: ``v_k = p e_k + I_k + d F_k``, ``u_k = clip(v_k, u_clamp_min, u_clamp_max)``.
+
+Rules (control_toolbox): ``dt == 0`` returns the last command without changing the state,
+except that the very first sample after construction/reset *primes* the controller (stores
+``x_0`` and ``s_0`` so that the interval ``[t_0, t_1]`` is integrated and differenced);
+``dt < 0`` or a non-finite ``dt`` raises :class:`ValueError`; a non-finite setpoint,
+measurement or rate never produces a command: the last good command is returned, the
+sample is counted in :attr:`Pid.rejected` / flagged in :attr:`Pid.last_rejected`, and its
+``dt`` is carried over to the next good sample so no time is lost from the integral.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["ANTIWINDUP_STRATEGIES", "DERIVATIVE_MODES", "STATE_FIELDS", "Pid", "PidGains"]
+
+ANTIWINDUP_STRATEGIES: tuple[str, ...] = ("none", "back_calculation", "conditional_integration")
+DERIVATIVE_MODES: tuple[str, ...] = ("measurement", "error")
+
+#: Names of the entries of :meth:`Pid.get_state`, in order.
+STATE_FIELDS: tuple[str, ...] = (
+    "integral",  # I, the integral term (already times i)
+    "prev_measurement",  # x_{k-1}
+    "prev_setpoint",  # s_{k-1}
+    "filter",  # F_{k-1}, filtered raw derivative
+    "command",  # u_{k-1}, last (clamped) command
+    "command_unclamped",  # v_{k-1}
+    "pending_dt",  # time of rejected samples not yet integrated
+    "primed",  # 1.0 once a previous sample exists
+)
+
+
+def _finite_nonneg(name: str, value: float) -> float:
+    v = float(value)
+    if not math.isfinite(v) or v < 0.0:
+        raise ValueError(f"{name} must be finite and >= 0, got {name}={value!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class PidGains:
+    """PID gains and options (control_toolbox names), validated on construction.
+
+    Parameters
+    ----------
+    p, i, d : float
+        Proportional [N/m], integral [N/(m s)] and derivative [N s/m] gains, finite, >= 0.
+    u_clamp_min, u_clamp_max : float
+        Command limits; ``u_clamp_min < u_clamp_max``; ``-inf``/``inf`` mean unlimited.
+    antiwindup_strategy : {"none", "back_calculation", "conditional_integration"}
+    tracking_time_constant : float
+        Back-calculation tracking time constant ``Tt`` [s], >= 0; 0 selects the
+        control_toolbox default (``sqrt(d/i)`` if ``d != 0`` else ``p/i``).
+    derivative_on : {"measurement", "error"}
+    derivative_filter_time_constant : float
+        First-order derivative filter ``Tf`` [s], >= 0; 0 disables the filter.
+
+    Raises
+    ------
+    ValueError
+        Naming the parameter and the bad value.
+
+    Examples
+    --------
+    >>> PidGains(p=3.0, i=4.0, d=6.0).antiwindup_strategy
+    'none'
+    """
+
+    p: float
+    i: float
+    d: float
+    u_clamp_min: float = -math.inf
+    u_clamp_max: float = math.inf
+    antiwindup_strategy: Literal["none", "back_calculation", "conditional_integration"] = "none"
+    tracking_time_constant: float = 0.0
+    derivative_on: Literal["measurement", "error"] = "measurement"
+    derivative_filter_time_constant: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("p", "i", "d", "tracking_time_constant", "derivative_filter_time_constant"):
+            object.__setattr__(self, name, _finite_nonneg(name, getattr(self, name)))
+        lo, hi = float(self.u_clamp_min), float(self.u_clamp_max)
+        if math.isnan(lo) or lo == math.inf:
+            raise ValueError(f"u_clamp_min must be < inf and not NaN, got u_clamp_min={lo}")
+        if math.isnan(hi) or hi == -math.inf:
+            raise ValueError(f"u_clamp_max must be > -inf and not NaN, got u_clamp_max={hi}")
+        if not lo < hi:
+            raise ValueError(
+                f"u_clamp_min must be < u_clamp_max, got u_clamp_min={lo}, u_clamp_max={hi}"
+            )
+        object.__setattr__(self, "u_clamp_min", lo)
+        object.__setattr__(self, "u_clamp_max", hi)
+        if self.antiwindup_strategy not in ANTIWINDUP_STRATEGIES:
+            raise ValueError(
+                f"antiwindup_strategy must be one of {ANTIWINDUP_STRATEGIES}, "
+                f"got antiwindup_strategy={self.antiwindup_strategy!r}"
+            )
+        if self.derivative_on not in DERIVATIVE_MODES:
+            raise ValueError(
+                f"derivative_on must be one of {DERIVATIVE_MODES}, "
+                f"got derivative_on={self.derivative_on!r}"
+            )
+        if (
+            self.antiwindup_strategy == "back_calculation"
+            and self.i > 0.0
+            and self.effective_tracking_time_constant <= 0.0
+        ):
+            raise ValueError(
+                "tracking_time_constant must be > 0 for back_calculation when p = d = 0, "
+                f"got tracking_time_constant={self.tracking_time_constant}"
+            )
+
+    @property
+    def effective_tracking_time_constant(self) -> float:
+        """``Tt`` actually used by back-calculation [s] (``inf`` when ``i == 0``)."""
+        if self.tracking_time_constant > 0.0:
+            return self.tracking_time_constant
+        if self.i == 0.0:
+            return math.inf
+        if self.d != 0.0:
+            return math.sqrt(self.d / self.i)
+        return self.p / self.i
+
+
+class Pid:
+    """Discrete PID controller; see the module docstring for the exact discretisation.
+
+    Parameters
+    ----------
+    gains : PidGains
+
+    Attributes
+    ----------
+    rejected : int
+        Number of samples ignored because an input was non-finite.
+    last_rejected : bool
+        Whether the most recent call ignored its sample.
+
+    Examples
+    --------
+    >>> pid = Pid(PidGains(p=3.0, i=4.0, d=6.0))
+    >>> pid.update(1.0, 0.0, 0.0, measurement_rate=0.0)   # dt_0 = 0 primes, returns 0
+    0.0
+    >>> round(pid.update(1.0, 0.0, 0.01, measurement_rate=0.0), 6)   # 3*1 + 4*1*0.01
+    3.04
+    """
+
+    def __init__(self, gains: PidGains) -> None:
+        if not isinstance(gains, PidGains):
+            raise ValueError(f"gains must be a PidGains, got gains={gains!r}")
+        self._gains = gains
+        self.rejected = 0
+        self.last_rejected = False
+        self.reset()
+
+    @property
+    def gains(self) -> PidGains:
+        """The gains in use (swap them whole with :meth:`set_gains`)."""
+        return self._gains
+
+    def set_gains(self, gains: PidGains) -> None:
+        """Replace all gains at once, between two updates; the state is kept.
+
+        Raises
+        ------
+        ValueError
+            If ``gains`` is not a :class:`PidGains`.
+        """
+        if not isinstance(gains, PidGains):
+            raise ValueError(f"gains must be a PidGains, got gains={gains!r}")
+        self._gains = gains
+
+    def reset(self) -> None:
+        """Clear the integral, the derivative memory, the filter and the last command."""
+        self._integral = 0.0
+        self._prev_x = 0.0
+        self._prev_sp = 0.0
+        self._filter = 0.0
+        self._u = 0.0
+        self._v = 0.0
+        self._pending_dt = 0.0
+        self._primed = False
+
+    @property
+    def command(self) -> float:
+        """The last command returned [N]."""
+        return self._u
+
+    @property
+    def integral(self) -> float:
+        """The integral term ``I`` (already multiplied by ``i``) [N]."""
+        return self._integral
+
+    def get_state(self) -> NDArray[np.float64]:
+        """Every internal state as a flat copy, in the order of :data:`STATE_FIELDS`."""
+        return np.array(
+            [
+                self._integral,
+                self._prev_x,
+                self._prev_sp,
+                self._filter,
+                self._u,
+                self._v,
+                self._pending_dt,
+                1.0 if self._primed else 0.0,
+            ],
+            dtype=np.float64,
+        )
+
+    def set_state(self, s: NDArray[np.float64]) -> None:
+        """Restore a state from :meth:`get_state` exactly.
+
+        Raises
+        ------
+        ValueError
+            If ``s`` does not have ``len(STATE_FIELDS)`` finite entries.
+        """
+        a = np.asarray(s, dtype=np.float64).reshape(-1)
+        if a.shape != (len(STATE_FIELDS),) or not np.all(np.isfinite(a)):
+            raise ValueError(
+                f"s must hold {len(STATE_FIELDS)} finite values {STATE_FIELDS}, got s={s!r}"
+            )
+        (
+            self._integral,
+            self._prev_x,
+            self._prev_sp,
+            self._filter,
+            self._u,
+            self._v,
+            self._pending_dt,
+            primed,
+        ) = (float(v) for v in a)
+        self._primed = primed != 0.0
+
+    def update(
+        self,
+        setpoint: float,
+        measurement: float,
+        dt: float,
+        measurement_rate: float | None = None,
+    ) -> float:
+        """Advance the controller by one sample and return the command.
+
+        Parameters
+        ----------
+        setpoint : float
+            Reference ``s_k`` [m].
+        measurement : float
+            Measured position ``x_k`` [m].
+        dt : float
+            Time since the previous call ``t_k - t_{k-1}`` [s], >= 0 (0 on the first call).
+        measurement_rate : float, optional
+            Measured velocity ``x'_k`` [m/s]; when given the derivative uses it directly.
+
+        Returns
+        -------
+        float
+            The clamped command ``u_k`` [N] (the last command if ``dt == 0`` or an input is
+            non-finite).
+
+        Raises
+        ------
+        ValueError
+            If ``dt`` is negative or not finite.
+        """
+        dt = float(dt)
+        if not math.isfinite(dt) or dt < 0.0:
+            raise ValueError(f"dt must be finite and >= 0, got dt={dt}")
+        sp = float(setpoint)
+        x = float(measurement)
+        rate = None if measurement_rate is None else float(measurement_rate)
+        if not (math.isfinite(sp) and math.isfinite(x) and (rate is None or math.isfinite(rate))):
+            self.rejected += 1
+            self.last_rejected = True
+            if self._primed:
+                self._pending_dt += dt  # the next good sample integrates this time too
+            return self._u
+        self.last_rejected = False
+        if not self._primed:
+            # First sample: remember it; with dt > 0 there is no earlier sample to use.
+            self._primed = True
+            self._prev_x, self._prev_sp = x, sp
+            self._pending_dt = 0.0
+            if dt == 0.0:
+                return self._u
+            return self._compute(sp, x, dt, rate, first=True)
+        if dt == 0.0:
+            return self._u
+        dt += self._pending_dt
+        self._pending_dt = 0.0
+        return self._compute(sp, x, dt, rate, first=False)
+
+    def _compute(self, sp: float, x: float, dt: float, rate: float | None, first: bool) -> float:
+        g = self._gains
+        e = sp - x
+        prev_e = self._prev_sp - self._prev_x
+        if not first and g.i != 0.0:
+            # Integral over [t_{k-1}, t_k] of the held error e_{k-1}, with anti-windup.
+            inc = g.i * prev_e * dt
+            if g.antiwindup_strategy == "back_calculation":
+                inc += dt * (self._u - self._v) / g.effective_tracking_time_constant
+            elif g.antiwindup_strategy == "conditional_integration":
+                if self._u != self._v and prev_e * self._v > 0.0:
+                    inc = 0.0
+            self._integral += inc
+        # Raw derivative of the term that d multiplies (sign included).
+        if g.derivative_on == "measurement":
+            if rate is not None:
+                raw = -rate
+            else:
+                raw = 0.0 if first else -(x - self._prev_x) / dt
+        else:
+            ds = 0.0 if first else (sp - self._prev_sp) / dt
+            if rate is not None:
+                raw = ds - rate
+            else:
+                raw = 0.0 if first else (e - prev_e) / dt
+        tf = g.derivative_filter_time_constant
+        if tf > 0.0:
+            self._filter += -math.expm1(-dt / tf) * (raw - self._filter)
+        else:
+            self._filter = raw
+        v = g.p * e + self._integral + g.d * self._filter
+        u = min(max(v, g.u_clamp_min), g.u_clamp_max)
+        self._prev_x, self._prev_sp = x, sp
+        self._u, self._v = u, v
+        return u
