@@ -1,0 +1,253 @@
+"""A mass with friction, ``m x'' = u - F_f + f_ext``, stepped with an explicit ``dt``.
+
+:class:`Plant` holds ``u`` over each ``step(u, dt)`` and integrates with a fixed internal substep
+in the compiled loop :func:`friction_plant.kernels.plant_advance`, which calls the same friction
+kernel as :meth:`FrictionModel.step`. Dynamic models use a second-order predictor/velocity-held
+scheme with exact exponential updates of their internal states; static (set-valued) models have
+sticking resolved exactly (a stuck mass stays at rest while ``|u + f_ext| <= breakaway_force``).
+
+Energy bookkeeping (J): ``work_u`` and ``work_ext`` (work of ``u`` and of ``f_ext``),
+``dissipated`` (friction work minus the change of the elastic energy stored in the friction
+element), ``kinetic`` and ``potential``; since the scheme makes the work of the net force equal the
+kinetic-energy change of each substep, ``work_in = kinetic + potential - initial_energy +
+dissipated`` holds to round-off.
+
+Example
+-------
+>>> from friction_plant.models import make_model
+>>> plant = Plant(PlantParams(mass=1.0, substep=1e-5), make_model("lugre"))
+>>> s = plant.step(0.5, 0.005)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from friction_plant import kernels
+from friction_plant.models import FrictionModel
+
+__all__ = ["DEFAULT_SUBSTEP", "Plant", "PlantParams", "PlantState"]
+
+#: Default internal physics step, s. Halving it changes the canudas1995 LuGre hunting amplitude
+#: by far less than 0.1 % (test/test_plant.py).
+DEFAULT_SUBSTEP = 5e-5
+
+
+def _finite(name: str, value: float) -> float:
+    if isinstance(value, bool):
+        raise ValueError(f"{name} must be a number, got {name}={value!r}")
+    try:
+        f = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {name}={value!r}") from None
+    if not math.isfinite(f):
+        raise ValueError(f"{name} must be finite, got {name}={value!r}")
+    return f
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """Plant parameters, validated on construction.
+
+    Parameters
+    ----------
+    mass : float
+        Moving mass, kg, > 0.
+    substep : float
+        Internal fixed physics step, s, > 0 (default :data:`DEFAULT_SUBSTEP`). A ``step(u, dt)``
+        is split into ``ceil(dt / substep)`` equal substeps (rounding off float noise).
+    external_force : float
+        Constant external force ``f_ext``, N (default 0).
+
+    Raises
+    ------
+    ValueError
+        If a value is non-finite or out of range.
+    """
+
+    mass: float
+    substep: float = DEFAULT_SUBSTEP
+    external_force: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("mass", "substep", "external_force"):
+            object.__setattr__(self, name, _finite(name, getattr(self, name)))
+        if self.mass <= 0.0:
+            raise ValueError(f"mass must be > 0, got mass={self.mass!r}")
+        if self.substep <= 0.0:
+            raise ValueError(f"substep must be > 0, got substep={self.substep!r}")
+
+
+@dataclass(frozen=True)
+class PlantState:
+    """Snapshot of the plant after a step (SI units, energies in J)."""
+
+    t: float
+    x: float
+    v: float
+    friction_force: float
+    work_u: float
+    work_ext: float
+    dissipated: float
+    kinetic: float
+    potential: float
+
+    @property
+    def work_in(self) -> float:
+        """Total work done on the mass by ``u`` and ``f_ext``, J."""
+        return self.work_u + self.work_ext
+
+
+class Plant:
+    """Mass + friction stepper.
+
+    Parameters
+    ----------
+    params : PlantParams
+        Mass, substep and external force.
+    friction : FrictionModel
+        The friction model (its kernel runs in the substep loop).
+    x0, v0 : float
+        Initial position (m) and velocity (m/s); the friction element starts virgin at ``x0``.
+
+    Raises
+    ------
+    ValueError
+        On non-finite initial conditions or wrong argument types.
+    """
+
+    def __init__(
+        self, params: PlantParams, friction: FrictionModel, x0: float = 0.0, v0: float = 0.0
+    ) -> None:
+        if not isinstance(params, PlantParams):
+            raise ValueError(f"params must be a PlantParams, got params={params!r}")
+        if not isinstance(friction, FrictionModel):
+            raise ValueError(f"friction must be a FrictionModel, got friction={friction!r}")
+        self.params = params
+        self.friction = friction
+        self._kind = friction.kind
+        self._p = friction.kernel_params
+        self._breakaway = float(friction.breakaway_force)
+        self._fs = friction.initial_state(x0=_finite("x0", x0))
+        self._y = np.zeros(kernels.Y_SIZE)
+        self._y[kernels.Y_X] = float(x0)
+        self._y[kernels.Y_V] = _finite("v0", v0)
+        self._t = 0.0
+        self._rebase()
+
+    # ------------------------------------------------------------------------------------------
+    def _rebase(self) -> None:
+        self._y[kernels.Y_WU : kernels.Y_WFRIC + 1] = 0.0
+        self._potential0 = self._potential()
+        self._energy0 = self._kinetic() + self._potential0
+
+    def _kinetic(self) -> float:
+        v = self._y[kernels.Y_V]
+        return float(0.5 * self.params.mass * v * v)
+
+    def _potential(self) -> float:
+        return float(kernels.friction_potential(self._kind, self._p, self._fs))
+
+    @property
+    def initial_energy(self) -> float:
+        """Kinetic + stored energy at construction (or at the last ``set_state_vector``), J."""
+        return self._energy0
+
+    @property
+    def state(self) -> PlantState:
+        """The current :class:`PlantState`."""
+        y = self._y
+        pot = self._potential()
+        return PlantState(
+            t=self._t,
+            x=float(y[kernels.Y_X]),
+            v=float(y[kernels.Y_V]),
+            friction_force=float(y[kernels.Y_FREPORT]),
+            work_u=float(y[kernels.Y_WU]),
+            work_ext=float(y[kernels.Y_WEXT]),
+            dissipated=float(y[kernels.Y_WFRIC]) - (pot - self._potential0),
+            kinetic=self._kinetic(),
+            potential=pot,
+        )
+
+    def step(self, u: float, dt: float) -> PlantState:
+        """Hold ``u`` over ``dt`` and integrate with the internal substep.
+
+        Parameters
+        ----------
+        u : float
+            Control force, N (finite).
+        dt : float
+            Duration, s, ``>= 0`` (0 returns the current state unchanged).
+
+        Returns
+        -------
+        PlantState
+            The state at the end of the step.
+
+        Raises
+        ------
+        ValueError
+            If ``u`` or ``dt`` is non-finite or ``dt < 0``.
+        """
+        u = _finite("u", u)
+        dt = _finite("dt", dt)
+        if dt < 0.0:
+            raise ValueError(f"dt must be >= 0, got dt={dt!r}")
+        if dt > 0.0:
+            n = max(1, math.ceil(dt / self.params.substep - 1e-9))
+            kernels.plant_advance(
+                self._kind,
+                self._p,
+                self._breakaway,
+                self._fs,
+                self._y,
+                u,
+                self.params.external_force,
+                self.params.mass,
+                dt / n,
+                n,
+            )
+            self._t += dt
+        return self.state
+
+    def get_state_vector(self) -> NDArray[np.float64]:
+        """Flat copy ``(x, v, *friction_state, F_last)``.
+
+        ``F_last`` is the mean friction force of the last substep (the predictor's estimate);
+        restoring the full vector reproduces the trajectory bit for bit.
+        """
+        y = self._y
+        return np.concatenate(([y[kernels.Y_X], y[kernels.Y_V]], self._fs, [y[kernels.Y_FLAST]]))
+
+    def set_state_vector(self, s: ArrayLike) -> None:
+        """Restore a vector from :meth:`get_state_vector` (energy bookkeeping restarts at 0).
+
+        Parameters
+        ----------
+        s : array_like
+            ``(x, v, *friction_state)`` or ``(x, v, *friction_state, F_last)``; without
+            ``F_last`` the predictor starts from the current force estimate of the friction state.
+
+        Raises
+        ------
+        ValueError
+            If the length is wrong or a value is non-finite.
+        """
+        arr = np.asarray(s, dtype=np.float64).ravel()
+        n = self.friction.n_state
+        if arr.size not in (n + 2, n + 3):
+            raise ValueError(f"state vector must have length {n + 3}, got length {arr.size}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"state vector must be finite, got {arr!r}")
+        self._y[kernels.Y_X] = arr[0]
+        self._y[kernels.Y_V] = arr[1]
+        self._fs[:] = arr[2 : 2 + n]
+        if arr.size == n + 3:
+            self._y[kernels.Y_FLAST] = arr[n + 2]
+            self._y[kernels.Y_FREPORT] = arr[n + 2]
+        self._rebase()
