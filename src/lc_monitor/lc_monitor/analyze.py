@@ -1,0 +1,679 @@
+"""Offline analysis of a recorded bag: the online monitor's measurement and prediction, again.
+
+:func:`analyze_bag` reads a rosbag2 MCAP bag without ROS (:mod:`lc_monitor.bag`), picks a
+``sensor_msgs/msg/JointState`` topic and one joint, and feeds the joint's positions — stamped by
+their header stamps (the receive time when a stamp is zero) — into the same
+:class:`lc_monitor.monitor_core.MonitorCore` the monitor node runs, together with the loop
+parameters: the scenario stored in the bag (``lcsim_scenario``) or given by the caller, and every
+parameter change recorded on ``/parameter_events``, applied at its place in the log-time order.
+The monitor's own statuses (``/diagnostics``, key/values ``samples`` and ``last_stamp_ns``) are
+read first; whenever the offline core has consumed the same samples up to the same stamp, its
+status is compared with the published one, so for our own bags the result says
+"offline == online" or lists the differences.
+
+A bag from elsewhere (a robot) works the same: choose the topic and joint; without a scenario
+the analysis is measurement only. :func:`write_report` writes the HTML report (matplotlib is
+imported there only).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import html
+import math
+import re
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+
+from lc_monitor.bag import Bag, BagError, open_bag
+
+__all__ = [
+    "JOINT_STATE",
+    "AnalysisResult",
+    "OnlineStatus",
+    "analyze_bag",
+    "parameter_value",
+    "scenario_from_bag",
+    "synthetic_bag",
+    "write_report",
+]
+
+JOINT_STATE = "sensor_msgs/msg/JointState"
+DIAGNOSTICS = "/diagnostics"
+PARAMETER_EVENTS = "/parameter_events"
+# Relative tolerance for comparing numbers the monitor published as text.
+TEXT_RTOL = 1e-9
+
+
+@dataclass(frozen=True)
+class OnlineStatus:
+    """One status the online monitor published on ``/diagnostics``."""
+
+    log_time_ns: int
+    name: str
+    level: int
+    message: str
+    values: dict[str, str]
+
+    @property
+    def samples(self) -> int | None:
+        """``samples`` key/value (the number of samples the monitor had consumed)."""
+        return _int_or_none(self.values.get("samples"))
+
+    @property
+    def last_stamp_ns(self) -> int | None:
+        """``last_stamp_ns`` key/value (stamp of the last sample consumed)."""
+        return _int_or_none(self.values.get("last_stamp_ns"))
+
+
+@dataclass
+class AnalysisResult:
+    """What :func:`analyze_bag` found. ``offline`` is the final status of the offline core."""
+
+    bag: str
+    topic: str
+    joint: str
+    samples: int
+    first_stamp_ns: int | None
+    last_stamp_ns: int | None
+    scenario_name: str | None
+    scenario_source: str | None  # "bag", "file" or None
+    parameter_changes: int
+    offline: dict[str, Any]
+    online: dict[str, Any] | None
+    online_statuses: int
+    compared: int
+    mismatches: list[str]
+    truncated: bool
+    core: str  # which core produced `offline`
+    t: NDArray[np.float64] = field(repr=False, default_factory=lambda: np.empty(0))
+    x: NDArray[np.float64] = field(repr=False, default_factory=lambda: np.empty(0))
+    v: NDArray[np.float64] | None = field(repr=False, default=None)
+    effort: NDArray[np.float64] | None = field(repr=False, default=None)
+    friction: NDArray[np.float64] | None = field(repr=False, default=None)
+    scenario: Any = field(repr=False, default=None)
+    status_object: Any = field(repr=False, default=None)
+
+    @property
+    def equal(self) -> bool | None:
+        """True when every compared online status equals the offline one; None: nothing compared."""
+        if self.compared == 0:
+            return None
+        return not self.mismatches
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (no sample arrays)."""
+        return {
+            "bag": self.bag, "topic": self.topic, "joint": self.joint, "samples": self.samples,
+            "first_stamp_ns": self.first_stamp_ns, "last_stamp_ns": self.last_stamp_ns,
+            "duration": (None if self.first_stamp_ns is None or self.last_stamp_ns is None
+                         else (self.last_stamp_ns - self.first_stamp_ns) * 1e-9),
+            "scenario": self.scenario_name, "scenario_source": self.scenario_source,
+            "parameter_changes": self.parameter_changes, "core": self.core,
+            "offline": self.offline, "online": self.online,
+            "online_statuses": self.online_statuses, "compared": self.compared,
+            "offline_equals_online": self.equal, "mismatches": list(self.mismatches),
+            "truncated": self.truncated,
+        }
+
+
+def _int_or_none(text: str | None) -> int | None:
+    if text is None:
+        return None
+    try:
+        return int(str(text).strip())
+    except ValueError:
+        try:
+            f = float(text)
+        except ValueError:
+            return None
+        return int(f) if math.isfinite(f) and f == int(f) else None
+
+
+# -- parameters
+def parameter_value(value: Any) -> Any:
+    """The Python value of a decoded ``rcl_interfaces/msg/ParameterValue`` (None when unset)."""
+    kind = int(getattr(value, "type", 0))
+    field_by_type = {1: "bool_value", 2: "integer_value", 3: "double_value", 4: "string_value",
+                     5: "byte_array_value", 6: "bool_array_value", 7: "integer_array_value",
+                     8: "double_array_value", 9: "string_array_value"}
+    name = field_by_type.get(kind)
+    if name is None:
+        return None
+    out = getattr(value, name)
+    if kind >= 5:
+        return list(out)
+    return out
+
+
+def scenario_from_bag(bag: Bag) -> tuple[Any, str] | None:
+    """The scenario stored in the bag, as ``(Scenario, name)``, or None when it has none.
+
+    Raises
+    ------
+    BagError
+        When the stored text is not a valid scenario.
+    """
+    text = bag.scenario_yaml
+    if not text:
+        return None
+    from lc_monitor.scenario import scenario_from_sections
+
+    m = re.search(r"lcsim scenario '([^']+)'", text)
+    name = m.group(1) if m else Path(str(bag.path)).name
+    try:
+        sections = yaml.safe_load(text)
+        scenario = scenario_from_sections(sections, name)
+    except (yaml.YAMLError, ValueError, TypeError, AttributeError) as err:
+        raise BagError(f"bag {bag.path}: stored scenario is invalid: {err}") from None
+    return scenario, name
+
+
+def _flat(params: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in params.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            out.update(_flat(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+# -- the core
+class _MeasureOnlyCore:
+    """Stand-in with MonitorCore's interface when lc_monitor.monitor_core is not available:
+    the same detector (lc_monitor.measure) and prediction (lc_monitor.predict), no levels."""
+
+    def __init__(self, scenario: Any) -> None:
+        from lc_monitor.measure import LimitCycleDetector
+
+        self._det = LimitCycleDetector()
+        self._scenario = scenario
+        self._prediction: Any = None
+        self._samples = 0
+        self._last: int | None = None
+        self._predict()
+
+    def _predict(self) -> None:
+        self._prediction = None
+        if self._scenario is None:
+            return
+        try:
+            from lc_monitor.predict import predict_scenario
+        except ImportError:
+            return
+        self._prediction = predict_scenario(self._scenario)
+
+    def on_sample(self, stamp_ns: int, position: float) -> None:
+        self._det.update(stamp_ns * 1e-9, position)
+        self._samples += 1
+        self._last = stamp_ns
+
+    def on_parameters(self, node: str, params: Mapping[str, Any]) -> None:
+        if self._scenario is None:
+            return
+        from lc_monitor.scenario import scenario_from_sections
+
+        sections = {k: {"ros__parameters": dict(v.get("ros__parameters", {}))}
+                    for k, v in self._scenario.sections.items()}
+        sec = sections.setdefault(node, {"ros__parameters": {}})["ros__parameters"]
+        for key, value in params.items():
+            cur = sec
+            parts = key.split(".")
+            for part in parts[:-1]:
+                cur = cur.setdefault(part, {})
+            cur[parts[-1]] = value
+        self._scenario = scenario_from_sections(sections, self._scenario.name)
+        self._predict()
+
+    def status(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"samples": self._samples, "last_stamp_ns": self._last}
+        res = self._det.result()
+        out.update({f"measured_{k}": v for k, v in _as_dict(res).items()})
+        if self._prediction is not None:
+            out.update({f"predicted_{k}": v for k, v in _as_dict(self._prediction).items()
+                        if isinstance(v, int | float | str | bool) or v is None})
+        return out
+
+
+def _as_dict(obj: Any) -> dict[str, Any]:
+    if obj is None:
+        return {}
+    if isinstance(obj, Mapping):
+        return dict(obj)
+    if hasattr(obj, "to_dict"):
+        return dict(obj.to_dict())
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}
+    return {"value": obj}
+
+
+def _make_core(scenario: Any) -> tuple[Any, str]:
+    try:
+        from lc_monitor import monitor_core
+    except ImportError:
+        return _MeasureOnlyCore(scenario), "measure+predict (monitor_core not available)"
+    core = monitor_core.MonitorCore()
+    if scenario is not None:
+        for node, body in scenario.sections.items():
+            core.on_parameters(node, _flat(body.get("ros__parameters", {})))
+    return core, "monitor_core.MonitorCore"
+
+
+def _status_values(status: Any) -> dict[str, str]:
+    """The key/values the monitor node publishes for a status (same conversion when we can)."""
+    try:
+        from lc_monitor import monitor_core
+
+        conv = getattr(monitor_core, "status_key_values", None)
+    except ImportError:
+        conv = None
+    if conv is not None:
+        return {str(k): str(v) for k, v in dict(conv(status)).items()}
+    kv = getattr(status, "key_values", None)
+    if callable(kv):
+        return {str(k): str(v) for k, v in dict(kv()).items()}
+    return {k: str(v) for k, v in _flat(_as_dict(status)).items()}
+
+
+def _same(a: str, b: str) -> bool:
+    if a == b:
+        return True
+    try:
+        fa, fb = float(a), float(b)
+    except ValueError:
+        return a.strip().lower() == b.strip().lower()
+    if math.isnan(fa) and math.isnan(fb):
+        return True
+    return math.isclose(fa, fb, rel_tol=TEXT_RTOL, abs_tol=0.0)
+
+
+def _compare(online: OnlineStatus, offline: dict[str, str]) -> list[str]:
+    out = []
+    for key, val in online.values.items():
+        if key in offline and not _same(val, offline[key]):
+            out.append(f"samples={online.samples}: {key} online={val} offline={offline[key]}")
+    return out
+
+
+# -- reading
+def _pick_topic(bag: Bag, topic: str | None) -> str:
+    if topic is not None:
+        name = topic if topic.startswith("/") else "/" + topic
+        t = bag.require_topic(name)
+        if t.type != JOINT_STATE:
+            raise BagError(f"topic {name} in {bag.path} has type {t.type}, not {JOINT_STATE}")
+        return name
+    cands = bag.topics_of_type(JOINT_STATE)
+    if not cands:
+        raise BagError(f"bag {bag.path} has no {JOINT_STATE} topic")
+    if len(cands) == 1:
+        return cands[0]
+    if "/joint_states" in cands:
+        return "/joint_states"
+    raise BagError(f"bag {bag.path} has several {JOINT_STATE} topics ({', '.join(cands)}); "
+                   "choose one with --topic")
+
+
+def _online_statuses(bag: Bag) -> list[OnlineStatus]:
+    if DIAGNOSTICS not in bag.topics:
+        return []
+    out = []
+    for m, arr in bag.decoded([DIAGNOSTICS]):
+        for st in getattr(arr, "status", []):
+            values = {str(kv.key): str(kv.value) for kv in st.values}
+            if "samples" in values and "last_stamp_ns" in values:
+                level = st.level if isinstance(st.level, int) else int.from_bytes(
+                    bytes(st.level), "little")
+                out.append(OnlineStatus(m.log_time_ns, str(st.name), level, str(st.message),
+                                        values))
+    return out
+
+
+def _friction_topic(bag: Bag) -> str | None:
+    for name, t in sorted(bag.topics.items()):
+        if "friction" in name.lower() and t.type == "std_msgs/msg/Float64":
+            return name
+    return None
+
+
+def analyze_bag(
+    path: str | Path,
+    *,
+    topic: str | None = None,
+    joint: str | None = None,
+    scenario: Any = None,
+    recover: bool = False,
+) -> AnalysisResult:
+    """Measure (and, with a loop model, predict) the limit cycle recorded in a bag.
+
+    Parameters
+    ----------
+    path
+        Bag folder or ``.mcap`` file.
+    topic
+        ``JointState`` topic (default: the only one, or ``/joint_states``).
+    joint
+        Joint name (default: the scenario's ``monitor.joint_name``, else the first joint).
+    scenario
+        A :class:`~lc_monitor.scenario.Scenario` to use instead of the one stored in the bag
+        (needed for a prediction on a foreign bag).
+    recover
+        Read a truncated recording up to its last complete chunk.
+
+    Returns
+    -------
+    AnalysisResult
+
+    Raises
+    ------
+    BagError
+        Unreadable bag, missing topic, unknown joint, no samples.
+    ValueError
+        Invalid scenario parameters in the bag.
+    """
+    bag = open_bag(path, recover=recover)
+    name = _pick_topic(bag, topic)
+    source = None
+    scen_name = None
+    if scenario is not None:
+        source, scen_name = "file", getattr(scenario, "name", "scenario")
+    else:
+        found = scenario_from_bag(bag)
+        if found is not None:
+            scenario, scen_name = found
+            source = "bag"
+    if joint is None and scenario is not None:
+        joint = (scenario.sections.get("monitor", {}).get("ros__parameters", {})
+                 .get("joint_name"))
+    online = _online_statuses(bag)
+    wanted: dict[int, list[OnlineStatus]] = {}
+    for st in online:
+        if st.samples is not None:
+            wanted.setdefault(st.samples, []).append(st)
+
+    core, core_name = _make_core(scenario)
+    friction_topic = _friction_topic(bag)
+    topics = [name]
+    if PARAMETER_EVENTS in bag.topics:
+        topics.append(PARAMETER_EVENTS)
+    if friction_topic:
+        topics.append(friction_topic)
+
+    ts: list[int] = []
+    xs: list[float] = []
+    vs: list[float] = []
+    es: list[float] = []
+    fr_t: list[int] = []
+    fr_v: list[float] = []
+    have_v = have_e = True
+    index: int | None = None
+    names_seen: tuple[str, ...] | None = None
+    changes = 0
+    compared = 0
+    mismatches: list[str] = []
+    for m, msg in bag.decoded(topics):
+        if m.topic == PARAMETER_EVENTS:
+            params = {p.name: parameter_value(p.value)
+                      for p in [*msg.new_parameters, *msg.changed_parameters]}
+            node = str(msg.node).lstrip("/")
+            if params and node != "monitor_offline":
+                core.on_parameters(node, params)
+                changes += 1
+            continue
+        if m.topic == friction_topic:
+            fr_t.append(m.log_time_ns)
+            fr_v.append(float(msg.data))
+            continue
+        names = tuple(msg.name)
+        if names != names_seen:
+            names_seen = names
+            if joint is None:
+                if not names:
+                    continue
+                joint = names[0]
+            if joint not in names:
+                raise BagError(f"joint {joint!r} is not in {name} of {bag.path} "
+                               f"(joints: {', '.join(names) or 'none'})")
+            index = names.index(joint)
+        assert index is not None
+        if index >= len(msg.position):
+            continue  # a JointState without positions carries nothing to measure
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if stamp == 0:
+            stamp = m.log_time_ns
+        x = float(msg.position[index])
+        core.on_sample(stamp, x)
+        ts.append(stamp)
+        xs.append(x)
+        if have_v and index < len(msg.velocity):
+            vs.append(float(msg.velocity[index]))
+        else:
+            have_v = False
+        if have_e and index < len(msg.effort):
+            es.append(float(msg.effort[index]))
+        else:
+            have_e = False
+        match = wanted.get(len(ts))
+        if match:
+            offline_values = _status_values(core.status())
+            for st in match:
+                if st.last_stamp_ns is not None and st.last_stamp_ns != stamp:
+                    mismatches.append(f"samples={st.samples}: last_stamp_ns online="
+                                      f"{st.last_stamp_ns} offline={stamp}")
+                    continue
+                compared += 1
+                mismatches.extend(_compare(st, offline_values))
+    if not ts:
+        if joint is not None and names_seen is None:
+            raise BagError(f"topic {name} in {bag.path} has no messages")
+        raise BagError(f"no samples of joint {joint!r} on {name} in {bag.path}")
+    status = core.status()
+    t = (np.asarray(ts, dtype=np.int64) - ts[0]) * 1e-9
+    friction = None
+    if fr_t:
+        friction = np.interp(np.asarray(ts, dtype=np.float64), np.asarray(fr_t, float),
+                             np.asarray(fr_v, float))
+    return AnalysisResult(
+        bag=str(path), topic=name, joint=str(joint), samples=len(ts),
+        first_stamp_ns=ts[0], last_stamp_ns=ts[-1],
+        scenario_name=scen_name, scenario_source=source, parameter_changes=changes,
+        offline=_as_dict(status) if not hasattr(status, "to_dict") else status.to_dict(),
+        online=(dict(online[-1].values) | {"level": online[-1].level,
+                                           "message": online[-1].message}) if online else None,
+        online_statuses=len(online), compared=compared, mismatches=mismatches,
+        truncated=bag.truncated, core=core_name,
+        t=t, x=np.asarray(xs), v=np.asarray(vs) if have_v and vs else None,
+        effort=np.asarray(es) if have_e and es else None, friction=friction,
+        scenario=scenario, status_object=status,
+    )
+
+
+# -- synthetic bags (benchmarks, tests)
+def synthetic_bag(
+    folder: str | Path,
+    *,
+    scenario: str = "paper",
+    duration: float = 200.0,
+    topic: str = "/joint_states",
+) -> Path:
+    """Write a bag of an in-process simulated run (JointState per control period + scenario).
+
+    What the recorder would store for ``lcsim run`` minus the live nodes: the samples of
+    :func:`lc_monitor.simulate.simulate` stamped ``k * control_period_ns``, log time = stamp.
+
+    Returns
+    -------
+    Path
+        The bag folder.
+    """
+    from rclpy.serialization import serialize_message  # no ROS graph: serialisation only
+    from sensor_msgs.msg import JointState
+
+    from lc_monitor.recorder import BagRecorder
+    from lc_monitor.scenario import load_scenario
+    from lc_monitor.simulate import simulate
+
+    scen = load_scenario(scenario)
+    res = simulate(scen, duration=duration)
+    joint = scen.sections.get("plant", {}).get("ros__parameters", {}).get("joint_name", "joint1")
+    with BagRecorder(folder, scenario_yaml=scen.to_yaml()) as rec:
+        cid = rec.add_topic(topic, JOINT_STATE)
+        msg = JointState()
+        msg.name = [joint]
+        for k in range(len(res.t)):
+            ns = int(res.stamp_ns[k])
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+            msg.position = [float(res.x[k])]
+            msg.velocity = [float(res.v[k])]
+            msg.effort = [float(res.u[k])]
+            rec.write(cid, serialize_message(msg), ns)
+    return Path(folder)
+
+
+# -- report
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return "-" if not math.isfinite(v) else f"{v:.6g}"
+    return html.escape(str(v))
+
+
+def write_report(result: AnalysisResult, directory: str | Path) -> Path:
+    """Write ``index.html`` and its PNGs into ``directory``; return the HTML path.
+
+    Figures: time series, phase portrait, spectrum (measured and predicted frequency marked),
+    the F–x loop when friction was recorded, and Nyquist with −1/N when a prediction with a
+    loop model exists.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    figs: list[tuple[str, str]] = []
+    t, x = result.t, result.x
+    off = result.offline
+
+    def save(fig: Any, name: str, caption: str) -> None:
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        figs.append((name, caption))
+
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    ax.plot(t, x, lw=0.8)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(f"{result.joint} position")
+    ax.grid(True, alpha=0.3)
+    save(fig, "timeseries.png", "Position of the joint over time")
+
+    v = result.v if result.v is not None else np.gradient(x, t) if len(t) > 2 else None
+    if v is not None:
+        fig, ax = plt.subplots(figsize=(5, 4.5))
+        ax.plot(x, v, lw=0.5)
+        ax.set_xlabel("x")
+        ax.set_ylabel("v" if result.v is not None else "dx/dt (numerical)")
+        ax.grid(True, alpha=0.3)
+        save(fig, "phase.png", "Phase portrait")
+
+    if result.friction is not None:
+        fig, ax = plt.subplots(figsize=(5, 4.5))
+        ax.plot(x, result.friction, lw=0.5)
+        ax.set_xlabel("x")
+        ax.set_ylabel("friction force [N]")
+        ax.grid(True, alpha=0.3)
+        save(fig, "friction_loop.png", "Friction force versus position (F–x loop)")
+
+    if len(t) > 16:
+        half = len(t) // 2  # the second half: the steady state, not the transient
+        seg = x[half:] - np.mean(x[half:])
+        dt = float(np.median(np.diff(t[half:])))
+        spec = np.abs(np.fft.rfft(seg * np.hanning(len(seg))))
+        w = 2 * np.pi * np.fft.rfftfreq(len(seg), dt)
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        ax.semilogy(w[1:], spec[1:] + 1e-300, lw=0.8)
+        for key, style, label in (("omega", "--", "measured ω"),
+                                  ("predicted_omega", ":", "predicted ω")):
+            val = _find(off, key)
+            if isinstance(val, int | float) and math.isfinite(val):
+                ax.axvline(val, ls=style, color="k", label=label)
+        ax.set_xlabel("ω [rad/s]")
+        ax.set_ylabel("|X(ω)|")
+        ax.set_xlim(0, min(w[-1], 20 * (_find(off, "omega") or 1.0)) if len(w) > 1 else None)
+        ax.legend(loc="upper right") if ax.get_legend_handles_labels()[0] else None
+        ax.grid(True, alpha=0.3)
+        save(fig, "spectrum.png", "Amplitude spectrum of the second half of the run")
+
+    nyq = _nyquist(result, out)
+    if nyq:
+        figs.append(nyq)
+
+    rows = "".join(f"<tr><td>{html.escape(str(k))}</td><td>{_fmt(v)}</td>"
+                   f"<td>{_fmt((result.online or {}).get(k, ''))}</td></tr>"
+                   for k, v in _flat(off).items())
+    verdict = {None: "no online monitor statuses to compare",
+               True: f"offline == online ({result.compared} statuses compared)",
+               False: f"offline differs from online: {len(result.mismatches)} differences"}
+    imgs = "".join(f'<figure><img src="{n}" alt="{html.escape(c)}"><figcaption>'
+                   f"{html.escape(c)}</figcaption></figure>" for n, c in figs)
+    doc = f"""<!DOCTYPE html>
+<html><head><meta charset="utf-8"><title>lcsim analyze: {html.escape(result.bag)}</title>
+<style>body{{font-family:sans-serif;max-width:1000px;margin:auto}}td{{padding:2px 8px}}
+figure{{display:inline-block;margin:8px}}img{{max-width:100%}}</style></head><body>
+<h1>Offline analysis of {html.escape(result.bag)}</h1>
+<p>Topic {html.escape(result.topic)}, joint {html.escape(result.joint)}, {result.samples}
+samples; scenario: {html.escape(str(result.scenario_name))} ({result.scenario_source}),
+{result.parameter_changes} parameter changes; core: {html.escape(result.core)}.
+{"<b>Recovered from a truncated file.</b>" if result.truncated else ""}</p>
+<p><b>{html.escape(verdict[result.equal])}</b></p>
+<table><tr><th>value</th><th>offline</th><th>online (last)</th></tr>{rows}</table>
+{imgs}
+</body></html>
+"""
+    path = out / "index.html"
+    path.write_text(doc)
+    return path
+
+
+def _find(d: Mapping[str, Any], key: str) -> Any:
+    flat = _flat(d)
+    if key in flat:
+        return flat[key]
+    for k, v in flat.items():
+        if k.endswith("." + key) or k.endswith("_" + key):
+            return v
+    return None
+
+
+def _nyquist(result: AnalysisResult, out: Path) -> tuple[str, str] | None:
+    """Nyquist plot of the loop seen by the friction with −1/N(A), when both can be built."""
+    if result.scenario is None:
+        return None
+    try:
+        from lc_monitor import report
+
+        plot = getattr(report, "plot_nyquist", None)
+    except ImportError:
+        plot = None
+    if plot is None:
+        return None
+    try:
+        plot(result.scenario, out / "nyquist.png")
+    except Exception:  # a missing figure must not cost the report
+        return None
+    return ("nyquist.png", "Nyquist plot of G(jω) with −1/N(A)")
+
+
+def iter_offline_statuses(result: AnalysisResult) -> Iterable[str]:
+    """Human-readable lines of the final offline status (for the CLI)."""
+    for k, v in _flat(result.offline).items():
+        yield f"  {k}: {_fmt(v)}"
