@@ -90,6 +90,7 @@ class AnalysisResult:
     online_statuses: int
     compared: int
     mismatches: list[str]
+    unmatched: int  # online statuses whose samples were never reached offline
     truncated: bool
     core: str  # which core produced `offline`
     t: NDArray[np.float64] = field(repr=False, default_factory=lambda: np.empty(0))
@@ -119,6 +120,7 @@ class AnalysisResult:
             "offline": self.offline, "online": self.online,
             "online_statuses": self.online_statuses, "compared": self.compared,
             "offline_equals_online": self.equal, "mismatches": list(self.mismatches),
+            "unmatched_online_statuses": self.unmatched,
             "truncated": self.truncated,
         }
 
@@ -489,6 +491,8 @@ def analyze_bag(
         online=(dict(online[-1].values) | {"level": online[-1].level,
                                            "message": online[-1].message}) if online else None,
         online_statuses=len(online), compared=compared, mismatches=mismatches,
+        unmatched=sum(len(v) for k, v in wanted.items() if k > len(ts))
+        + sum(1 for st in online if st.samples is None),
         truncated=bag.truncated, core=core_name,
         t=t, x=np.asarray(xs), v=np.asarray(vs) if have_v and vs else None,
         effort=np.asarray(es) if have_e and es else None, friction=friction,

@@ -75,6 +75,9 @@ def run(args: argparse.Namespace) -> int:
               "statuses compared:\n")
             for line in result.mismatches[:20]:
                 w(f"  {line}\n")
+        if result.unmatched:
+            w(f"online monitor: {result.unmatched} statuses with more samples than the bag "
+              "holds (not compared)\n")
         if report is not None:
             w(f"report: {report}\n")
     return 1 if result.equal is False else 0

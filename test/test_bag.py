@@ -1,0 +1,275 @@
+"""Bag reading and ``lcsim analyze``: foreign bags, damaged files, user errors, online matching."""
+
+from __future__ import annotations
+
+import math
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from mcap.reader import make_reader
+from mcap_ros2.writer import Writer as Ros2Writer
+from rcl_interfaces.msg import Parameter, ParameterEvent, ParameterValue
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import JointState
+
+from lc_monitor import analyze as an
+from lc_monitor.bag import open_bag
+from lc_monitor.cli import main as lcsim
+from lc_monitor.recorder import BagRecorder, message_definition
+
+ROBOT_EPOCH = 1_700_000_000_000_000_000
+A_ELBOW, F_ELBOW, MEAN_ELBOW = 0.02, 0.8, 0.5  # rad, Hz, rad
+RATE = 100.0  # Hz
+
+
+def foreign_bag(path: Path, seconds: float = 20.0) -> Path:
+    """A bag as a robot would write it with the mcap-ros2-support writer: several joints,
+    wall-clock stamps, no metadata.yaml, no QoS metadata, no scenario."""
+    with open(path, "wb") as f:
+        w = Ros2Writer(f)
+        schema = w.register_msgdef("sensor_msgs/msg/JointState",
+                                   message_definition("sensor_msgs/msg/JointState"))
+        for k in range(int(seconds * RATE)):
+            t = k / RATE
+            ns = ROBOT_EPOCH + round(t * 1e9)
+            elbow = MEAN_ELBOW + A_ELBOW * math.sin(2 * math.pi * F_ELBOW * t)
+            msg = {
+                "header": {"stamp": {"sec": ns // 10**9, "nanosec": ns % 10**9},
+                           "frame_id": ""},
+                "name": ["base", "elbow", "wrist"],
+                "position": [0.1, elbow, -0.3 + 1e-3 * t],
+                "velocity": [0.0, 2 * math.pi * F_ELBOW * A_ELBOW
+                             * math.cos(2 * math.pi * F_ELBOW * t), 1e-3],
+                "effort": [1.0, 2.0, 3.0],
+            }
+            w.write_message("/robot/joint_states", schema, msg, log_time=ns + 1000)
+        w.finish()
+    return path
+
+
+def measured(d: dict, key: str):
+    """A measured value from an analysis dict, whatever nesting the core uses."""
+    flat = an._flat(d["offline"])
+    for cand in (f"measured_{key}", f"measured.{key}", f"measurement.{key}", key):
+        if cand in flat:
+            return flat[cand]
+    raise KeyError(key)
+
+
+def test_foreign_bag_measured_against_the_sine(tmp_path: Path) -> None:
+    path = foreign_bag(tmp_path / "robot.mcap")
+    res = an.analyze_bag(path, topic="/robot/joint_states", joint="elbow")
+    assert res.samples == 2000 and res.scenario_name is None
+    assert res.first_stamp_ns == ROBOT_EPOCH  # header stamps, not the receive times
+    d = res.to_dict()
+    assert measured(d, "detected") in (True, "True", "true")
+    assert measured(d, "amplitude") == pytest.approx(A_ELBOW, rel=5e-3)
+    assert measured(d, "period") == pytest.approx(1 / F_ELBOW, rel=1e-3)
+    # Joint by name, not by index: the drifting wrist has no cycle.
+    wrist = an.analyze_bag(path, topic="/robot/joint_states", joint="wrist").to_dict()
+    assert measured(wrist, "detected") in (False, "False", "false")
+    # The only JointState topic is found without --topic; the first joint is the default.
+    assert an.analyze_bag(path).joint == "base"
+
+
+def test_foreign_bag_via_cli_json_and_report(tmp_path: Path, capsys) -> None:
+    import json
+
+    path = foreign_bag(tmp_path / "robot.mcap", seconds=12.0)
+    rc = lcsim(["analyze", str(path), "--joint", "elbow", "--json",
+                "--report", str(tmp_path / "rep")])
+    out = capsys.readouterr().out
+    assert rc == 0
+    d = json.loads(out)
+    assert d["joint"] == "elbow" and d["samples"] == 1200
+    assert measured(d, "period") == pytest.approx(1 / F_ELBOW, rel=1e-3)
+    html = (tmp_path / "rep" / "index.html").read_text()
+    for png in ("timeseries.png", "phase.png", "spectrum.png"):
+        assert png in html and (tmp_path / "rep" / png).stat().st_size > 1000
+
+
+def our_bag(folder: Path, n: int = 400) -> Path:
+    with BagRecorder(folder, chunk_size=2048) as rec:
+        cid = rec.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+        for k in range(n):
+            m = JointState(name=["joint1"], position=[math.sin(k / 10)], velocity=[0.0],
+                           effort=[0.0])
+            m.header.stamp = Time(sec=k // 100, nanosec=(k % 100) * 10_000_000)
+            rec.write(cid, serialize_message(m), k * 10_000_000)
+    return folder
+
+
+def _flip(path: Path, offset: int) -> None:
+    data = bytearray(path.read_bytes())
+    for i in range(offset, offset + 16):
+        data[i] ^= 0xA5
+    path.write_bytes(bytes(data))
+
+
+def _chunk_middle(path: Path) -> int:
+    with open(path, "rb") as f:
+        idx = make_reader(f).get_summary().chunk_indexes[1]
+    return idx.chunk_start_offset + idx.chunk_length // 2
+
+
+def damaged(tmp_path: Path, kind: str) -> Path:
+    src = our_bag(tmp_path / "good") / "good_0.mcap"
+    out = tmp_path / f"{kind}.mcap"
+    if kind == "empty":
+        out.write_bytes(b"")
+    elif kind == "text":
+        out.write_text("plant:\n  ros__parameters: {}\n")
+    elif kind == "truncated":
+        data = src.read_bytes()
+        out.write_bytes(data[: int(len(data) * 0.6)])
+    elif kind == "corrupted":
+        shutil.copy(src, out)
+        _flip(out, _chunk_middle(out))
+    elif kind == "header-only":
+        out.write_bytes(src.read_bytes()[:8])
+    return out
+
+
+@pytest.mark.parametrize(
+    ("kind", "word"),
+    [("empty", "empty"), ("text", "not an MCAP"), ("truncated", "truncated"),
+     ("corrupted", "corrupted"), ("header-only", "truncated")],
+)
+def test_damaged_files_exit_2_with_one_line(tmp_path: Path, capsys, kind: str, word: str) -> None:
+    path = damaged(tmp_path, kind)
+    rc = lcsim(["analyze", str(path)])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert err.count("\n") == 1 and err.startswith("lcsim analyze: error:") and word in err
+    assert "Traceback" not in err
+
+
+def test_truncated_file_recovers_the_finished_chunks(tmp_path: Path) -> None:
+    path = damaged(tmp_path, "truncated")
+    bag = open_bag(path, recover=True)
+    full = open_bag(tmp_path / "good")
+    got = [m.data for m in bag.messages()]
+    want = [m.data for m in full.messages()]
+    assert 0 < len(got) < len(want) and got == want[: len(got)]
+    assert lcsim(["analyze", str(path), "--recover"]) == 0
+
+
+@pytest.mark.parametrize(
+    ("argv", "word"),
+    [(["--topic", "/nope"], "'/nope' is not in bag"),
+     (["--joint", "knee"], "joint 'knee' is not in /joint_states"),
+     (["--scenario", "no-such-scenario"], "no-such-scenario")],
+)
+def test_user_errors_exit_2(tmp_path: Path, capsys, argv: list[str], word: str) -> None:
+    folder = our_bag(tmp_path / "b")
+    rc = lcsim(["analyze", str(folder), *argv])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and word in err, err
+
+
+def test_bad_folders_exit_2(tmp_path: Path, capsys) -> None:
+    folder = our_bag(tmp_path / "b")
+    meta = folder / "metadata.yaml"
+    cases = []
+    cases.append(tmp_path / "missing")
+    (tmp_path / "nobag").mkdir()
+    cases.append(tmp_path / "nobag")
+    sq = tmp_path / "sqlite"
+    sq.mkdir()
+    (sq / "metadata.yaml").write_text(meta.read_text().replace("storage_identifier: mcap",
+                                                               "storage_identifier: sqlite3"))
+    cases.append(sq)
+    bad = tmp_path / "badyaml"
+    bad.mkdir()
+    (bad / "metadata.yaml").write_text("rosbag2_bagfile_information: [unclosed\n")
+    cases.append(bad)
+    for path in cases:
+        rc = lcsim(["analyze", str(path)])
+        err = capsys.readouterr().err
+        assert rc == 2 and err.count("\n") == 1 and "Traceback" not in err, (path, err)
+
+
+def test_real_entry_point_no_traceback_no_hang(tmp_path: Path) -> None:
+    path = damaged(tmp_path, "corrupted")
+    exe = shutil.which("lcsim") or ""
+    argv = [exe] if exe else [sys.executable, "-m", "lc_monitor.cli"]
+    proc = subprocess.run([*argv, "analyze", str(path)], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+
+
+def _diag(core, stamp_ns: int, tamper: bool = False) -> DiagnosticArray:
+    values = an._status_values(core.status())
+    if tamper:  # change one published value that is not a matching key
+        key = next(k for k in values if k not in ("samples", "last_stamp_ns"))
+        values[key] = "12345.0"
+    st = DiagnosticStatus(name="monitor: limit cycle", message="x", hardware_id="joint1",
+                          values=[KeyValue(key=k, value=v) for k, v in values.items()])
+    arr = DiagnosticArray(status=[st])
+    arr.header.stamp = Time(sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9)
+    return arr
+
+
+def _bag_with_online_statuses(folder: Path, tamper: bool = False) -> tuple[Path, int]:
+    """Our own bag: a scenario, JointStates, one parameter change, and statuses published by an
+    independent instance of the core fed as the monitor node would be (after each sample)."""
+    from lc_monitor.scenario import load_scenario
+
+    scen = load_scenario("paper")
+    core, _ = an._make_core(scen)
+    x = 1.0 + 0.01 * np.sin(2 * np.pi * 1.3 * np.arange(0, 12.0, 0.005))
+    published = 0
+    with BagRecorder(folder, scenario_yaml=scen.to_yaml()) as rec:
+        js = rec.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+        dg = rec.add_topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray")
+        pe = rec.add_topic("/parameter_events", "rcl_interfaces/msg/ParameterEvent")
+        for k, xk in enumerate(x):
+            ns = k * 5_000_000
+            m = JointState(name=["joint1"], position=[float(xk)], velocity=[0.0], effort=[0.0])
+            m.header.stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
+            rec.write(js, serialize_message(m), ns)
+            core.on_sample(ns, float(xk))
+            if k == 600:
+                ev = ParameterEvent(node="/pid", changed_parameters=[
+                    Parameter(name="p", value=ParameterValue(type=3, double_value=4.0))])
+                rec.write(pe, serialize_message(ev), ns + 1)
+                core.on_parameters("pid", {"p": 4.0})
+            if k % 200 == 199:
+                published += 1
+                bad = tamper and published == 5
+                rec.write(dg, serialize_message(_diag(core, ns, bad)), ns + 2)
+    return folder, published
+
+
+def test_offline_matches_online_statuses_by_samples(tmp_path: Path) -> None:
+    folder, published = _bag_with_online_statuses(tmp_path / "own")
+    res = an.analyze_bag(folder)
+    assert res.scenario_source == "bag" and res.parameter_changes == 1
+    assert res.online_statuses == published and res.compared == published
+    assert res.equal is True, res.mismatches[:3]
+    assert res.unmatched == 0
+
+
+def test_a_changed_online_value_is_reported(tmp_path: Path, capsys) -> None:
+    folder, _ = _bag_with_online_statuses(tmp_path / "own", tamper=True)
+    rc = lcsim(["analyze", str(folder)])
+    out = capsys.readouterr().out
+    assert rc == 1 and "differences" in out
+
+
+def test_parameter_values_decode() -> None:
+    class V:
+        def __init__(self, **kw):
+            self.__dict__.update(kw)
+
+    assert an.parameter_value(V(type=3, double_value=2.5)) == 2.5
+    assert an.parameter_value(V(type=4, string_value="none")) == "none"
+    assert an.parameter_value(V(type=8, double_array_value=(1.0, 2.0))) == [1.0, 2.0]
+    assert an.parameter_value(V(type=0)) is None
