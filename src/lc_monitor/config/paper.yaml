@@ -1,7 +1,8 @@
 # The reference paper's loop: unit mass, PID p=3, d=6, i=4 (derivative on measurement, i.e. the
 # paper's u = -Kv x' - Kp (x - x_ref) - Ki int(x - x_ref)), x_ref = 1 m, with the paper's
 # hysteretic friction model (non-local memory) and its printed parameters.
-# sigma is undefined in the paper; we read it as the viscous coefficient in gross sliding [N s/m].
+# sigma is undefined in the paper; we read it as the pre-slide damping [N s/m] (the analogue of
+# LuGre's sigma1); see docs/ARCHITECTURE.md for why.
 plant:
   ros__parameters:
     mass: 1.0
