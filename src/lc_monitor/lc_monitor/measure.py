@@ -1,0 +1,661 @@
+"""Limit-cycle measurement from a sampled signal, incremental (O(1) per sample) and batch.
+
+Hunting signals are not sinusoids: stick phases are flat, the mean is often offset from the
+setpoint and a cycle can be asymmetric. The detector therefore makes no shape assumption:
+
+1. **Two zig-zag extreme detectors.** A running maximum (minimum) is confirmed as a *peak*
+   (*trough*) once the signal has retraced from it by more than a hysteresis. The *fine*
+   detector uses the noise hysteresis ``h`` (below), so noise never creates an extreme and a
+   flat stick phase is one extreme. The *coarse* detector also requires the reversal to be at
+   least ``swing_fraction`` (0.3) of the last cycle's peak-to-peak, so the small bumps of a
+   waveform with strong harmonics (or the ringing of a slip phase) are not cycles. When the
+   fine detector sees ``5`` reversals without a coarse one, the oscillation has become much
+   smaller than the last cycle (a transient has ended): the coarse detector is rescaled to the
+   range of those fine reversals and restarted from the fine one.
+2. **Cycle boundaries** are the upward crossings of the mid-level ``(P + V) / 2`` of the last
+   coarse peak ``P`` and the coarse trough ``V`` that follows it, armed when that trough is
+   confirmed (a later coarse peak disarms), interpolated linearly between the two samples
+   around the crossing. A mid-level crossing lies on the steep slip phase and is timed far
+   better than an extreme on a flat plateau; for an exactly periodic signal ``P`` and ``V``
+   repeat, so the level repeats and the measured period is exact.
+3. **Per-cycle summaries** (start, period, max, min, mean, variance, fundamental) are
+   accumulated while the samples arrive, by the trapezoidal rule on the segments between
+   samples (a segment cut by a boundary is split at the interpolated crossing), and stored in
+   fixed-size deques: memory is bounded and the work per sample is O(1).
+4. **The fundamental** ``c_1 = (2/T) ∫ x e^{-iωτ} dτ`` (``τ`` from the cycle start,
+   ``ω = 2π/T``) needs the period ``T``, known only at the cycle's end. The detector
+   accumulates the moments ``S_m = ∫ x u^m e^{-iω̂τ} dτ`` (``u = τ/T̂``, ``m = 0..8``) at the
+   previous cycle's period ``T̂`` and recovers ``c_1`` at the true ``ω`` at the end from the
+   Taylor series ``e^{-iδτ} = Σ (-iδT̂ u)^m/m!`` (truncation < 1e-5 for |T/T̂ - 1| < 20 %; cycles
+   further off, and the first cycle, carry no harmonic estimate).
+   The higher harmonics come from Parseval: ``Σ_{n≥2} |c_n|² = 2 var - |c_1|²``, so
+   ``harmonic_ratio = sqrt(Σ_{n≥2}|c_n|²)/|c_1|`` includes *all* harmonics.
+
+Hysteresis (documented defaults): ``h = max(hysteresis, noise_factor * σ̂, A_min)`` where
+``σ̂`` is a noise estimate from second differences (mean ``|x_k - 2x_{k-1} + x_{k-2}|`` over
+blocks of 64 samples divided by ``sqrt(12/π)``, the value for white noise; the minimum over the
+last 4 blocks, so a transient burst is forgotten within 4 blocks and a flat stick phase does not
+inflate it) and ``A_min = max(min_amplitude, min_relative_amplitude * |x|)``. Smooth signals
+need about 20 or more samples per cycle (the curvature then adds < 0.3 A to ``h``).
+
+Detection (``detected``): over the last ``cycles`` (K, default 4) completed cycles,
+
+* every cycle amplitude ``>= max(min_amplitude, min_relative_amplitude * |mean|)``
+  (defaults 1e-9 and 1e-6: a "cycle" below 1 µm on a 1 m setpoint is numerical convergence),
+* ``(max - min)/mean`` of the K amplitudes ``<= amplitude_tolerance`` (0.05),
+* ``(max - min)/mean`` of the K periods ``<= period_tolerance`` (0.05),
+* ``|slope|`` of ``ln(amplitude)`` versus cycle index ``<= growth_tolerance`` (0.01 per cycle:
+  rejects a decaying or growing oscillation),
+* the signal is still oscillating: the cycle in progress has lasted less than
+  ``stale_factor`` (2) times the mean period.
+
+Early flag for the online monitor (:attr:`LimitCycleDetector.sustained`): the last
+``early_cycles`` (2) cycles agree in amplitude and period within ``early_tolerance`` (0.1),
+are above the minimum amplitude, and the current cycle is not stale. The first boundary comes
+at most one period after the onset of a cycle and two cycles later the flag is up, so the
+latency is at most 3 periods (unless a much larger transient precedes the cycle: then the
+coarse detector first needs 5 fine reversals, about 2.5 periods, to rescale). A slow decay
+(< 10 %/cycle) cannot be told from a steady cycle in two cycles — the full result can.
+"""
+
+from __future__ import annotations
+
+import cmath
+import math
+from collections import deque
+from collections.abc import Iterable
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+__all__ = ["CycleSummary", "LimitCycleDetector", "LimitCycleMeasurement", "measure_limit_cycle"]
+
+_TWO_PI = 2.0 * math.pi
+_N_MOMENTS = 9  # Taylor terms m = 0..8 for the fundamental at the true period
+_MAX_PHASE_MISMATCH = 0.2 * _TWO_PI  # |δ T̂| beyond which c_1 is not estimated
+_WHITE_NOISE_D2 = math.sqrt(12.0 / math.pi)  # E|x_k - 2x_{k-1} + x_{k-2}| / σ for white noise
+_N_FINE = 5  # fine reversals without a coarse one that make the coarse detector rescale
+_INV_FACT = tuple(1.0 / math.factorial(m) for m in range(_N_MOMENTS))
+
+
+@dataclass(frozen=True)
+class CycleSummary:
+    """One completed cycle (between two consecutive boundaries)."""
+
+    t_start: float
+    period: float
+    maximum: float
+    minimum: float
+    mean: float
+    variance: float
+    fundamental: float
+    """``|c_1|``, NaN when not estimated (first cycle, or period far from the previous one)."""
+
+    @property
+    def amplitude(self) -> float:
+        """Half peak-to-peak over the cycle."""
+        return 0.5 * (self.maximum - self.minimum)
+
+
+@dataclass(frozen=True)
+class LimitCycleMeasurement:
+    """What the detector measured over the last ``cycles`` completed cycles.
+
+    All values refer to the cycles used (``cycles`` of them, the most recent ones); they are
+    reported even when ``detected`` is False (NaN when no cycle completed). ``reason`` says why
+    a cycle was not detected ("" when it was).
+    """
+
+    detected: bool
+    amplitude: float
+    """Mean over the cycles of half peak-to-peak [signal units]."""
+    peak_to_peak: float
+    """``2 * amplitude``."""
+    mean: float
+    """Time average over the cycles (the offset of the cycle)."""
+    period: float
+    """Mean period [s]."""
+    omega: float
+    """``2π / period`` [rad/s]."""
+    period_std: float
+    """Cycle-to-cycle standard deviation of the period (ddof=1; NaN for one cycle) [s]."""
+    omega_std: float
+    """Cycle-to-cycle standard deviation of ``2π/T_j`` [rad/s]."""
+    cycles: int
+    harmonic_ratio: float
+    """``sqrt(Σ_{n≥2}|c_n|²)/|c_1|`` from the energies of the cycles that have a fundamental."""
+    amplitude_std: float
+    """Cycle-to-cycle standard deviation of the amplitude."""
+    growth_per_cycle: float
+    """Least-squares slope of ln(amplitude) per cycle (negative: decaying)."""
+    reason: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe dictionary (NaN/inf become None)."""
+        out: dict[str, Any] = {}
+        for k, v in asdict(self).items():
+            if isinstance(v, float) and not math.isfinite(v):
+                v = None
+            out[k] = v
+        return out
+
+
+def _positive(name: str, value: float, *, allow_zero: bool = False) -> float:
+    v = float(value)
+    ok = math.isfinite(v) and (v >= 0.0 if allow_zero else v > 0.0)
+    if not ok:
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ValueError(f"{name} must be finite and {bound}, got {name}={value!r}")
+    return v
+
+
+def _count(name: str, value: int, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {name}={value!r}")
+    return int(value)
+
+
+class _ZigZag:
+    """Running extreme confirmed once the signal retraces from it by more than ``h``."""
+
+    __slots__ = ("ext", "mode", "run_max", "run_min", "t_max", "t_min", "value")
+
+    def __init__(self) -> None:
+        self.mode = 0  # 0 undecided, +1 rising (tracking a max), -1 falling (tracking a min)
+        self.ext = self.value = 0.0
+        self.run_max = self.run_min = 0.0
+        self.t_max = self.t_min = 0.0
+
+    def start(self, t: float, x: float) -> None:
+        self.mode = 0
+        self.ext = x
+        self.run_max = self.run_min = x
+        self.t_max = self.t_min = t
+
+    def copy_from(self, other: _ZigZag) -> None:
+        self.mode, self.ext, self.value = other.mode, other.ext, other.value
+        self.run_max, self.run_min = other.run_max, other.run_min
+        self.t_max, self.t_min = other.t_max, other.t_min
+
+    def step(self, t: float, x: float, h: float) -> int:
+        """Return +1 when a peak, -1 when a trough is confirmed (its value in ``value``)."""
+        mode = self.mode
+        if mode == 1:
+            if x > self.ext:
+                self.ext = x
+            elif x < self.ext - h:
+                self.value, self.ext, self.mode = self.ext, x, -1
+                return 1
+            return 0
+        if mode == -1:
+            if x < self.ext:
+                self.ext = x
+            elif x > self.ext + h:
+                self.value, self.ext, self.mode = self.ext, x, 1
+                return -1
+            return 0
+        if x > self.run_max:
+            self.run_max, self.t_max = x, t
+        if x < self.run_min:
+            self.run_min, self.t_min = x, t
+        peak_ok = x < self.run_max - h
+        trough_ok = x > self.run_min + h
+        if peak_ok and (not trough_ok or self.t_max >= self.t_min):
+            self.value, self.ext, self.mode = self.run_max, x, -1
+            return 1
+        if trough_ok:
+            self.value, self.ext, self.mode = self.run_min, x, 1
+            return -1
+        return 0
+
+
+class LimitCycleDetector:
+    """Incremental limit-cycle detector; see the module docstring for the method.
+
+    Parameters
+    ----------
+    cycles : int
+        K, the number of most recent cycles a detection is judged on (>= 2), default 4.
+    amplitude_tolerance, period_tolerance : float
+        Allowed relative spread ``(max - min)/mean`` over the K cycles, default 0.05 each.
+    growth_tolerance : float
+        Allowed ``|d ln(amplitude) / d cycle|``, default 0.01.
+    min_amplitude : float
+        Absolute minimum amplitude (and hysteresis floor) [signal units], default 1e-9.
+    min_relative_amplitude : float
+        Minimum amplitude relative to ``|mean|`` (hysteresis floor relative to ``|x|``),
+        default 1e-6.
+    hysteresis : float
+        Fixed lower bound of the hysteresis [signal units], default 0.
+    noise_factor : float
+        Hysteresis in units of the estimated noise standard deviation, default 10.
+    early_cycles : int
+        Cycles the early :attr:`sustained` flag looks at (>= 2), default 2.
+    early_tolerance : float
+        Relative amplitude and period agreement for :attr:`sustained`, default 0.1.
+    stale_factor : float
+        A cycle in progress longer than this many mean periods means the oscillation
+        stopped (> 1), default 2.
+    swing_fraction : float
+        Minimum reversal of the coarse detector as a fraction of the last cycle's
+        peak-to-peak, in [0, 1), default 0.3.
+
+    Raises
+    ------
+    ValueError
+        On a bad configuration value (naming it); from :meth:`update` when time goes back.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.arange(0.0, 20.0, 0.01)
+    >>> det = LimitCycleDetector()
+    >>> for tk, xk in zip(t, 1.0 + 0.2 * np.sin(2 * np.pi * t)):
+    ...     det.update(tk, xk)
+    >>> r = det.result()
+    >>> bool(r.detected), round(r.amplitude, 3), round(r.period, 3)
+    (True, 0.2, 1.0)
+    """
+
+    def __init__(
+        self,
+        *,
+        cycles: int = 4,
+        amplitude_tolerance: float = 0.05,
+        period_tolerance: float = 0.05,
+        growth_tolerance: float = 0.01,
+        min_amplitude: float = 1e-9,
+        min_relative_amplitude: float = 1e-6,
+        hysteresis: float = 0.0,
+        noise_factor: float = 10.0,
+        early_cycles: int = 2,
+        early_tolerance: float = 0.1,
+        stale_factor: float = 2.0,
+        swing_fraction: float = 0.3,
+    ) -> None:
+        self.cycles = _count("cycles", cycles, 2)
+        self.amplitude_tolerance = _positive("amplitude_tolerance", amplitude_tolerance)
+        self.period_tolerance = _positive("period_tolerance", period_tolerance)
+        self.growth_tolerance = _positive("growth_tolerance", growth_tolerance)
+        self.min_amplitude = _positive("min_amplitude", min_amplitude, allow_zero=True)
+        self.min_relative_amplitude = _positive(
+            "min_relative_amplitude", min_relative_amplitude, allow_zero=True
+        )
+        self.hysteresis = _positive("hysteresis", hysteresis, allow_zero=True)
+        self.noise_factor = _positive("noise_factor", noise_factor, allow_zero=True)
+        self.early_cycles = _count("early_cycles", early_cycles, 2)
+        self.early_tolerance = _positive("early_tolerance", early_tolerance)
+        self.stale_factor = _positive("stale_factor", stale_factor)
+        self.swing_fraction = _positive("swing_fraction", swing_fraction, allow_zero=True)
+        if not self.swing_fraction < 1.0:
+            raise ValueError(
+                f"swing_fraction must be in [0, 1), got swing_fraction={swing_fraction!r}"
+            )
+        if stale_factor <= 1.0:
+            raise ValueError(f"stale_factor must be > 1, got stale_factor={stale_factor!r}")
+        if self.hysteresis == 0.0 and self.noise_factor == 0.0 and self.min_amplitude == 0.0:
+            if self.min_relative_amplitude == 0.0:
+                raise ValueError(
+                    "one of hysteresis, noise_factor, min_amplitude, min_relative_amplitude "
+                    "must be > 0 (zero hysteresis turns every rounding wiggle into a cycle), "
+                    "got all 0"
+                )
+        self._noise_block = 64
+        # Fixed-size containers: the only ones the detector has.
+        self._history: deque[CycleSummary] = deque(maxlen=max(self.cycles, self.early_cycles))
+        self._noise_means: deque[float] = deque(maxlen=4)
+        self._fine_ext: deque[float] = deque(maxlen=_N_FINE)
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Forget everything (configuration kept)."""
+        self._history.clear()
+        self._noise_means.clear()
+        self.samples = 0
+        """Samples consumed (finite, strictly increasing time)."""
+        self.skipped = 0
+        """Samples ignored (non-finite value or repeated time stamp)."""
+        self.total_cycles = 0
+        """Completed cycles since the start (the deques hold only the last ones)."""
+        self._t1 = self._x1 = self._x2 = 0.0
+        # noise estimate
+        self._nb_sum = 0.0
+        self._nb_n = 0
+        # two zig-zag detectors: fine (noise hysteresis) and coarse (also >= a fraction of the
+        # last cycle's peak-to-peak), see _step_zigzag
+        self._fine = _ZigZag()
+        self._coarse = _ZigZag()
+        self._fine_ext.clear()
+        self._fine_since_coarse = 0
+        self._fine_last_peak = math.nan
+        self._ref_swing = 0.0  # peak-to-peak the coarse hysteresis is relative to
+        self._peak = math.nan  # last coarse peak
+        self._level = math.inf  # boundary level (P + V)/2, valid while armed
+        self._armed = False
+        # current cycle accumulators
+        self._active = False
+        self._c_t0 = 0.0
+        self._c_tl = 0.0
+        self._c_ref = 0.0
+        self._c_max = self._c_min = 0.0
+        self._c_i1 = self._c_i2 = 0.0
+        self._c_that = 0.0  # T̂ used for the moments (0: none)
+        self._c_s = [0j] * _N_MOMENTS
+        self._c_g = [0j] * _N_MOMENTS  # y * u^m e^{-iω̂τ} at the last sample
+        self._c_y1 = 0.0
+
+    # ------------------------------------------------------------------ per sample
+    def _hyst(self, x: float) -> float:
+        if self._noise_means:
+            sigma = min(self._noise_means) / _WHITE_NOISE_D2
+        elif self._nb_n:
+            sigma = self._nb_sum / self._nb_n / _WHITE_NOISE_D2
+        else:
+            sigma = 0.0
+        return max(
+            self.hysteresis,
+            self.noise_factor * sigma,
+            self.min_amplitude,
+            self.min_relative_amplitude * abs(x),
+        )
+
+    def update(self, t: float, x: float) -> None:
+        """Consume one sample ``(t, x)``; O(1) work, no allocation that persists.
+
+        Parameters
+        ----------
+        t : float
+            Sample time [s]; must not decrease (a repeated time is skipped).
+        x : float
+            Signal value; a non-finite value is skipped (counted in :attr:`skipped`).
+
+        Raises
+        ------
+        ValueError
+            If ``t`` is earlier than the previous sample's time.
+        """
+        t = float(t)
+        x = float(x)
+        if not (math.isfinite(t) and math.isfinite(x)):
+            self.skipped += 1
+            return
+        n = self.samples
+        if n and t <= self._t1:
+            if t == self._t1:
+                self.skipped += 1
+                return
+            raise ValueError(f"t must increase, got t={t!r} after t={self._t1!r}")
+        self.samples = n + 1
+        if n == 0:
+            self._t1 = t
+            self._x1 = self._x2 = x
+            self._fine.start(t, x)
+            self._coarse.start(t, x)
+            return
+        t1, x1 = self._t1, self._x1
+        # noise estimate from second differences, block means
+        if n >= 2:
+            self._nb_sum += abs(x - 2.0 * x1 + self._x2)
+            self._nb_n += 1
+            if self._nb_n == self._noise_block:
+                self._noise_means.append(self._nb_sum / self._nb_n)
+                self._nb_sum = 0.0
+                self._nb_n = 0
+        h = self._hyst(x)
+
+        # fine zig-zag: every reversal larger than the noise hysteresis
+        fine = self._fine.step(t, x, h)
+        if fine:
+            self._fine_ext.append(self._fine.value)
+            if fine == 1:
+                self._fine_last_peak = self._fine.value
+            self._fine_since_coarse += 1
+            if self._fine_since_coarse >= _N_FINE:
+                # Many fine reversals and no coarse one: the oscillation is much smaller than
+                # the last cycle (a transient ended). Rescale and restart the coarse detector.
+                ext = self._fine_ext
+                self._ref_swing = max(ext) - min(ext)
+                self._coarse.copy_from(self._fine)
+                self._peak = self._fine_last_peak
+                self._armed = False
+                self._active = False
+                self._fine_since_coarse = 0
+        # coarse zig-zag: only reversals of at least swing_fraction of the last cycle
+        coarse = self._coarse.step(t, x, max(h, self.swing_fraction * self._ref_swing))
+        if coarse:
+            self._fine_since_coarse = 0
+            if coarse == 1:
+                self._peak = self._coarse.value
+                self._armed = False
+            elif math.isfinite(self._peak):
+                self._level = 0.5 * (self._peak + self._coarse.value)
+                self._armed = True
+
+        # cycle boundary: upward crossing of the mid-level of the last coarse peak and trough
+        up = self._level
+        if self._armed and x1 < up <= x:
+            self._armed = False
+            tb = t1 + (up - x1) / (x - x1) * (t - t1)
+            if self._active:
+                if tb > self._c_tl:
+                    self._accumulate(tb, up)
+                self._close(tb)
+            self._open(tb, up)
+            if t > tb:
+                self._accumulate(t, x)
+        elif self._active:
+            self._accumulate(t, x)
+
+        self._x2 = x1
+        self._t1, self._x1 = t, x
+
+    def _open(self, t0: float, c: float) -> None:
+        self._active = True
+        self._c_t0 = t0
+        self._c_tl = t0
+        self._c_ref = c
+        self._c_max = self._c_min = c
+        self._c_i1 = self._c_i2 = 0.0
+        self._c_y1 = 0.0
+        last = self._history[-1] if self._history else None
+        self._c_that = last.period if last is not None else 0.0
+        self._c_s = [0j] * _N_MOMENTS
+        # at τ = 0: y = c - ref = 0, so all products vanish
+        self._c_g = [0j] * _N_MOMENTS
+
+    def _accumulate(self, t: float, x: float) -> None:
+        """Add the segment from the last accumulated point to ``(t, x)`` (trapezoid)."""
+        # the segment's left end: the previous sample, or the boundary when just opened
+        dt = t - self._c_tl
+        y = x - self._c_ref
+        y1 = self._c_y1
+        half = 0.5 * dt
+        self._c_i1 += half * (y1 + y)
+        self._c_i2 += half * (y1 * y1 + y * y)
+        if x > self._c_max:
+            self._c_max = x
+        elif x < self._c_min:
+            self._c_min = x
+        that = self._c_that
+        if that > 0.0:
+            u = (t - self._c_t0) / that
+            g = y * cmath.exp(-1j * _TWO_PI * u)
+            s, gp = self._c_s, self._c_g
+            for m in range(_N_MOMENTS):
+                s[m] += half * (gp[m] + g)
+                gp[m] = g
+                g *= u
+        self._c_y1 = y
+        self._c_tl = t
+
+    def _close(self, tb: float) -> None:
+        period = tb - self._c_t0
+        mean_y = self._c_i1 / period
+        var = max(self._c_i2 / period - mean_y * mean_y, 0.0)
+        fund = math.nan
+        that = self._c_that
+        if that > 0.0:
+            w = -1j * _TWO_PI * (that / period - 1.0)  # -i δ T̂
+            if abs(w) <= _MAX_PHASE_MISMATCH:
+                acc = 0j
+                wm = 1.0 + 0j
+                for m in range(_N_MOMENTS):
+                    acc += wm * _INV_FACT[m] * self._c_s[m]
+                    wm *= w
+                fund = abs(2.0 / period * acc)
+        self._history.append(
+            CycleSummary(
+                t_start=self._c_t0,
+                period=period,
+                maximum=self._c_max,
+                minimum=self._c_min,
+                mean=self._c_ref + mean_y,
+                variance=var,
+                fundamental=fund,
+            )
+        )
+        self.total_cycles += 1
+        self._active = False
+        # the next boundary is timed on the band of the cycle just completed
+        self._ref_swing = self._c_max - self._c_min
+
+    # ------------------------------------------------------------------ queries
+    @property
+    def history(self) -> tuple[CycleSummary, ...]:
+        """The most recent completed cycles (at most ``max(cycles, early_cycles)``)."""
+        return tuple(self._history)
+
+    def _stale(self, period: float) -> bool:
+        """Whether the cycle in progress (or the silence since the last boundary) is too long."""
+        if not self._history:
+            return True
+        since = self._t1 - (self._c_t0 if self._active else self._history[-1].t_start)
+        return since > self.stale_factor * period
+
+    def _min_amp(self, mean: float) -> float:
+        return max(self.min_amplitude, self.min_relative_amplitude * abs(mean))
+
+    @property
+    def sustained(self) -> bool:
+        """Cheap early flag: the last ``early_cycles`` cycles agree and the cycle goes on."""
+        k = self.early_cycles
+        if len(self._history) < k:
+            return False
+        last = list(self._history)[-k:]
+        amps = [c.amplitude for c in last]
+        pers = [c.period for c in last]
+        a_mean = sum(amps) / k
+        p_mean = sum(pers) / k
+        if min(amps) < self._min_amp(last[-1].mean):
+            return False
+        if (max(amps) - min(amps)) > self.early_tolerance * a_mean:
+            return False
+        if (max(pers) - min(pers)) > self.early_tolerance * p_mean:
+            return False
+        return not self._stale(p_mean)
+
+    def result(self) -> LimitCycleMeasurement:
+        """Measurement over the last ``cycles`` completed cycles; O(cycles)."""
+        cyc = list(self._history)[-self.cycles :]
+        n = len(cyc)
+        nan = math.nan
+        if n == 0:
+            return LimitCycleMeasurement(
+                detected=False, amplitude=nan, peak_to_peak=nan, mean=nan, period=nan,
+                omega=nan, period_std=nan, omega_std=nan, cycles=0, harmonic_ratio=nan,
+                amplitude_std=nan, growth_per_cycle=nan, reason="no complete cycle",
+            )  # fmt: skip
+        amps = np.array([c.amplitude for c in cyc])
+        pers = np.array([c.period for c in cyc])
+        total = float(pers.sum())
+        mean = float(sum(c.mean * c.period for c in cyc) / total)
+        period = total / n
+        amplitude = float(amps.mean())
+        omegas = _TWO_PI / pers
+        ddof_ok = n >= 2
+        period_std = float(pers.std(ddof=1)) if ddof_ok else nan
+        omega_std = float(omegas.std(ddof=1)) if ddof_ok else nan
+        amplitude_std = float(amps.std(ddof=1)) if ddof_ok else nan
+        if ddof_ok and np.all(amps > 0.0):
+            idx = np.arange(n, dtype=np.float64)
+            growth = float(np.polyfit(idx, np.log(amps), 1)[0])
+        else:
+            growth = nan
+        num = den = 0.0
+        for c in cyc:
+            if math.isfinite(c.fundamental) and c.fundamental > 0.0:
+                f2 = c.fundamental * c.fundamental
+                num += max(2.0 * c.variance - f2, 0.0) * c.period
+                den += f2 * c.period
+        harmonic = math.sqrt(num / den) if den > 0.0 else nan
+
+        reason = ""
+        if n < self.cycles:
+            reason = f"only {n} of {self.cycles} cycles"
+        elif float(amps.min()) < self._min_amp(mean):
+            reason = f"amplitude {amps.min():.3g} below minimum {self._min_amp(mean):.3g}"
+        elif float(amps.max() - amps.min()) > self.amplitude_tolerance * amplitude:
+            reason = f"amplitude spread {(amps.max() - amps.min()) / amplitude:.3g} too large"
+        elif float(pers.max() - pers.min()) > self.period_tolerance * period:
+            reason = f"period spread {(pers.max() - pers.min()) / period:.3g} too large"
+        elif not abs(growth) <= self.growth_tolerance:
+            reason = f"amplitude {'decays' if growth < 0 else 'grows'} {abs(growth):.3g}/cycle"
+        elif self._stale(period):
+            reason = "oscillation stopped (no cycle boundary for > stale_factor periods)"
+        return LimitCycleMeasurement(
+            detected=reason == "",
+            amplitude=amplitude,
+            peak_to_peak=2.0 * amplitude,
+            mean=mean,
+            period=period,
+            omega=_TWO_PI / period,
+            period_std=period_std,
+            omega_std=omega_std,
+            cycles=n,
+            harmonic_ratio=harmonic,
+            amplitude_std=amplitude_std,
+            growth_per_cycle=growth,
+            reason=reason,
+        )
+
+    def update_many(self, t: Iterable[float], x: Iterable[float]) -> None:
+        """Feed samples in order; the same as calling :meth:`update` for each pair."""
+        for tk, xk in zip(t, x, strict=True):
+            self.update(tk, xk)
+
+
+def measure_limit_cycle(t: ArrayLike, x: ArrayLike, **config: Any) -> LimitCycleMeasurement:
+    """Measure the limit cycle of a recorded signal (batch form of :class:`LimitCycleDetector`).
+
+    Feeds the samples one by one into a fresh detector, so the result equals what the
+    incremental detector reports after the same samples, exactly.
+
+    Parameters
+    ----------
+    t, x : array_like
+        Sample times [s] (non-decreasing, uniform or not) and values, same length.
+    **config
+        Keyword configuration of :class:`LimitCycleDetector`.
+
+    Returns
+    -------
+    LimitCycleMeasurement
+
+    Raises
+    ------
+    ValueError
+        If ``t`` and ``x`` differ in length or are not 1-D, on a bad configuration value, or
+        if time decreases.
+    """
+    ta = np.asarray(t, dtype=np.float64)
+    xa = np.asarray(x, dtype=np.float64)
+    if ta.ndim != 1 or xa.ndim != 1 or ta.shape != xa.shape:
+        raise ValueError(
+            f"t and x must be 1-D of equal length, got t.shape={ta.shape}, x.shape={xa.shape}"
+        )
+    det = LimitCycleDetector(**config)
+    det.update_many(ta.tolist(), xa.tolist())
+    return det.result()
