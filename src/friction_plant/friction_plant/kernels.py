@@ -181,8 +181,7 @@ def _gms_step(p, s, x, v, dt):
 @njit(cache=True)
 def _paper_lag(p, F, v, d, dt):
     """Gross sliding: tau dF/dt = F_ss(v) - F for v held; returns (F_end, F_mean)."""
-    speed = abs(v)
-    F_ss = d * stribeck_curve(speed, p[1], p[0], p[3], 2.0) + p[4] * d * speed
+    F_ss = d * stribeck_curve(abs(v), p[1], p[0], p[3], 2.0)
     tau = p[5]
     if tau <= 0.0 or dt <= 0.0:
         return F_ss, F_ss
@@ -202,7 +201,8 @@ def _paper_step(p, s, x, v, dt):
     F0 = s[1]
     dx = x - x0
     if dx == 0.0:
-        return F0  # no motion, no change (the lag acts only while sliding)
+        # no motion, no change (the lag acts only while sliding); the damping term is sigma v
+        return F0 if s[2] == 1.0 else F0 + p[4] * v
     d = _sign(dx)
     mode = s[2]
     dirn = s[3]
@@ -253,15 +253,20 @@ def _paper_step(p, s, x, v, dt):
             continue
         F1 = Fr + (Ft - Fr) * math.sin((x - zr) / (zt - zr) * (0.5 * math.pi))
         break
+    damping = p[4] * v  # pre-slide damping sigma v (absent in gross sliding)
     if saturated:
+        # the lag starts from the total force at saturation, so F is continuous
         frac_slide = (x - sliding_from) / dx
-        F1, _ = _paper_lag(p, d * F_s, v, d, dt * frac_slide)
+        F1, _ = _paper_lag(p, d * F_s + damping, v, d, dt * frac_slide)
         s[2] = 1.0
         n = 0
+        mean = 0.5 * (F0 + damping + F1)
+    else:
+        mean = 0.5 * (F0 + F1) + damping
     s[0] = x
     s[1] = F1
     s[4] = float(n)
-    return 0.5 * (F0 + F1)
+    return mean
 
 
 # ------------------------------------------------------------------------------- dispatch

@@ -541,10 +541,11 @@ class PaperFriction(FrictionModel):
     points and the force continues on the interrupted branch exactly. The bottom of the memory
     stack is the origin of the outermost branch (the virgin point, or where motion reversed in
     gross sliding); an inner branch that returns to it continues as the outermost branch from it
-    in the current direction (for the virgin point: exactly the virgin curve). Reaching ``s F_s``
-    on the outermost branch starts gross sliding: ``tau dF/dt = F_ss(v) - F``,
-    ``F_ss(v) = sgn(v) (F_c + (F_s - F_c) exp(-(v/v_s)^2)) + sigma v``; a reversal in sliding
-    opens a new outermost branch from the current ``(x, F)``.
+    in the current direction (for the virgin point: exactly the virgin curve). In pre-slide the
+    force is ``F_branch(z) + sigma v``. Reaching ``s F_s`` on the outermost branch starts gross
+    sliding: ``tau dF/dt = F_ss(v) - F``, ``F_ss(v) = sgn(v) (F_c + (F_s - F_c)
+    exp(-(v/v_s)^2))``, the lag starting from the total force at saturation (F is continuous);
+    a reversal in sliding opens a new outermost branch from the current ``(x, F)``.
 
     Parameters
     ----------
@@ -557,10 +558,11 @@ class PaperFriction(FrictionModel):
     v_s : float
         Stribeck velocity, m/s, > 0. Default 0.01.
     sigma : float
-        Viscous coefficient in gross sliding, N·s/m, >= 0. Default 100. The paper leaves its
-        sigma undefined; the team's chosen meaning is the viscous term ``sigma v`` of the sliding
-        curve (it has the units and the magnitude of a viscous coefficient, and it keeps the
-        element passive).
+        Pre-slide damping, N·s/m, >= 0. Default 100. The paper leaves its sigma undefined; the
+        team's chosen meaning (docs/ARCHITECTURE.md) is the micro-damping of the pre-slide
+        contact, the analogue of LuGre's sigma1: ``sigma v`` is added to the branch force in
+        pre-slide and absent in gross sliding. With the defaults the stuck mode (stiffness
+        ``pi F_s / (2 Z_b)``, m = 1 kg) has a damping ratio of about 1.26.
     tau : float
         Frictional-lag time constant in gross sliding, s, >= 0 (0 = no lag). Default 0.002.
     max_depth : int
@@ -607,8 +609,7 @@ class PaperFriction(FrictionModel):
         row[kernels.PAPER_HEADER] = x0
 
     def _steady(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
-        p = self.params
-        return _stribeck(v, p, 2.0) + p["sigma"] * v
+        return _stribeck(v, self.params, 2.0)
 
     @property
     def preslide_stiffness(self) -> float:
