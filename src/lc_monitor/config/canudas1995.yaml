@@ -30,5 +30,5 @@ monitor:
     joint_name: joint1
 lcsim:
   ros__parameters:
-    duration: 100.0
+    duration: 200.0
     description: "Canudas de Wit et al. (1995) LuGre hunting example under PID p=3, i=4, d=6."

@@ -44,7 +44,7 @@ from pid_controller.pid import Pid, PidGains
 SECTIONS: tuple[str, ...] = ("plant", "pid", "monitor", "lcsim")
 DEFAULT_DURATION = 60.0
 # Friction parameters that are integers; every other numeric value is a float for ROS typing.
-INT_KEYS = frozenset({"max_depth", "n_elements", "elements"})
+INT_KEYS: frozenset[str] = frozenset()
 
 # Keys each section accepts (besides plant.friction.* which the friction model validates).
 _KNOWN: dict[str, frozenset[str]] = {
