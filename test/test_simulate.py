@@ -118,7 +118,7 @@ def _lugre_sampled_loop_with_solve_ivp(s, duration: float, rtol: float) -> np.nd
     p, i, d, r = s.gains.p, s.gains.i, s.gains.d, s.setpoint
 
     def rhs(_t: float, y: np.ndarray, u: float) -> list[float]:
-        x, v, z = y
+        _x, v, z = y
         g = fc + (fs - fc) * np.exp(-abs(v / vs) ** delta)
         zdot = v - s0 * abs(v) * z / g
         return [v, (u - (s0 * z + s1 * zdot + s2 * v)) / m, zdot]

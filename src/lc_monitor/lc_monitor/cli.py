@@ -31,7 +31,7 @@ class CliError(Exception):
     """A user-facing error: printed as one line, exit code 2."""
 
 
-def _load(name: str):  # noqa: ANN202 - a module
+def _load(name: str):
     try:
         return importlib.import_module(f"lc_monitor.commands.{name}")
     except ModuleNotFoundError as err:
@@ -44,7 +44,8 @@ def build_parser() -> argparse.ArgumentParser:
     """Build the argument parser with every available sub-command."""
     parser = argparse.ArgumentParser(
         prog="lcsim",
-        description="Friction-induced limit cycles in servo loops: predict, simulate, run, analyse.",
+        description="Friction-induced limit cycles in servo loops: predict, simulate, run, "
+        "analyse.",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True

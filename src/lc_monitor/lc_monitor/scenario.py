@@ -103,7 +103,7 @@ def config_dir() -> Path:
         from ament_index_python.packages import get_package_share_directory
 
         return Path(get_package_share_directory("lc_monitor")) / "config"
-    except Exception:  # noqa: BLE001 - any failure means "not installed"
+    except Exception:
         return here
 
 

@@ -5,7 +5,8 @@ at ``t_k = k * T`` (stamps ``k * round(T * 1e9)`` ns, ``T`` the control period):
 
 1. the plant state ``(x_k, v_k)`` is measured (what the plant node publishes in ``joint_states``);
 2. the PID computes ``u_k = pid.update(r, x_k, dt_k, measurement_rate=v_k)`` with
-   ``dt_k = (ns_k - ns_{k-1}) * 1e-9`` and ``dt_0 = 0`` (so ``u_0`` is the PID's initial command, 0);
+   ``dt_k = (ns_k - ns_{k-1}) * 1e-9`` and ``dt_0 = 0`` (so ``u_0`` is the PID's initial
+   command, 0);
 3. the plant advances by ``T`` with ``u_k`` held (zero-order hold), using its internal substep.
 
 The friction force reported for sample ``k`` is the one at ``t_k`` (before the step).

@@ -42,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
             start = time.perf_counter()
             try:
                 res = dict(bench())
-            except Exception as err:  # noqa: BLE001 - report and go on with the others
+            except Exception as err:
                 traceback.print_exc(file=sys.stderr)
                 res = {"name": getattr(bench, "__name__", "?"), "error": str(err)}
             res.setdefault("area", area)

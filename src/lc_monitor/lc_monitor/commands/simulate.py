@@ -15,7 +15,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``lcsim simulate``."""
     add_scenario_arguments(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--plot", metavar="FILE", help="write a PNG of the time series and F-x loop")
+    parser.add_argument(
+        "--plot", metavar="FILE", help="write a PNG of the time series and F-x loop"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
