@@ -1,0 +1,721 @@
+"""Describing functions: analytic ones for the textbook elements, and a numerical one for any
+steppable element (our friction models included), with memory and rate dependence.
+
+Sign convention (used everywhere in lcsim)
+------------------------------------------
+The element is driven by ``e(t) = A sin(wt)`` in its *input variable* (position ``x`` or velocity
+``v``). Its steady periodic output ``y(t)`` has the Fourier fundamental
+``b1 sin(wt) + a1 cos(wt)`` with
+
+    b1 = (1/pi) ∫_0^{2pi} y sin(theta) dtheta,   a1 = (1/pi) ∫_0^{2pi} y cos(theta) dtheta,
+
+and the describing function is the phasor ratio
+
+    N(A, w) = (b1 + j a1) / A.
+
+``Re N`` is the in-phase gain, ``Im N > 0`` a phase lead. For a friction force driven in position,
+the dissipated energy per cycle is ``∮F dx = pi A a1``, so a passive (dissipative) element has
+``Im N > 0`` and ``-1/N`` lies in the upper-left quadrant (``b1 >= 0``); driven in velocity,
+``∮F v dt = pi A b1 / w``, so ``Re N > 0`` and ``-1/N`` lies in the left half-plane. The loop is
+closed as ``F = N x`` (or ``N v``) with ``1 + G(jw) N(A, w) = 0``.
+
+Elements
+--------
+Every element here, and every :class:`friction_plant.models.FrictionModel`, has the same stepping
+interface: ``initial_state(batch)``, ``step(state, x, v, dt) -> output`` over a leading batch axis.
+Textbook elements read ``x`` (their input, whatever it is physically); friction elements read what
+their law needs (Coulomb and viscous read ``v``). :func:`make_element` builds them by name.
+
+Numerical describing function
+-----------------------------
+:func:`numerical_df` drives any element with ``x = X sin(psi)``, ``v = X w cos(psi)`` (``X = A`` for
+position input, ``X = A/w`` for velocity input, so the motion always starts at rest position 0
+moving up), steps it period by period until the output at the panel boundaries repeats to
+``periodic_rtol`` (the verdict and the residual are returned), then integrates one steady period by
+composite Gauss-Lobatto on panels whose edges include the input reversals (``psi = pi/2, 3pi/2``),
+refined adaptively by bisection where a panel disagrees with its two halves: the panel containing a
+jump of the output (relay switching, breakaway) is halved until the jump is pinned to the tolerance,
+the smooth panels converge at Gauss order ``2k``. Every (amplitude, panel) pair refines on its own,
+stacked along the batch axis, so one call handles many amplitudes at the cost of a few hundred
+batched steps. This is what python-control's ``describing_function`` does with 100 equally spaced
+samples (first order on a jump, a few percent off on a relay); here the analytic DFs are met to
+1e-9 relative.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal, Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+Input = Literal["position", "velocity"]
+INPUTS: tuple[str, ...] = ("position", "velocity")
+HARMONICS: tuple[int, ...] = (1, 3, 5)
+
+
+class Steppable(Protocol):
+    """What :func:`numerical_df` needs: the FrictionModel stepping contract."""
+
+    def initial_state(self, batch: int | None = None) -> NDArray[np.float64]: ...
+
+    def step(
+        self, state: NDArray[np.float64], x: NDArray[np.float64], v: NDArray[np.float64], dt: float
+    ) -> NDArray[np.float64]: ...
+
+
+# ---------------------------------------------------------------------------------------------
+# Analytic describing functions (vectorised over A)
+# ---------------------------------------------------------------------------------------------
+
+
+def _amplitude(A: ArrayLike, name: str = "A") -> NDArray[np.float64]:
+    a = np.asarray(A, dtype=float)
+    bad = ~np.isfinite(a) | (a <= 0.0)
+    if np.any(bad):
+        raise ValueError(f"{name} must be finite and > 0, got {name}={a[bad].flat[0]!r}")
+    return a
+
+
+def _positive(value: float, name: str, *, allow_zero: bool = False) -> float:
+    v = float(value)
+    if not math.isfinite(v) or v < 0.0 or (v == 0.0 and not allow_zero):
+        rel = ">= 0" if allow_zero else "> 0"
+        raise ValueError(f"{name} must be finite and {rel}, got {name}={value!r}")
+    return v
+
+
+def _sat_fraction(r: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(2/pi)(asin r + r sqrt(1-r^2)) for r = breakpoint/A, 1 for r >= 1."""
+    rc = np.minimum(r, 1.0)
+    return (2.0 / np.pi) * (np.arcsin(rc) + rc * np.sqrt(1.0 - rc * rc))
+
+
+def df_relay(A: ArrayLike, amplitude: float = 1.0) -> NDArray[np.complex128]:
+    """Ideal relay ``y = M sgn(x)``: ``N = 4M/(pi A)``.
+
+    Parameters
+    ----------
+    A
+        Input amplitude(s), > 0.
+    amplitude
+        Relay output level ``M``.
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex ``N(A)``, same shape as ``A``.
+
+    Raises
+    ------
+    ValueError
+        If any ``A <= 0``.
+    """
+    a = _amplitude(A)
+    return (4.0 * amplitude / (np.pi * a)).astype(complex)
+
+
+def df_relay_hysteresis(
+    A: ArrayLike, amplitude: float = 1.0, hysteresis: float = 0.1
+) -> NDArray[np.complex128]:
+    """Relay ``±M`` switching up at ``x = +h`` and down at ``x = -h``.
+
+    ``N = (4M/(pi A)) (sqrt(1 - h²/A²) - j h/A)`` for ``A > h``; ``0`` for ``A <= h`` (no switching:
+    the output is a constant, whose fundamental is zero).
+    """
+    a = _amplitude(A)
+    h = _positive(hysteresis, "hysteresis")
+    r = np.minimum(h / a, 1.0)
+    n = (4.0 * amplitude / (np.pi * a)) * (np.sqrt(1.0 - r * r) - 1j * r)
+    return np.where(a > h, n, 0.0 + 0.0j)
+
+
+def df_relay_dead_zone(
+    A: ArrayLike, amplitude: float = 1.0, dead_zone: float = 0.1
+) -> NDArray[np.complex128]:
+    """Relay with dead zone ``y = M sgn(x)`` for ``|x| > delta``, else 0.
+
+    ``N = (4M/(pi A)) sqrt(1 - delta²/A²)`` for ``A > delta``, else 0. Peaks at
+    ``A = sqrt(2) delta`` with ``2M/(pi delta)``: against a suitable ``G`` it gives two limit cycles.
+    """
+    a = _amplitude(A)
+    d = _positive(dead_zone, "dead_zone")
+    r = np.minimum(d / a, 1.0)
+    return ((4.0 * amplitude / (np.pi * a)) * np.sqrt(1.0 - r * r)).astype(complex)
+
+
+def df_saturation(A: ArrayLike, limit: float = 1.0, slope: float = 1.0) -> NDArray[np.complex128]:
+    """Saturation ``y = clip(slope x, -limit, limit)``.
+
+    ``N = slope (2/pi)(asin r + r sqrt(1 - r²))`` with ``r = (limit/slope)/A``; ``slope`` for
+    ``r >= 1``.
+    """
+    a = _amplitude(A)
+    lim = _positive(limit, "limit")
+    k = _positive(slope, "slope")
+    return (k * _sat_fraction((lim / k) / a)).astype(complex)
+
+
+def df_dead_zone(A: ArrayLike, width: float = 0.1, slope: float = 1.0) -> NDArray[np.complex128]:
+    """Dead zone ``y = slope (x - delta sgn x)`` for ``|x| > delta``, else 0 (``delta = width``).
+
+    ``N = slope (1 - (2/pi)(asin r + r sqrt(1 - r²)))``, ``r = delta/A``; 0 for ``A <= delta``.
+    """
+    a = _amplitude(A)
+    d = _positive(width, "width")
+    k = _positive(slope, "slope")
+    return (k * (1.0 - _sat_fraction(d / a))).astype(complex)
+
+
+def df_backlash(A: ArrayLike, width: float = 0.1) -> NDArray[np.complex128]:
+    """Backlash (play) of total width ``b``: the output follows the input at ``x ∓ b/2``.
+
+    With ``h = b/2`` and ``A > h``, ``u1 = acos(1 - 2h/A)``:
+    ``b1 = (2/pi)[(A - 2h) sin u1 + A (pi - u1)/2 - A sin(2 u1)/4]``, ``a1 = -(4h/pi)(1 - h/A)``
+    (phase lag); 0 for ``A <= h``.
+    """
+    a = _amplitude(A)
+    h = 0.5 * _positive(width, "width")
+    c1 = np.clip(1.0 - 2.0 * h / a, -1.0, 1.0)
+    u1 = np.arccos(c1)
+    b1 = (2.0 / np.pi) * (
+        (a - 2.0 * h) * np.sin(u1) + a * (np.pi - u1) / 2.0 - a * np.sin(2 * u1) / 4.0
+    )
+    a1 = -(4.0 * h / np.pi) * (1.0 - h / a)
+    return np.where(a > h, (b1 + 1j * a1) / a, 0.0 + 0.0j)
+
+
+def df_coulomb(
+    A: ArrayLike, F_c: float = 1.0, *, input: Input = "velocity"
+) -> NDArray[np.complex128]:
+    """Coulomb friction ``F = F_c sgn(v)``.
+
+    Velocity input: ``N = 4 F_c/(pi A)``. Position input (``v = A w cos wt``, F in phase with v):
+    ``N = j 4 F_c/(pi A)``, on the positive imaginary axis, independent of ``w``.
+    """
+    a = _amplitude(A)
+    fc = _positive(F_c, "F_c", allow_zero=True)
+    n = 4.0 * fc / (np.pi * a)
+    return (n * (1j if _check_input(input) == "position" else 1.0)).astype(complex)
+
+
+def df_viscous(
+    A: ArrayLike, c: float = 1.0, omega: ArrayLike = 1.0, *, input: Input = "velocity"
+) -> NDArray[np.complex128]:
+    """Viscous friction ``F = c v``: ``N = c`` (velocity input), ``N = j c w`` (position input)."""
+    a = _amplitude(A)
+    cc = _positive(c, "c", allow_zero=True)
+    w = _amplitude(omega, "omega")
+    if _check_input(input) == "position":
+        return np.broadcast_to(1j * cc * w, np.broadcast(a, w).shape).astype(complex)
+    return np.full(np.broadcast(a, w).shape, cc, dtype=complex)
+
+
+def _check_input(input: str) -> Input:
+    if input not in INPUTS:
+        raise ValueError(f"input must be 'position' or 'velocity', got input={input!r}")
+    return input  # type: ignore[return-value]
+
+
+# ---------------------------------------------------------------------------------------------
+# Steppable elements (same interface as friction_plant.models.FrictionModel)
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass
+class Element:
+    """A textbook nonlinearity with the FrictionModel stepping interface.
+
+    Attributes
+    ----------
+    name
+        Element name (a key of :data:`ELEMENT_NAMES`).
+    params
+        Its parameters, defaults filled in.
+    reads
+        ``"x"`` or ``"v"``: the argument of ``step`` the element responds to.
+    """
+
+    name: str
+    params: Mapping[str, float]
+    reads: Literal["x", "v"] = "x"
+    n_state: int = 0
+    rate_independent: bool = True
+    breakaway_force: float = 0.0
+    _analytic: Any = field(default=None, repr=False)
+
+    def initial_state(self, batch: int | None = None) -> NDArray[np.float64]:
+        """Zero state, ``(n_state,)`` or ``(batch, n_state)``; the relay starts at ``-M``."""
+        shape = (self.n_state,) if batch is None else (batch, self.n_state)
+        s = np.zeros(shape)
+        if self.name == "relay_hysteresis":
+            s[..., 0] = -1.0
+        return s
+
+    def output(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Static map for memoryless elements (``u`` = the input variable)."""
+        p = self.params
+        if self.name == "relay":
+            return p["amplitude"] * np.sign(u)
+        if self.name == "relay_dead_zone":
+            return p["amplitude"] * np.sign(u) * (np.abs(u) > p["dead_zone"])
+        if self.name == "saturation":
+            return np.clip(p["slope"] * u, -p["limit"], p["limit"])
+        if self.name == "dead_zone":
+            w = p["width"]
+            return p["slope"] * (u - np.clip(u, -w, w))
+        if self.name == "coulomb":
+            return p["F_c"] * np.sign(u)
+        if self.name == "viscous":
+            return p["c"] * u
+        raise TypeError(f"element {self.name!r} has memory; use step()")
+
+    def step(
+        self, state: NDArray[np.float64], x: NDArray[np.float64], v: NDArray[np.float64], dt: float
+    ) -> NDArray[np.float64]:
+        """Advance ``state`` in place to input ``x`` (or ``v``) and return the output."""
+        u = np.asarray(v if self.reads == "v" else x, dtype=float)
+        p = self.params
+        if self.name == "relay_hysteresis":
+            s = state[:, 0]
+            h = p["hysteresis"]
+            s[u >= h] = 1.0
+            s[u <= -h] = -1.0
+            return p["amplitude"] * s.copy()
+        if self.name == "backlash":
+            c = state[:, 0]
+            h = 0.5 * p["width"]
+            np.copyto(c, np.clip(c, u - h, u + h))
+            return c.copy()
+        return self.output(u)
+
+    def analytic(self, A: ArrayLike, omega: ArrayLike = 1.0, *, input: Input = "position"):
+        """The analytic describing function, or ``None`` where there is none for this input.
+
+        Textbook elements are defined for their own input (``input="position"``); Coulomb and
+        viscous friction have one for both inputs.
+        """
+        p = dict(self.params)
+        if self.name in ("coulomb", "viscous"):
+            if self.name == "coulomb":
+                return df_coulomb(A, p["F_c"], input=input)
+            return df_viscous(A, p["c"], omega, input=input)
+        if _check_input(input) != "position":
+            return None
+        fn = _ANALYTIC[self.name]
+        return np.broadcast_to(fn(A, **p), np.broadcast(np.asarray(A), np.asarray(omega)).shape)
+
+
+_ANALYTIC = {
+    "relay": df_relay,
+    "relay_hysteresis": df_relay_hysteresis,
+    "relay_dead_zone": df_relay_dead_zone,
+    "saturation": df_saturation,
+    "dead_zone": df_dead_zone,
+    "backlash": df_backlash,
+}
+_DEFAULTS: dict[str, dict[str, float]] = {
+    "relay": {"amplitude": 1.0},
+    "relay_hysteresis": {"amplitude": 1.0, "hysteresis": 0.1},
+    "relay_dead_zone": {"amplitude": 1.0, "dead_zone": 0.1},
+    "saturation": {"limit": 1.0, "slope": 1.0},
+    "dead_zone": {"width": 0.1, "slope": 1.0},
+    "backlash": {"width": 0.1},
+    "coulomb": {"F_c": 1.0},
+    "viscous": {"c": 1.0},
+}
+ELEMENT_NAMES: tuple[str, ...] = tuple(_DEFAULTS)
+
+
+def make_element(name: str, **params: float) -> Element:
+    """Build a textbook element by name.
+
+    Parameters
+    ----------
+    name
+        One of :data:`ELEMENT_NAMES`.
+    **params
+        Its parameters (see the ``df_*`` functions); missing ones take defaults.
+
+    Returns
+    -------
+    Element
+
+    Raises
+    ------
+    ValueError
+        On an unknown name or parameter, or an invalid value.
+
+    Examples
+    --------
+    >>> e = make_element("saturation", limit=1.0)
+    >>> round(float(e.analytic(2.0).real), 6)
+    0.608998
+    """
+    if name not in _DEFAULTS:
+        raise ValueError(
+            f"unknown nonlinearity {name!r}; expected one of {', '.join(ELEMENT_NAMES)}"
+        )
+    p = dict(_DEFAULTS[name])
+    for key, val in params.items():
+        if key not in p:
+            raise ValueError(f"unknown parameter {key!r} for nonlinearity {name!r}; "
+                             f"expected {', '.join(p)}")
+        p[key] = float(val)
+    allow_zero = {"F_c", "c"}
+    for key, val in p.items():
+        if key == "amplitude":
+            if not math.isfinite(val):
+                raise ValueError(f"amplitude must be finite, got amplitude={val!r}")
+            continue
+        _positive(val, key, allow_zero=key in allow_zero)
+    memory = name in ("relay_hysteresis", "backlash")
+    reads: Literal["x", "v"] = "v" if name in ("coulomb", "viscous") else "x"
+    bf = p.get("F_c", 0.0)
+    return Element(name=name, params=p, reads=reads, n_state=1 if memory else 0,
+                   rate_independent=name != "viscous", breakaway_force=bf)
+
+
+# ---------------------------------------------------------------------------------------------
+# Numerical describing function
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class DFResult:
+    """Numerical describing function of one element at many (A, w) points.
+
+    All arrays have the broadcast shape of the requested ``A`` and ``w``.
+    """
+
+    amplitude: NDArray[np.float64]
+    """Input amplitude ``A`` (position [m] or velocity [m/s])."""
+    omega: NDArray[np.float64]
+    """Frequency [rad/s]."""
+    input: str
+    """``"position"`` or ``"velocity"``."""
+    N: NDArray[np.complex128]
+    """Describing function ``(b1 + j a1)/A``."""
+    harmonics: NDArray[np.complex128]
+    """``(..., len(HARMONICS))`` phasors ``b_n + j a_n`` of harmonics 1, 3, 5 (input phase)."""
+    mean: NDArray[np.float64]
+    """Mean output over the steady period (``a0/2``); 0 for an odd-symmetric loop."""
+    periodic: NDArray[np.bool_]
+    """The response repeated to ``periodic_rtol`` within ``max_periods``."""
+    residual: NDArray[np.float64]
+    """Last period-to-period output change at the panel boundaries, relative to max |y|."""
+    periods: int
+    """Periods stepped before the integrated one (largest over the frequency groups)."""
+    error: NDArray[np.float64]
+    """Quadrature error estimate of ``N`` (relative, conservative)."""
+    steps: int
+    """Batched ``step`` calls made."""
+
+    @property
+    def harmonic_ratio(self) -> NDArray[np.float64]:
+        """``|c_n|/|c_1|`` for n = 3, 5: the element's own harmonic content, ``(..., 2)``."""
+        c1 = np.abs(self.harmonics[..., :1])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            r = np.abs(self.harmonics[..., 1:]) / c1
+        return np.where(c1 > 0, r, 0.0)
+
+
+def numerical_df(
+    model: Steppable,
+    amplitude: ArrayLike,
+    omega: ArrayLike = 1.0,
+    *,
+    input: Input = "position",
+    rtol: float = 1e-9,
+    panels: int = 32,
+    nodes: int = 9,
+    max_periods: int = 200,
+    min_periods: int = 2,
+    periodic_rtol: float = 1e-10,
+    max_level: int = 52,
+    max_rows: int = 4_000_000,
+) -> DFResult:
+    """Numerical describing function of any steppable element, vectorised over ``A`` and ``w``.
+
+    Parameters
+    ----------
+    model
+        Anything with ``initial_state(batch)`` and ``step(state, x, v, dt)`` (a FrictionModel or an
+        :class:`Element`). Started from ``initial_state`` (the virgin state) at ``x = 0``.
+    amplitude
+        Input amplitude(s) ``A > 0`` (broadcast against ``omega``).
+    omega
+        Frequency/frequencies ``w > 0`` [rad/s]. One batched pass per distinct ``w``.
+    input
+        ``"position"`` (``x = A sin wt``) or ``"velocity"`` (``v = A sin wt``).
+    rtol
+        Target relative accuracy of ``N`` (quadrature); the periodicity test is separate.
+    panels
+        Initial panels per period (multiple of 4 so the reversals are panel edges).
+    nodes
+        Gauss-Lobatto nodes per panel (ends included).
+    max_periods, min_periods
+        Bounds on the periods stepped until the response repeats.
+    periodic_rtol
+        Period-to-period change (relative to max |y|) accepted as periodic.
+    max_level
+        Deepest bisection of a panel (2**-52 of a panel pins a jump to machine precision).
+    max_rows
+        Bound on the stacked (amplitude, panel) rows of one refinement level (memory bound).
+
+    Returns
+    -------
+    DFResult
+
+    Raises
+    ------
+    ValueError
+        On ``A <= 0``, ``w <= 0``, an unknown ``input`` or bad settings.
+
+    Examples
+    --------
+    >>> r = numerical_df(make_element("relay"), [0.5, 2.0])
+    >>> bool(np.allclose(r.N, 4 / (np.pi * np.array([0.5, 2.0])), rtol=1e-8))
+    True
+    """
+    _check_input(input)
+    a = _amplitude(amplitude, "amplitude")
+    w = _amplitude(omega, "omega")
+    if panels < 4 or panels % 4:
+        raise ValueError(f"panels must be a positive multiple of 4, got panels={panels}")
+    if not 3 <= nodes <= 64:
+        raise ValueError(f"nodes must be in [3, 64], got nodes={nodes}")
+    if not (0.0 < rtol < 1.0):
+        raise ValueError(f"rtol must be in (0, 1), got rtol={rtol}")
+    if not hasattr(model, "step") or not hasattr(model, "initial_state"):
+        raise ValueError(f"model must have step() and initial_state(), got {type(model).__name__}")
+    a, w = np.broadcast_arrays(a, w)
+    shape = a.shape
+    af, wf = a.ravel(), w.ravel()
+    n = af.size
+    N = np.empty(n, complex)
+    H = np.empty((n, len(HARMONICS)), complex)
+    mean = np.empty(n)
+    periodic = np.empty(n, bool)
+    residual = np.empty(n)
+    error = np.empty(n)
+    periods = 0
+    steps = 0
+    for wv in np.unique(wf):
+        idx = np.nonzero(wf == wv)[0]
+        out = _df_group(model, af[idx], float(wv), input, rtol, panels, nodes, max_periods,
+                        min_periods, periodic_rtol, max_level, max_rows)
+        N[idx], H[idx], mean[idx], periodic[idx], residual[idx], error[idx] = out[:6]
+        periods = max(periods, out[6])
+        steps += out[7]
+    return DFResult(
+        amplitude=a.copy(), omega=w.copy(), input=input, N=N.reshape(shape),
+        harmonics=H.reshape((*shape, len(HARMONICS))), mean=mean.reshape(shape),
+        periodic=periodic.reshape(shape), residual=residual.reshape(shape), periods=periods,
+        error=error.reshape(shape), steps=steps,
+    )
+
+
+_GL_CACHE: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+
+
+def _lobatto(k: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Gauss-Lobatto nodes and weights on [0, 1] (both ends included, degree 2k-3).
+
+    The end nodes matter: a jump between a panel end and its first interior node is invisible to
+    Gauss-Legendre on the panel and on its halves alike, so bisection would never see it.
+    """
+    if k not in _GL_CACHE:
+        pk = np.polynomial.legendre.Legendre.basis(k - 1)
+        inner = np.sort(pk.deriv().roots().real)
+        x = np.concatenate([[-1.0], inner, [1.0]])
+        w = 2.0 / (k * (k - 1) * pk(x) ** 2)
+        _GL_CACHE[k] = (0.5 * (x + 1.0), 0.5 * w)
+    return _GL_CACHE[k]
+
+
+def _value_mode(model: Any) -> str:
+    """How to read the element's output at a node: ``point`` (``step`` returns the value at the
+    end of the step: our :class:`Element`), ``probe`` (``step`` returns the mean over the step, and
+    a zero-length step returns the force held in the state: Coulomb/Stribeck/Karnopp, Dahl, GMS,
+    paper) or ``mean`` (only the step mean is exact: LuGre, whose zero-length step omits
+    ``sigma1 z'``; the primitive of the force is integrated instead, see :func:`_df_group`)."""
+    mode = getattr(model, "df_value_mode", None)
+    if mode is not None:
+        return str(mode)
+    if isinstance(model, Element):
+        return "point"
+    return "mean" if getattr(model, "name", "") == "lugre" else "probe"
+
+
+class _Driver:
+    """Steps a stacked batch of rows along ``x = X sin(psi)`` with a common ``dt`` per step.
+
+    The held velocity of a step ending at ``t`` is ``v(t - delay)``: ``delay = 0`` gives the exact
+    end value a static map or the paper model's tau = 0 sliding curve needs; for a first-order lag
+    ``tau F' = F_ss(v) - F`` (paper model, tau > 0), ``delay = min(tau, dt/2)`` makes the kernel's
+    exact-for-held-v exponential reproduce the lagged force to O(tau² w²) on long steps and to
+    second order on short ones; ``mean`` mode holds the mid-step velocity.
+    """
+
+    def __init__(self, model: Any, X: NDArray[np.float64], omega: float, mode: str,
+                 lag: float) -> None:
+        self.model, self.X, self.omega, self.mode, self.lag = model, X, omega, mode, lag
+        self.steps = 0
+        kind = getattr(model, "kind", None)
+        kp = getattr(model, "kernel_params", None)
+        self._fast = None
+        if isinstance(kind, int) and kind >= 0 and kp is not None:
+            try:
+                from friction_plant import kernels
+
+                self._fast = (kernels.batch_step, kind, np.asarray(kp, dtype=np.float64))
+            except ImportError:  # pragma: no cover - friction_plant is a dependency
+                self._fast = None
+
+    def _step(self, state, x, v, dt):
+        self.steps += 1
+        if self._fast is not None:
+            fn, kind, kp = self._fast
+            out = np.empty(x.shape[0])
+            fn(kind, kp, state, np.ascontiguousarray(x), np.ascontiguousarray(v),
+               np.full(x.shape[0], dt), out)
+            return out
+        return np.asarray(self.model.step(state, x, v, dt), dtype=float)
+
+    def advance(self, state, psi, dpsi):
+        """Step to phase ``psi`` (a step of ``dpsi``); return the point value (point/probe) or
+        the step mean (mean mode)."""
+        dt = dpsi / self.omega
+        x = self.X * np.sin(psi)
+        if self.mode == "mean":
+            v = self.X * self.omega * np.cos(psi - 0.5 * dpsi)
+            return self._step(state, x, v, dt)
+        delay = min(self.lag, 0.5 * dt) * self.omega
+        v_end = self.X * self.omega * np.cos(psi)
+        v = v_end if delay == 0.0 else self.X * self.omega * np.cos(psi - delay)
+        y = self._step(state, x, v, dt)
+        if self.mode == "point":
+            return y
+        # A zero-length step returns the state's force; at v = 0 use the side we came from.
+        vp = np.where(v_end == 0.0, 1e-300 * np.sign(v), v_end)
+        return self._step(state, x, vp, 0.0)
+
+
+def _df_group(model, A, omega, input, rtol, P, k, max_periods, min_periods, periodic_rtol,
+              max_level, max_rows):
+    n = A.size
+    X = A if input == "position" else A / omega
+    t, wt = _lobatto(k)
+    harm = np.asarray(HARMONICS, float)
+    h0 = 2.0 * np.pi / P
+    mode = _value_mode(model)
+    lag = 0.0
+    if getattr(model, "name", "") == "paper":
+        lag = float(dict(getattr(model, "params", {})).get("tau", 0.0))
+    drv = _Driver(model, X, omega, mode, lag)
+    state = np.array(model.initial_state(n), dtype=float, copy=True)
+    if state.ndim == 1:
+        state = state.reshape(n, -1)
+
+    def panel_pass(st, psi_a, h, y_a, drv_):
+        """Step through one panel's Lobatto nodes (start value ``y_a`` given); return the panel's
+        harmonic integrals (R, H), its integral of y (R,) and the output at its end.
+
+        Mean mode integrates the primitive ``Y(psi) = ∫_a^psi y``, known exactly at the nodes
+        from the step means, by parts: ``∫ y e^{-jn psi} = [Y e^{-jn psi}]_a^b + jn ∫ Y e^{-jn psi}``;
+        ``Y`` is one degree smoother than ``y`` (a jump of y is a kink of Y)."""
+        if mode == "mean":
+            Y = np.zeros(psi_a.size)
+            J = np.zeros((psi_a.size, harm.size), complex)
+            for ti, wi, tp in zip(t[1:], wt[1:], t[:-1], strict=True):
+                psi = psi_a + h * ti
+                Y = Y + drv_.advance(st, psi, h * (ti - tp)) * (h * (ti - tp))
+                J = J + (wi * h) * Y[:, None] * np.exp(-1j * harm[None, :] * psi[:, None])
+            e_b = np.exp(-1j * harm[None, :] * (psi_a + h)[:, None])
+            return Y[:, None] * e_b + 1j * harm[None, :] * J, Y, y_a
+        J = (wt[0] * h) * y_a[:, None] * np.exp(-1j * harm[None, :] * psi_a[:, None])
+        m = (wt[0] * h) * y_a
+        y = y_a
+        for ti, wi, tp in zip(t[1:], wt[1:], t[:-1], strict=True):
+            psi = psi_a + h * ti
+            y = drv_.advance(st, psi, h * (ti - tp))
+            J = J + (wi * h) * y[:, None] * np.exp(-1j * harm[None, :] * psi[:, None])
+            m = m + (wi * h) * y
+        return J, m, y
+
+    # Settle: whole periods until the panel-end outputs repeat. The first period's start output
+    # is unknown (virgin state, no step taken yet); that period is never the integrated one.
+    y_prev = None
+    n_periods = 0
+    res = np.full(n, np.inf)
+    starts = np.empty((P, *state.shape))
+    y_starts = np.empty((P, n))
+    Jp = np.zeros((P, n, harm.size), complex)
+    mp = np.zeros((P, n))
+    y_a = np.zeros(n)
+    while True:
+        y_ends = np.empty((P, n))
+        for j in range(P):
+            psi_a = np.full(n, j * h0)
+            starts[j] = state
+            y_starts[j] = y_a
+            Jp[j], mp[j], y_a = panel_pass(state, psi_a, h0, y_a, drv)
+            y_ends[j] = y_a if mode != "mean" else mp[j] / h0
+        n_periods += 1
+        if y_prev is not None:
+            ymax = np.max(np.abs(y_ends), axis=0)
+            res = np.max(np.abs(y_ends - y_prev), axis=0) / np.where(ymax > 0, ymax, 1.0)
+        y_prev = y_ends
+        if n_periods >= max_periods or (n_periods >= min_periods and np.all(res <= periodic_rtol)):
+            break
+    # Adaptive bisection of every (row, panel) pair, all stacked along the batch axis.
+    J1 = Jp[:, :, 0].sum(axis=0)
+    scale = np.maximum(np.abs(J1), 1e-300)
+    # Per-panel budget; the 1/16 covers |true error| > |whole - halves| next to a jump.
+    tol_row = rtol * scale / (16.0 * P)
+    total = np.zeros((n, harm.size), complex)
+    total_m = np.zeros(n)
+    err = np.zeros(n)
+    rows = np.tile(np.arange(n), P)
+    psi_a = np.repeat(np.arange(P) * h0, n)
+    st = starts.reshape(P * n, -1)
+    ya = y_starts.reshape(P * n)
+    Jw = Jp.reshape(P * n, harm.size)
+    h = h0
+    for level in range(max_level + 1):
+        if rows.size == 0:
+            break
+        hh = 0.5 * h
+        s_run = st.copy()
+        drv_r = _Driver(model, X[rows], omega, mode, lag)
+        JL, mL, y_mid = panel_pass(s_run, psi_a, hh, ya, drv_r)
+        s_mid = s_run.copy()
+        JR, mR, _ = panel_pass(s_run, psi_a + hh, hh, y_mid, drv_r)
+        drv.steps += drv_r.steps
+        Jnew = JL + JR
+        d = np.abs(Jnew[:, 0] - Jw[:, 0])
+        ok = d <= tol_row[rows]
+        if level == max_level or 2 * rows.size > max_rows:
+            ok[:] = True
+        np.add.at(total, rows[ok], Jnew[ok])
+        np.add.at(total_m, rows[ok], (mL + mR)[ok])
+        np.add.at(err, rows[ok], d[ok])
+        bad = ~ok
+        rows = np.concatenate([rows[bad], rows[bad]])
+        psi_a = np.concatenate([psi_a[bad], psi_a[bad] + hh])
+        st = np.concatenate([st[bad], s_mid[bad]])
+        ya = np.concatenate([ya[bad], y_mid[bad]])
+        Jw = np.concatenate([JL[bad], JR[bad]])
+        h = hh
+    # Phasors relative to the input phase: velocity input leads the position by pi/2.
+    if input == "velocity":
+        total = total * np.exp(-1j * harm[None, :] * np.pi / 2)
+    Hn = total * (1j / np.pi)
+    Nn = Hn[:, 0] / A
+    rel_err = err / scale
+    return (Nn, Hn, total_m / (2 * np.pi), res <= periodic_rtol, res, rel_err, n_periods,
+            drv.steps)
