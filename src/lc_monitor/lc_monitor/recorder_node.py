@@ -42,6 +42,7 @@ from lc_monitor.recorder import DEFAULT_CHUNK_SIZE, BagRecorder, qos_profile
 
 ALWAYS = ("/clock", "/diagnostics", "/parameter_events", "/rosout")
 SUBSCRIPTION_DEPTH = 1000  # deep queue: a burst is buffered, not dropped
+DRAIN_MAX = 256  # messages taken per callback beyond the first (fairness between topics)
 
 
 def _policy_name(value: Any) -> str:
@@ -150,9 +151,25 @@ class RecorderNode(Node):
                 continue
             offers = [i.qos_profile for i in infos]
             cid = self.recorder.add_topic(name, type_name, [offered_qos(q) for q in offers])
-            callback = self.recorder.make_callback(cid, self._now_ns)
-            self._subs[name] = self.create_subscription(
-                cls, name, callback, request_qos(offers), raw=True)
+            write = self.recorder.make_callback(cid, self._now_ns)
+            holder: list[Any] = []
+
+            # One executor wake-up per message costs more than writing it; drain whatever else
+            # is already queued on this subscription in the same callback.
+            def callback(data: bytes, info: Any, write: Any = write, holder: list = holder,
+                         cls: Any = cls) -> None:
+                write(data, info)
+                handle = holder[0].handle
+                for _ in range(DRAIN_MAX):
+                    with handle:
+                        more = handle.take_message(cls, True)
+                    if more is None:
+                        break
+                    write(more[0], more[1])
+
+            sub = self.create_subscription(cls, name, callback, request_qos(offers), raw=True)
+            holder.append(sub)
+            self._subs[name] = sub
             self.get_logger().debug(f"recording {name} [{type_name}]")
 
     def finish(self) -> None:
