@@ -50,12 +50,15 @@ Detection (``detected``): over the last ``cycles`` (K, default 4) completed cycl
   ``stale_factor`` (2) times the mean period.
 
 Early flag for the online monitor (:attr:`LimitCycleDetector.sustained`): the last
-``early_cycles`` (2) cycles agree in amplitude and period within ``early_tolerance`` (0.1),
-are above the minimum amplitude, and the current cycle is not stale. The first boundary comes
-at most one period after the onset of a cycle and two cycles later the flag is up, so the
-latency is at most 3 periods (unless a much larger transient precedes the cycle: then the
-coarse detector first needs 5 fine reversals, about 2.5 periods, to rescale). A slow decay
-(< 10 %/cycle) cannot be told from a steady cycle in two cycles — the full result can.
+``early_cycles`` (2) cycles — or the last one and the swing already seen in the cycle in
+progress — agree in amplitude (and period) within ``early_tolerance`` (0.1), are above the
+minimum amplitude, and the current cycle is not stale. The first boundary comes about one
+period after the onset of a cycle (a peak and a trough must precede it), the first cycle ends
+one period later and the peak of the next is confirmed about half a period after that, so the
+latency is about 2.5 periods (measured: 2.4-2.6 on a sine and a stick-slip wave) unless a much
+larger transient precedes the cycle: then the coarse detector first needs 5 fine reversals
+(about 2.5 periods) to rescale. A slow decay (< 10 %/cycle) cannot be told from a steady cycle
+in 1.5 cycles — the full result (K cycles and the trend test) can.
 """
 
 from __future__ import annotations
@@ -333,6 +336,7 @@ class LimitCycleDetector:
         self._fine_last_peak = math.nan
         self._ref_swing = 0.0  # peak-to-peak the coarse hysteresis is relative to
         self._peak = math.nan  # last coarse peak
+        self._peak_in_cycle = False  # ... confirmed inside the cycle in progress
         self._level = math.inf  # boundary level (P + V)/2, valid while armed
         self._armed = False
         # current cycle accumulators
@@ -346,6 +350,7 @@ class LimitCycleDetector:
         self._c_s = [0j] * _N_MOMENTS
         self._c_g = [0j] * _N_MOMENTS  # y * u^m e^{-iω̂τ} at the last sample
         self._c_y1 = 0.0
+        self._c_swing = 0.0  # peak-to-peak of the cycle in progress once peak+trough seen
 
     # ------------------------------------------------------------------ per sample
     def _hyst(self, x: float) -> float:
@@ -429,10 +434,17 @@ class LimitCycleDetector:
             self._fine_since_coarse = 0
             if coarse == 1:
                 self._peak = self._coarse.value
+                self._peak_in_cycle = self._active
                 self._armed = False
+                if self._active:
+                    # the cycle started on the mid-level: twice the rise is its swing so far
+                    self._c_swing = 2.0 * (self._peak - self._c_ref)
             elif math.isfinite(self._peak):
                 self._level = 0.5 * (self._peak + self._coarse.value)
                 self._armed = True
+                if self._active and self._peak_in_cycle:
+                    # peak and trough of the cycle in progress: its swing, for `sustained`
+                    self._c_swing = self._peak - self._coarse.value
 
         # cycle boundary: upward crossing of the mid-level of the last coarse peak and trough
         up = self._level
@@ -454,6 +466,8 @@ class LimitCycleDetector:
 
     def _open(self, t0: float, c: float) -> None:
         self._active = True
+        self._c_swing = 0.0
+        self._peak_in_cycle = False
         self._c_t0 = t0
         self._c_tl = t0
         self._c_ref = c
@@ -540,22 +554,41 @@ class LimitCycleDetector:
 
     @property
     def sustained(self) -> bool:
-        """Cheap early flag: the last ``early_cycles`` cycles agree and the cycle goes on."""
+        """Cheap early flag: recent cycles agree and the oscillation goes on; O(early_cycles).
+
+        True when the last ``early_cycles`` completed cycles, or the last ``early_cycles - 1``
+        completed cycles together with the swing already seen in the cycle in progress (twice
+        its rise from the mid-level once its peak is confirmed, peak minus trough once its
+        trough is), agree in amplitude (and the complete ones in period) within
+        ``early_tolerance``, are above the minimum amplitude, and the cycle in progress is
+        not stale.
+        """
         k = self.early_cycles
-        if len(self._history) < k:
+        hist = self._history
+        if len(hist) < k - 1 or not hist:
             return False
-        last = list(self._history)[-k:]
-        amps = [c.amplitude for c in last]
-        pers = [c.period for c in last]
-        a_mean = sum(amps) / k
-        p_mean = sum(pers) / k
-        if min(amps) < self._min_amp(last[-1].mean):
+        recent = list(hist)[-k:]
+        full = len(recent) == k and self._agree(recent, [])
+        partial = self._active and self._c_swing > 0.0 and self._agree(
+            recent[-(k - 1) :], [0.5 * self._c_swing]
+        )
+        if not (full or partial):
+            return False
+        p_mean = sum(c.period for c in recent[-(k - 1) :]) / (k - 1)
+        return not self._stale(p_mean)
+
+    def _agree(self, cyc: list[CycleSummary], extra_amps: list[float]) -> bool:
+        amps = [c.amplitude for c in cyc] + extra_amps
+        a_mean = sum(amps) / len(amps)
+        if min(amps) < self._min_amp(cyc[-1].mean):
             return False
         if (max(amps) - min(amps)) > self.early_tolerance * a_mean:
             return False
-        if (max(pers) - min(pers)) > self.early_tolerance * p_mean:
-            return False
-        return not self._stale(p_mean)
+        if len(cyc) >= 2:
+            pers = [c.period for c in cyc]
+            if (max(pers) - min(pers)) > self.early_tolerance * sum(pers) / len(pers):
+                return False
+        return True
 
     def result(self) -> LimitCycleMeasurement:
         """Measurement over the last ``cycles`` completed cycles; O(cycles)."""
