@@ -1,0 +1,102 @@
+"""Benchmarks of the limit-cycle measurement: per-sample cost and bounded memory.
+
+``detector_per_sample`` streams 10^6 samples of a noisy stick-slip-like wave (seeded) through
+one :class:`~lc_monitor.measure.LimitCycleDetector`, one ``update`` call per sample as the
+online monitor makes them, and reports the CPU time per sample against a target of 10 µs (a
+1 kHz ``joint_states`` stream then costs the monitor at most 1 % of a core), plus the
+detector's reachable memory after 10^5 and after 10^6 samples (it must not grow).
+``batch_200s`` times ``measure_limit_cycle`` on a 200 s run sampled at 200 Hz.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from lc_monitor.measure import LimitCycleDetector, measure_limit_cycle
+
+N_SAMPLES = 1_000_000
+TARGET_US_PER_SAMPLE = 10.0
+
+
+def _signal(n: int, dt: float, seed: int = 0) -> tuple[list[float], list[float]]:
+    """Noisy trapezoid wave (stick plateaus, slip ramps), period 0.37 s, as Python floats."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * dt
+    ph = np.mod(t / 0.37, 1.0)
+    x = 1.0 + np.interp(ph, [0.0, 0.1, 0.5, 0.6, 1.0], [-0.01, 0.01, 0.01, -0.01, -0.01])
+    x += 2e-5 * rng.normal(size=n)
+    return t.tolist(), x.tolist()
+
+
+def _deep_size(obj: object, seen: set[int] | None = None) -> int:
+    seen = set() if seen is None else seen
+    if id(obj) in seen or isinstance(obj, type):
+        return 0
+    seen.add(id(obj))
+    size = sys.getsizeof(obj)
+    if isinstance(obj, dict):
+        size += sum(_deep_size(k, seen) + _deep_size(v, seen) for k, v in obj.items())
+    elif isinstance(obj, list | tuple | deque | set):
+        size += sum(_deep_size(v, seen) for v in obj)
+    else:
+        if hasattr(obj, "__dict__"):
+            size += _deep_size(vars(obj), seen)
+        for name in getattr(type(obj), "__slots__", ()):
+            size += _deep_size(getattr(obj, name, None), seen)
+    return size
+
+
+def detector_per_sample(n: int = N_SAMPLES) -> dict[str, Any]:
+    """CPU time per ``update`` over a long stream, and memory before/after."""
+    t, x = _signal(n, 0.001)
+    det = LimitCycleDetector()
+    update = det.update
+    split = n // 10
+    start = time.process_time()
+    for k in range(split):
+        update(t[k], x[k])
+    mem_early = _deep_size(det)
+    for k in range(split, n):
+        update(t[k], x[k])
+    cpu = time.process_time() - start
+    mem_late = _deep_size(det)
+    us = cpu / n * 1e6
+    res = det.result()
+    return {
+        "name": "detector_per_sample",
+        "target": f"<= {TARGET_US_PER_SAMPLE:g} us CPU per sample, memory not growing",
+        "samples": n,
+        "us_per_sample": us,
+        "ratio": us / TARGET_US_PER_SAMPLE,
+        "memory_bytes_after_1e5": mem_early,
+        "memory_bytes_after_1e6": mem_late,
+        "cycles_seen": det.total_cycles,
+        "detected": res.detected,
+        "met": us <= TARGET_US_PER_SAMPLE and mem_late <= mem_early + 512,
+    }
+
+
+def batch_200s() -> dict[str, Any]:
+    """``measure_limit_cycle`` on 200 s at 200 Hz (what ``lcsim simulate`` measures)."""
+    n = 40_001
+    t, x = _signal(n, 0.005, seed=1)
+    ta, xa = np.asarray(t), np.asarray(x)
+    start = time.perf_counter()
+    res = measure_limit_cycle(ta, xa)
+    seconds = time.perf_counter() - start
+    return {
+        "name": "batch_200s",
+        "target": "measure a 200 s, 200 Hz run (reported; no fixed goal in the issue)",
+        "samples": n,
+        "seconds": seconds,
+        "detected": res.detected,
+    }
+
+
+BENCHMARKS: list[Callable[[], dict[str, Any]]] = [detector_per_sample, batch_200s]
