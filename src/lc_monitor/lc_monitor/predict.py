@@ -1,0 +1,719 @@
+"""Limit-cycle prediction: every solution of ``G(jw) N(A, w) = -1`` in a box, with stability.
+
+Method
+------
+1. Scan: ``Phi(A, w) = 1 + G(jw) N(A, w)`` on a log-spaced grid of the box; a grid cell whose
+   corners show sign changes of both ``Re Phi`` and ``Im Phi`` holds a candidate root.
+2. Newton in ``(ln A, ln w)`` from each candidate (Jacobian from ``dG/dw`` and the derivatives
+   of ``N``), roots outside the box dropped, duplicates merged. For a tabulated numerical DF the
+   root is then *polished* with direct evaluations of the numerical DF (not the interpolant).
+3. Stability (Loeb's criterion, generalised to ``N(A, w)``): a cycle perturbed to ``A + dA``
+   grows at the rate ``Re(ds)`` with ``Phi_A dA + Phi_s ds = 0`` and ``Phi_s = -j Phi_w``
+   (``N(A, s/j)`` continued analytically), so it is stable iff
+   ``Re(Phi_A conj(Phi_s)) = Re(j Phi_A conj(Phi_w)) > 0``. The normalised value (the sine of
+   the angle between ``Phi_A`` and ``Phi_s``) is reported as ``loeb``. For ``N(A)`` and a ``G``
+   crossing the negative real axis this is the classical rule (stable when ``-1/N`` moves out of
+   the region encircled by ``G`` as A grows).
+4. Reliability (filter hypothesis): ``filter_n = |G(jnw)|/|G(jw)|`` and the element's own
+   harmonic content ``h_n = |c_n|/|c_1|`` (n = 3, 5) give the relative size of the harmonics fed
+   back, ``r_n = filter_n h_n``; ``distortion = sqrt(r_3² + r_5²)`` and the estimate is flagged
+   ``reliable`` when ``distortion < RELIABILITY_THRESHOLD`` (0.1). The numbers are in the result.
+
+"No intersection" is a result (:class:`NoIntersection`), with a one-line reason.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import OrderedDict
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.interpolate import CubicSpline, RectBivariateSpline
+
+from lc_monitor.describing import (
+    Element,
+    _check_input,
+    make_element,
+    numerical_df,
+)
+from lc_monitor.loop import LoopModel, scenario_loops
+
+RELIABILITY_THRESHOLD = 0.1
+DEFAULT_BOX: dict[str, tuple[float, float]] = {"amplitude": (1e-5, 1.0), "omega": (0.01, 100.0)}
+
+
+# ---------------------------------------------------------------------------------------------
+# Describing-function sources
+# ---------------------------------------------------------------------------------------------
+
+
+class DFSource:
+    """``N(A, w)`` of one element for one input, with derivatives and harmonic content.
+
+    Subclasses implement :meth:`N`; derivatives default to central differences in ``ln A`` and
+    ``ln w``.
+    """
+
+    method: str = "df"
+    input: str = "position"
+    rate_independent: bool = True
+    label: str = ""
+    model: Any = None  # the steppable element, for direct evaluation and harmonics
+
+    def N(self, A: ArrayLike, omega: ArrayLike) -> NDArray[np.complex128]:
+        raise NotImplementedError
+
+    def dN(self, A: float, omega: float, rel: float = 1e-6) -> tuple[complex, complex]:
+        """``(dN/dA, dN/dw)`` at one point."""
+        fa = self.N(np.array([A * (1 + rel), A * (1 - rel)]), omega)
+        dA = complex((fa[0] - fa[1]) / (2 * rel * A))
+        if self.rate_independent and self.input == "position":
+            return dA, 0j
+        fw = self.N(A, np.array([omega * (1 + rel), omega * (1 - rel)]))
+        return dA, complex((fw[0] - fw[1]) / (2 * rel * omega))
+
+    def harmonic_ratio(self, A: float, omega: float) -> tuple[float, float] | None:
+        """``(|c3|/|c1|, |c5|/|c1|)`` of the element at ``(A, w)``, ``None`` if unknown."""
+        if self.model is None:
+            return None
+        r = numerical_df(self.model, A, omega, input=self.input, rtol=1e-6)  # type: ignore[arg-type]
+        h = r.harmonic_ratio
+        return float(h[0]), float(h[1])
+
+    def refine(self, A: float, omega: float) -> tuple[complex, complex, complex] | None:
+        """Direct (non-interpolated) ``N, dN/dA, dN/dw`` at a point, or ``None``."""
+        return None
+
+
+class AnalyticSource(DFSource):
+    """An :class:`~lc_monitor.describing.Element` with an analytic describing function."""
+
+    method = "df-analytic"
+
+    def __init__(self, element: Element, input: str = "position") -> None:
+        self.element = element
+        self.model = element
+        self.input = _check_input(input)
+        self.rate_independent = element.rate_independent
+        self.label = f"{element.name} {dict(element.params)}"
+        if element.analytic(1.0, 1.0, input=self.input) is None:  # type: ignore[arg-type]
+            raise ValueError(f"nonlinearity {element.name!r} has no analytic DF for "
+                             f"input={input!r}")
+
+    def N(self, A, omega):
+        return np.asarray(self.element.analytic(A, omega, input=self.input), complex)
+
+
+class FunctionSource(DFSource):
+    """``N`` given as a function ``fn(A, w)`` (e.g. the paper's eq. 23 as printed)."""
+
+    def __init__(self, fn: Callable[[Any, Any], Any], *, method: str, input: str = "position",
+                 rate_independent: bool = True, label: str = "", model: Any = None) -> None:
+        self.fn, self.method, self.input = fn, method, _check_input(input)
+        self.rate_independent, self.label, self.model = rate_independent, label, model
+
+    def N(self, A, omega):
+        A, omega = np.broadcast_arrays(np.asarray(A, float), np.asarray(omega, float))
+        return np.asarray(self.fn(A, omega), complex)
+
+
+class TableSource(DFSource):
+    """A numerical DF tabulated on a log grid and interpolated (complex log, cubic splines).
+
+    Rate-independent models are tabulated in ``A`` only; their velocity-input DF follows exactly
+    from the position one, ``N_v(A, w) = N_x(A/w) / (j w)``.
+    """
+
+    method = "df-numerical"
+
+    def __init__(self, model: Any, input: str, amplitudes: NDArray[np.float64],
+                 omegas: NDArray[np.float64] | None, *, rtol: float = 1e-7) -> None:
+        self.model = model
+        self.input = _check_input(input)
+        self.rate_independent = bool(getattr(model, "rate_independent", False))
+        self.label = f"{getattr(model, 'name', type(model).__name__)} (numerical DF)"
+        self.rtol = rtol
+        t0 = time.perf_counter()
+        self._via_position = self.rate_independent and self.input == "velocity"
+        inp = "position" if self._via_position or self.rate_independent else self.input
+        if self.rate_independent:
+            self.amplitudes = np.asarray(amplitudes, float)
+            r = numerical_df(model, self.amplitudes, 1.0, input=inp, rtol=rtol)
+            self.table = r.N
+            self._harm = r.harmonic_ratio
+            self.periodic = bool(np.all(r.periodic))
+            self._spl = self._fit1(self.amplitudes, r.N)
+        else:
+            assert omegas is not None
+            self.amplitudes = np.asarray(amplitudes, float)
+            self.omegas = np.asarray(omegas, float)
+            AA, WW = np.meshgrid(self.amplitudes, self.omegas, indexing="ij")
+            r = numerical_df(model, AA, WW, input=inp, rtol=rtol)
+            self.table = r.N
+            self._harm = r.harmonic_ratio
+            self.periodic = bool(np.all(r.periodic))
+            L = np.log(r.N)
+            ph = np.unwrap(np.unwrap(L.imag, axis=0), axis=1)
+            la, lw = np.log(self.amplitudes), np.log(self.omegas)
+            self._spl2 = (RectBivariateSpline(la, lw, L.real), RectBivariateSpline(la, lw, ph))
+        self.build_time = time.perf_counter() - t0
+
+    @staticmethod
+    def _fit1(A: NDArray[np.float64], N: NDArray[np.complex128]):
+        if np.all(np.abs(N) > 0):
+            L = np.log(N)
+            return ("log", CubicSpline(np.log(A), L.real), CubicSpline(np.log(A), np.unwrap(L.imag)))
+        return ("lin", CubicSpline(np.log(A), N.real), CubicSpline(np.log(A), N.imag))
+
+    def _n1(self, A):
+        kind, sr, si = self._spl
+        la = np.log(np.clip(A, self.amplitudes[0], self.amplitudes[-1]))
+        if kind == "log":
+            return np.exp(sr(la) + 1j * si(la))
+        return sr(la) + 1j * si(la)
+
+    def N(self, A, omega):
+        A, omega = np.broadcast_arrays(np.asarray(A, float), np.asarray(omega, float))
+        if self.rate_independent:
+            if self._via_position:
+                return self._n1(A / omega) / (1j * omega)
+            return self._n1(A)
+        la = np.log(np.clip(A, self.amplitudes[0], self.amplitudes[-1]))
+        lw = np.log(np.clip(omega, self.omegas[0], self.omegas[-1]))
+        sr, si = self._spl2
+        return np.exp(sr.ev(la, lw) + 1j * si.ev(la, lw))
+
+    def covers(self, A: float, omega: float) -> bool:
+        """Whether ``(A, w)`` lies inside the tabulated range."""
+        a = A / omega if self._via_position else A
+        ok = self.amplitudes[0] <= a <= self.amplitudes[-1]
+        if not self.rate_independent:
+            ok = ok and self.omegas[0] <= omega <= self.omegas[-1]
+        return bool(ok)
+
+    def refine(self, A: float, omega: float, rel: float = 1e-5):
+        pts_A = np.array([A, A * (1 + rel), A * (1 - rel), A, A])
+        pts_w = np.array([omega, omega, omega, omega * (1 + rel), omega * (1 - rel)])
+        if self.rate_independent and self.input == "position":
+            pts_A, pts_w = pts_A[:3], np.ones(3)
+        r = numerical_df(self.model, pts_A, pts_w, input=self.input, rtol=min(self.rtol, 1e-8))
+        n = r.N
+        dA = (n[1] - n[2]) / (2 * rel * A)
+        dW = 0j if n.size == 3 else (n[3] - n[4]) / (2 * rel * omega)
+        return complex(n[0]), complex(dA), complex(dW)
+
+
+_TABLES: OrderedDict[tuple, TableSource] = OrderedDict()
+_TABLES_MAX = 16  # bounded memory: a table is ~10^4 complex numbers plus splines
+
+
+def table_source(model: Any, input: str, box: dict[str, tuple[float, float]], *,
+                 per_decade: int = 12, rtol: float = 1e-7) -> TableSource:
+    """The tabulated DF of ``model`` for ``input`` covering ``box`` (cached by parameters).
+
+    The cache key is the model name and full parameter set, the input and the grid, so a gain
+    change (which changes only ``G``) re-uses the table.
+    """
+    a_lo, a_hi = box["amplitude"]
+    w_lo, w_hi = box["omega"]
+    rate_ind = bool(getattr(model, "rate_independent", False))
+    if input == "velocity" and not rate_ind:
+        a_lo, a_hi = a_lo * w_lo, a_hi * w_hi
+    if input == "velocity" and rate_ind:
+        pass  # tabulated in position amplitude A/w, which the box already gives
+    key = (getattr(model, "name", type(model).__name__),
+           tuple(sorted(dict(getattr(model, "params", {})).items())), input if not rate_ind
+           else "position", a_lo, a_hi, None if rate_ind else (w_lo, w_hi), per_decade, rtol)
+    if key in _TABLES:
+        _TABLES.move_to_end(key)
+        return _TABLES[key] if _TABLES[key].input == input else _retag(_TABLES[key], input)
+    na = max(8, int(math.ceil(per_decade * math.log10(a_hi / a_lo))) + 1)
+    amps = np.geomspace(a_lo / 1.05, a_hi * 1.05, na)
+    omegas = None
+    if not rate_ind:
+        nw = max(6, int(math.ceil(per_decade * 0.75 * math.log10(w_hi / w_lo))) + 1)
+        omegas = np.geomspace(w_lo / 1.05, w_hi * 1.05, nw)
+    src = TableSource(model, "position" if rate_ind else input, amps, omegas, rtol=rtol)
+    _TABLES[key] = src
+    while len(_TABLES) > _TABLES_MAX:
+        _TABLES.popitem(last=False)
+    return src if src.input == input else _retag(src, input)
+
+
+def _retag(src: TableSource, input: str) -> TableSource:
+    """A velocity-input view of a rate-independent position table (shares the data)."""
+    view = object.__new__(TableSource)
+    view.__dict__.update(src.__dict__)
+    view.input = input
+    view._via_position = src.rate_independent and input == "velocity"
+    return view
+
+
+# ---------------------------------------------------------------------------------------------
+# Results
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LimitCycleEstimate:
+    """One predicted limit cycle (a solution of ``1 + G(jw) N(A, w) = 0``)."""
+
+    amplitude: float
+    """Amplitude of the element's input (m for position input, m/s for velocity input)."""
+    omega: float
+    """Angular frequency [rad/s]."""
+    period: float
+    """``2 pi / omega`` [s]."""
+    stable: bool
+    """Loeb criterion verdict."""
+    reliable: bool
+    """Filter hypothesis satisfied (``distortion < RELIABILITY_THRESHOLD``)."""
+    method: str
+    """``df-analytic``, ``df-numerical``, ``df-paper-eq23`` ..."""
+    input: str
+    """``"position"`` or ``"velocity"``."""
+    position_amplitude: float
+    """Position amplitude [m] (``amplitude / omega`` for velocity input)."""
+    loeb: float
+    """Normalised Loeb value in [-1, 1]; > 0 stable."""
+    N: complex
+    G: complex
+    residual: float
+    """``|1 + G N|`` at the reported point."""
+    filter_3: float
+    filter_5: float
+    harmonic_3: float
+    harmonic_5: float
+    distortion: float
+    label: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable dict (complex numbers as ``[re, im]``)."""
+        d = asdict(self)
+        for k in ("N", "G"):
+            d[k] = [float(d[k].real), float(d[k].imag)]
+        for k, v in list(d.items()):
+            if isinstance(v, float) and not math.isfinite(v):
+                d[k] = None
+        return d
+
+
+@dataclass(frozen=True)
+class NoIntersection:
+    """No solution of ``1 + G N = 0`` in the box, with a one-line reason."""
+
+    method: str
+    input: str
+    reason: str
+    closest_amplitude: float
+    closest_omega: float
+    closest_residual: float
+    label: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable dict."""
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class PredictionResult:
+    """All predictions of a scenario (or of one G/N pair)."""
+
+    scenario: str
+    estimates: tuple[LimitCycleEstimate, ...]
+    no_intersection: tuple[NoIntersection, ...]
+    box: dict[str, tuple[float, float]]
+    loops: dict[str, LoopModel] = field(repr=False, default_factory=dict)
+    sources: tuple[DFSource, ...] = field(repr=False, default=())
+    elapsed: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"scenario", "predictions": [...], "no_intersection": [...], "box", ...}``."""
+        return {
+            "scenario": self.scenario,
+            "predictions": [e.to_dict() for e in self.estimates],
+            "no_intersection": [n.to_dict() for n in self.no_intersection],
+            "box": {k: list(v) for k, v in self.box.items()},
+            "loops": {k: v.to_dict() for k, v in self.loops.items()},
+            "elapsed": self.elapsed,
+        }
+
+
+# ---------------------------------------------------------------------------------------------
+# Root finding
+# ---------------------------------------------------------------------------------------------
+
+
+def _check_box(box: dict[str, tuple[float, float]]) -> dict[str, tuple[float, float]]:
+    out = {}
+    for key in ("amplitude", "omega"):
+        if key not in box:
+            raise ValueError(f"box needs '{key}': [lo, hi], got box={box!r}")
+        lo, hi = (float(v) for v in box[key])
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+            raise ValueError(f"box.{key} must satisfy 0 < lo < hi (non-empty), got "
+                             f"box.{key}=[{lo}, {hi}]")
+        out[key] = (lo, hi)
+    return out
+
+
+_QUADRANTS = {
+    (True, True): "upper-right quadrant",
+    (False, True): "upper-left quadrant",
+    (False, False): "lower-left quadrant",
+    (True, False): "lower-right quadrant",
+}
+
+
+def _quadrants(z: NDArray[np.complex128]) -> set[tuple[bool, bool]]:
+    z = z[np.isfinite(z)]
+    scale = np.max(np.abs(z)) if z.size else 0.0
+    keep = np.abs(z) > 1e-9 * max(scale, 1e-300)
+    z = z[keep]
+    return {(bool(r > 0), bool(i > 0)) for r, i in zip(z.real, z.imag, strict=True)}
+
+
+def find_limit_cycles(
+    G: LoopModel,
+    source: DFSource,
+    box: dict[str, tuple[float, float]],
+    *,
+    n_amplitude: int = 160,
+    n_omega: int = 240,
+    polish: bool = True,
+) -> tuple[list[LimitCycleEstimate], NoIntersection | None]:
+    """All solutions of ``1 + G(jw) N(A, w) = 0`` with ``A`` (position amplitude) and ``w`` in box.
+
+    Parameters
+    ----------
+    G
+        The linear part for the source's input.
+    source
+        The describing function.
+    box
+        ``{"amplitude": (lo, hi), "omega": (lo, hi)}``; the amplitude is the *position* amplitude
+        (for velocity input the element sees ``w A``), so both inputs are searched over the same
+        motions.
+    n_amplitude, n_omega
+        Scan grid size (log-spaced).
+    polish
+        Re-solve with direct numerical DF evaluations when the source is a table.
+
+    Returns
+    -------
+    (estimates, no_intersection)
+        ``no_intersection`` is ``None`` when at least one root was found.
+
+    Raises
+    ------
+    ValueError
+        On an empty or invalid box.
+    """
+    box = _check_box(box)
+    if G.input != source.input:
+        raise ValueError(f"G is for input={G.input!r} but the DF for input={source.input!r}")
+    vel = source.input == "velocity"
+    la = np.linspace(*np.log(box["amplitude"]), n_amplitude)
+    lw = np.linspace(*np.log(box["omega"]), n_omega)
+    if G.dt is not None:  # stay below the Nyquist frequency of a sampled loop
+        lw = lw[lw < math.log(0.999 * G.nyquist_omega)]
+        if lw.size < 2:
+            raise ValueError("box.omega lies above the Nyquist frequency of the sampled loop")
+    Xg, Wg = np.exp(la)[:, None], np.exp(lw)[None, :]
+    Ain = Xg * Wg if vel else np.broadcast_to(Xg, (la.size, lw.size))
+    Nn = source.N(Ain, np.broadcast_to(Wg, Ain.shape))
+    Gw = G(np.exp(lw))
+    Phi = 1.0 + Gw[None, :] * Nn
+
+    def sign_change(f):
+        s = np.sign(f)
+        c = np.stack([s[:-1, :-1], s[1:, :-1], s[:-1, 1:], s[1:, 1:]])
+        return (c.max(axis=0) > 0) & (c.min(axis=0) < 0)
+
+    cand = np.argwhere(sign_change(Phi.real) & sign_change(Phi.imag))
+
+    def phi_and_jac(u, v, direct=False):
+        X, w = math.exp(u), math.exp(v)
+        A = X * w if vel else X
+        g, dg = complex(G(w)), complex(G.derivative(w))
+        ref = source.refine(A, w) if direct else None
+        if ref is not None:
+            n, nA, nW = ref
+        else:
+            n = complex(source.N(A, w))
+            nA, nW = source.dN(A, w)
+        # d/du at fixed v: dA/du = A; d/dv: dw/dv = w and, for velocity input, dA/dv = A too.
+        phi = 1.0 + g * n
+        phi_u = g * nA * A
+        phi_v = (dg * n + g * nW) * w + (g * nA * A if vel else 0.0)
+        return phi, phi_u, phi_v, n, g
+
+    roots: list[tuple[float, float]] = []
+    du, dv = la[1] - la[0], lw[1] - lw[0]
+    for i, j in cand:
+        u, v = la[i] + 0.5 * du, lw[j] + 0.5 * dv
+        ok = False
+        for _ in range(60):
+            phi, pu, pv, _, _ = phi_and_jac(u, v)
+            J = np.array([[pu.real, pv.real], [pu.imag, pv.imag]])
+            try:
+                step = np.linalg.solve(J, [-phi.real, -phi.imag])
+            except np.linalg.LinAlgError:
+                break
+            lim = 4.0 * max(du, dv)
+            nrm = float(np.hypot(*step))
+            if nrm > lim:
+                step = step * (lim / nrm)
+            u, v = u + step[0], v + step[1]
+            if nrm < 1e-13:
+                ok = True
+                break
+        if not ok and abs(phi_and_jac(u, v)[0]) > 1e-9:
+            continue
+        roots.append((u, v))
+    # Polish with direct evaluations (tables), then deduplicate and keep those in the box.
+    out_roots: list[tuple[float, float]] = []
+    for u, v in roots:
+        if polish and isinstance(source, TableSource):
+            for _ in range(6):
+                phi, pu, pv, _, _ = phi_and_jac(u, v, direct=True)
+                J = np.array([[pu.real, pv.real], [pu.imag, pv.imag]])
+                step = np.linalg.solve(J, [-phi.real, -phi.imag])
+                u, v = u + step[0], v + step[1]
+                if float(np.hypot(*step)) < 1e-11:
+                    break
+        eps = 1e-9
+        if not (la[0] - eps <= u <= la[-1] + eps and lw[0] - eps <= v <= lw[-1] + eps):
+            continue
+        if any(abs(u - a) < 1e-6 and abs(v - b) < 1e-6 for a, b in out_roots):
+            continue
+        out_roots.append((u, v))
+    estimates = []
+    for u, v in sorted(out_roots):
+        direct = polish and isinstance(source, TableSource)
+        phi, pu, pv, n, g = phi_and_jac(u, v, direct=direct)
+        # Loeb: stable iff Re(Phi_A conj(Phi_s)) > 0 with Phi_s = -j Phi_w; in (ln A, ln w) the
+        # positive factors A and w do not change the sign. For velocity input Phi_v carries
+        # dA/dv = A; the amplitude perturbation at fixed w is Phi_u.
+        pw = pv - (pu if vel else 0.0)
+        s_val = (pu * 1j * np.conj(pw)).real
+        loeb = float(s_val / max(abs(pu) * abs(pw), 1e-300))
+        X, w = math.exp(u), math.exp(v)
+        A = X * w if vel else X
+        g1 = abs(g)
+        w3, w5 = 3 * w, 5 * w
+        f3 = float(abs(G(w3)) / g1) if w3 < G.nyquist_omega else math.inf
+        f5 = float(abs(G(w5)) / g1) if w5 < G.nyquist_omega else math.inf
+        hr = source.harmonic_ratio(A, w)
+        h3, h5 = (math.nan, math.nan) if hr is None else hr
+        dist = math.hypot(f3 * h3, f5 * h5) if hr is not None else math.nan
+        estimates.append(LimitCycleEstimate(
+            amplitude=A, omega=w, period=2 * math.pi / w, stable=loeb > 0,
+            reliable=bool(math.isfinite(dist) and dist < RELIABILITY_THRESHOLD),
+            method=source.method, input=source.input, position_amplitude=X, loeb=loeb,
+            N=complex(n), G=complex(g), residual=float(abs(phi)), filter_3=f3, filter_5=f5,
+            harmonic_3=h3, harmonic_5=h5, distortion=dist, label=source.label,
+        ))
+    if estimates:
+        return estimates, None
+    k = np.unravel_index(np.argmin(np.abs(Phi)), Phi.shape)
+    ca, cw = float(np.exp(la[k[0]])), float(np.exp(lw[k[1]]))
+    inv = -1.0 / Nn[np.abs(Nn) > 0]
+    qn, qg = _quadrants(inv.ravel()), _quadrants(Gw)
+    name = "G_x" if source.input == "position" else "G_v"
+    wr = f"w in [{math.exp(lw[0]):.3g}, {math.exp(lw[-1]):.3g}] rad/s"
+    if not qn:
+        reason = "N is zero over the whole box (the element never responds), so 1 + G N != 0"
+    elif not (qn & qg):
+        where = " and ".join(sorted(_QUADRANTS[q] for q in qn))
+        reason = (f"{name}(jw) never enters the {where} where -1/N lies "
+                  f"({wr}, A in [{box['amplitude'][0]:.3g}, {box['amplitude'][1]:.3g}] m)")
+    else:
+        reason = (f"{name}(jw) and -1/N share a quadrant but do not cross in the box; closest "
+                  f"|1+GN| = {float(np.abs(Phi[k])):.3g} at A = {ca:.4g} m, w = {cw:.4g} rad/s")
+    return [], NoIntersection(method=source.method, input=source.input, reason=reason,
+                              closest_amplitude=ca, closest_omega=cw,
+                              closest_residual=float(np.abs(Phi[k])), label=source.label)
+
+
+# ---------------------------------------------------------------------------------------------
+# Scenarios
+# ---------------------------------------------------------------------------------------------
+
+
+def scenario_sources(scenario: Any, inputs: Sequence[str], box: dict[str, tuple[float, float]],
+                     *, paper_eq23: bool = True) -> list[DFSource]:
+    """The describing functions to try for a scenario (numerical, analytic, the paper's eq. 23)."""
+    if getattr(scenario, "nonlinearity", None) is not None:
+        name, params = scenario.nonlinearity
+        el = make_element(name, **params)
+        if el.analytic(1.0, 1.0, input="position") is not None:
+            return [AnalyticSource(el, "position")]
+        return [table_source(el, "position", box)]
+    model = scenario.make_friction()
+    out: list[DFSource] = []
+    for inp in inputs:
+        out.append(table_source(model, inp, box))
+    if paper_eq23 and getattr(model, "name", "") == "paper" and "position" in inputs:
+        from lc_monitor import paper_df
+
+        p = dict(model.params)
+        out.append(FunctionSource(
+            lambda A, w: paper_df.eq23_printed(A, F_s=p["F_s"], Z_b=p["Z_b"], out_of_range="nan"),
+            method="df-paper-eq23", input="position", rate_independent=True,
+            label="paper eq. 23 as printed", model=model))
+    return out
+
+
+def predict_scenario(scenario: Any, *, inputs: Sequence[str] = ("position", "velocity"),
+                     sampled: bool = False, box: dict[str, tuple[float, float]] | None = None,
+                     paper_eq23: bool = True, polish: bool = True) -> PredictionResult:
+    """Predict the limit cycles of a scenario with every applicable describing function.
+
+    Parameters
+    ----------
+    scenario
+        A :class:`lc_monitor.scenario.Scenario` (mass + PID + friction, or a textbook
+        ``linear_plant`` + ``nonlinearity``).
+    inputs
+        Friction inputs to analyse (``"position"``, ``"velocity"``); a textbook case has one.
+    sampled
+        Use the sampled controller (ZOH, discrete PID at the control period).
+    box
+        Search box (position amplitude [m], omega [rad/s]); default the scenario's ``box`` or
+        :data:`DEFAULT_BOX`.
+    paper_eq23
+        For the ``paper`` model, also solve with the paper's eq. 23 as printed.
+    polish
+        Polish table roots with direct numerical DF evaluations.
+
+    Returns
+    -------
+    PredictionResult
+
+    Raises
+    ------
+    ValueError
+        On an unknown input, an empty box, or an invalid scenario.
+
+    Examples
+    --------
+    >>> from lc_monitor.scenario import load_scenario
+    >>> r = predict_scenario(load_scenario("textbook-saturation"))
+    >>> e = r.estimates[0]
+    >>> round(e.amplitude, 3), round(e.omega, 3), e.stable
+    (3.344, 1.414, True)
+    """
+    t0 = time.perf_counter()
+    for inp in inputs:
+        _check_input(inp)
+    if not inputs:
+        raise ValueError("inputs must name at least one of 'position', 'velocity', got inputs=()")
+    bx = _check_box(box or getattr(scenario, "box", None) or DEFAULT_BOX)
+    textbook = getattr(scenario, "linear_plant", None) is not None
+    loops = scenario_loops(scenario, inputs=("position",) if textbook else tuple(inputs),
+                           sampled=sampled)
+    sources = scenario_sources(scenario, tuple(loops), bx, paper_eq23=paper_eq23)
+    estimates: list[LimitCycleEstimate] = []
+    misses: list[NoIntersection] = []
+    for src in sources:
+        est, miss = find_limit_cycles(loops[src.input], src, bx, polish=polish)
+        estimates.extend(est)
+        if miss is not None:
+            misses.append(miss)
+    return PredictionResult(
+        scenario=getattr(scenario, "name", ""), estimates=tuple(estimates),
+        no_intersection=tuple(misses), box=bx, loops=loops, sources=tuple(sources),
+        elapsed=time.perf_counter() - t0,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Plot
+# ---------------------------------------------------------------------------------------------
+
+
+def plot_prediction(result: PredictionResult, path: str | None = None, *, ax: Any = None,
+                    input: str | None = None, n_marks: int = 6) -> Any:
+    """Nyquist plot of ``G`` with the ``-1/N`` locus (amplitude marks) and the intersections.
+
+    Parameters
+    ----------
+    result
+        From :func:`predict_scenario`.
+    path
+        Save the figure there (PNG/SVG by extension) when given.
+    ax
+        Draw into this matplotlib axes instead of a new figure.
+    input
+        Only this input's loop and loci (default: all, one subplot per input).
+    n_marks
+        Amplitude marks per locus.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import matplotlib
+
+    if ax is None and path is not None:
+        matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    inputs = [input] if input else list(result.loops)
+    if ax is None:
+        fig, axes = plt.subplots(1, len(inputs), figsize=(6.4 * len(inputs), 5.6), squeeze=False)
+        axes = list(axes[0])
+    else:
+        fig, axes = ax.figure, [ax]
+    w_lo, w_hi = result.box["omega"]
+    a_lo, a_hi = result.box["amplitude"]
+    for a_, inp in zip(axes, inputs, strict=False):
+        G = result.loops[inp]
+        w = np.geomspace(w_lo, min(w_hi, 0.999 * G.nyquist_omega), 800)
+        g = G(w)
+        a_.plot(g.real, g.imag, "k-", lw=1.5, label=f"{G.label}")
+        pts = [e for e in result.estimates if e.input == inp]
+        extent = [np.abs(g)]
+        for src in (s for s in result.sources if s.input == inp):
+            ws = sorted({e.omega for e in pts if e.method == src.method}) or [math.sqrt(w_lo * w_hi)]
+            for wv in ws[:3]:
+                X = np.geomspace(a_lo, a_hi, 400)
+                A = X * wv if inp == "velocity" else X
+                n = src.N(A, np.full_like(A, wv))
+                loc = -1.0 / n
+                ok = np.isfinite(loc)
+                lab = f"-1/N {src.method}" + ("" if src.rate_independent else f" (w={wv:.3g})")
+                (line,) = a_.plot(loc.real[ok], loc.imag[ok], "--", lw=1.2, label=lab)
+                marks = np.geomspace(a_lo, a_hi, n_marks)
+                nm = src.N(marks * wv if inp == "velocity" else marks, np.full(n_marks, wv))
+                lm = -1.0 / nm
+                a_.plot(lm.real, lm.imag, "o", ms=3, color=line.get_color())
+                for xm, z in zip(marks, lm, strict=True):
+                    if np.isfinite(z):
+                        a_.annotate(f"A={xm:.2g}", (z.real, z.imag), fontsize=7,
+                                    color=line.get_color())
+        for e in pts:
+            z = e.G
+            a_.plot(z.real, z.imag, "s", ms=7, mfc="none", mec="red" if e.stable else "blue")
+            a_.annotate(f"{e.method}: A={e.position_amplitude:.4g} m, w={e.omega:.4g}\n"
+                        f"{'stable' if e.stable else 'unstable'}"
+                        f"{'' if e.reliable else ', unreliable'}",
+                        (z.real, z.imag), fontsize=8, xytext=(6, 6), textcoords="offset points")
+        r = float(np.nanmax(np.concatenate(extent))) * 1.2 or 1.0
+        a_.set_xlim(-r, r)
+        a_.set_ylim(-r, r)
+        a_.axhline(0, color="0.8", lw=0.8)
+        a_.axvline(0, color="0.8", lw=0.8)
+        a_.set_xlabel("Re")
+        a_.set_ylabel("Im")
+        a_.set_title(f"{result.scenario}: {inp} input")
+        a_.legend(fontsize=7, loc="best")
+    if path is not None:
+        fig.savefig(path, dpi=120, bbox_inches="tight")
+    return fig
