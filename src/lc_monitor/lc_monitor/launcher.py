@@ -1,0 +1,362 @@
+"""Process launcher behind ``lcsim run``, the DDS tests and the ROS benchmark.
+
+Three pieces, all free of rclpy:
+
+- :class:`DomainLease` allocates a ``ROS_DOMAIN_ID`` no other run on this host is using: one
+  ``flock``-ed lock file per id. The lock dies with the process that holds it, so a crashed run
+  never leaks an id. ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` does *not* separate two runs on
+  one host (measured, see ROS-NOTES), distinct domain ids do.
+- :func:`resolve_executable` finds an executable the way ``ros2 run`` does: the package prefix
+  from the ament index plus ``lib/<pkg>/<exe>``.
+- :class:`ProcessGroup` starts node processes, each in its own session (so a Ctrl-C in the
+  terminal reaches only us, and we decide how to stop them), and stops them by SIGINT to each
+  process group, escalating to SIGTERM and SIGKILL, and reaps every child (PID 1 here does not).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import fcntl
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+# Fast DDS computes its UDP ports from the domain id; ids above 101 collide with the ephemeral
+# range on Linux. 0 is the default everyone else uses, so we never hand it out.
+DOMAIN_MIN = 1
+DOMAIN_MAX = 101
+# Queue depth for joint_states readers that must not lose a sample (reliable, keep-last).
+STATE_QOS_DEPTH = 1000
+
+
+def lock_dir() -> Path:
+    """Directory holding one lock file per ROS domain id (shared by every user of the host)."""
+    default = Path(tempfile.gettempdir()) / "lcsim-domains"
+    path = Path(os.environ.get("LCSIM_DOMAIN_LOCK_DIR", default))
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+class DomainLease:
+    """Exclusive use of one ``ROS_DOMAIN_ID`` on this host while the lease is held.
+
+    Parameters
+    ----------
+    domain_id : int or None
+        A specific id to take (``ValueError`` if it is outside 0..232), or None to pick a free one
+        in ``DOMAIN_MIN..DOMAIN_MAX`` at random (seeded by ``seed`` if given).
+    wait : bool
+        For a specific id held by someone else: wait for it (True) or raise (False).
+    seed : int or None
+        Seed for the order in which free ids are tried.
+
+    Raises
+    ------
+    ValueError
+        Bad ``domain_id``.
+    RuntimeError
+        No free id (or the requested id is busy and ``wait`` is False).
+
+    Example
+    -------
+    >>> with DomainLease() as lease:            # doctest: +SKIP
+    ...     env = {**os.environ, "ROS_DOMAIN_ID": str(lease.domain_id)}
+    """
+
+    def __init__(self, domain_id: int | None = None, *, wait: bool = False,
+                 seed: int | None = None) -> None:
+        self._fd: int | None = None
+        self.domain_id: int = -1
+        if domain_id is not None:
+            if isinstance(domain_id, bool) or not isinstance(domain_id, int) \
+                    or not 0 <= domain_id <= 232:
+                raise ValueError(f"domain_id must be an integer in 0..232, got {domain_id!r}")
+            if not self._try(domain_id, blocking=wait):
+                raise RuntimeError(f"ROS_DOMAIN_ID {domain_id} is in use by another lcsim run")
+            return
+        ids = list(range(DOMAIN_MIN, DOMAIN_MAX + 1))
+        # Random order: concurrent starters rarely contend for the same lock.
+        random.Random(seed if seed is not None else os.getpid() ^ time.monotonic_ns()).shuffle(ids)
+        for candidate in ids:
+            if self._try(candidate, blocking=False):
+                return
+        raise RuntimeError(f"no free ROS_DOMAIN_ID in {DOMAIN_MIN}..{DOMAIN_MAX}")
+
+    def _try(self, domain_id: int, *, blocking: bool) -> bool:
+        fd = os.open(lock_dir() / f"domain-{domain_id}.lock", os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX if blocking else fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as err:
+            os.close(fd)
+            if err.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                return False
+            raise
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self._fd = fd
+        self.domain_id = domain_id
+        return True
+
+    def release(self) -> None:
+        """Give the id back (idempotent)."""
+        if self._fd is not None:
+            with contextlib.suppress(OSError):
+                fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = None
+
+    @property
+    def held(self) -> bool:
+        """True while the lease is held."""
+        return self._fd is not None
+
+    def __enter__(self) -> DomainLease:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+    def __del__(self) -> None:
+        self.release()
+
+
+def ament_prefixes() -> list[str]:
+    """The prefixes on ``AMENT_PREFIX_PATH``, in search order."""
+    return [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+
+
+def package_prefix(package: str) -> Path:
+    """The install prefix of ``package`` from the ament index (like ``get_package_prefix``).
+
+    Raises
+    ------
+    ValueError
+        The package is not in the ament index of any prefix on ``AMENT_PREFIX_PATH``.
+    """
+    for prefix in ament_prefixes():
+        marker = Path(prefix) / "share" / "ament_index" / "resource_index" / "packages" / package
+        if marker.is_file():
+            return Path(prefix)
+    raise ValueError(
+        f"package must be in the ament index, got package={package!r} "
+        f"(AMENT_PREFIX_PATH={os.environ.get('AMENT_PREFIX_PATH', '')!r}; source setup.sh)")
+
+
+def resolve_executable(package: str, executable: str) -> Path:
+    """Resolve ``ros2 run PACKAGE EXECUTABLE``: ``<prefix>/lib/<package>/<executable>``.
+
+    Raises
+    ------
+    ValueError
+        Unknown package, or no such executable file in it.
+    """
+    path = package_prefix(package) / "lib" / package / executable
+    if not (path.is_file() and os.access(path, os.X_OK)):
+        raise ValueError(f"executable must exist in lib/{package}, got executable={executable!r} "
+                         f"({path} is missing or not executable; run `make build`)")
+    return path
+
+
+def has_executable(package: str, executable: str) -> bool:
+    """True if :func:`resolve_executable` would succeed."""
+    try:
+        resolve_executable(package, executable)
+    except ValueError:
+        return False
+    return True
+
+
+@dataclass
+class NodeProcess:
+    """One started OS process and where its output goes."""
+
+    name: str
+    argv: list[str]
+    popen: subprocess.Popen[bytes]
+    log_path: Path | None
+    _log: IO[bytes] | None = field(default=None, repr=False)
+
+    @property
+    def pid(self) -> int:
+        """OS process id (also its process group id: each runs in its own session)."""
+        return self.popen.pid
+
+    def alive(self) -> bool:
+        """True while the process has not exited."""
+        return self.popen.poll() is None
+
+    def returncode(self) -> int | None:
+        """Exit code, None while running (negative: killed by that signal)."""
+        return self.popen.poll()
+
+
+def _signal_group(pgid: int, sig: int) -> None:
+    with contextlib.suppress(ProcessLookupError, PermissionError):
+        os.killpg(pgid, sig)
+
+
+class ProcessGroup:
+    """Start ROS node processes on one domain and stop all of them cleanly.
+
+    Parameters
+    ----------
+    domain_id : int
+        ``ROS_DOMAIN_ID`` for every process.
+    log_dir : path or None
+        Where each process's stdout+stderr go (``<name>.log``); None: inherit ours.
+    env : mapping or None
+        Extra environment variables.
+
+    Notes
+    -----
+    Each child gets ``start_new_session=True``, so it is the leader of its own process group and
+    ``os.killpg(pid, SIGINT)`` reaches it and any children it spawns; rclpy turns SIGINT into a
+    clean shutdown (no ``/dev/shm`` leftovers, unlike SIGKILL).
+    """
+
+    def __init__(self, domain_id: int, *, log_dir: str | Path | None = None,
+                 env: Mapping[str, str] | None = None) -> None:
+        self.domain_id = domain_id
+        self.log_dir = Path(log_dir) if log_dir is not None else None
+        if self.log_dir is not None:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.env = dict(os.environ)
+        self.env.update(env or {})
+        self.env["ROS_DOMAIN_ID"] = str(domain_id)
+        # Our children must talk to each other only: drop a localhost-only setting that would not
+        # isolate anyway, and keep every child's logs beside ours.
+        self.env.setdefault("PYTHONUNBUFFERED", "1")
+        self.processes: list[NodeProcess] = []
+
+    def start(self, name: str, argv: Sequence[str]) -> NodeProcess:
+        """Start ``argv`` as process ``name`` in its own session."""
+        log_path = None
+        out: IO[bytes] | int | None = None
+        log = None
+        if self.log_dir is not None:
+            log_path = self.log_dir / f"{name}.log"
+            log = open(log_path, "ab")  # closed in stop()
+            out = log
+        popen = subprocess.Popen(
+            list(argv), env=self.env, stdin=subprocess.DEVNULL, stdout=out,
+            stderr=subprocess.STDOUT if out is not None else None, start_new_session=True)
+        proc = NodeProcess(name, list(argv), popen, log_path, log)
+        self.processes.append(proc)
+        return proc
+
+    def start_node(self, name: str, package: str, executable: str,
+                   ros_args: Sequence[str] = ()) -> NodeProcess:
+        """Start ``ros2 run package executable --ros-args ...`` resolved via the ament index."""
+        exe = resolve_executable(package, executable)
+        argv = [str(exe)]
+        if ros_args:
+            argv += ["--ros-args", *ros_args]
+        return self.start(name, argv)
+
+    def start_python(self, name: str, args: Sequence[str]) -> NodeProcess:
+        """Start ``python args...`` with our interpreter (helpers such as the ping-pong echo)."""
+        return self.start(name, [sys.executable, *args])
+
+    def stop_one(self, proc: NodeProcess, *, grace: float = 5.0) -> int | None:
+        """Stop one process: SIGINT its group, then SIGTERM, then SIGKILL; reap; return code."""
+        steps = ((signal.SIGINT, grace), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0))
+        for sig, wait in steps:
+            if proc.popen.poll() is not None:
+                break
+            _signal_group(proc.pid, sig)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                proc.popen.wait(timeout=wait)
+        # The leader may be gone while something it spawned still holds the group.
+        _signal_group(proc.pid, signal.SIGKILL)
+        rc = proc.popen.wait()
+        if proc._log is not None:
+            proc._log.close()
+            proc._log = None
+        return rc
+
+    def stop(self, *, grace: float = 5.0) -> dict[str, int | None]:
+        """Stop every process (SIGINT to all groups at once, then escalate); return exit codes."""
+        live = [p for p in self.processes if p.popen.poll() is None]
+        for p in live:
+            _signal_group(p.pid, signal.SIGINT)
+        deadline = time.monotonic() + grace
+        for p in live:
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                p.popen.wait(timeout=max(0.0, deadline - time.monotonic()))
+        codes = {}
+        for p in self.processes:
+            codes[p.name] = self.stop_one(p, grace=0.0)
+        return codes
+
+    def __iter__(self) -> Iterator[NodeProcess]:
+        return iter(self.processes)
+
+    def __enter__(self) -> ProcessGroup:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def params_file(sections: Mapping[str, Mapping[str, object]], path: str | Path) -> Path:
+    """Write a ROS 2 ``--params-file`` from ``{node: {param: value}}`` (nested dicts allowed)."""
+    import yaml  # local: only the launcher writes parameter files
+
+    doc = {node: {"ros__parameters": dict(values)} for node, values in sections.items()}
+    path = Path(path)
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
+def node_sections(sections: Mapping[str, Any], *, duration: float | None = None,
+                  realtime: bool = False, subscribers: int = 2,
+                  extra: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, dict]:
+    """The per-node parameters of a run: the scenario's sections plus run settings.
+
+    Parameters
+    ----------
+    sections : mapping
+        ``Scenario.sections`` (``{node: {"ros__parameters": {...}}}``).
+    duration : float or None
+        Sim seconds to run (the plant's ``end_time``); None runs until stopped.
+    realtime : bool
+        Wall-clock mode instead of lock-step (then nobody uses sim time).
+    subscribers : int
+        ``joint_states`` readers the lock-step plant waits for before ``t = 0``.
+    extra : mapping or None
+        More ``{node: {param: value}}`` to merge in (e.g. the recorder's section).
+
+    Raises
+    ------
+    ValueError
+        ``duration`` not positive and finite, ``subscribers`` negative.
+    """
+    import copy
+    import math
+
+    if duration is not None and not (math.isfinite(duration) and duration > 0.0):
+        raise ValueError(f"duration must be finite and > 0, got duration={duration}")
+    if subscribers < 0:
+        raise ValueError(f"subscribers must be >= 0, got subscribers={subscribers}")
+    out: dict[str, dict] = {}
+    for node in ("plant", "pid", "monitor"):
+        body = sections.get(node, {})
+        out[node] = copy.deepcopy(dict(body.get("ros__parameters", {})))
+    sim = not realtime
+    out["plant"].update(clock_mode="realtime" if realtime else "lockstep",
+                        wait_for_subscribers=int(subscribers), use_sim_time=False,
+                        end_time=float(duration) if duration is not None else 0.0)
+    out["pid"]["use_sim_time"] = sim
+    out["monitor"]["use_sim_time"] = sim
+    for node, values in (extra or {}).items():
+        out.setdefault(node, {}).update(values)
+    return out

@@ -1,0 +1,175 @@
+"""The ``pid`` node: position PID over DDS (ROS plumbing only; the law lives in pid.py).
+
+Topics (relative names)
+    ``joint_states`` (sensor_msgs/JointState, subscribed): our joint's ``position`` and
+    ``velocity``; the joint is chosen by name (``joint_name``).
+    ``joint_commands`` (sensor_msgs/JointState, published): ``effort`` = the command [N], stamped
+    with the stamp of the state it answers (what the lock-step plant waits for); ``position`` and
+    ``velocity`` are NaN (ros2_control's "no command on this interface").
+    ``reference`` (std_msgs/Float64, subscribed): a new setpoint [m]; non-finite values ignored.
+
+One update per ``joint_states`` message, exactly as the in-process loop of
+``lc_monitor.simulate``: ``dt = (ns_k - ns_{k-1}) * 1e-9`` from the integer-ns stamps, ``dt_0 = 0``,
+``measurement_rate`` = the message's velocity. Gains are parameters (control_toolbox names);
+a set is validated by building :class:`PidGains` and swapped in whole between two updates.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+from pid_controller.pid import Pid, PidGains
+
+QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                 history=HistoryPolicy.KEEP_LAST)
+WARN_THROTTLE = 2.0
+GAIN_NAMES = ("p", "i", "d", "u_clamp_min", "u_clamp_max", "antiwindup_strategy",
+              "tracking_time_constant", "derivative_on", "derivative_filter_time_constant")
+
+
+def _desc(text: str, lo: float | None = None) -> ParameterDescriptor:
+    d = ParameterDescriptor(description=text)
+    if lo is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=math.inf, step=0.0)]
+    return d
+
+
+class PidNode(Node):
+    """PID node; see the module docstring."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("pid", **kwargs)
+        d = self.declare_parameter
+        d("p", 0.0, _desc("proportional gain [N/m], >= 0", 0.0))
+        d("i", 0.0, _desc("integral gain [N/(m s)], >= 0", 0.0))
+        d("d", 0.0, _desc("derivative gain [N s/m], >= 0", 0.0))
+        d("u_clamp_min", -math.inf, _desc("lower command limit [N]"))
+        d("u_clamp_max", math.inf, _desc("upper command limit [N]"))
+        d("antiwindup_strategy", "none",
+          _desc("none, back_calculation or conditional_integration"))
+        d("tracking_time_constant", 0.0,
+          _desc("back-calculation tracking time constant [s]; 0 = control_toolbox default", 0.0))
+        d("derivative_on", "measurement", _desc("measurement (u = ... - d v) or error"))
+        d("derivative_filter_time_constant", 0.0,
+          _desc("first-order derivative filter [s]; 0 = none", 0.0))
+        d("setpoint", 0.0, _desc("position setpoint [m] (the reference topic overrides it)"))
+        d("joint_name", "joint1", _desc("joint to control in joint_states"))
+
+        self._pid = Pid(self._gains())
+        self._setpoint = float(self.get_parameter("setpoint").value)
+        self._check_setpoint(self._setpoint)
+        self._joint = str(self.get_parameter("joint_name").value)
+        self._names: list[str] = []
+        self._idx = -1
+        self._prev_ns: int | None = None
+
+        self._cmd = JointState(name=[self._joint], position=[math.nan], velocity=[math.nan],
+                               effort=[0.0])
+        self._pub = self.create_publisher(JointState, "joint_commands", QOS)
+        self.create_subscription(JointState, "joint_states", self._on_state, QOS)
+        self.create_subscription(Float64, "reference", self._on_reference, QOS)
+        self.add_on_set_parameters_callback(self._on_set)
+        self.add_post_set_parameters_callback(self._post_set)
+
+    # ---------------------------------------------------------------- parameters
+    def _gains(self, changes: Iterable[Parameter] = ()) -> PidGains:
+        vals = {n: self.get_parameter(n).value for n in GAIN_NAMES}
+        for p in changes:
+            if p.name in vals:
+                vals[p.name] = p.value
+        return PidGains(**vals)
+
+    @staticmethod
+    def _check_setpoint(value: float) -> None:
+        if not math.isfinite(float(value)):
+            raise ValueError(f"setpoint must be finite, got setpoint={value!r}")
+
+    def _on_set(self, changes: list[Parameter]) -> SetParametersResult:
+        try:
+            self._gains(changes)
+            for p in changes:
+                if p.name == "setpoint":
+                    self._check_setpoint(p.value)
+                if p.name == "joint_name" and not p.value:
+                    raise ValueError(f"joint_name must be non-empty, got joint_name={p.value!r}")
+        except (ValueError, TypeError) as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=True)
+
+    def _post_set(self, changes: list[Parameter]) -> None:
+        names = {p.name for p in changes}
+        if names & set(GAIN_NAMES):
+            self._pid.set_gains(self._gains())  # whole swap; the executor runs it between steps
+        if "setpoint" in names:
+            self._setpoint = float(self.get_parameter("setpoint").value)
+        if "joint_name" in names:
+            self._joint = str(self.get_parameter("joint_name").value)
+            self._cmd.name = [self._joint]
+            self._names, self._idx = [], -1
+
+    # ---------------------------------------------------------------- callbacks
+    def _on_reference(self, msg: Float64) -> None:
+        if not math.isfinite(msg.data):
+            self.get_logger().warning(f"non-finite reference {msg.data!r} ignored",
+                                      throttle_duration_sec=WARN_THROTTLE)
+            return
+        self._setpoint = float(msg.data)
+
+    def _on_state(self, msg: JointState) -> None:
+        names = msg.name
+        if names != self._names:  # cache the index: the name list rarely changes
+            self._names = list(names)
+            self._idx = self._names.index(self._joint) if self._joint in self._names else -1
+        i = self._idx
+        if i < 0 or i >= len(msg.position) or i >= len(msg.velocity):
+            self.get_logger().warning(f"joint_states without joint {self._joint!r}: ignored",
+                                      throttle_duration_sec=WARN_THROTTLE)
+            return
+        ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        prev = self._prev_ns
+        dt = 0.0 if prev is None else (ns - prev) * 1e-9
+        if dt < 0.0:
+            self.get_logger().warning("joint_states stamp went backwards: controller reset",
+                                      throttle_duration_sec=WARN_THROTTLE)
+            self._pid.reset()
+            dt = 0.0
+        self._prev_ns = ns
+        u = self._pid.update(self._setpoint, msg.position[i], dt,
+                             measurement_rate=msg.velocity[i])
+        cmd = self._cmd
+        cmd.header.stamp = msg.header.stamp
+        cmd.effort[0] = u
+        self._pub.publish(cmd)
+
+
+def main(args: list[str] | None = None) -> None:
+    """Console entry point ``pid``."""
+    rclpy.init(args=args)
+    node: PidNode | None = None
+    try:
+        node = PidNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as err:
+        print(f"pid: error: {err}", flush=True)
+        raise SystemExit(2) from None
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
