@@ -76,7 +76,7 @@ from numpy.typing import ArrayLike
 __all__ = ["CycleSummary", "LimitCycleDetector", "LimitCycleMeasurement", "measure_limit_cycle"]
 
 _TWO_PI = 2.0 * math.pi
-_N_MOMENTS = 9  # Taylor terms m = 0..8 for the fundamental at the true period
+_N_MOMENTS = 9  # Taylor terms m = 0..8 for the fundamental at the true period (unrolled)
 _MAX_PHASE_MISMATCH = 0.2 * _TWO_PI  # |δ T̂| beyond which c_1 is not estimated
 _WHITE_NOISE_D2 = math.sqrt(12.0 / math.pi)  # E|x_k - 2x_{k-1} + x_{k-2}| / σ for white noise
 _N_FINE = 5  # fine reversals without a coarse one that make the coarse detector rescale
@@ -328,7 +328,7 @@ class LimitCycleDetector:
         self._nb_sum = 0.0
         self._nb_n = 0
         # two zig-zag detectors: fine (noise hysteresis) and coarse (also >= a fraction of the
-        # last cycle's peak-to-peak), see _step_zigzag
+        # last cycle's peak-to-peak)
         self._fine = _ZigZag()
         self._coarse = _ZigZag()
         self._fine_ext.clear()
@@ -347,8 +347,8 @@ class LimitCycleDetector:
         self._c_max = self._c_min = 0.0
         self._c_i1 = self._c_i2 = 0.0
         self._c_that = 0.0  # T̂ used for the moments (0: none)
-        self._c_s = [0j] * _N_MOMENTS
-        self._c_g = [0j] * _N_MOMENTS  # y * u^m e^{-iω̂τ} at the last sample
+        self._c_s: tuple[complex, ...] = (0j,) * _N_MOMENTS
+        self._c_g: tuple[complex, ...] = (0j,) * _N_MOMENTS  # y u^m e^{-iω̂τ} at the last point
         self._c_y1 = 0.0
         self._c_swing = 0.0  # peak-to-peak of the cycle in progress once peak+trough seen
 
@@ -476,9 +476,9 @@ class LimitCycleDetector:
         self._c_y1 = 0.0
         last = self._history[-1] if self._history else None
         self._c_that = last.period if last is not None else 0.0
-        self._c_s = [0j] * _N_MOMENTS
+        self._c_s = (0j,) * _N_MOMENTS
         # at τ = 0: y = c - ref = 0, so all products vanish
-        self._c_g = [0j] * _N_MOMENTS
+        self._c_g = (0j,) * _N_MOMENTS
 
     def _accumulate(self, t: float, x: float) -> None:
         """Add the segment from the last accumulated point to ``(t, x)`` (trapezoid)."""
@@ -496,12 +496,24 @@ class LimitCycleDetector:
         that = self._c_that
         if that > 0.0:
             u = (t - self._c_t0) / that
-            g = y * cmath.exp(-1j * _TWO_PI * u)
-            s, gp = self._c_s, self._c_g
-            for m in range(_N_MOMENTS):
-                s[m] += half * (gp[m] + g)
-                gp[m] = g
-                g *= u
+            # unrolled m = 0..8 (the hot loop of the detector)
+            g0 = y * cmath.exp(-1j * _TWO_PI * u)
+            g1 = g0 * u
+            g2 = g1 * u
+            g3 = g2 * u
+            g4 = g3 * u
+            g5 = g4 * u
+            g6 = g5 * u
+            g7 = g6 * u
+            g8 = g7 * u
+            p0, p1, p2, p3, p4, p5, p6, p7, p8 = self._c_g
+            s0, s1, s2, s3, s4, s5, s6, s7, s8 = self._c_s
+            self._c_s = (
+                s0 + half * (p0 + g0), s1 + half * (p1 + g1), s2 + half * (p2 + g2),
+                s3 + half * (p3 + g3), s4 + half * (p4 + g4), s5 + half * (p5 + g5),
+                s6 + half * (p6 + g6), s7 + half * (p7 + g7), s8 + half * (p8 + g8),
+            )  # fmt: skip
+            self._c_g = (g0, g1, g2, g3, g4, g5, g6, g7, g8)
         self._c_y1 = y
         self._c_tl = t
 
@@ -546,7 +558,8 @@ class LimitCycleDetector:
         """Whether the cycle in progress (or the silence since the last boundary) is too long."""
         if not self._history:
             return True
-        since = self._t1 - (self._c_t0 if self._active else self._history[-1].t_start)
+        last = self._history[-1]
+        since = self._t1 - (self._c_t0 if self._active else last.t_start + last.period)
         return since > self.stale_factor * period
 
     def _min_amp(self, mean: float) -> float:
