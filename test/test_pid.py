@@ -327,3 +327,13 @@ def test_reset_clears_state() -> None:
     pid.update(1.0, 0.2, 0.1)
     pid.reset()
     np.testing.assert_array_equal(pid.get_state(), np.zeros(len(STATE_FIELDS)))
+
+
+def test_first_call_with_positive_dt_has_no_kick_and_no_integral() -> None:
+    """Without an earlier sample nothing is differenced or integrated on the first call."""
+    pid = Pid(PidGains(p=2.0, i=5.0, d=3.0))
+    assert pid.update(1.0, 0.25, 0.1) == pytest.approx(2.0 * 0.75)
+    assert pid.integral == 0.0
+    # from the second call on: integral of the held first error, backward difference
+    u = pid.update(1.0, 0.35, 0.1)
+    assert u == pytest.approx(2.0 * 0.65 + 5.0 * 0.75 * 0.1 - 3.0 * (0.35 - 0.25) / 0.1)
