@@ -88,6 +88,7 @@ def replay(
     delay: float = 0.5,
     log: Callable[[str], None] | None = None,
     max_loops: int | None = None,
+    wait_for_subscribers: float = 0.0,
 ) -> ReplayStats:
     """Publish the bag's messages (rclpy must be initialised by the caller).
 
@@ -105,6 +106,11 @@ def replay(
         Seconds to wait after creating the publishers, so subscribers can match.
     log
         Where to report skipped topics (default: stderr).
+    max_loops
+        With ``loop``: stop after this many passes (None: never).
+    wait_for_subscribers
+        Up to this many seconds, wait until every publisher has a matched subscriber before
+        ``delay`` starts (0: do not wait).
 
     Returns
     -------
@@ -121,6 +127,9 @@ def replay(
     wall_offset(0, 0, rate)  # validates rate
     if not (math.isfinite(delay) and delay >= 0):
         raise ValueError(f"delay must be finite and >= 0, got delay={delay}")
+    if not (math.isfinite(wait_for_subscribers) and wait_for_subscribers >= 0):
+        raise ValueError("wait_for_subscribers must be finite and >= 0, got "
+                         f"wait_for_subscribers={wait_for_subscribers}")
     say = log or (lambda s: print(s, file=sys.stderr))
     chosen: list[BagTopic] = []
     if topics:
@@ -148,6 +157,10 @@ def replay(
         clock_pub = node.create_publisher(Clock, CLOCK, 10)
         if bag.start_ns is None:
             return stats
+        end = time.monotonic() + wait_for_subscribers
+        while time.monotonic() < end and any(
+                p.get_subscription_count() == 0 for p in [*pubs.values(), clock_pub]):
+            time.sleep(0.05)
         time.sleep(delay)
         clock = Clock()
         t0 = time.monotonic()

@@ -32,6 +32,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--delay", type=_non_negative, default=0.5, metavar="S",
                         help="seconds to wait for subscribers before the first message "
                              "(default 0.5)")
+    parser.add_argument("--wait-for-subscribers", type=_non_negative, default=0.0, metavar="S",
+                        help="wait up to S seconds until every topic has a subscriber, then "
+                             "--delay (default 0: do not wait)")
     parser.add_argument("--recover", action="store_true",
                         help="replay a truncated recording up to its last complete chunk")
 
@@ -51,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     try:
         stats = replay(bag, rate=args.rate, loop=args.loop, topics=args.topics,
-                       delay=args.delay)
+                       delay=args.delay, wait_for_subscribers=args.wait_for_subscribers)
     finally:
         rclpy.try_shutdown()
     print(f"replayed {stats.messages} messages (+{stats.clock_messages} /clock) in "

@@ -1,0 +1,198 @@
+"""DDS: the recorder node records a live publisher (``lcsim replay`` of a bag) in sim time.
+
+Own ROS_DOMAIN_ID (a lease in the launcher's lock directory), every process in its own session,
+stopped by SIGINT/SIGTERM to its group and reaped.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import yaml
+from builtin_interfaces.msg import Time
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from lc_monitor.bag import open_bag
+from lc_monitor.recorder import BagRecorder, qos_profile
+
+pytestmark = pytest.mark.dds
+
+PERIOD_NS = 5_000_000
+SCENARIO = "# lcsim scenario 'dds-test'\nplant:\n  ros__parameters:\n    mass: 1.0\n"
+
+
+@contextlib.contextmanager
+def domain_id() -> Iterator[int]:
+    """A ROS_DOMAIN_ID no other run on this host holds (same lock files as the launcher)."""
+    try:
+        from lc_monitor.launcher import DomainLease
+    except ImportError:
+        DomainLease = None
+    if DomainLease is not None:
+        with DomainLease(seed=os.getpid()) as lease:
+            yield lease.domain_id
+        return
+    lock_dir = Path(os.environ.get("LCSIM_DOMAIN_LOCK_DIR",
+                                   Path(tempfile.gettempdir()) / "lcsim-domains"))
+    lock_dir.mkdir(parents=True, exist_ok=True)
+    ids = list(range(1, 102))
+    random.Random(os.getpid()).shuffle(ids)
+    for d in ids:
+        fd = os.open(lock_dir / f"domain-{d}.lock", os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue
+        try:
+            yield d
+        finally:
+            os.close(fd)
+        return
+    raise RuntimeError("no free ROS_DOMAIN_ID")
+
+
+class Procs:
+    """Started processes; stop() signals each group, escalates, and reaps."""
+
+    def __init__(self, env: dict[str, str], log_dir: Path) -> None:
+        self.env, self.log_dir, self.items = env, log_dir, []
+
+    def start(self, name: str, argv: list[str]) -> subprocess.Popen:
+        log = open(self.log_dir / f"{name}.log", "wb")
+        p = subprocess.Popen(argv, env=self.env, stdout=log, stderr=subprocess.STDOUT,
+                             stdin=subprocess.DEVNULL, start_new_session=True)
+        self.items.append((p, log))
+        return p
+
+    def stop(self, p: subprocess.Popen, sig: int = signal.SIGINT, timeout: float = 10.0) -> int:
+        for s, wait in ((sig, timeout), (signal.SIGKILL, 5.0)):
+            if p.poll() is not None:
+                break
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(p.pid, s)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                p.wait(timeout=wait)
+        return p.wait()
+
+    def stop_all(self) -> None:
+        for p, log in self.items:
+            self.stop(p, timeout=5.0)
+            log.close()
+
+
+def recorder_exe() -> list[str]:
+    from ament_index_python.packages import get_package_prefix
+
+    exe = Path(get_package_prefix("lc_monitor")) / "lib" / "lc_monitor" / "recorder"
+    return [str(exe)]
+
+
+def lcsim_exe() -> list[str]:
+    exe = shutil.which("lcsim")
+    return [exe] if exe else [sys.executable, "-m", "lc_monitor.cli"]
+
+
+def source_bag(folder: Path, n: int = 400) -> Path:
+    with BagRecorder(folder) as rec:
+        js = rec.add_topic("/joint_states", "sensor_msgs/msg/JointState", [qos_profile()])
+        note = rec.add_topic("/note", "std_msgs/msg/String", [qos_profile()])
+        for k in range(n):
+            ns = 1_000_000_000 + k * PERIOD_NS
+            m = JointState(name=["joint1", "joint2"], position=[0.01 * k, -1.0],
+                           velocity=[1.0, 0.0], effort=[0.5, 0.0])
+            m.header.stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
+            rec.write(js, serialize_message(m), ns)
+            if k % 40 == 0:
+                rec.write(note, serialize_message(String(data=f"k={k}")), ns)
+    return folder
+
+
+def wait_for(path: Path, text: str, timeout: float) -> None:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if path.exists() and text in path.read_text(errors="replace"):
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"{text!r} not in {path} after {timeout} s: "
+                         f"{path.read_text(errors='replace') if path.exists() else ''}")
+
+
+def start_recorder(procs: Procs, tmp: Path, name: str, **params) -> subprocess.Popen:
+    pfile = tmp / f"{name}.yaml"
+    pfile.write_text(yaml.safe_dump({"recorder": {"ros__parameters": params}}))
+    p = procs.start(name, [*recorder_exe(), "--ros-args", "--params-file", str(pfile)])
+    wait_for(tmp / f"{name}.log", "recording into", 20.0)
+    return p
+
+
+def test_recorder_records_a_live_publisher_in_sim_time(tmp_path: Path) -> None:
+    src = source_bag(tmp_path / "src")
+    original = open_bag(src)
+    with domain_id() as dom:
+        env = {**os.environ, "ROS_DOMAIN_ID": str(dom), "PYTHONUNBUFFERED": "1"}
+        env.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+        procs = Procs(env, tmp_path)
+        try:
+            rec = start_recorder(procs, tmp_path, "recorder", output=str(tmp_path / "live"),
+                                 use_sim_time=True, topics=[], scenario_yaml=SCENARIO)
+            replay = subprocess.run(
+                [*lcsim_exe(), "replay", str(src), "--rate", "2", "--wait-for-subscribers",
+                 "30", "--delay", "0.5"], env=env, capture_output=True, text=True, timeout=60)
+            assert replay.returncode == 0, replay.stderr
+            time.sleep(0.5)
+            assert procs.stop(rec, signal.SIGINT) == 0
+            # SIGTERM finishes a bag just as cleanly.
+            rec2 = start_recorder(procs, tmp_path, "recorder2", output=str(tmp_path / "term"),
+                                  topics=["/note"])
+            assert procs.stop(rec2, signal.SIGTERM) == 0
+        finally:
+            procs.stop_all()
+    live = open_bag(tmp_path / "live")
+    assert not live.truncated and live.metadata is not None
+    assert live.scenario_yaml == SCENARIO
+    for topic, cls in (("/joint_states", JointState), ("/note", String)):
+        sent = [m.data for m in original.messages([topic])]
+        got = [m.data for m in live.messages([topic])]
+        # Every message, in order, with the content sent.
+        assert [deserialize_message(d, cls) for d in got] == [
+            deserialize_message(d, cls) for d in sent], topic
+        # Raw subscription, no re-encoding: the bytes are the wire bytes, i.e. what was sent
+        # up to the trailing alignment padding DDS adds (to a multiple of 4).
+        for g, o in zip(got, sent, strict=True):
+            assert g[: len(o)] == o and set(g[len(o):]) <= {0}
+            assert len(g) % 4 == 0 and len(g) - len(o) < 4
+    # Log time is sim time: the latest /clock the recorder had when it took the message. The
+    # replay publishes each message's clock just before it, but /clock and /joint_states are
+    # separate topics, so the recorder may have seen a few more (or fewer) ticks.
+    sent_t = [m.log_time_ns for m in original.messages(["/joint_states"])]
+    got_t = [m.log_time_ns for m in live.messages(["/joint_states"])]
+    lag = [s - g for s, g in zip(sent_t, got_t, strict=True)]
+    assert all(abs(d) <= 10 * PERIOD_NS and d % PERIOD_NS == 0 for d in lag), sorted(set(lag))
+    assert sum(d == 0 for d in lag) >= len(lag) // 2
+    assert got_t == sorted(got_t)
+    assert live.topics["/clock"].message_count >= len(sent_t)
+    info = live.metadata
+    counts = {e["topic_metadata"]["name"]: e["message_count"]
+              for e in info["topics_with_message_count"]}
+    assert counts["/joint_states"] == len(sent_t) and info["message_count"] == sum(counts.values())
+    js_meta = next(e["topic_metadata"] for e in info["topics_with_message_count"]
+                   if e["topic_metadata"]["name"] == "/joint_states")
+    assert js_meta["offered_qos_profiles"][0]["reliability"] == "reliable"
+    assert js_meta["type_description_hash"].startswith("RIHS01_")
+    term = open_bag(tmp_path / "term")
+    assert not term.truncated and term.metadata is not None
