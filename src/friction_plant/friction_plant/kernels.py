@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
 # Kind ids and parameter layouts (p[...]).
@@ -27,7 +26,7 @@ STRIBECK = 1  # [F_c, F_s, v_s, delta, sigma]
 KARNOPP = 2  # [F_c, F_s, v_s, delta, sigma, Dv]
 DAHL = 3  # [sigma0, F_c, exponent]                 state [x_prev, F]
 LUGRE = 4  # [sigma0, sigma1, sigma2, F_c, F_s, v_s, delta]   state [z]
-GMS = 5  # [N, F_c, F_s, v_s, delta, sigma2, C, k_0..k_N-1, alpha_0..alpha_N-1]  state [F_i]
+GMS = 5  # [N, F_c, F_s, v_s, delta, sigma2, C, sigma1/sigma0, k_0..k_N-1, alpha_0..]  state [F_i]
 PAPER = 6  # [F_s, F_c, Z_b, v_s, sigma, tau, max_depth]
 #            state [x_prev, F, mode, dir, n, (z_r, F_r) * max_depth]
 
@@ -143,6 +142,8 @@ def _gms_step(p, s, x, v, dt):
     n = int(p[0])
     sigma2 = p[5]
     C = p[6]
+    damp = p[7]  # sigma1 / sigma0: element damping sigma1_i = sigma1 k_i / sigma0
+    K = 8  # first stiffness slot
     if v == 0.0 or dt <= 0.0:
         total = 0.0
         for i in range(n):
@@ -151,9 +152,10 @@ def _gms_step(p, s, x, v, dt):
     d = _sign(v)
     sv = stribeck_curve(v, p[1], p[2], p[3], p[4])
     total = 0.0
+    change = 0.0
     for i in range(n):
-        k = p[7 + i]
-        lim = p[7 + n + i] * sv
+        k = p[K + i]
+        lim = p[K + n + i] * sv
         T = d * lim
         F = s[i]
         if d * F < lim:
@@ -174,7 +176,9 @@ def _gms_step(p, s, x, v, dt):
             mean = T + (F - T) * frac
         s[i] = F1
         total += mean
-    return total + sigma2 * v
+        change += F1 - F
+    # sum_i sigma1_i dz_i/dt with z_i = F_i / k_i and sigma1_i = damp k_i
+    return total + damp * change / dt + sigma2 * v
 
 
 # ---------------------------------------------------------------------------------- paper
@@ -306,7 +310,7 @@ def friction_potential(kind, p, s):
         n = int(p[0])
         e = 0.0
         for i in range(n):
-            e += 0.5 * s[i] * s[i] / p[7 + i]
+            e += 0.5 * s[i] * s[i] / p[8 + i]
         return e
     return 0.0
 
@@ -409,16 +413,3 @@ def plant_advance(kind, p, breakaway, fs, y, u, fext, m, h, n):
         y[Y_V] = v_new
         y[Y_FLAST] = F
         y[Y_FREPORT] = F
-
-
-def warm_up() -> None:
-    """Compile (or load from the cache) every kernel once, for every model kind."""
-    s = np.zeros((1, 5 + 2 * 4))
-    x = np.zeros(1)
-    out = np.zeros(1)
-    p = np.array([1.0, 0.6, 0.001, 0.01, 0.0, 0.0, 4.0, 1.0, 1.0])
-    for kind in range(7):
-        batch_step(kind, p, s, x, x, x, out)
-    y = np.zeros(Y_SIZE)
-    plant_advance(0, p, 1.0, s[0], y, 0.0, 0.0, 1.0, 1e-5, 1)
-    friction_potential(0, p, s[0])

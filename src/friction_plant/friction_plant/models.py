@@ -49,6 +49,7 @@ __all__ = [
     "PaperFriction",
     "StribeckFriction",
     "make_model",
+    "warm_up",
 ]
 
 
@@ -449,11 +450,15 @@ class GmsFriction(FrictionModel):
     Element ``i`` (stiffness ``k_i``, fraction ``alpha_i``) sticks, ``dF_i/dt = k_i v``, while
     ``sgn(v) F_i < alpha_i s(v)``; it slips once it reaches that limit, attracted to it as
     ``dF_i/dt = C (sgn(v) alpha_i s(v) - F_i)``. ``s(v)`` is the Stribeck curve with ``F_c, F_s,
-    v_s, delta``; ``F = sum F_i + sigma2 v``. Element updates are exact for a held velocity.
+    v_s, delta``; ``F = sum (F_i + sigma1_i dz_i/dt) + sigma2 v`` with ``z_i = F_i / k_i`` and
+    ``sigma1_i = sigma1 k_i / sigma0`` (micro-damping shared in proportion to stiffness, as LuGre's
+    sigma1; without it the undamped pre-slide ringing drives the velocity up the Stribeck slope and
+    the mass breaks away below F_s). Element updates are exact for a held velocity.
 
     Parameters: ``N`` (number of elements, integer 1..64, default 4), ``sigma0`` (total rest
     stiffness sum k_i, N/m, > 0, default 1e5), ``F_c``, ``F_s``, ``v_s``, ``delta`` (as LuGre),
-    ``sigma2`` (viscous, N·s/m, >= 0, default 0.4), ``C`` (attraction rate, 1/s, > 0, default
+    ``sigma1`` (total micro-damping, N·s/m, >= 0, default sqrt(1e5)), ``sigma2`` (viscous,
+    N·s/m, >= 0, default 0.4), ``C`` (attraction rate, 1/s, > 0, default
     1e4), optional ``k_0 .. k_{N-1}`` (N/m, > 0) and ``alpha_0 .. alpha_{N-1}`` (> 0, summing to
     1). Default distribution: ``alpha_i = 1/N`` and ``k_i`` proportional to ``N - i`` (scaled to
     ``sigma0``), so the elements yield one after another. Given ``k_i`` override ``sigma0``.
@@ -469,6 +474,7 @@ class GmsFriction(FrictionModel):
         "F_s": 1.5,
         "v_s": 0.001,
         "delta": 2.0,
+        "sigma1": math.sqrt(1e5),
         "sigma2": 0.4,
         "C": 1e4,
     }
@@ -490,7 +496,7 @@ class GmsFriction(FrictionModel):
 
     def _validate(self, p: dict[str, float]) -> None:
         _positive(p, "sigma0", "F_c", "v_s", "delta", "C")
-        _nonneg(p, "sigma2", "F_s")
+        _nonneg(p, "sigma1", "sigma2", "F_s")
         _fc_le_fs(p)
         for key, val in p.items():
             if key.startswith(("k_", "alpha_")) and val <= 0.0:
@@ -521,6 +527,7 @@ class GmsFriction(FrictionModel):
     def _pack(self, p: Mapping[str, float]) -> list[float]:
         n = int(p["N"])
         head = [p[k] for k in ("N", "F_c", "F_s", "v_s", "delta", "sigma2", "C")]
+        head.append(p["sigma1"] / p["sigma0"])
         return head + [p[f"k_{i}"] for i in range(n)] + [p[f"alpha_{i}"] for i in range(n)]
 
     def _n_state(self, p: Mapping[str, float]) -> int:
@@ -679,3 +686,24 @@ def make_model(name: str, **params: float) -> FrictionModel:
             f"unknown friction model {name!r} (known: {', '.join(MODEL_NAMES)})"
         ) from None
     return cls(**params)
+
+
+def warm_up() -> float:
+    """Compile (or load from the numba cache) every kernel for every model; return seconds.
+
+    The first call in a fresh process costs the cache load (about a second); without a cache
+    it compiles everything (several seconds).
+    """
+    import time
+
+    t0 = time.perf_counter()
+    for name in MODEL_NAMES:
+        m = make_model(name)
+        s = m.initial_state(batch=1)
+        m.step(s, np.zeros(1), np.full(1, 1e-3), 1e-3)
+        y = np.zeros(kernels.Y_SIZE)
+        kernels.plant_advance(
+            m.kind, m.kernel_params, m.breakaway_force, s[0], y, 0.1, 0.0, 1.0, 1e-5, 1
+        )
+        m.potential_energy(s[0])
+    return time.perf_counter() - t0
