@@ -55,9 +55,9 @@ from sensor_msgs.msg import JointState
 from friction_plant.models import MODEL_NAMES, FrictionModel, make_model
 from friction_plant.plant import DEFAULT_SUBSTEP, Plant, PlantParams
 
-# Deep reliable queues: a subscriber that lags for a moment (the monitor re-predicting) must not
-# lose samples, and a lock-step loop never has more than one sample in flight to the controller.
-STATE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+# Reliable queues. Readers that must not lose a sample while lagging (monitor, recorder) keep a
+# deep queue of their own; a deep writer history costs ~25 % of the loop rate (measured).
+STATE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                        history=HistoryPolicy.KEEP_LAST)
 COMMAND_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST)
@@ -198,6 +198,7 @@ class PlantNode(Node):
         self.rejected_commands = 0
         self.timeouts = 0
         self._ready_since: float | None = None
+        self._wall_start = 0.0
 
         name = self._cfg.joint_name
         self._state_msg = JointState(name=[name], position=[0.0], velocity=[0.0], effort=[0.0])
@@ -291,15 +292,16 @@ class PlantNode(Node):
         ns = self._stamp_ns(self._k)
         stamp = TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
         st = self._plant.state
-        if self._pub_clock is not None:
-            self._clock_msg.clock = stamp
-            self._pub_clock.publish(self._clock_msg)
         m = self._state_msg
         m.header.stamp = stamp
         m.position[0] = st.x
         m.velocity[0] = st.v
         m.effort[0] = self._u_applied
+        # The state first: it is the critical path to the controller; the rest overlaps its work.
         self._pub_state.publish(m)
+        if self._pub_clock is not None:
+            self._clock_msg.clock = stamp
+            self._pub_clock.publish(self._clock_msg)
         if self._cfg.publish_friction:
             f = self._friction_msg
             f.header.stamp = stamp
@@ -383,7 +385,10 @@ class PlantNode(Node):
             self._pending_ns = None
             if not self._finished:
                 self._finished = True
-                self.get_logger().info(f"end_time {self._cfg.end_time} s reached")
+                wall = time.monotonic() - self._wall_start
+                self.get_logger().info(
+                    f"end_time {self._cfg.end_time} s reached: {self._k} steps in {wall:.3f} s "
+                    f"wall ({self._k / max(wall, 1e-9):.1f} steps/s), {self.timeouts} timeouts")
             return
         self._advance()
         self._pending_ns = self._stamp_ns(self._k)
@@ -391,6 +396,7 @@ class PlantNode(Node):
 
     def _start(self) -> None:
         self._started = True
+        self._wall_start = time.monotonic()
         self._publish()
         self._pending_ns = self._stamp_ns(0)
         self._wait_start = time.monotonic()
@@ -432,13 +438,69 @@ class PlantNode(Node):
         self._advance()
 
 
+class FastPath:
+    """Take messages of one hot subscription without the executor's per-wait overhead.
+
+    rclpy's executor rebuilds its wait set over every entity (6 parameter services, timers, ...)
+    in Python on each wait: ~0.1-0.3 ms, as long as a whole DDS round trip. A lock-step loop waits
+    once per step, so the hot subscription gets a wait set of its own; the executor still runs
+    everything else (parameter services, timers) between hot messages.
+    """
+
+    def __init__(self, node: Node, subscription: Any, callback: Any) -> None:
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+        self._ctx = node.context
+        self._sub = subscription
+        self._cb = callback
+        self._ws = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, self._ctx.handle)
+
+    def poll(self, timeout: float) -> bool:
+        """Handle one message if one arrives within ``timeout`` s; return whether one did."""
+        sub = self._sub
+        with sub.handle:
+            info = sub.handle.take_message(sub.msg_type, False)
+            if info is None:
+                with self._ctx.handle:
+                    ws = self._ws
+                    ws.clear_entities()
+                    ws.add_subscription(sub.handle)
+                    ws.wait(int(timeout * 1e9))
+                info = sub.handle.take_message(sub.msg_type, False)
+        if info is None:
+            return False
+        self._cb(info[0])
+        return True
+
+
+def spin_fast(node: Node, fast: FastPath, *, every: int = 20, idle: float = 0.002) -> None:
+    """Spin ``node``: the hot subscription via ``fast``, the rest via a normal executor.
+
+    The executor gets a turn after ``every`` hot messages or ``idle`` s without one, so
+    parameter calls and timers are served within a few ms of wall time.
+    """
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while node.context.ok():
+            for _ in range(every):
+                if not fast.poll(idle):
+                    break
+            executor.spin_once(timeout_sec=0.0)
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
+
+
 def main(args: list[str] | None = None) -> None:
     """Console entry point ``plant``."""
     rclpy.init(args=args)
     node: PlantNode | None = None
     try:
         node = PlantNode()
-        rclpy.spin(node)
+        spin_fast(node, FastPath(node, node._sub_cmd, node._on_command))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as err:

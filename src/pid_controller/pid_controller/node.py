@@ -77,7 +77,8 @@ class PidNode(Node):
         self._cmd = JointState(name=[self._joint], position=[math.nan], velocity=[math.nan],
                                effort=[0.0])
         self._pub = self.create_publisher(JointState, "joint_commands", QOS)
-        self.create_subscription(JointState, "joint_states", self._on_state, QOS)
+        self._sub_state = self.create_subscription(JointState, "joint_states", self._on_state,
+                                                   QOS)
         self.create_subscription(Float64, "reference", self._on_reference, QOS)
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._post_set)
@@ -153,13 +154,65 @@ class PidNode(Node):
         self._pub.publish(cmd)
 
 
+class FastPath:
+    """Take messages of one hot subscription without the executor's per-wait overhead.
+
+    (Same helper as in friction_plant.node; pid_controller does not depend on friction_plant.)
+    rclpy's executor rebuilds its wait set over every entity in Python on each wait, about as
+    long as a whole DDS round trip; the hot subscription gets a wait set of its own.
+    """
+
+    def __init__(self, node: Node, subscription: Any, callback: Any) -> None:
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+        self._ctx = node.context
+        self._sub = subscription
+        self._cb = callback
+        self._ws = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, self._ctx.handle)
+
+    def poll(self, timeout: float) -> bool:
+        """Handle one message if one arrives within ``timeout`` s; return whether one did."""
+        sub = self._sub
+        with sub.handle:
+            info = sub.handle.take_message(sub.msg_type, False)
+            if info is None:
+                with self._ctx.handle:
+                    ws = self._ws
+                    ws.clear_entities()
+                    ws.add_subscription(sub.handle)
+                    ws.wait(int(timeout * 1e9))
+                info = sub.handle.take_message(sub.msg_type, False)
+        if info is None:
+            return False
+        self._cb(info[0])
+        return True
+
+
+def spin_fast(node: Node, fast: FastPath, *, every: int = 20, idle: float = 0.002) -> None:
+    """Spin ``node``: the hot subscription via ``fast``, everything else via an executor turn
+    after ``every`` hot messages or ``idle`` s without one."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while node.context.ok():
+            for _ in range(every):
+                if not fast.poll(idle):
+                    break
+            executor.spin_once(timeout_sec=0.0)
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
+
+
 def main(args: list[str] | None = None) -> None:
     """Console entry point ``pid``."""
     rclpy.init(args=args)
     node: PidNode | None = None
     try:
         node = PidNode()
-        rclpy.spin(node)
+        spin_fast(node, FastPath(node, node._sub_state, node._on_state))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as err:
