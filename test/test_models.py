@@ -292,6 +292,16 @@ def test_paper_wiping_out_returns_to_the_outer_branch(depth):
     assert len(info["stack"]) == 1  # all inner loops wiped out
 
 
+def test_paper_inner_loop_on_the_virgin_curve_returns_to_it_exactly():
+    m = make_model("paper", F_s=1.2, Z_b=2e-3)
+    _f, s = _path_forces(m, [0.0, 1e-3, 0.3e-3, -0.2e-3, 0.6e-3, 1.6e-3])
+    # past both reversals the force is back on the virgin curve F_s sin(x / Z_b pi/2)
+    assert s[0, 1] == pytest.approx(1.2 * math.sin(1.6e-3 / 2e-3 * math.pi / 2), abs=1e-12)
+    # the virgin point is not a reversal point: the first reversal heads for -F_s, not for 0
+    _g, s2 = _path_forces(m, [0.0, 1e-3, 0.0])
+    assert s2[0, 1] < -1e-3
+
+
 def test_paper_no_force_drift_under_small_oscillations_about_a_bias():
     m = make_model("paper")
     s = m.initial_state(batch=1)

@@ -28,7 +28,8 @@ DAHL = 3  # [sigma0, F_c, exponent]                 state [x_prev, F]
 LUGRE = 4  # [sigma0, sigma1, sigma2, F_c, F_s, v_s, delta]   state [z]
 GMS = 5  # [N, F_c, F_s, v_s, delta, sigma2, C, sigma1/sigma0, k_0..k_N-1, alpha_0..]  state [F_i]
 PAPER = 6  # [F_s, F_c, Z_b, v_s, sigma, tau, max_depth]
-#            state [x_prev, F, mode, dir, n, (z_r, F_r) * max_depth]
+#   state [x_prev, F, mode (0 pre-slide, 1 sliding, 2 pre-slide from the virgin point), dir, n,
+#          (z_r, F_r) * max_depth]
 
 STATIC_KINDS = (COULOMB, STRIBECK, KARNOPP)
 PAPER_HEADER = 5  # state slots before the reversal stack
@@ -230,13 +231,16 @@ def _paper_step(p, s, x, v, dt):
         s[H + 2 * n + 1] = F0
         n += 1
     s[3] = d
+    # mode 2: the bottom of the stack is the virgin point, which is not a reversal point, so the
+    # branch from the first reversal is an outermost one (it heads for saturation)
+    virgin = mode == 2.0
     F1 = F0
     sliding_from = 0.0  # position where saturation was reached, if it was
     saturated = False
     while True:
         zr = s[H + 2 * (n - 1)]
         Fr = s[H + 2 * (n - 1) + 1]
-        if n >= 2:
+        if n >= 3 or (n == 2 and not virgin):
             zt = s[H + 2 * (n - 2)]
             Ft = s[H + 2 * (n - 2) + 1]
             outer = False
@@ -253,7 +257,7 @@ def _paper_step(p, s, x, v, dt):
             if n == 2:
                 n = 1  # the bottom point stays: outermost branch from it in direction d
             else:
-                n -= 2
+                n -= 2  # back on the branch from the point below (the virgin curve if n == 1)
             continue
         F1 = Fr + (Ft - Fr) * math.sin((x - zr) / (zt - zr) * (0.5 * math.pi))
         break

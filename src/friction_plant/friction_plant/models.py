@@ -546,9 +546,12 @@ class PaperFriction(FrictionModel):
     ``(z_r + s Z_b |s F_s - F_r| / F_s, s F_s)`` (``s`` the direction of motion). Initial stiffness
     ``pi F_s / (2 Z_b)`` on every outer branch. Wiping-out: a branch reaching its target pops both
     points and the force continues on the interrupted branch exactly. The bottom of the memory
-    stack is the origin of the outermost branch (the virgin point, or where motion reversed in
-    gross sliding); an inner branch that returns to it continues as the outermost branch from it
-    in the current direction (for the virgin point: exactly the virgin curve). In pre-slide the
+    stack is the origin of the outermost branch: the virgin point (x0, 0), or where motion
+    reversed in gross sliding. The virgin point is not a reversal point: the branch from the
+    first reversal on the virgin curve is outermost (it heads for saturation), and an inner loop
+    closing on the virgin curve continues on the virgin curve exactly. A reversal point from
+    sliding is one: an inner branch that returns to it continues as the outermost branch from it
+    in the current direction (heading for saturation). In pre-slide the
     force is ``F_branch(z) + sigma v``. Reaching ``s F_s`` on the outermost branch starts gross
     sliding: ``tau dF/dt = F_ss(v) - F``, ``F_ss(v) = sgn(v) (F_c + (F_s - F_c)
     exp(-(v/v_s)^2))``, the lag starting from the total force at saturation (F is continuous);
@@ -578,7 +581,8 @@ class PaperFriction(FrictionModel):
 
     Notes
     -----
-    State ``[x_prev, F, mode (0 pre-slide, 1 sliding), dir, n, (z_r, F_r) * max_depth]``. The step
+    State ``[x_prev, F, mode, dir, n, (z_r, F_r) * max_depth]``, mode 0 pre-slide, 1 gross
+    sliding, 2 pre-slide with the virgin point at the bottom of the stack. The step
     returns the trapezoidal mean of the force over the step in pre-slide and the exact mean of
     the lag in sliding. No stored energy is defined (all friction work is counted as absorbed).
     """
@@ -612,6 +616,7 @@ class PaperFriction(FrictionModel):
 
     def _init_row(self, row: NDArray[np.float64], x0: float) -> None:
         row[0] = x0
+        row[2] = 2.0  # pre-slide from the virgin point
         row[4] = 1.0  # one point on the stack: the virgin origin (x0, 0)
         row[kernels.PAPER_HEADER] = x0
 
@@ -633,6 +638,7 @@ class PaperFriction(FrictionModel):
             "x": float(state[0]),
             "F": float(state[1]),
             "sliding": bool(state[2] == 1.0),
+            "virgin": bool(state[2] == 2.0),
             "direction": float(state[3]),
             "stack": stack,
         }

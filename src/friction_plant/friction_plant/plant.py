@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -82,9 +83,8 @@ class PlantParams:
             raise ValueError(f"substep must be > 0, got substep={self.substep!r}")
 
 
-@dataclass(frozen=True)
-class PlantState:
-    """Snapshot of the plant after a step (SI units, energies in J)."""
+class PlantState(NamedTuple):
+    """Snapshot of the plant after a step (SI units, energies in J); an immutable tuple."""
 
     t: float
     x: float
@@ -132,6 +132,9 @@ class Plant:
         self._kind = friction.kind
         self._p = friction.kernel_params
         self._breakaway = float(friction.breakaway_force)
+        self._mass = params.mass
+        self._fext = params.external_force
+        self._has_potential = friction.kind in (kernels.DAHL, kernels.LUGRE, kernels.GMS)
         self._fs = friction.initial_state(x0=_finite("x0", x0))
         self._y = np.zeros(kernels.Y_SIZE)
         self._y[kernels.Y_X] = float(x0)
@@ -160,18 +163,19 @@ class Plant:
     @property
     def state(self) -> PlantState:
         """The current :class:`PlantState`."""
-        y = self._y
-        pot = self._potential()
+        y = self._y.tolist()
+        v = y[kernels.Y_V]
+        pot = self._potential() if self._has_potential else 0.0
         return PlantState(
-            t=self._t,
-            x=float(y[kernels.Y_X]),
-            v=float(y[kernels.Y_V]),
-            friction_force=float(y[kernels.Y_FREPORT]),
-            work_u=float(y[kernels.Y_WU]),
-            work_ext=float(y[kernels.Y_WEXT]),
-            dissipated=float(y[kernels.Y_WFRIC]) - (pot - self._potential0),
-            kinetic=self._kinetic(),
-            potential=pot,
+            self._t,
+            y[kernels.Y_X],
+            v,
+            y[kernels.Y_FREPORT],
+            y[kernels.Y_WU],
+            y[kernels.Y_WEXT],
+            y[kernels.Y_WFRIC] - (pot - self._potential0),
+            0.5 * self._mass * v * v,
+            pot,
         )
 
     def step(self, u: float, dt: float) -> PlantState:
@@ -194,23 +198,19 @@ class Plant:
         ValueError
             If ``u`` or ``dt`` is non-finite or ``dt < 0``.
         """
-        u = _finite("u", u)
-        dt = _finite("dt", dt)
-        if dt < 0.0:
+        try:  # the fast path: one cheap check per control period
+            ok = math.isfinite(u) and math.isfinite(dt) and dt >= 0.0
+        except TypeError:
+            ok = False
+        if not ok:
+            u = _finite("u", u)
+            dt = _finite("dt", dt)
             raise ValueError(f"dt must be >= 0, got dt={dt!r}")
         if dt > 0.0:
             n = max(1, math.ceil(dt / self.params.substep - 1e-9))
             kernels.plant_advance(
-                self._kind,
-                self._p,
-                self._breakaway,
-                self._fs,
-                self._y,
-                u,
-                self.params.external_force,
-                self.params.mass,
-                dt / n,
-                n,
+                self._kind, self._p, self._breakaway, self._fs, self._y,
+                float(u), self._fext, self._mass, dt / n, n,
             )
             self._t += dt
         return self.state

@@ -1,0 +1,174 @@
+"""Benchmarks of the plant: cost of one control period, and a 200 s closed loop vs scipy LSODA.
+
+``plant_step_cost`` times ``Plant.step`` over one 0.005 s control period (the lock-step unit of
+the ROS plant node) for several models at the default substep; a DDS round trip costs ~0.4 ms
+(docs/ROS-NOTES), and the target is ten times less.
+
+``lugre_vs_lsoda`` runs the sampled-PID loop ``u = p e + i int(e) - d v`` (p=3, i=4, d=6, x_ref=1,
+control period 0.005 s, u held between samples) with LuGre friction for 200 s, once with our
+``Plant`` and once with ``scipy.integrate.solve_ivp`` (LSODA, rtol 1e-8, atol 1e-10,
+max_step 0.01, restarted at every control period because u jumps there), in the same process.
+Accuracy is matched against a tight reference (our plant at 1/16 of the default substep): both
+hunting amplitudes (half peak-to-peak over the last 100 s) must lie within 0.1 % of it. The
+ratio reported is LSODA wall time / ours; the target is >= 30.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from friction_plant.models import make_model, warm_up
+from friction_plant.plant import DEFAULT_SUBSTEP, Plant, PlantParams
+
+CONTROL_PERIOD = 0.005
+STEP_TARGET_S = 0.04e-3  # ten times below a DDS round trip (~0.4 ms)
+RATIO_TARGET = 30.0
+GAINS = (3.0, 4.0, 6.0)
+
+# The two LuGre loops of the scenarios: canudas1995 and paper-lugre.
+LUGRE_CASES: dict[str, dict[str, float]] = {
+    "canudas1995": {
+        "sigma0": 1e5, "sigma1": math.sqrt(1e5), "sigma2": 0.4, "F_c": 1.0, "F_s": 1.5,
+        "v_s": 1e-3,
+    },
+    "paper-lugre": {
+        "sigma0": math.pi * 1.0 / (2 * 1e-3), "sigma1": 100.0, "sigma2": 0.0, "F_c": 0.6,
+        "F_s": 1.0, "v_s": 0.01,
+    },
+}
+
+
+def _amplitude(x: np.ndarray) -> float:
+    tail = x[len(x) // 2 :]
+    return 0.5 * float(np.ptp(tail))
+
+
+def run_ours(params: dict[str, float], duration: float, substep: float) -> np.ndarray:
+    """Sampled PID + our Plant; positions at the samples."""
+    p, i, d = GAINS
+    plant = Plant(PlantParams(mass=1.0, substep=substep), make_model("lugre", **params))
+    n = round(duration / CONTROL_PERIOD)
+    xs = np.empty(n)
+    x = v = integ = 0.0
+    for k in range(n):
+        e = 1.0 - x
+        u = p * e + i * integ - d * v
+        integ += e * CONTROL_PERIOD
+        s = plant.step(u, CONTROL_PERIOD)
+        x, v = s.x, s.v
+        xs[k] = x
+    return xs
+
+
+def run_lsoda(params: dict[str, float], duration: float) -> np.ndarray:
+    """The same sampled-PID loop, LuGre ODE integrated by scipy LSODA between samples."""
+    from scipy.integrate import solve_ivp
+
+    s0, s1, s2 = params["sigma0"], params["sigma1"], params["sigma2"]
+    F_c, F_s, v_s = params["F_c"], params["F_s"], params["v_s"]
+
+    def rhs(t: float, y: np.ndarray, u: float) -> list[float]:
+        _x, v, z = y
+        g = F_c + (F_s - F_c) * math.exp(-((v / v_s) ** 2))
+        dz = v - s0 * abs(v) * z / g
+        F = s0 * z + s1 * dz + s2 * v
+        return [v, u - F, dz]
+
+    p, i, d = GAINS
+    n = round(duration / CONTROL_PERIOD)
+    xs = np.empty(n)
+    y = np.zeros(3)
+    integ = 0.0
+    for k in range(n):
+        e = 1.0 - y[0]
+        u = p * e + i * integ - d * y[1]
+        integ += e * CONTROL_PERIOD
+        t0 = k * CONTROL_PERIOD
+        sol = solve_ivp(
+            rhs, (t0, t0 + CONTROL_PERIOD), y, method="LSODA", rtol=1e-8, atol=1e-10,
+            max_step=0.01, args=(u,),
+        )
+        y = sol.y[:, -1]
+        xs[k] = y[0]
+    return xs
+
+
+def plant_step_cost() -> dict[str, Any]:
+    """Wall time of one 0.005 s ``Plant.step`` at the default substep, per model."""
+    first_call = warm_up()
+    out: dict[str, Any] = {
+        "name": "plant_step_cost",
+        "target": f"Plant.step over one {CONTROL_PERIOD} s control period <= "
+                  f"{STEP_TARGET_S * 1e3:.2f} ms (a DDS round trip is ~0.4 ms)",
+        "substep": DEFAULT_SUBSTEP,
+        "warm_up_s": first_call,
+    }
+    worst = 0.0
+    for name, u_amp in (("lugre", 1.6), ("paper", 1.1), ("gms", 1.6), ("stribeck", 1.6)):
+        plant = Plant(PlantParams(mass=1.0), make_model(name))
+        n = 4000
+        t0 = time.perf_counter()
+        for k in range(n):
+            plant.step(u_amp * math.sin(k * 0.01), CONTROL_PERIOD)
+        cost = (time.perf_counter() - t0) / n
+        out[f"{name}_ms"] = cost * 1e3
+        worst = max(worst, cost)
+    out["worst_ms"] = worst * 1e3
+    out["ratio_vs_target"] = STEP_TARGET_S / worst
+    out["met"] = bool(worst <= STEP_TARGET_S)
+    return out
+
+
+def _vs_lsoda(case: str, duration: float = 200.0) -> dict[str, Any]:
+    params = LUGRE_CASES[case]
+    warm_up()
+    run_ours(params, 1.0, DEFAULT_SUBSTEP)
+    t0 = time.perf_counter()
+    ours = run_ours(params, duration, DEFAULT_SUBSTEP)
+    ours_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    lsoda = run_lsoda(params, duration)
+    lsoda_s = time.perf_counter() - t0
+    ref = run_ours(params, duration, DEFAULT_SUBSTEP / 16)
+    a_ref, a_ours, a_lsoda = _amplitude(ref), _amplitude(ours), _amplitude(lsoda)
+    err_ours = abs(a_ours - a_ref) / a_ref
+    err_lsoda = abs(a_lsoda - a_ref) / a_ref
+    ratio = lsoda_s / ours_s
+    return {
+        "name": f"{case}_vs_lsoda",
+        "target": f"200 s sampled-PID LuGre loop >= {RATIO_TARGET:.0f}x faster than solve_ivp "
+                  "LSODA (rtol 1e-8, atol 1e-10, max_step 0.01), both amplitudes within 0.1 % "
+                  "of a tight reference (ours at substep/16)",
+        "duration_s": duration,
+        "substep": DEFAULT_SUBSTEP,
+        "ours_s": ours_s,
+        "lsoda_s": lsoda_s,
+        "amplitude_ref": a_ref,
+        "amplitude_ours_rel_err": err_ours,
+        "amplitude_lsoda_rel_err": err_lsoda,
+        "ratio": ratio,
+        "ratio_vs_target": ratio / RATIO_TARGET,
+        "met": bool(ratio >= RATIO_TARGET and err_ours < 1e-3 and err_lsoda < 1e-3),
+    }
+
+
+def paper_lugre_vs_lsoda() -> dict[str, Any]:
+    """``paper-lugre`` loop: our plant vs LSODA, 200 s, same run."""
+    return _vs_lsoda("paper-lugre")
+
+
+def canudas1995_vs_lsoda() -> dict[str, Any]:
+    """``canudas1995`` loop: our plant vs LSODA, 200 s, same run."""
+    return _vs_lsoda("canudas1995")
+
+
+BENCHMARKS: list[Callable[[], dict[str, Any]]] = [
+    plant_step_cost,
+    paper_lugre_vs_lsoda,
+    canudas1995_vs_lsoda,
+]
