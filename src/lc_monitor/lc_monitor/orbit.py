@@ -1,0 +1,892 @@
+"""Exact periodic orbits of the closed loop by shooting, with Floquet multipliers.
+
+Formulation (why continuous time)
+---------------------------------
+The lock-step loop of :mod:`lc_monitor.simulate` samples the PID every ``T_s`` and holds the
+command (ZOH). A generic sampled system of this kind has no exact periodic point: its hunting
+cycle has a period that is not a multiple of ``T_s``, so the sampled map has an invariant closed
+curve (a torus of the flow-plus-clock system), not a fixed point. We therefore pose the problem for
+the **continuous-time closed loop**, the loop the describing-function analysis also assumes::
+
+    m x'' = u - F_f + f_ext,      u = clip(p e + I + d D, u_min, u_max),   e = r - x,
+    I' = i e (+ anti-windup),     D = -x'  (or its first-order filter, Tf D' = -x' - D),
+
+with the friction element integrated together with the mass by the very same compiled kernels
+the plant uses (:func:`friction_plant.kernels.plant_advance`, one call per substep ``h``), and the
+controller evaluated at the substep midpoint (second order). This is an autonomous system, so a
+hunting cycle is a genuine periodic orbit. The "long simulation" it is checked against is the same
+integrator run from the scenario's initial state (:func:`simulate_continuous`); how far the
+sampled ``simulate`` result lies from the orbit is reported separately (:func:`compare_sampled`).
+
+Shooting
+--------
+Poincaré section: the upward crossing ``x = c`` (``c`` the mid-level of the cycle found by a short
+simulation), located inside the compiled loop and linearly interpolated between substeps. The
+unknowns ``q`` are the continuous state components on the section: velocity, integral term,
+(derivative-filter state) and the continuous internal states of the friction element (LuGre
+``z``; Dahl ``F``; GMS element forces; the paper model's force ``F`` and its reversal stack when
+the crossing is in pre-slide). Discrete memory (the paper model's regime flag, direction and
+stack depth) is held fixed at its value on the section; a periodic orbit must reproduce it, which
+is checked. Newton iterates ``q <- q - (J - 1)^{-1} (P(q) - q)`` on the return map ``P``.
+
+Piecewise smoothness: the paper model (reversal stack, regime flag) and the static models (stick
+flag) make ``P`` only piecewise smooth. ``J`` is built by forward differences on the continuous
+components with small steps (1e-6 of each component's scale); each perturbed orbit's *event
+signature* (the count of discrete-state changes along it) is compared with the unperturbed one,
+and a step that changes it is retried with the opposite sign and then 10x smaller, so a difference
+quotient never straddles a switching surface where that can be avoided (``switch_crossed`` in the
+result says when it could not).
+
+Floquet multipliers are the eigenvalues of ``J`` at the fixed point: the nontrivial multipliers
+(the trivial multiplier 1 along the flow is removed by the section). The orbit is stable iff all
+of them lie inside the unit circle.
+
+Example
+-------
+>>> from lc_monitor.scenario import load_scenario
+>>> orb = find_orbit(load_scenario("paper-lugre"))      # doctest: +SKIP
+>>> orb.period, orb.amplitude, orb.stable               # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from friction_plant import kernels
+from lc_monitor.scenario import Scenario
+
+__all__ = [
+    "ClosedLoop",
+    "ContinuousRun",
+    "OrbitResult",
+    "compare_sampled",
+    "find_orbit",
+    "simulate_continuous",
+]
+
+AMPLITUDE_CONVENTION = (
+    "amplitude = half peak-to-peak of position x; peak_to_peak = full (max - min)"
+)
+
+# controller parameter vector layout (g[...])
+_G_P, _G_I, _G_D, _G_UMIN, _G_UMAX, _G_AW, _G_TT, _G_TF, _G_R, _G_FEXT, _G_M = range(11)
+_AW_NONE, _AW_BACK, _AW_COND = 0.0, 1.0, 2.0
+# controller state c[...]
+_C_I, _C_D = 0, 1
+
+
+@njit(cache=True)
+def _command(g, x, v, integ, dfilt):
+    e = g[_G_R] - x
+    dterm = dfilt if g[_G_TF] > 0.0 else -v
+    vc = g[_G_P] * e + integ + g[_G_D] * dterm
+    u = min(max(vc, g[_G_UMIN]), g[_G_UMAX])
+    return u, vc, e
+
+
+@njit(cache=True)
+def _integral_rate(g, e, u, vc):
+    if g[_G_AW] == _AW_BACK and g[_G_I] != 0.0:
+        return g[_G_I] * e + (u - vc) / g[_G_TT]
+    if g[_G_AW] == _AW_COND and u != vc and e * vc > 0.0:
+        return 0.0
+    return g[_G_I] * e
+
+
+@njit(cache=True)
+def _discrete_code(kind, fs, v):
+    # A number that changes whenever the discrete part of the state changes.
+    if kind == kernels.PAPER:
+        return fs[2] * 7.0 + fs[3] * 3.0 + fs[4] * 17.0
+    if kind <= kernels.KARNOPP:
+        return 1.0 if v == 0.0 else 0.0
+    return 0.0
+
+
+@njit(cache=True)
+def _substep(kind, p, brk, g, fs, y, c, h):
+    """One midpoint substep of the continuous closed loop; returns the applied command."""
+    x = y[kernels.Y_X]
+    v = y[kernels.Y_V]
+    u0, vc0, e0 = _command(g, x, v, c[_C_I], c[_C_D])
+    a0 = (u0 + g[_G_FEXT] - y[kernels.Y_FLAST]) / g[_G_M]
+    xm = x + 0.5 * h * v
+    vm = v + 0.5 * h * a0
+    im = c[_C_I] + 0.5 * h * _integral_rate(g, e0, u0, vc0)
+    tf = g[_G_TF]
+    dm = c[_C_D]
+    if tf > 0.0:
+        dm = c[_C_D] + (1.0 - math.exp(-0.5 * h / tf)) * (-v - c[_C_D])
+    u, vc, _ = _command(g, xm, vm, im, dm)
+    kernels.plant_advance(kind, p, brk, fs, y, u, g[_G_FEXT], g[_G_M], h, 1)
+    x1 = y[kernels.Y_X]
+    v1 = y[kernels.Y_V]
+    em = g[_G_R] - 0.5 * (x + x1)
+    c[_C_I] += h * _integral_rate(g, em, u, vc)
+    if tf > 0.0:
+        c[_C_D] += (1.0 - math.exp(-h / tf)) * (-0.5 * (v + v1) - c[_C_D])
+    return u
+
+
+@njit(cache=True)
+def _run(kind, p, brk, g, fs, y, c, h, nmax, level, min_steps, dec, xs, fs_prev, y_prev, c_prev):
+    """Integrate up to ``nmax`` substeps; stop at the first upward crossing of ``level`` after
+    ``min_steps`` (``level`` NaN: never stop). Returns
+    ``(steps, theta, xmax, xmin, xint, events, nrec)``: ``theta`` in (0, 1] locates the crossing
+    inside the last substep (-1 if none), ``xint`` is the time integral of x, ``events`` the number
+    of discrete-state changes, ``nrec`` the samples written to ``xs`` (every ``dec`` substeps).
+    On a crossing, ``*_prev`` hold the state before the last substep."""
+    xmax = -1e300
+    xmin = 1e300
+    xint = 0.0
+    events = 0
+    code = _discrete_code(kind, fs, y[kernels.Y_V])
+    nrec = 0
+    cap = xs.shape[0]
+    check = not math.isnan(level)
+    for k in range(nmax):
+        x = y[kernels.Y_X]
+        v = y[kernels.Y_V]
+        near = check and x < level and (level - x) <= 2.0 * h * abs(v) + 1e-15
+        if near:
+            fs_prev[:] = fs
+            y_prev[:] = y
+            c_prev[:] = c
+        _substep(kind, p, brk, g, fs, y, c, h)
+        x1 = y[kernels.Y_X]
+        xint += 0.5 * h * (x + x1)
+        if x1 > xmax:
+            xmax = x1
+        if x1 < xmin:
+            xmin = x1
+        c1 = _discrete_code(kind, fs, y[kernels.Y_V])
+        if c1 != code:
+            events += 1
+            code = c1
+        if dec > 0 and (k + 1) % dec == 0 and nrec < cap:
+            xs[nrec] = x1
+            nrec += 1
+        if near and k + 1 >= min_steps and x1 >= level and x1 > x:
+            theta = (level - x) / (x1 - x)
+            return k + 1, theta, xmax, xmin, xint, events, nrec
+    return nmax, -1.0, xmax, xmin, xint, events, nrec
+
+
+@njit(cache=True)
+def _cycle_stats(kind, p, brk, g, fs, y, c, h, nmax, level, out_t, out_max, out_min):
+    """Long run with O(1) memory per cycle: upward-crossing times of ``level`` (interpolated) and
+    the max/min of x between crossings. Returns the number of crossings recorded."""
+    ncap = out_t.shape[0]
+    ncr = 0
+    xmax = -1e300
+    xmin = 1e300
+    for k in range(nmax):
+        x = y[kernels.Y_X]
+        _substep(kind, p, brk, g, fs, y, c, h)
+        x1 = y[kernels.Y_X]
+        if x1 > xmax:
+            xmax = x1
+        if x1 < xmin:
+            xmin = x1
+        if x < level <= x1:
+            tc = (k + (level - x) / (x1 - x)) * h
+            if ncr < ncap:
+                out_t[ncr] = tc
+                out_max[ncr] = xmax
+                out_min[ncr] = xmin
+            else:
+                # ring buffer: keep the most recent crossings (bounded memory)
+                j = ncr % ncap
+                out_t[j] = tc
+                out_max[j] = xmax
+                out_min[j] = xmin
+            ncr += 1
+            xmax = -1e300
+            xmin = 1e300
+    return ncr
+
+
+def _controller_vector(sc: Scenario) -> NDArray[np.float64]:
+    g = sc.gains
+    aw = {"none": _AW_NONE, "back_calculation": _AW_BACK, "conditional_integration": _AW_COND}
+    tt = g.effective_tracking_time_constant if g.antiwindup_strategy == "back_calculation" else 1.0
+    out = np.zeros(11)
+    out[_G_P], out[_G_I], out[_G_D] = g.p, g.i, g.d
+    out[_G_UMIN], out[_G_UMAX] = g.u_clamp_min, g.u_clamp_max
+    out[_G_AW] = aw[g.antiwindup_strategy]
+    out[_G_TT] = tt if tt > 0 else 1.0
+    out[_G_TF] = g.derivative_filter_time_constant
+    out[_G_R] = sc.setpoint
+    out[_G_FEXT] = sc.external_force
+    out[_G_M] = sc.mass
+    return out
+
+
+@dataclass
+class LoopState:
+    """Full numerical state of the continuous closed loop (copied, never shared)."""
+
+    y: NDArray[np.float64]
+    fs: NDArray[np.float64]
+    c: NDArray[np.float64]
+    t: float = 0.0
+
+    def copy(self) -> LoopState:
+        """A deep copy."""
+        return LoopState(self.y.copy(), self.fs.copy(), self.c.copy(), self.t)
+
+
+class ClosedLoop:
+    """The continuous-time closed loop of a scenario (mass + friction + continuous PID).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Mass/PID scenario (not a textbook LTI one).
+    substep : float, optional
+        Fixed integration step, s; default the scenario's plant substep.
+
+    Raises
+    ------
+    ValueError
+        If the scenario has no mass/PID loop or ``substep`` is not positive.
+    """
+
+    def __init__(self, scenario: Scenario, substep: float | None = None) -> None:
+        if scenario.linear_plant is not None or scenario.nonlinearity is not None:
+            raise ValueError(
+                f"scenario {scenario.name!r} is a textbook LTI case without a mass/PID loop; "
+                "orbits need a friction_plant + PID scenario"
+            )
+        self.scenario = scenario
+        self.friction = scenario.make_friction()
+        self.kind = int(self.friction.kind)
+        self.p = np.ascontiguousarray(self.friction.kernel_params, dtype=np.float64)
+        self.breakaway = float(self.friction.breakaway_force)
+        self.g = _controller_vector(scenario)
+        h = scenario.plant_params().substep if substep is None else float(substep)
+        if not (math.isfinite(h) and h > 0.0):
+            raise ValueError(f"substep must be finite and > 0, got substep={substep!r}")
+        self.h = h
+        self._xs = np.empty(0)
+
+    # --------------------------------------------------------------------------------------
+    def initial_state(self) -> LoopState:
+        """The scenario's initial state: x0, v0, virgin friction, integral 0."""
+        sc = self.scenario
+        y = np.zeros(kernels.Y_SIZE)
+        y[kernels.Y_X] = sc.x0
+        y[kernels.Y_V] = sc.v0
+        fs = np.ascontiguousarray(self.friction.initial_state(x0=sc.x0), dtype=np.float64)
+        c = np.zeros(2)
+        c[_C_D] = -sc.v0
+        return LoopState(y, fs, c)
+
+    def probe_force(self, st: LoopState) -> float:
+        """Instantaneous friction force of a state (a 1e-3 h probe step on a copy)."""
+        if self.kind <= kernels.KARNOPP:
+            return float(st.y[kernels.Y_FLAST])
+        eps = 1e-3 * self.h
+        fs = st.fs.copy()
+        v = float(st.y[kernels.Y_V])
+        return float(kernels.friction_step(self.kind, self.p, fs, st.y[0] + v * eps, v, eps))
+
+    def run(
+        self,
+        st: LoopState,
+        duration: float,
+        *,
+        level: float = math.nan,
+        min_time: float = 0.0,
+        record_every: float = 0.0,
+    ) -> dict[str, Any]:
+        """Advance ``st`` in place by ``duration`` or until an upward crossing of ``level``.
+
+        Returns a dict with ``crossed`` (bool), ``state_prev`` (state before the crossing
+        substep), ``theta``, ``t`` (time at the end / at the crossing), ``xmax``, ``xmin``,
+        ``xint``, ``events`` and ``x`` (samples every ``record_every`` s; bounded by duration).
+        """
+        nmax = max(1, math.ceil(duration / self.h))
+        dec = round(record_every / self.h) if record_every > 0 else 0
+        xs = np.empty(nmax // dec + 1 if dec else 0)
+        fs_prev = np.empty_like(st.fs)
+        y_prev = np.empty_like(st.y)
+        c_prev = np.empty_like(st.c)
+        steps, theta, xmax, xmin, xint, events, nrec = _run(
+            self.kind, self.p, self.breakaway, self.g, st.fs, st.y, st.c, self.h, nmax,
+            float(level), int(min_time / self.h), dec, xs, fs_prev, y_prev, c_prev,
+        )
+        t0 = st.t
+        st.t = t0 + steps * self.h
+        out: dict[str, Any] = {
+            "crossed": theta >= 0.0,
+            "theta": theta,
+            "xmax": xmax,
+            "xmin": xmin,
+            "xint": xint,
+            "events": int(events),
+            "x": xs[:nrec],
+            "steps": int(steps),
+        }
+        if theta >= 0.0:
+            out["state_prev"] = LoopState(y_prev, fs_prev, c_prev, st.t - self.h)
+            out["t"] = st.t - self.h + theta * self.h
+        else:
+            out["t"] = st.t
+        return out
+
+
+# ------------------------------------------------------------------------------ section layout
+@dataclass(frozen=True)
+class _Layout:
+    """Which numbers of the loop state are the continuous section unknowns ``q``."""
+
+    names: tuple[str, ...]
+    fs_index: tuple[int, ...]      # friction-state indices of q[n_ctrl:]
+    scales: NDArray[np.float64]
+    n_ctrl: int                    # v, I (, D)
+
+
+def _layout(loop: ClosedLoop, st: LoopState) -> _Layout:
+    fp = loop.friction.params
+    fb = max(loop.breakaway, 1e-9)
+    v = abs(float(st.y[kernels.Y_V]))
+    names = ["v", "I"]
+    scales = [max(v, 1e-6), max(abs(float(st.c[_C_I])), fb)]
+    if loop.g[_G_TF] > 0.0:
+        names.append("D")
+        scales.append(max(abs(float(st.c[_C_D])), v, 1e-6))
+    idx: list[int] = []
+    k = loop.kind
+    if k == kernels.LUGRE:
+        idx, fsc = [0], [fb / fp["sigma0"]]
+        names.append("z")
+    elif k == kernels.DAHL:
+        idx, fsc = [1], [fb]
+        names.append("F")
+    elif k == kernels.GMS:
+        n = loop.friction.n_state
+        idx, fsc = list(range(n)), [fb] * n
+        names += [f"F{i}" for i in range(n)]
+    elif k == kernels.PAPER:
+        n = int(st.fs[4])
+        idx, fsc = [1], [fb]
+        names.append("F")
+        H = kernels.PAPER_HEADER
+        for j in range(n):
+            idx += [H + 2 * j, H + 2 * j + 1]
+            fsc += [fp["Z_b"], fb]
+            names += [f"z_r{j}", f"F_r{j}"]
+    else:
+        fsc = []
+    s = np.array(scales + list(fsc), dtype=np.float64)
+    return _Layout(tuple(names), tuple(idx), s, len(scales))
+
+
+def _interpolate(
+    prev: LoopState, after: LoopState, theta: float, level: float, paper: bool
+) -> LoopState:
+    """Linear interpolation of the continuous components at the crossing; discrete from after."""
+    st = after.copy()
+    st.y[:] = prev.y + theta * (after.y - prev.y)
+    st.y[kernels.Y_X] = level
+    st.c[:] = prev.c + theta * (after.c - prev.c)
+    st.fs[:] = prev.fs + theta * (after.fs - prev.fs)
+    if paper and np.any(prev.fs[2:5] != after.fs[2:5]):
+        st.fs[:] = after.fs  # a discrete change inside the substep: take the state after it
+    return st
+
+
+class _ReturnMap:
+    def __init__(self, loop: ClosedLoop, template: LoopState, level: float, t_guess: float):
+        self.loop = loop
+        self.template = template.copy()
+        self.level = level
+        self.t_guess = t_guess
+        self.layout = _layout(loop, template)
+        self.evaluations = 0
+        # Events snap to substep boundaries, so P of a model with discrete memory has jumps of
+        # ~1e-7 of the scales: difference over steps much larger than that.
+        smooth = loop.kind in (kernels.LUGRE, kernels.DAHL, kernels.GMS)
+        self.fd_step = 1e-6 if smooth else 1e-4
+
+    def pack(self, st: LoopState) -> NDArray[np.float64]:
+        lay = self.layout
+        q = [st.y[kernels.Y_V], st.c[_C_I]]
+        if lay.n_ctrl == 3:
+            q.append(st.c[_C_D])
+        q += [st.fs[i] for i in lay.fs_index]
+        return np.array(q, dtype=np.float64)
+
+    def unpack(self, q: NDArray[np.float64]) -> LoopState:
+        lay = self.layout
+        st = self.template.copy()
+        st.t = 0.0
+        st.y[kernels.Y_X] = self.level
+        st.y[kernels.Y_V] = q[0]
+        st.c[_C_I] = q[1]
+        if lay.n_ctrl == 3:
+            st.c[_C_D] = q[2]
+        for j, i in enumerate(lay.fs_index):
+            st.fs[i] = q[lay.n_ctrl + j]
+        if self.loop.kind in (kernels.PAPER, kernels.DAHL):
+            st.fs[0] = self.level  # displacement-driven: previous position = current position
+        # the predictor's memory is a function of the state, not an unknown
+        f = self.loop.probe_force(st)
+        st.y[kernels.Y_FLAST] = f
+        st.y[kernels.Y_FREPORT] = f
+        return st
+
+    def __call__(self, q: NDArray[np.float64], *, record_every: float = 0.0) -> dict[str, Any]:
+        """One period from the section state ``q``: the next crossing ``P(q)`` and orbit stats."""
+        self.evaluations += 1
+        st = self.unpack(q)
+        start = st.copy()
+        res = self.loop.run(
+            st, 4.0 * self.t_guess + 10.0, level=self.level, min_time=0.3 * self.t_guess,
+            record_every=record_every,
+        )
+        if not res["crossed"]:
+            raise _NoReturn(f"no return to the section x = {self.level:.6g} m within "
+                            f"{4.0 * self.t_guess + 10.0:.3g} s")
+        cross = _interpolate(res["state_prev"], st, res["theta"], self.level,
+                             self.loop.kind == kernels.PAPER)
+        res["q"] = self.pack(cross)
+        # the last substep overshoots the section by (1 - theta) h: take it out of the integral
+        over = (1.0 - res["theta"]) * self.loop.h
+        res["xint"] -= over * 0.5 * (self.level + float(st.y[kernels.Y_X]))
+        res["period"] = res["t"]
+        res["discrete_ok"] = self._same_discrete(cross)
+        res["start"] = start
+        return res
+
+    def _same_discrete(self, st: LoopState) -> bool:
+        if self.loop.kind != kernels.PAPER:
+            return True
+        a, b = st.fs[2:5], self.template.fs[2:5]
+        return bool(np.array_equal(a, b))
+
+
+class _NoReturn(Exception):
+    pass
+
+
+# ---------------------------------------------------------------------------------- results
+@dataclass(frozen=True)
+class OrbitResult:
+    """A periodic orbit of the continuous closed loop (or why none was found).
+
+    Amplitudes follow :data:`AMPLITUDE_CONVENTION` (``amplitude`` is half peak-to-peak).
+    """
+
+    scenario: str
+    found: bool
+    reason: str = ""
+    period: float = math.nan
+    omega: float = math.nan
+    amplitude: float = math.nan
+    peak_to_peak: float = math.nan
+    mean: float = math.nan
+    x_max: float = math.nan
+    x_min: float = math.nan
+    section_level: float = math.nan
+    section_state: dict[str, float] = field(default_factory=dict)
+    multipliers: tuple[complex, ...] = ()
+    stable: bool | None = None
+    iterations: int = 0
+    residual: float = math.nan
+    """Max over the unknowns of ``|P(q) - q| / scale`` at the returned orbit."""
+    evaluations: int = 0
+    """Return-map evaluations (periods integrated) by Newton and the Jacobians."""
+    switch_crossed: bool = False
+    substep: float = math.nan
+    wall_time: float = math.nan
+    start_time: float = math.nan
+    """Simulated time of the short start-up simulation, s."""
+    waveform_t: NDArray[np.float64] = field(default_factory=lambda: np.empty(0), repr=False)
+    waveform_x: NDArray[np.float64] = field(default_factory=lambda: np.empty(0), repr=False)
+
+    @property
+    def max_multiplier(self) -> float:
+        """Largest ``|mu|`` (NaN if none)."""
+        return max((abs(m) for m in self.multipliers), default=math.nan)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (multipliers as ``[re, im]`` pairs and ``abs``)."""
+        return {
+            "scenario": self.scenario,
+            "found": self.found,
+            "reason": self.reason,
+            "formulation": "continuous-time closed loop (PID integrated with the plant), "
+            "Poincare section x = level upward",
+            "period": self.period,
+            "omega": self.omega,
+            "amplitude": self.amplitude,
+            "peak_to_peak": self.peak_to_peak,
+            "amplitude_convention": AMPLITUDE_CONVENTION,
+            "mean": self.mean,
+            "x_max": self.x_max,
+            "x_min": self.x_min,
+            "section_level": self.section_level,
+            "section_state": self.section_state,
+            "floquet_multipliers": [[m.real, m.imag] for m in self.multipliers],
+            "floquet_abs": [abs(m) for m in self.multipliers],
+            "max_abs_multiplier": self.max_multiplier if self.multipliers else None,
+            "stable": self.stable,
+            "iterations": self.iterations,
+            "residual": self.residual,
+            "evaluations": self.evaluations,
+            "switch_crossed": self.switch_crossed,
+            "substep": self.substep,
+            "start_time": self.start_time,
+            "wall_time": self.wall_time,
+        }
+
+
+def _cycle_from_samples(
+    x: NDArray[np.float64], dt: float, ref: float
+) -> tuple[float, float, float] | None:
+    """Last complete cycle of samples (upward crossings of ``ref``): (period, max, min)."""
+    up = np.nonzero((x[:-1] < ref) & (x[1:] >= ref))[0]
+    if up.size < 3:
+        return None
+    a, b = up[-2], up[-1]
+    seg = x[a : b + 1]
+    return (b - a) * dt, float(seg.max()), float(seg.min())
+
+
+def _start(loop: ClosedLoop, max_time: float) -> tuple[LoopState, float, float, float] | str:
+    """Short simulation from the scenario's initial state until two successive cycles agree to
+    5 %: returns (state after it, mid-level, period estimate, simulated time) or a reason."""
+    st = loop.initial_state()
+    ref = loop.scenario.setpoint
+    chunk = max(2.0, max_time / 25.0)
+    rec = 0.01
+    xs: list[NDArray[np.float64]] = []
+    last: tuple[float, float, float] | None = None
+    while st.t < max_time:
+        res = loop.run(st, min(chunk, max_time - st.t + 1e-12), record_every=rec)
+        xs.append(res["x"])
+        x = np.concatenate(xs)
+        # bounded memory: the start-up keeps at most the last 20 000 samples
+        if x.size > 20000:
+            x = x[-20000:]
+            xs = [x]
+        cyc = _cycle_from_samples(x, rec, ref)
+        if cyc is not None and cyc != last:  # a new complete cycle
+            amp = 0.5 * (cyc[1] - cyc[2])
+            if amp > 1e-9 and last is not None:
+                amp0 = 0.5 * (last[1] - last[2])
+                if abs(amp - amp0) < 0.05 * amp and abs(cyc[0] - last[0]) < 0.05 * cyc[0]:
+                    return st, 0.5 * (cyc[1] + cyc[2]), cyc[0], st.t
+            last = cyc
+    tail = np.concatenate(xs)[-int(5.0 / rec) :] if xs else np.empty(0)
+    spread = float(tail.max() - tail.min()) if tail.size else math.nan
+    return (
+        f"no sustained oscillation within {max_time:.4g} s of simulation of the continuous loop "
+        f"(successive cycles do not repeat; x spread over the last 5 s: {spread:.3g} m): the "
+        "loop settles, so there is no periodic orbit"
+    )
+
+
+def find_orbit(
+    scenario: Scenario,
+    *,
+    substep: float | None = None,
+    tol: float = 1e-9,
+    accept_tol: float = 1e-5,
+    max_iterations: int = 20,
+    start_time: float | None = None,
+    waveform_points: int = 2000,
+) -> OrbitResult:
+    """Find the periodic orbit of the scenario's continuous closed loop by shooting.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A mass/PID scenario.
+    substep : float, optional
+        Integration step, s (default the plant's substep).
+    tol : float
+        Target: max scaled residual ``|P(q) - q| / scale`` (default 1e-9); Newton stops there.
+    accept_tol : float
+        Residual up to which the orbit is accepted when Newton stalls (default 1e-5). The
+        fixed-step integrator snaps events (reversals, saturation, sticking) to substep
+        boundaries, so for models with discrete memory ``P`` has jumps of ~1e-7..1e-6 of the
+        scales and no exact fixed point closer than that exists; period and amplitude are then
+        still accurate to about the residual.
+    max_iterations : int
+        Newton iterations at most.
+    start_time : float, optional
+        Longest start-up simulation, s (default the scenario duration).
+    waveform_points : int
+        Samples of x over one period kept for plotting.
+
+    Returns
+    -------
+    OrbitResult
+        ``found`` False with a ``reason`` when the loop settles or Newton fails.
+
+    Raises
+    ------
+    ValueError
+        On a textbook LTI scenario, or non-positive ``tol`` / ``max_iterations``.
+    """
+    if not (tol > 0.0):
+        raise ValueError(f"tol must be > 0, got tol={tol!r}")
+    if int(max_iterations) < 1:
+        raise ValueError(f"max_iterations must be >= 1, got max_iterations={max_iterations!r}")
+    t_wall = time.perf_counter()
+    loop = ClosedLoop(scenario, substep)
+    horizon = scenario.duration if start_time is None else float(start_time)
+    started = _start(loop, horizon)
+    if isinstance(started, str):
+        return OrbitResult(scenario.name, False, started, substep=loop.h,
+                           wall_time=time.perf_counter() - t_wall)
+    st, level, t_guess, t_start = started
+    res = loop.run(st, 4.0 * t_guess + 10.0, level=level)
+    if not res["crossed"]:
+        return OrbitResult(scenario.name, False, "the start-up cycle does not cross its mid-level",
+                           substep=loop.h, wall_time=time.perf_counter() - t_wall)
+    template = _interpolate(res["state_prev"], st, res["theta"], level,
+                           loop.kind == kernels.PAPER)
+    pmap = _ReturnMap(loop, template, level, t_guess)
+    lay = pmap.layout
+    q = pmap.pack(template)
+    try:
+        q, info = _newton(pmap, q, tol, int(max_iterations))
+    except _NoReturn as err:
+        return OrbitResult(scenario.name, False, str(err), substep=loop.h,
+                           wall_time=time.perf_counter() - t_wall)
+    final = info["final"]
+    J = info["jacobian"]
+    mult = tuple(complex(m) for m in np.linalg.eigvals(J)) if J is not None else ()
+    mult = tuple(sorted(mult, key=abs, reverse=True))
+    period = float(final["period"])
+    # one more period, recorded, for the waveform (plots, harmonic content)
+    rec = period / max(10, waveform_points)
+    rec = max(loop.h, round(rec / loop.h) * loop.h)
+    wave = pmap(q, record_every=rec)
+    wx = np.asarray(wave["x"])
+    wt = rec * np.arange(1, wx.size + 1)
+    converged = info["residual"] <= accept_tol
+    reason = "" if converged else (
+        f"Newton did not converge (residual {info['residual']:.3g} > accept_tol="
+        f"{accept_tol:g} after {info['iterations']} iterations)"
+    )
+    if not final["discrete_ok"]:
+        converged = False
+        reason = "the discrete friction state on the section does not repeat (no simple orbit)"
+    amp = 0.5 * (final["xmax"] - final["xmin"])
+    return OrbitResult(
+        scenario=scenario.name,
+        found=converged,
+        reason=reason,
+        period=period,
+        omega=2.0 * math.pi / period,
+        amplitude=amp,
+        peak_to_peak=2.0 * amp,
+        mean=final["xint"] / period,
+        x_max=final["xmax"],
+        x_min=final["xmin"],
+        section_level=level,
+        section_state=dict(zip(lay.names, (float(v) for v in q), strict=True)),
+        multipliers=mult,
+        stable=bool(all(abs(m) < 1.0 for m in mult)) if mult else None,
+        iterations=info["iterations"],
+        residual=info["residual"],
+        evaluations=pmap.evaluations,
+        switch_crossed=info["switch_crossed"],
+        substep=loop.h,
+        wall_time=time.perf_counter() - t_wall,
+        start_time=t_start,
+        waveform_t=wt,
+        waveform_x=wx,
+    )
+
+
+def _jacobian(pmap: _ReturnMap, q, base) -> tuple[NDArray[np.float64], bool]:
+    n = q.size
+    J = np.empty((n, n))
+    crossed = False
+    for j in range(n):
+        ok = False
+        h = pmap.fd_step * pmap.layout.scales[j]
+        for trial in (h, -h, 0.1 * h, -0.1 * h):
+            dq = np.zeros(n)
+            dq[j] = trial
+            r = pmap(q + dq)
+            J[:, j] = (r["q"] - base["q"]) / trial
+            if r["events"] == base["events"] and r["discrete_ok"]:
+                ok = True
+                break
+        crossed |= not ok
+    return J, crossed
+
+
+def _newton(pmap: _ReturnMap, q, tol: float, max_it: int) -> tuple[NDArray[np.float64], dict]:
+    """Chord-Newton on ``P(q) - q``: the Jacobian is rebuilt only when convergence is slow, and
+    once more at the accepted point for the Floquet multipliers."""
+    scales = pmap.layout.scales
+    base = pmap(q)
+    resid = float(np.max(np.abs(base["q"] - q) / scales))
+    it = 0
+    # Hunting orbits are strongly contracting (sticking collapses the state): plain iteration
+    # q <- P(q) costs one period and converges while it gains > 20x per step.
+    while resid > tol and it < max_it:
+        qn = base["q"]
+        rn = pmap(qn)
+        rn_res = float(np.max(np.abs(rn["q"] - qn) / scales))
+        if rn_res > 0.05 * resid:
+            if rn_res < resid:
+                q, base, resid = qn, rn, rn_res
+            break
+        q, base, resid = qn, rn, rn_res
+        it += 1
+    history = [resid]
+    if resid <= tol:
+        J, crossed = _jacobian(pmap, q, base)
+        return q, {"final": base, "jacobian": J, "iterations": it, "residual": resid,
+                   "switch_crossed": crossed}
+    J, crossed = _jacobian(pmap, q, base)
+    J_at = it
+    while it < max_it and resid > tol:
+        # stalled: the map's own discontinuity (fixed-step events) sets the floor
+        if len(history) >= 3 and history[-1] > 0.5 * history[-3]:
+            break
+        if len(history) >= 2 and history[-1] > 0.1 * history[-2] and J_at != it:
+            J, cr = _jacobian(pmap, q, base)
+            crossed |= cr
+            J_at = it
+        it += 1
+        A = J - np.eye(q.size)
+        try:
+            step = np.linalg.solve(A, -(base["q"] - q))
+        except np.linalg.LinAlgError:
+            step = np.linalg.lstsq(A, -(base["q"] - q), rcond=None)[0]
+        lam = 1.0
+        rn, rn_res, qn = base, math.inf, q
+        for _ in range(6):  # backtracking: never accept a worse residual
+            qn = q + lam * step
+            try:
+                rn = pmap(qn)
+            except _NoReturn:
+                lam *= 0.5
+                continue
+            rn_res = float(np.max(np.abs(rn["q"] - qn) / scales))
+            if rn_res < resid or lam < 0.05:
+                break
+            lam *= 0.5
+        if rn_res >= resid:
+            break  # no progress along the Newton direction
+        q, base, resid = qn, rn, rn_res
+        history.append(resid)
+    if J_at != it:
+        J, cr = _jacobian(pmap, q, base)
+        crossed |= cr
+    return q, {"final": base, "jacobian": J, "iterations": it, "residual": resid,
+               "switch_crossed": crossed}
+
+
+# ------------------------------------------------------------------------- long simulations
+@dataclass(frozen=True)
+class ContinuousRun:
+    """Per-cycle statistics of a long run of the continuous loop (most recent cycles)."""
+
+    crossing_times: NDArray[np.float64]
+    maxima: NDArray[np.float64]
+    minima: NDArray[np.float64]
+    crossings: int
+    wall_time: float
+
+    @property
+    def periods(self) -> NDArray[np.float64]:
+        """Durations between successive upward crossings, s."""
+        return np.diff(self.crossing_times)
+
+    @property
+    def amplitudes(self) -> NDArray[np.float64]:
+        """Half peak-to-peak of each complete cycle (aligned with :attr:`periods`)."""
+        return 0.5 * (self.maxima[1:] - self.minima[1:])
+
+
+def simulate_continuous(
+    scenario: Scenario,
+    duration: float,
+    level: float | None = None,
+    *,
+    substep: float | None = None,
+    keep: int = 64,
+) -> ContinuousRun:
+    """Run the same continuous loop as :func:`find_orbit` from the scenario's initial state.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    duration : float
+        Simulated time, s (> 0).
+    level : float, optional
+        Section level for the cycle statistics (default the setpoint).
+    substep : float, optional
+        Integration step (default the plant's).
+    keep : int
+        Most recent crossings kept (bounded memory).
+
+    Returns
+    -------
+    ContinuousRun
+
+    Raises
+    ------
+    ValueError
+        If ``duration`` is not finite and positive.
+    """
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be finite and > 0, got duration={duration!r}")
+    t0 = time.perf_counter()
+    loop = ClosedLoop(scenario, substep)
+    st = loop.initial_state()
+    lvl = scenario.setpoint if level is None else float(level)
+    ot, omax, omin = np.empty(keep), np.empty(keep), np.empty(keep)
+    n = _cycle_stats(loop.kind, loop.p, loop.breakaway, loop.g, st.fs, st.y, st.c, loop.h,
+                     math.ceil(duration / loop.h), lvl, ot, omax, omin)
+    if n > keep:  # unroll the ring buffer
+        j = n % keep
+        ot, omax, omin = (np.roll(a, -j) for a in (ot, omax, omin))
+    m = min(n, keep)
+    return ContinuousRun(ot[:m].copy(), omax[:m].copy(), omin[:m].copy(), n,
+                         time.perf_counter() - t0)
+
+
+def compare_sampled(orbit: OrbitResult, scenario: Scenario) -> dict[str, Any]:
+    """Run the sampled lock-step ``simulate`` and compare its measured cycle with the orbit.
+
+    Returns a dict with the sampled amplitude/period and their relative deviations from the
+    orbit (the ZOH-sampling effect, not an error of either method).
+    """
+    from lc_monitor.measure import measure_limit_cycle
+    from lc_monitor.simulate import simulate
+
+    sim = simulate(scenario)
+    lc = measure_limit_cycle(sim.t, sim.x)
+    out: dict[str, Any] = {
+        "detected": bool(lc.detected),
+        "amplitude": lc.amplitude,
+        "period": lc.period,
+        "omega": lc.omega,
+        "mean": lc.mean,
+        "duration": float(sim.t[-1]),
+        "wall_time": sim.wall_time,
+        "control_period": scenario.control_period,
+    }
+    if orbit.found and lc.detected:
+        out["amplitude_rel_diff"] = lc.amplitude / orbit.amplitude - 1.0
+        out["period_rel_diff"] = lc.period / orbit.period - 1.0
+    return out
