@@ -239,10 +239,12 @@ def test_paper_large_amplitude_loop_closes_after_one_cycle_and_saturates():
 def test_paper_loop_area_equals_the_analytic_dissipation():
     # F_c = F_s, sigma = tau = 0: outer branch from -F_s spans 2 Z_b and 2 F_s, then F = F_s,
     # so one cycle dissipates 4 F_s (A - 2 Z_b + 4 Z_b / pi) (integral of the sine branch).
-    F_s, Z_b, A = 1.3, 1e-3, 2.5e-3
+    F_s, Z_b, A, n = 1.3, 1e-3, 2.5e-3, 20000
     m = make_model("paper", F_s=F_s, F_c=F_s, Z_b=Z_b, sigma=0.0, tau=0.0)
-    x, f, _, _, n = _paper_cycles(m, A, cycles=2, n=20000)
-    area = float(np.sum(f[n + 1 :] * np.diff(x[n:])))
+    t = np.linspace(0.0, 2.0, 2 * n + 1)
+    x = A * np.sin(2 * np.pi * t)
+    f = m.drive(m.initial_state(), x[1:], 2 * np.pi * A * np.cos(2 * np.pi * t[1:]), t[1])
+    area = float(np.sum(f[n:] * np.diff(x[n:])))
     assert area == pytest.approx(4 * F_s * (A - 2 * Z_b + 4 * Z_b / math.pi), rel=1e-7)
 
 
@@ -259,6 +261,7 @@ def test_paper_small_amplitude_never_reaches_stiction():
 
 
 def _path_forces(m, path, state=None):
+    """Drive along straight segments (50 points each); return the end-of-segment forces."""
     s = m.initial_state(batch=1) if state is None else state
     out = []
     for a, b in itertools.pairwise(path):
@@ -266,6 +269,25 @@ def _path_forces(m, path, state=None):
             m.step(s, [xx], [np.sign(b - a) * 1e-6], 1e-3)
             out.append(s[0, 1])
     return np.array(out), s
+
+
+def _segments(path, per=50):
+    xs = np.concatenate([np.linspace(a, b, per)[1:] for a, b in itertools.pairwise(path)])
+    pairs = list(itertools.pairwise(path))
+    vs = np.concatenate([np.full(per - 1, np.sign(b - a) * 1e-6) for a, b in pairs])
+    return xs, vs
+
+
+def test_drive_equals_stepping_one_sample_at_a_time():
+    m = make_model("paper")
+    path = [0.0, 2e-3, 1e-3, 1.5e-3, -3e-3, 0.1e-3]
+    xs, vs = _segments(path)
+    s1 = m.initial_state()
+    f1 = m.drive(s1, xs, vs, 1e-3)
+    s2 = m.initial_state(batch=1)
+    f2 = np.array([m.step(s2, xs[k : k + 1], vs[k : k + 1], 1e-3)[0] for k in range(len(xs))])
+    np.testing.assert_array_equal(f1, f2)
+    np.testing.assert_array_equal(s1, s2[0])
 
 
 @pytest.mark.parametrize("depth", [1, 2, 3])
@@ -304,20 +326,21 @@ def test_paper_inner_loop_on_the_virgin_curve_returns_to_it_exactly():
 
 def test_paper_no_force_drift_under_small_oscillations_about_a_bias():
     m = make_model("paper")
-    s = m.initial_state(batch=1)
+    s = m.initial_state()
     bias, amp = 0.3e-3, 0.05e-3
-    _path_forces(m, [0.0, bias], s)
-    f_at_bias = []
-    lo_hi = []
+    xs, vs = _segments([0.0, bias])
+    m.drive(s, xs, vs, 1e-3)
+    xs, vs = _segments([bias, bias + amp, bias - amp, bias])
+    f_at_bias, lo_hi = [], []
     for _ in range(300):
-        f, _ = _path_forces(m, [bias, bias + amp, bias - amp, bias], s)
-        f_at_bias.append(s[0, 1])
+        f = m.drive(s, xs, vs, 1e-3)
+        f_at_bias.append(s[1])
         lo_hi.append((f.min(), f.max()))
     f_at_bias = np.array(f_at_bias)
     assert np.ptp(f_at_bias[1:]) <= 1e-12
     lo_hi = np.array(lo_hi)
     assert np.ptp(lo_hi[1:, 0]) <= 1e-12 and np.ptp(lo_hi[1:, 1]) <= 1e-12
-    assert len(m.describe_state(s[0])["stack"]) <= 4  # memory stays bounded
+    assert len(m.describe_state(s)["stack"]) <= 4  # memory stays bounded
 
 
 def test_paper_stack_overflow_forgets_innermost_points_and_stays_continuous():

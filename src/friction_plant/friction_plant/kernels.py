@@ -304,6 +304,13 @@ def batch_step(kind, p, S, X, V, DT, out):
 
 
 @njit(cache=True)
+def path_step(kind, p, s, X, V, DT, out):
+    """``friction_step`` of one state ``s`` along a path over time (``X``, ``V``, ``DT``)."""
+    for k in range(X.shape[0]):
+        out[k] = friction_step(kind, p, s, X[k], V[k], DT[k])
+
+
+@njit(cache=True)
 def friction_potential(kind, p, s):
     """Elastic energy stored in the friction element (bristles), J; 0 where none is defined."""
     if kind == DAHL:

@@ -257,6 +257,49 @@ class FrictionModel:
         kernels.batch_step(self.kind, self._packed, S, X, V, DT, out)
         return out.reshape(()) if single else out
 
+    def drive(
+        self, state: NDArray[np.float64], x: ArrayLike, v: ArrayLike, dt: ArrayLike
+    ) -> NDArray[np.float64]:
+        """Step one element along a path in time, in one compiled loop.
+
+        Equivalent to ``[self.step(state, x[k], v[k], dt[k]) for k in range(len(x))]``.
+
+        Parameters
+        ----------
+        state : numpy.ndarray
+            ``(n_state,)`` float64, C-contiguous; modified in place.
+        x, v : array_like
+            Positions at the end of each step (m) and velocities held over each step (m/s),
+            shape ``(n,)``.
+        dt : array_like
+            Step lengths, s, scalar or ``(n,)``.
+
+        Returns
+        -------
+        numpy.ndarray
+            Mean friction force of each step, N, shape ``(n,)``.
+
+        Raises
+        ------
+        ValueError
+            If the state is not a writable C-contiguous ``(n_state,)`` float64 array.
+        """
+        if (
+            state.ndim != 1 or state.shape[0] != self.n_state or state.dtype != np.float64
+            or not state.flags.c_contiguous or not state.flags.writeable
+        ):
+            raise ValueError(
+                f"state must be a writable float64 array of shape ({self.n_state},), "
+                f"got state.shape={state.shape}"
+            )
+        X = np.ascontiguousarray(np.asarray(x, dtype=np.float64).ravel())
+        n = X.shape[0]
+        V = np.ascontiguousarray(np.broadcast_to(np.asarray(v, dtype=np.float64), (n,)))
+        DT = np.ascontiguousarray(np.broadcast_to(np.asarray(dt, dtype=np.float64), (n,)))
+        out = np.empty(n)
+        kernels.path_step(self.kind, self._packed, state, X, V, DT, out)
+        return out
+
     def steady_state_force(self, v: ArrayLike) -> NDArray[np.float64]:
         """Sliding friction at constant velocity ``v`` (the Stribeck/Coulomb curve), N.
 
