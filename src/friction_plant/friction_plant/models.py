@@ -117,6 +117,12 @@ class FrictionModel:
     DEFAULTS: ClassVar[dict[str, float]] = {}
 
     __slots__ = ("_frozen", "_packed", "breakaway_force", "n_state", "params", "rate_independent")
+    params: Mapping[str, float]
+    n_state: int
+    rate_independent: bool
+    breakaway_force: float
+    _packed: NDArray[np.float64]
+    _frozen: bool
 
     def __init__(self, **params: float) -> None:
         unknown = sorted(set(params) - set(self.DEFAULTS) - set(self._extra_names(params)))

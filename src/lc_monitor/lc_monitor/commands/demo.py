@@ -16,6 +16,7 @@ import argparse
 import math
 import sys
 import time
+from typing import Any
 
 import numpy as np
 
@@ -43,7 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def hysteresis_loop(
     model: FrictionModel, amplitude: float, omega: float, n: int = 4000
-) -> dict[str, object]:
+) -> dict[str, Any]:
     """Drive ``model`` with ``x = A sin(w t)`` for two cycles; characterise the second one.
 
     Returns
@@ -138,7 +139,7 @@ def run(args: argparse.Namespace) -> int:
     w(f"  paper model: F_s={F_s} N, F_c={paper.params['F_c']} N, Z_b={Z_b} m, "
       f"v_s={paper.params['v_s']} m/s, sigma={paper.params['sigma']} N*s/m (pre-slide "
       f"damping), tau={paper.params['tau']} s\n")
-    w(f"  pre-slide stiffness pi*F_s/(2*Z_b) = {paper.preslide_stiffness:.1f} N/m; "
+    w(f"  pre-slide stiffness pi*F_s/(2*Z_b) = {math.pi * F_s / (2 * Z_b):.1f} N/m; "
       f"kernels ready in {compile_s:.2f} s\n\n")
     w(f"1. Hysteresis loops, x = A sin(w t), w = {args.omega} rad/s (steady second cycle)\n")
     for label, A in (("A > Z_b", 3.0 * Z_b), ("A < Z_b", 0.6 * Z_b)):
@@ -166,6 +167,9 @@ def run(args: argparse.Namespace) -> int:
         err = (r["breakaway"] - r["F_s"]) / r["F_s"]
         w(f"\n  {label}: breakaway force measured {r['breakaway']:.4f} N vs F_s = "
           f"{r['F_s']:.4f} N ({err * 100:+.2f} %)\n")
+        if label == "paper":
+            w("    (the excess is the pre-slide damping sigma*v on a finite ramp; it shrinks\n"
+              "     as the ramp slows: test_plant.py checks the limit)\n")
         rng = "0 (exact stick)" if preslide == 0 else f"{preslide * 1e6:.1f} um"
         w(f"    displacement at 0.5/0.9/0.99 F_s: {r['x_at_0.5'] * 1e6:.2f} / "
           f"{r['x_at_0.9'] * 1e6:.2f} / {r['x_at_0.99'] * 1e6:.2f} um (pre-slide range {rng})\n")
