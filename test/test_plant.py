@@ -239,6 +239,11 @@ def test_determinism_and_state_vector_round_trip():
     yb = [a.step(0.3 * k, TC).x for k in range(50)]
     assert ya == yb
     np.testing.assert_array_equal(snap[:2], [xa[-1], b.state.v])
+    # without F_last the predictor restarts from the state's instantaneous force: the trajectory
+    # differs only at second order in the substep
+    a.set_state_vector(snap[:-1])
+    yc = [a.step(0.3 * k, TC).x for k in range(50)]
+    np.testing.assert_allclose(yc, ya, rtol=0, atol=1e-9)
 
 
 def test_step_splits_dt_into_equal_substeps():

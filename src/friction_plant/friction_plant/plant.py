@@ -231,7 +231,7 @@ class Plant:
         ----------
         s : array_like
             ``(x, v, *friction_state)`` or ``(x, v, *friction_state, F_last)``; without
-            ``F_last`` the predictor starts from the current force estimate of the friction state.
+            ``F_last`` the predictor starts from the instantaneous force of the restored state.
 
         Raises
         ------
@@ -248,6 +248,14 @@ class Plant:
         self._y[kernels.Y_V] = arr[1]
         self._fs[:] = arr[2 : 2 + n]
         if arr.size == n + 3:
-            self._y[kernels.Y_FLAST] = arr[n + 2]
-            self._y[kernels.Y_FREPORT] = arr[n + 2]
+            f_last = float(arr[n + 2])
+        else:
+            # the instantaneous force of the restored state: the step-mean over a vanishing step
+            f_last = float(
+                kernels.friction_step(
+                    self._kind, self._p, self._fs.copy(), arr[0], arr[1], 1e-9 * self.params.substep
+                )
+            )
+        self._y[kernels.Y_FLAST] = f_last
+        self._y[kernels.Y_FREPORT] = f_last
         self._rebase()
