@@ -272,6 +272,15 @@ def test_bad_plant_parameters_are_rejected(kwargs, match):
         PlantParams(**kwargs)
 
 
+def test_a_substep_too_large_for_the_contact_is_rejected():
+    stiff = make_model("lugre", sigma0=1e9, sigma1=100.0)
+    with pytest.raises(ValueError, match=r"substep.*5e-05"):
+        Plant(PlantParams(mass=1.0, substep=5e-5), stiff)
+    Plant(PlantParams(mass=1.0, substep=2e-5), stiff)  # sqrt(1e9) * 2e-5 = 0.63: accepted
+    with pytest.raises(ValueError, match="substep"):
+        Plant(PlantParams(mass=1e-3, substep=5e-5), make_model("coulomb", sigma=100.0))
+
+
 def test_bad_step_arguments_are_rejected():
     plant = Plant(PlantParams(mass=1.0), make_model("lugre"))
     with pytest.raises(ValueError, match=r"dt.*-0\.1"):

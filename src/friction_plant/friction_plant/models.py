@@ -174,6 +174,20 @@ class FrictionModel:
     def _init_row(self, row: NDArray[np.float64], x0: float) -> None:
         """Fill one state row for a virgin element at position ``x0``."""
 
+    @property
+    def rest_stiffness(self) -> float:
+        """Stiffness of the contact at rest (small displacement), N/m; 0 for static maps."""
+        p = self.params
+        if self.name == "paper":
+            return math.pi * p["F_s"] / (2.0 * p["Z_b"])
+        return float(p.get("sigma0", 0.0))
+
+    @property
+    def rest_damping(self) -> float:
+        """Velocity coefficient of the force at rest (damping), N·s/m."""
+        p = self.params
+        return float(p.get("sigma", 0.0) + p.get("sigma1", 0.0) + p.get("sigma2", 0.0))
+
     # public API ---------------------------------------------------------------------------------
     def __setattr__(self, key: str, value: object) -> None:
         raise AttributeError(f"{type(self).__name__} is immutable")

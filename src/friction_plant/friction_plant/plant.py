@@ -117,7 +117,9 @@ class Plant:
     Raises
     ------
     ValueError
-        On non-finite initial conditions or wrong argument types.
+        On non-finite initial conditions, wrong argument types, or a substep too large for the
+        contact: ``sqrt(k/m) * substep > 1`` or ``c * substep / m > 1`` with ``k`` and ``c`` the
+        friction model's ``rest_stiffness`` and ``rest_damping``.
     """
 
     def __init__(
@@ -127,6 +129,17 @@ class Plant:
             raise ValueError(f"params must be a PlantParams, got params={params!r}")
         if not isinstance(friction, FrictionModel):
             raise ValueError(f"friction must be a FrictionModel, got friction={friction!r}")
+        # the explicit part of the scheme resolves the contact's rest mode only if
+        # sqrt(k/m) h and c h/m stay below 1 (accurate well below; default: 0.016 for canudas1995)
+        h, m = params.substep, params.mass
+        wh = math.sqrt(friction.rest_stiffness / m) * h
+        ch = friction.rest_damping * h / m
+        if wh > 1.0 or ch > 1.0:
+            h_max = 1.0 / max(math.sqrt(friction.rest_stiffness / m), friction.rest_damping / m)
+            raise ValueError(
+                f"substep must be <= {h_max:.3g} s for this contact (sqrt(k/m)*substep={wh:.3g}, "
+                f"c*substep/m={ch:.3g}, both must be <= 1), got substep={h!r}"
+            )
         self.params = params
         self.friction = friction
         self._kind = friction.kind
