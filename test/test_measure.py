@@ -167,6 +167,9 @@ def test_exponentially_decaying_oscillation_is_not_detected(decay: float, why: s
     assert why in r.reason
     assert r.growth_per_cycle == pytest.approx(-decay, rel=0.05)
     assert r.period == pytest.approx(1.0, rel=1e-3)
+    det = LimitCycleDetector()
+    det.update_many(t, x)
+    assert det.sustained is (decay < 0.05)  # the early flag drops decays > ~5 %/cycle
     # the same signal without decay is detected: the decay is what rejects it
     assert measure_limit_cycle(t, 1.0 + 0.3 * np.sin(TWO_PI * t)).detected
 
@@ -226,7 +229,7 @@ def test_sustained_within_three_periods_of_onset(shape: str) -> None:
             first = tk
     assert first is not None and first - onset <= 3.0 * period
     print(f"latency {(first - onset) / period:.3f} periods")
-    assert det.result().detected
+    assert det.result().detected and det.sustained
 
 
 def test_small_cycle_after_large_transient_is_found() -> None:

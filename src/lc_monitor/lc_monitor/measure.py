@@ -57,8 +57,9 @@ period after the onset of a cycle (a peak and a trough must precede it), the fir
 one period later and the peak of the next is confirmed about half a period after that, so the
 latency is about 2.5 periods (measured: 2.4-2.6 on a sine and a stick-slip wave) unless a much
 larger transient precedes the cycle: then the coarse detector first needs 5 fine reversals
-(about 2.5 periods) to rescale. A slow decay (< 10 %/cycle) cannot be told from a steady cycle
-in 1.5 cycles — the full result (K cycles and the trend test) can.
+(about 2.5 periods) to rescale. A decay cannot be told from a steady cycle in 1.5 cycles; from
+the third cycle on a decay faster than about 5 %/cycle clears the flag, and the full result
+(K cycles and the trend test) rejects decays down to 1 %/cycle.
 """
 
 from __future__ import annotations
@@ -574,7 +575,9 @@ class LimitCycleDetector:
         its rise from the mid-level once its peak is confirmed, peak minus trough once its
         trough is), agree in amplitude (and the complete ones in period) within
         ``early_tolerance``, are above the minimum amplitude, and the cycle in progress is
-        not stale.
+        not stale; once three cycles are known, their amplitude must also not have changed by
+        more than a factor ``exp(early_tolerance)`` over the last two cycles (so a decay
+        faster than about 5 %/cycle stops counting as sustained at the third cycle).
         """
         k = self.early_cycles
         hist = self._history
@@ -587,6 +590,11 @@ class LimitCycleDetector:
         )
         if not (full or partial):
             return False
+        if len(hist) >= 3:
+            # three cycles seen: a clear decay (or growth) is a transient, not a sustained cycle
+            a1, a3 = hist[-3].amplitude, hist[-1].amplitude
+            if a1 > 0.0 and a3 > 0.0 and abs(math.log(a3 / a1)) > self.early_tolerance:
+                return False
         p_mean = sum(c.period for c in recent[-(k - 1) :]) / (k - 1)
         return not self._stale(p_mean)
 
