@@ -29,7 +29,11 @@ setpoint and a cycle can be asymmetric. The detector therefore makes no shape as
    Taylor series ``e^{-iδτ} = Σ (-iδT̂ u)^m/m!`` (truncation < 1e-5 for |T/T̂ - 1| < 20 %; cycles
    further off, and the first cycle, carry no harmonic estimate).
    The higher harmonics come from Parseval: ``Σ_{n≥2} |c_n|² = 2 var - |c_1|²``, so
-   ``harmonic_ratio = sqrt(Σ_{n≥2}|c_n|²)/|c_1|`` includes *all* harmonics.
+   ``harmonic_ratio = sqrt(Σ_{n≥2}|c_n|²)/|c_1|`` includes *all* harmonics (and noise,
+   and the within-cycle part of a drift). The square root amplifies the O(dt³) error of the
+   linearly interpolated partial segments at the two boundaries: a pure sine sampled N times
+   per cycle reads about 0.034, 0.003, 0.001 at N = 20, 100, 200 (the floor); a waveform with
+   real harmonics is accurate to a few 1e-3 absolute (tests).
 
 Hysteresis (documented defaults): ``h = max(hysteresis, noise_factor * σ̂, A_min)`` where
 ``σ̂`` is a noise estimate from second differences (mean ``|x_k - 2x_{k-1} + x_{k-2}|`` over
