@@ -246,7 +246,7 @@ def test_small_cycle_after_large_transient_is_found() -> None:
         det.update(tk, xk)
         if first is None and det.sustained:
             first = tk
-    assert first is not None and first - onset <= 6.0 * period  # 2.5 periods to rescale
+    assert first is not None and first - onset <= 5.0 * period  # + 2 periods to rescale
     r = det.result()
     assert r.detected
     assert r.amplitude == pytest.approx(1e-3, rel=1e-3)
@@ -316,7 +316,7 @@ def test_memory_is_bounded_on_a_long_stream() -> None:
     assert det.samples == 300_000
     assert det.total_cycles > 700
     assert (len(det._history), len(det._noise_means), len(det._fine_ext)) == lens0
-    assert lens0 == (det.cycles, 4, 5)
+    assert lens0 == (det.cycles, det._noise_means.maxlen, det._fine_ext.maxlen)
     assert deep_size(det) <= size0 + 512  # object sharing varies by a few floats; no growth
     assert det.result().detected
 

@@ -9,9 +9,9 @@ setpoint and a cycle can be asymmetric. The detector therefore makes no shape as
    flat stick phase is one extreme. The *coarse* detector also requires the reversal to be at
    least ``swing_fraction`` (0.3) of the last cycle's peak-to-peak, so the small bumps of a
    waveform with strong harmonics (or the ringing of a slip phase) are not cycles. When the
-   fine detector sees ``5`` reversals without a coarse one, the oscillation has become much
-   smaller than the last cycle (a transient has ended): the coarse detector is rescaled to the
-   range of those fine reversals and restarted from the fine one.
+   fine detector sees 4 reversals without a coarse one, all within a range smaller than the
+   coarse hysteresis, the oscillation has become much smaller than the last cycle (a transient
+   has ended): the coarse detector is rescaled to that range and restarted from the fine one.
 2. **Cycle boundaries** are the upward crossings of the mid-level ``(P + V) / 2`` of the last
    coarse peak ``P`` and the coarse trough ``V`` that follows it, armed when that trough is
    confirmed (a later coarse peak disarms), interpolated linearly between the two samples
@@ -59,11 +59,11 @@ progress — agree in amplitude (and period) within ``early_tolerance`` (0.1), a
 minimum amplitude, and the current cycle is not stale. The first boundary comes about one
 period after the onset of a cycle (a peak and a trough must precede it), the first cycle ends
 one period later and the peak of the next is confirmed about half a period after that, so the
-latency is about 2.5 periods (measured: 2.4-2.6 on a sine and a stick-slip wave) unless a much
-larger transient precedes the cycle: then the coarse detector first needs 5 fine reversals
-(about 2.5 periods) to rescale. A decay cannot be told from a steady cycle in 1.5 cycles; from
-the third cycle on a decay faster than about 5 %/cycle clears the flag, and the full result
-(K cycles and the trend test) rejects decays down to 1 %/cycle.
+latency is about 2.5 periods (measured: 2.4-2.6 on a sine and a stick-slip wave). After a much
+larger transient the coarse detector first needs 4 fine reversals (about 2 periods) to rescale
+(measured: 3.4 periods after a 100x larger transient). A decay cannot be told from a steady
+cycle in 1.5 cycles; from the third cycle on a decay faster than about 5 %/cycle clears the
+flag, and the full result (K cycles and the trend test) rejects decays down to 1 %/cycle.
 """
 
 from __future__ import annotations
@@ -84,7 +84,7 @@ _TWO_PI = 2.0 * math.pi
 _N_MOMENTS = 9  # Taylor terms m = 0..8 for the fundamental at the true period (unrolled)
 _MAX_PHASE_MISMATCH = 0.2 * _TWO_PI  # |δ T̂| beyond which c_1 is not estimated
 _WHITE_NOISE_D2 = math.sqrt(12.0 / math.pi)  # E|x_k - 2x_{k-1} + x_{k-2}| / σ for white noise
-_N_FINE = 5  # fine reversals without a coarse one that make the coarse detector rescale
+_N_FINE = 4  # fine reversals without a coarse one (all small) that make the coarse one rescale
 _INV_FACT = tuple(1.0 / math.factorial(m) for m in range(_N_MOMENTS))
 
 
@@ -423,16 +423,22 @@ class LimitCycleDetector:
             if fine == 1:
                 self._fine_last_peak = self._fine.value
             self._fine_since_coarse += 1
-            if self._fine_since_coarse >= _N_FINE:
-                # Many fine reversals and no coarse one: the oscillation is much smaller than
-                # the last cycle (a transient ended). Rescale and restart the coarse detector.
-                ext = self._fine_ext
+            ext = self._fine_ext
+            if self._fine_since_coarse >= _N_FINE and (
+                max(ext) - min(ext) < self.swing_fraction * self._ref_swing
+            ):
+                # Several fine reversals, no coarse one, and all of them within the coarse
+                # hysteresis: the oscillation is much smaller than the last cycle (a transient
+                # ended). Rescale the coarse detector to them and restart it from the fine one.
                 self._ref_swing = max(ext) - min(ext)
                 self._coarse.copy_from(self._fine)
                 self._peak = self._fine_last_peak
-                self._armed = False
                 self._active = False
                 self._fine_since_coarse = 0
+                # just after a trough the next upward mid-level crossing can already count
+                self._armed = fine == -1 and math.isfinite(self._peak)
+                if self._armed:
+                    self._level = 0.5 * (self._peak + self._fine.value)
         # coarse zig-zag: only reversals of at least swing_fraction of the last cycle
         coarse = self._coarse.step(t, x, max(h, self.swing_fraction * self._ref_swing))
         if coarse:
