@@ -345,7 +345,8 @@ Y_WU = 3  # work done by u
 Y_WEXT = 4  # work done by the external force
 Y_WFRIC = 5  # work absorbed by friction (dissipated + stored)
 Y_FREPORT = 6  # friction force reported at the end of the step
-Y_SIZE = 7
+Y_POT = 7  # elastic energy stored in the friction element at the end of the step
+Y_SIZE = 8
 
 
 @njit(cache=True)
@@ -424,3 +425,4 @@ def plant_advance(kind, p, breakaway, fs, y, u, fext, m, h, n):
         y[Y_V] = v_new
         y[Y_FLAST] = F
         y[Y_FREPORT] = F
+    y[Y_POT] = friction_potential(kind, p, fs)

@@ -34,8 +34,9 @@ from friction_plant.models import FrictionModel
 __all__ = ["DEFAULT_SUBSTEP", "Plant", "PlantParams", "PlantState"]
 
 #: Default internal physics step, s. Halving it changes the canudas1995 LuGre hunting amplitude
-#: by far less than 0.1 % (test/test_plant.py).
-DEFAULT_SUBSTEP = 5e-5
+#: by about 1e-6 relative (test/test_plant.py asserts < 0.1 %); the Plant refuses substeps with
+#: sqrt(k/m) * substep > 1 for the contact's rest stiffness k (canudas1995: 0.03).
+DEFAULT_SUBSTEP = 1e-4
 
 
 def _finite(name: str, value: float) -> float:
@@ -130,7 +131,7 @@ class Plant:
         if not isinstance(friction, FrictionModel):
             raise ValueError(f"friction must be a FrictionModel, got friction={friction!r}")
         # the explicit part of the scheme resolves the contact's rest mode only if
-        # sqrt(k/m) h and c h/m stay below 1 (accurate well below; default: 0.016 for canudas1995)
+        # sqrt(k/m) h and c h/m stay below 1 (accurate well below; default: 0.03 for canudas1995)
         h, m = params.substep, params.mass
         wh = math.sqrt(friction.rest_stiffness / m) * h
         ch = friction.rest_damping * h / m
@@ -147,7 +148,6 @@ class Plant:
         self._breakaway = float(friction.breakaway_force)
         self._mass = params.mass
         self._fext = params.external_force
-        self._has_potential = friction.kind in (kernels.DAHL, kernels.LUGRE, kernels.GMS)
         self._fs = friction.initial_state(x0=_finite("x0", x0))
         self._y = np.zeros(kernels.Y_SIZE)
         self._y[kernels.Y_X] = float(x0)
@@ -159,6 +159,7 @@ class Plant:
     def _rebase(self) -> None:
         self._y[kernels.Y_WU : kernels.Y_WFRIC + 1] = 0.0
         self._potential0 = self._potential()
+        self._y[kernels.Y_POT] = self._potential0
         self._energy0 = self._kinetic() + self._potential0
 
     def _kinetic(self) -> float:
@@ -178,7 +179,7 @@ class Plant:
         """The current :class:`PlantState`."""
         y = self._y.tolist()
         v = y[kernels.Y_V]
-        pot = self._potential() if self._has_potential else 0.0
+        pot = y[kernels.Y_POT]
         return PlantState(
             self._t,
             y[kernels.Y_X],
