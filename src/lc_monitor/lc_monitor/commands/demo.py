@@ -130,6 +130,9 @@ def breakaway_ramp(model: FrictionModel, rate: float, *, preslide: float) -> dic
 
 def run(args: argparse.Namespace) -> int:
     """Run ``lcsim demo``."""
+    for name, val in (("--omega", args.omega), ("--ramp-rate", args.ramp_rate)):
+        if not (math.isfinite(val) and val > 0.0):
+            raise ValueError(f"{name} must be a finite number > 0, got {name}={val!r}")
     t_start = time.perf_counter()
     w = sys.stdout.write
     compile_s = warm_up()
