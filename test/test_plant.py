@@ -293,3 +293,19 @@ def test_bad_step_arguments_are_rejected():
         plant.set_state_vector(np.zeros(7))
     with pytest.raises(ValueError, match="friction"):
         Plant(PlantParams(mass=1.0), "lugre")  # type: ignore[arg-type]
+
+
+def test_demo_helpers_measure_breakaway_and_loop_area():
+    from lc_monitor.commands.demo import breakaway_ramp, hysteresis_loop
+
+    r = breakaway_ramp(make_model("stribeck", F_s=1.5, F_c=1.0), 0.01, preslide=0.0)
+    # exact stick: the mass leaves x = 0 on the first period with u > F_s
+    assert 1.5 < r["breakaway"] <= 1.5 + 0.01 * TC + 1e-12
+    assert r["x_at_0.99"] == 0.0
+    F_s, Z_b, A = 1.0, 1e-3, 3e-3
+    m = make_model("paper", F_s=F_s, F_c=F_s, Z_b=Z_b, sigma=0.0, tau=0.0)
+    loop = hysteresis_loop(m, A, 0.39, n=8000)
+    assert loop["saturated"] and loop["max_force"] == pytest.approx(F_s, abs=1e-12)
+    assert loop["area"] == pytest.approx(4 * F_s * (A - 2 * Z_b + 4 * Z_b / math.pi), rel=1e-6)
+    small = hysteresis_loop(make_model("paper"), 0.5e-3, 0.39, n=2000)
+    assert not small["saturated"] and small["area"] > 0.0
