@@ -55,9 +55,10 @@ from sensor_msgs.msg import JointState
 from friction_plant.models import MODEL_NAMES, FrictionModel, make_model
 from friction_plant.plant import DEFAULT_SUBSTEP, Plant, PlantParams
 
-# Reliable queues. Readers that must not lose a sample while lagging (monitor, recorder) keep a
-# deep queue of their own; a deep writer history costs ~25 % of the loop rate (measured).
-STATE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+# Reliable queues. A reader that lags (monitor, recorder on a loaded machine) loses samples once
+# the writer's keep-last history overflows: 100 lost ~1 % of a 200 s run under load, so the
+# state writer keeps 1000 (bounded, ~5 s of sim time at 200 Hz).
+STATE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                        history=HistoryPolicy.KEEP_LAST)
 COMMAND_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST)

@@ -172,10 +172,30 @@ def predict_sections(sections: Mapping[str, Any], name: str = "online",
             missing = [s for s in ("plant", "pid") if s not in secs]
             return Prediction(state="error", revision=revision,
                               reason=f"no parameters of {', '.join(missing)} yet")
+        _keep_model_friction(secs["plant"]["ros__parameters"])
         scenario = scenario_from_sections(secs, name)
         return _pick(predict_scenario(scenario), revision)
     except ValueError as err:
         return Prediction(state="error", reason=str(err).splitlines()[0], revision=revision)
+
+
+def _keep_model_friction(plant: dict[str, Any]) -> None:
+    """Drop friction parameters the configured model does not have.
+
+    The plant node declares every model's parameters (so a live model change works), and its
+    parameter services and start-up ``/parameter_events`` report all of them.
+    """
+    from friction_plant.models import make_model
+
+    fr = plant.get("friction")
+    if not isinstance(fr, dict) or "model" not in fr:
+        return
+    try:
+        known = set(make_model(str(fr["model"])).params)
+    except ValueError:
+        return  # unknown model: scenario_from_sections reports it by name
+    for key in [k for k in fr if k != "model" and k not in known]:
+        del fr[key]
 
 
 def detector_config(params: Mapping[str, Any]) -> dict[str, Any]:
