@@ -1,0 +1,147 @@
+"""DDS: parameter validation, NaN commands, the command watchdog, PID restart."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from sensor_msgs.msg import JointState
+
+from friction_plant.models import make_model
+from friction_plant.plant import Plant, PlantParams
+from lc_monitor.launcher import STATE_QOS_DEPTH, node_sections
+from lc_monitor.scenario import load_scenario
+
+pytestmark = pytest.mark.dds
+
+
+def _stamp(msg: JointState) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def _set(dds, client: AsyncParameterClient, params: list[Parameter]):
+    fut = client.set_parameters(params)
+    assert dds.spin_until(fut.done, 10.0), "set_parameters timed out"
+    return fut.result().results
+
+
+def _get(dds, client: AsyncParameterClient, names: list[str]) -> list:
+    fut = client.get_parameters(names)
+    assert dds.spin_until(fut.done, 10.0), "get_parameters timed out"
+    from rclpy.parameter import parameter_value_to_python
+
+    return [parameter_value_to_python(v) for v in fut.result().values]
+
+
+def test_invalid_parameter_sets_rejected_with_reason_node_keeps_running(dds):
+    sc = load_scenario("paper-lugre")
+    sections = node_sections(sc.sections, duration=None, subscribers=0)
+    sections["plant"]["lockstep_timeout"] = 0.01  # no controller: advance every 10 ms
+    params = dds.params(sections)
+    states: list[JointState] = []
+    obs = dds.node("observer")
+    obs.create_subscription(JointState, "joint_states", states.append, STATE_QOS_DEPTH)
+    dds.start("plant", "friction_plant", "plant", params)
+    dds.start("pid", "pid_controller", "pid", params, extra=("-r", "joint_states:=unused"))
+    plant = AsyncParameterClient(obs, "plant")
+    pid = AsyncParameterClient(obs, "pid")
+    assert dds.spin_until(lambda: plant.services_are_ready() and pid.services_are_ready()
+                          and len(states) > 5, 30.0), dds.logs()
+
+    bad_plant = [
+        ([Parameter("mass", value=0.0)], "mass"),
+        ([Parameter("mass", value=-1.0)], "mass"),
+        ([Parameter("friction.F_c", value=2.0)], "F_c"),           # F_s = 1 in this scenario
+        ([Parameter("friction.model", value="no-such-model")], "friction.model"),
+    ]
+    for change, word in bad_plant:
+        (res,) = _set(dds, plant, change)
+        assert not res.successful, change
+        assert word in res.reason, res.reason
+    # the values did not change, and a valid set still works
+    assert _get(dds, plant, ["mass", "friction.F_c", "friction.model"]) == [1.0, 0.6, "lugre"]
+    (ok,) = _set(dds, plant, [Parameter("mass", value=2.0)])
+    assert ok.successful, ok.reason
+    assert _get(dds, plant, ["mass"]) == [2.0]
+
+    (res,) = _set(dds, pid, [Parameter("u_clamp_min", value=5.0),
+                             Parameter("u_clamp_max", value=1.0)])
+    assert not res.successful and "u_clamp" in res.reason, res.reason
+    (res,) = _set(dds, pid, [Parameter("antiwindup_strategy", value="bogus")])
+    assert not res.successful and "antiwindup_strategy" in res.reason, res.reason
+
+    # still alive and still publishing after all of it
+    n = len(states)
+    assert dds.spin_until(lambda: len(states) > n + 5, 10.0)
+    assert all(p.alive() for p in dds.group), dds.logs()
+
+
+def test_nan_commands_never_reach_the_integrator(dds):
+    """A test node plays the controller: valid u for 20 samples, NaN for 20, valid again.
+
+    The effort each sample reports is what was integrated over the interval before it; stepping
+    an in-process plant with those efforts must give the published positions (to 1e-9), and the
+    NaN phase must show the last good command held (watchdog off).
+    """
+    sc = load_scenario("paper-lugre")
+    sections = node_sections(sc.sections, duration=0.5, subscribers=1)
+    sections["plant"].update(command_timeout=0.0, lockstep_timeout=0.02)
+    params = dds.params(sections)
+    obs = dds.node("controller")
+    pub = obs.create_publisher(JointState, "joint_commands", 100)
+    states: list[JointState] = []
+
+    def on_state(msg: JointState) -> None:
+        states.append(msg)
+        k = len(states) - 1
+        u = math.nan if 20 <= k < 40 else 1.5 + 0.01 * k
+        pub.publish(JointState(header=msg.header, name=["joint1"], position=[math.nan],
+                               velocity=[math.nan], effort=[u]))
+
+    obs.create_subscription(JointState, "joint_states", on_state, STATE_QOS_DEPTH)
+    dds.start("plant", "friction_plant", "plant", params)
+    n = 101
+    assert dds.spin_until(lambda: len(states) >= n, 60.0), f"{len(states)}\n{dds.logs()}"
+    effort = np.array([s.effort[0] for s in states[:n]])
+    x = np.array([s.position[0] for s in states[:n]])
+    assert np.all(np.isfinite(effort)) and np.all(np.isfinite(x))
+    # during the NaN phase the last good command (sample 19's) is held
+    np.testing.assert_array_equal(effort[21:41], 1.5 + 0.01 * 19)
+    np.testing.assert_allclose(effort[41:], 1.5 + 0.01 * np.arange(40, n - 1), atol=1e-12)
+    # replay the efforts on an in-process plant: same positions
+    plant = Plant(PlantParams(mass=sc.mass), make_model(sc.friction_model, **sc.friction_params))
+    ref = [plant.state.x]
+    for u in effort[1:]:
+        ref.append(plant.step(float(u), sc.control_period).x)
+    np.testing.assert_allclose(x, ref, rtol=0, atol=1e-9)
+    assert "non-finite command" in dds.logs()
+
+
+def test_watchdog_zeroes_effort_when_pid_dies_and_restart_resumes(dds):
+    sc = load_scenario("coulomb-pid")
+    sections = node_sections(sc.sections, duration=None, subscribers=2)
+    sections["plant"].update(command_timeout=0.05, lockstep_timeout=0.02)
+    params = dds.params(sections)
+    states: list[JointState] = []
+    obs = dds.node("observer")
+    obs.create_subscription(JointState, "joint_states", states.append, STATE_QOS_DEPTH)
+    dds.start("plant", "friction_plant", "plant", params)
+    pid = dds.start("pid", "pid_controller", "pid", params)
+    assert dds.spin_until(lambda: len(states) > 200, 60.0), dds.logs()
+    assert states[-1].effort[0] != 0.0  # the PID is pushing towards the setpoint
+    dds.group.stop_one(pid)  # SIGINT to its group, reaped
+    k_kill = len(states)
+    # command_timeout 0.05 s = 10 periods of plant time; each missing command costs 20 ms wall
+    assert dds.spin_until(lambda: len(states) > k_kill + 20, 30.0), dds.logs()
+    tail = [s.effort[0] for s in states[k_kill + 15: k_kill + 20]]
+    assert tail == [0.0] * 5, tail
+    assert "effort 0" in dds.logs()
+    dds.start("pid2", "pid_controller", "pid", params)
+    k_restart = len(states)
+    assert dds.spin_until(lambda: len(states) > k_restart + 300, 60.0), dds.logs()
+    resumed = [s.effort[0] for s in states[k_restart + 250:k_restart + 300]]
+    assert any(e != 0.0 for e in resumed), "effort did not resume after the PID restarted"
+    assert "commands resumed" in dds.logs()
