@@ -75,6 +75,11 @@ class Prediction:
     count: int = 0
     reason: str = ""
     revision: int = -1
+    closest_amplitude: float = math.nan
+    """With ``state="none"``: where ``G`` and ``-1/N`` come closest (position amplitude, m)."""
+    closest_omega: float = math.nan
+    closest_residual: float = math.nan
+    """``|1 + G N|`` there: how far the loop is from a cycle."""
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe dictionary (NaN becomes None)."""
@@ -93,6 +98,8 @@ class MonitorStatus:
     detected: bool
     measured: LimitCycleMeasurement
     predicted: Prediction
+    revision: int = 0
+    """Revision of the loop parameters; ``predicted.revision`` lags it while re-predicting."""
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe dictionary."""
@@ -132,8 +139,15 @@ def _pick(result: Any, revision: int) -> Prediction:
     est = list(getattr(result, "estimates", ()))
     if not est:
         misses = list(getattr(result, "no_intersection", ()))
-        reason = misses[0].reason if misses else "no intersection in the search box"
-        return Prediction(state="none", reason=reason, revision=revision)
+        if not misses:
+            return Prediction(state="none", reason="no intersection in the search box",
+                              revision=revision)
+        near = min(misses, key=lambda m: m.closest_residual
+                   if math.isfinite(m.closest_residual) else math.inf)
+        return Prediction(state="none", reason=near.reason, revision=revision,
+                          closest_amplitude=float(near.closest_amplitude),
+                          closest_omega=float(near.closest_omega),
+                          closest_residual=float(near.closest_residual))
     def rank(e: Any) -> tuple[int, int, int]:
         # The paper's eq. 23 as printed is dimensionally inconsistent: last resort only.
         return (0 if e.stable else 1, 0 if e.reliable else 1, 1 if "paper" in e.method else 0)
@@ -338,7 +352,7 @@ class MonitorCore:
             msg += "; none predicted"
         return MonitorStatus(level=level, message=msg, samples=self._samples,
                              last_stamp_ns=self._last_ns, detected=detected, measured=meas,
-                             predicted=pred)
+                             predicted=pred, revision=self._revision)
 
 
 _MISSING = object()
@@ -382,5 +396,10 @@ def status_key_values(status: MonitorStatus) -> dict[str, str]:
                                   else "reliable" if p.reliable else "unreliable"),
         "predicted_count": p.count,
         "predicted_reason": p.reason,
+        "predicted_closest_amplitude": p.closest_amplitude,
+        "predicted_closest_omega": p.closest_omega,
+        "predicted_closest_residual": p.closest_residual,
     }
+    # (No revision numbers here: online and offline cores count parameter updates differently,
+    # and lcsim analyze compares every key both sides publish.)
     return {k: _fmt(v) for k, v in kv.items()}

@@ -1,0 +1,58 @@
+"""DDS: the monitor fetches the loop's parameters and re-predicts after a live gain change."""
+
+from __future__ import annotations
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+
+from lc_monitor.launcher import node_sections
+from lc_monitor.scenario import load_scenario
+
+pytestmark = pytest.mark.dds
+
+PRED_KEYS = ("predicted_state", "predicted_amplitude", "predicted_omega",
+             "predicted_closest_amplitude", "predicted_closest_omega",
+             "predicted_closest_residual")
+
+
+def test_live_p_change_changes_published_prediction(dds):
+    # coulomb-pid: a rate-independent friction law, the cheapest DF table to build; its DF
+    # finds no crossing, so the prediction is the closest approach of G and -1/N, which moves
+    # with p (G = PID * plant changes, the friction's table is re-used).
+    sc = load_scenario("coulomb-pid")
+    sections = node_sections(sc.sections, duration=None, subscribers=2)
+    sections["plant"]["lockstep_timeout"] = 0.05
+    params = dds.params(sections)
+    statuses: list[dict[str, str]] = []
+    obs = dds.node("observer")
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if st.name.startswith("lc_monitor"):
+                statuses.append({kv.key: kv.value for kv in st.values})
+
+    obs.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 100)
+    dds.start("monitor", "lc_monitor", "monitor", params)
+    dds.start("pid", "pid_controller", "pid", params)
+    dds.start("plant", "friction_plant", "plant", params)
+
+    def ready() -> bool:
+        return bool(statuses) and statuses[-1].get("predicted_state") not in (None, "pending")
+
+    assert dds.spin_until(ready, 150.0), f"no prediction\n{dds.logs()}"
+    before = {k: statuses[-1][k] for k in PRED_KEYS}
+    assert before["predicted_state"] in ("ok", "none"), before
+    pid = AsyncParameterClient(obs, "pid")
+    assert dds.spin_until(pid.services_are_ready, 10.0)
+    fut = pid.set_parameters([Parameter("p", value=12.0)])
+    assert dds.spin_until(fut.done, 10.0) and fut.result().results[0].successful
+
+    def changed() -> bool:
+        cur = statuses[-1]
+        return any(cur.get(k) != before[k] for k in PRED_KEYS[1:]) \
+            and cur.get("predicted_state") != "pending"
+
+    assert dds.spin_until(changed, 60.0), f"prediction unchanged: {before}\n{dds.logs()}"
+    assert "fetched" in dds.logs()
