@@ -163,17 +163,25 @@ _PASSIVITY_SCALE = {
 }
 
 
+def _closed_polyline(waypoints, dt, per_segment=60):
+    """The same waypoints joined by straight segments: abrupt reversals at full speed."""
+    pts = [0.0, *waypoints, 0.0]
+    segs = [np.linspace(a, b, per_segment, endpoint=False) for a, b in itertools.pairwise(pts)]
+    x = np.concatenate([*segs, [0.0]])
+    return x, np.concatenate([[0.0], np.diff(x) / dt])
+
+
 @pytest.mark.parametrize("name", MODEL_NAMES)
+@pytest.mark.parametrize("path", [_closed_smooth_path, _closed_polyline])
 @settings(max_examples=25, deadline=None, derandomize=True)
 @given(
     waypoints=st.lists(st.floats(-3.0, 3.0), min_size=1, max_size=6),
     dt=st.sampled_from([1e-4, 1e-3, 1e-2]),
 )
-def test_passivity_over_closed_displacement_cycles(name, waypoints, dt):
+def test_passivity_over_closed_displacement_cycles(name, path, waypoints, dt):
     m = make_model(name)
-    x, v = _closed_smooth_path([w * _PASSIVITY_SCALE[name] for w in waypoints], dt)
-    s = m.initial_state(batch=1)
-    f = np.array([m.step(s, x[i : i + 1], v[i : i + 1], dt)[0] for i in range(1, len(x))])
+    x, v = path([w * _PASSIVITY_SCALE[name] for w in waypoints], dt)
+    f = m.drive(m.initial_state(), x[1:], v[1:], dt)  # == stepping sample by sample (tested)
     work = float(np.sum(f * np.diff(x)))  # friction work = sum of mean force times displacement
     scale = m.breakaway_force * float(np.sum(np.abs(np.diff(x))))
     assert work >= -1e-9 * scale
