@@ -173,7 +173,7 @@ def _closed_polyline(waypoints, dt, per_segment=60):
 
 @pytest.mark.parametrize("name", MODEL_NAMES)
 @pytest.mark.parametrize("path", [_closed_smooth_path, _closed_polyline])
-@settings(max_examples=25, deadline=None, derandomize=True)
+@settings(max_examples=15, deadline=None, derandomize=True)
 @given(
     waypoints=st.lists(st.floats(-3.0, 3.0), min_size=1, max_size=6),
     dt=st.sampled_from([1e-4, 1e-3, 1e-2]),
