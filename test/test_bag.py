@@ -206,26 +206,42 @@ def test_real_entry_point_no_traceback_no_hang(tmp_path: Path) -> None:
 
 
 def _diag(core, stamp_ns: int, tamper: bool = False) -> DiagnosticArray:
-    values = an._status_values(core.status())
-    if tamper:  # change one published value that is not a matching key
-        key = next(k for k in values if k not in ("samples", "last_stamp_ns"))
-        values[key] = "12345.0"
-    st = DiagnosticStatus(name="monitor: limit cycle", message="x", hardware_id="joint1",
+    from lc_monitor.monitor_core import status_key_values
+
+    values = status_key_values(core.status())
+    if tamper:  # change one published measured value
+        values["measured_mean"] = "12345.0"
+    st = DiagnosticStatus(name="lc_monitor: joint1", message="x", hardware_id="joint1",
                           values=[KeyValue(key=k, value=v) for k, v in values.items()])
     arr = DiagnosticArray(status=[st])
     arr.header.stamp = Time(sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9)
     return arr
 
 
+def fake_predict(sections, name="online", revision=-1):
+    """A fast stand-in for the DF prediction: a different cycle for every gain p."""
+    from lc_monitor.monitor_core import Prediction
+
+    p = float(sections["pid"]["p"])
+    return Prediction(state="ok", amplitude=1e-3 * p, omega=2.0 + p, period=6.28 / (2.0 + p),
+                      stable=True, reliable=True, method="fake", count=1, revision=revision)
+
+
 def _bag_with_online_statuses(folder: Path, tamper: bool = False) -> tuple[Path, int]:
-    """Our own bag: a scenario, JointStates, one parameter change, and statuses published by an
-    independent instance of the core fed as the monitor node would be (after each sample)."""
+    """Our own bag as a run records it: the scenario, JointStates, a gain change on
+    /parameter_events, and the statuses of a monitor core run the way the node runs it (its
+    detector defaults, parameters of plant and pid only, predictions arriving 150 samples after
+    they are asked for, as from the node's worker process)."""
+    from lc_monitor.monitor_core import MonitorCore
     from lc_monitor.scenario import load_scenario
 
     scen = load_scenario("paper")
-    core, _ = an._make_core(scen)
+    core = MonitorCore(detector=an._NODE_DETECTOR_DEFAULTS, auto_predict=False)
+    for sec in ("plant", "pid"):
+        core.on_parameters(sec, an._flat(scen.sections[sec]["ros__parameters"]))
     x = 1.0 + 0.01 * np.sin(2 * np.pi * 1.3 * np.arange(0, 12.0, 0.005))
     published = 0
+    asked: tuple[int, tuple] | None = None
     with BagRecorder(folder, scenario_yaml=scen.to_yaml()) as rec:
         js = rec.add_topic("/joint_states", "sensor_msgs/msg/JointState")
         dg = rec.add_topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray")
@@ -236,32 +252,48 @@ def _bag_with_online_statuses(folder: Path, tamper: bool = False) -> tuple[Path,
             m.header.stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
             rec.write(js, serialize_message(m), ns)
             core.on_sample(ns, float(xk))
-            if k == 600:
+            if k == 1000:
                 ev = ParameterEvent(node="/pid", changed_parameters=[
                     Parameter(name="p", value=ParameterValue(type=3, double_value=4.0))])
                 rec.write(pe, serialize_message(ev), ns + 1)
                 core.on_parameters("pid", {"p": 4.0})
-            if k % 200 == 199:
+            req = core.prediction_request()
+            if req is not None and asked is None:
+                asked = (k, req)
+            if asked is not None and k - asked[0] >= 150:
+                core.set_prediction(fake_predict(asked[1][1], revision=asked[1][0]))
+                asked = None
+            if k % 100 == 99:
                 published += 1
-                bad = tamper and published == 5
+                bad = tamper and published == 15
                 rec.write(dg, serialize_message(_diag(core, ns, bad)), ns + 2)
     return folder, published
 
 
-def test_offline_matches_online_statuses_by_samples(tmp_path: Path) -> None:
+def test_offline_matches_online_statuses_by_samples(tmp_path: Path, monkeypatch) -> None:
+    from lc_monitor import monitor_core
+
+    monkeypatch.setattr(monitor_core, "predict_sections", fake_predict)
     folder, published = _bag_with_online_statuses(tmp_path / "own")
     res = an.analyze_bag(folder)
     assert res.scenario_source == "bag" and res.parameter_changes == 1
     assert res.online_statuses == published and res.compared == published
     assert res.equal is True, res.mismatches[:3]
     assert res.unmatched == 0
+    # The first status went out before the first prediction, one after the change carried the
+    # old prediction: neither is a difference, both are counted.
+    assert res.pending_predictions == 1 and res.stale_predictions == 1
+    assert res.offline["predicted"]["amplitude"] == pytest.approx(4e-3)
 
 
-def test_a_changed_online_value_is_reported(tmp_path: Path, capsys) -> None:
+def test_a_changed_online_value_is_reported(tmp_path: Path, capsys, monkeypatch) -> None:
+    from lc_monitor import monitor_core
+
+    monkeypatch.setattr(monitor_core, "predict_sections", fake_predict)
     folder, _ = _bag_with_online_statuses(tmp_path / "own", tamper=True)
     rc = lcsim(["analyze", str(folder)])
     out = capsys.readouterr().out
-    assert rc == 1 and "differences" in out
+    assert rc == 1 and "1 differences" in out and "measured_mean" in out
 
 
 def test_parameter_values_decode() -> None:

@@ -93,6 +93,8 @@ class AnalysisResult:
     unmatched: int  # online statuses whose samples were never reached offline
     truncated: bool
     core: str  # which core produced `offline`
+    pending_predictions: int = 0  # compared statuses whose online prediction was pending
+    stale_predictions: int = 0  # ... or still that of the parameters before a change
     t: NDArray[np.float64] = field(repr=False, default_factory=lambda: np.empty(0))
     x: NDArray[np.float64] = field(repr=False, default_factory=lambda: np.empty(0))
     v: NDArray[np.float64] | None = field(repr=False, default=None)
@@ -121,6 +123,8 @@ class AnalysisResult:
             "online_statuses": self.online_statuses, "compared": self.compared,
             "offline_equals_online": self.equal, "mismatches": list(self.mismatches),
             "unmatched_online_statuses": self.unmatched,
+            "online_predictions_pending": self.pending_predictions,
+            "online_predictions_stale": self.stale_predictions,
             "truncated": self.truncated,
         }
 
@@ -257,14 +261,46 @@ def _as_dict(obj: Any) -> dict[str, Any]:
     return {"value": obj}
 
 
-def _make_core(scenario: Any) -> tuple[Any, str]:
+# The monitor node's detector defaults (node.py declares them as ``detector.*`` parameters; it
+# cannot be imported here, it needs rclpy). Used only when the bag does not record the monitor's
+# own parameter declarations on /parameter_events.
+_NODE_DETECTOR_DEFAULTS: dict[str, Any] = {
+    "cycles": 4, "amplitude_tolerance": 0.05, "period_tolerance": 0.05, "growth_tolerance": 0.01,
+    "min_amplitude": 1e-9, "min_relative_amplitude": 1e-6, "hysteresis": 0.0,
+    "noise_factor": 10.0, "early_cycles": 2, "early_tolerance": 0.1, "stale_factor": 2.0,
+    "swing_fraction": 0.3,
+}
+# Sections the monitor node itself learns (parameter services of the plant and PID nodes); the
+# lcsim section only reaches the loop model when the user gives the scenario.
+_ONLINE_SECTIONS = ("plant", "pid")
+
+
+def _detector(scenario: Any, declared: Mapping[str, Any]) -> dict[str, Any]:
+    """Detector settings the online monitor used: its recorded declarations, else the
+    scenario's ``monitor.detector.*`` over the node's defaults."""
+    from lc_monitor import monitor_core
+
+    det = dict(getattr(monitor_core, "NODE_DETECTOR_DEFAULTS", _NODE_DETECTOR_DEFAULTS))
+    if scenario is not None:
+        mon = scenario.sections.get("monitor", {}).get("ros__parameters", {})
+        det.update(monitor_core.detector_config(_flat(mon)))
+    det.update(monitor_core.detector_config(dict(declared)))
+    return det
+
+
+def _make_core(scenario: Any, source: str | None, declared: Mapping[str, Any],
+               predict: bool) -> tuple[Any, str]:
     try:
         from lc_monitor import monitor_core
     except ImportError:
-        return _MeasureOnlyCore(scenario), "measure+predict (monitor_core not available)"
-    core = monitor_core.MonitorCore()
-    if scenario is not None:
-        for node, body in scenario.sections.items():
+        return (_MeasureOnlyCore(scenario if predict else None),
+                "measure+predict (monitor_core not available)")
+    core = monitor_core.MonitorCore(detector=_detector(scenario, declared), auto_predict=predict,
+                                    name=getattr(scenario, "name", "online"))
+    if scenario is not None and predict:
+        sections = scenario.sections if source == "file" else {
+            k: v for k, v in scenario.sections.items() if k in _ONLINE_SECTIONS}
+        for node, body in sections.items():
             core.on_parameters(node, _flat(body.get("ros__parameters", {})))
     return core, "monitor_core.MonitorCore"
 
@@ -297,12 +333,46 @@ def _same(a: str, b: str) -> bool:
     return math.isclose(fa, fb, rel_tol=TEXT_RTOL, abs_tol=0.0)
 
 
-def _compare(online: OnlineStatus, offline: dict[str, str]) -> list[str]:
-    out = []
-    for key, val in online.values.items():
-        if key in offline and not _same(val, offline[key]):
-            out.append(f"samples={online.samples}: {key} online={val} offline={offline[key]}")
-    return out
+class _Comparer:
+    """Compare online statuses with the offline core's at the same sample.
+
+    The node computes predictions in a worker, so an online status may still say ``pending``,
+    or carry the prediction of the parameters before a change, while the offline core (which
+    predicts on the spot) is already up to date: such predicted values are not differences, they
+    are counted as ``pending`` / ``stale``. Everything else must be equal.
+    """
+
+    def __init__(self) -> None:
+        self.compared = 0
+        self.pending = 0
+        self.stale = 0
+        self.mismatches: list[str] = []
+        self._history: list[dict[str, str]] = []  # offline predicted key/values, per change
+
+    def check(self, online: OnlineStatus, offline: dict[str, str]) -> None:
+        self.compared += 1
+        pred = {k: v for k, v in offline.items() if k.startswith("predicted_")}
+        if not self._history or self._history[-1] != pred:
+            self._history.append(pred)
+        on_pred = {k: v for k, v in online.values.items() if k.startswith("predicted_")}
+        skip_pred = False
+        if on_pred.get("predicted_state") == "pending":
+            self.pending += 1
+            skip_pred = True
+        elif not _all_same(on_pred, pred) and any(_all_same(on_pred, old)
+                                                  for old in self._history[:-1]):
+            self.stale += 1
+            skip_pred = True
+        for key, val in online.values.items():
+            if skip_pred and key.startswith("predicted_"):
+                continue
+            if key in offline and not _same(val, offline[key]):
+                self.mismatches.append(
+                    f"samples={online.samples}: {key} online={val} offline={offline[key]}")
+
+
+def _all_same(a: Mapping[str, str], b: Mapping[str, str]) -> bool:
+    return all(_same(v, b[k]) for k, v in a.items() if k in b)
 
 
 # -- reading
@@ -339,6 +409,19 @@ def _online_statuses(bag: Bag) -> list[OnlineStatus]:
     return out
 
 
+def _monitor_declarations(bag: Bag) -> dict[str, Any]:
+    """The ``monitor`` node's own parameters as recorded on /parameter_events (detector.*)."""
+    out: dict[str, Any] = {}
+    if PARAMETER_EVENTS not in bag.topics:
+        return out
+    for _m, ev in bag.decoded([PARAMETER_EVENTS]):
+        if str(ev.node).rstrip("/").rsplit("/", 1)[-1] == "monitor":
+            for p in [*ev.new_parameters, *ev.changed_parameters]:
+                if str(p.name).startswith("detector."):
+                    out[str(p.name)] = parameter_value(p.value)
+    return out
+
+
 def _friction_topic(bag: Bag) -> str | None:
     for name, t in sorted(bag.topics.items()):
         if "friction" in name.lower() and t.type == "std_msgs/msg/Float64":
@@ -353,6 +436,7 @@ def analyze_bag(
     joint: str | None = None,
     scenario: Any = None,
     recover: bool = False,
+    predict: bool = True,
 ) -> AnalysisResult:
     """Measure (and, with a loop model, predict) the limit cycle recorded in a bag.
 
@@ -369,6 +453,8 @@ def analyze_bag(
         (needed for a prediction on a foreign bag).
     recover
         Read a truncated recording up to its last complete chunk.
+    predict
+        False: measurement only (the loop parameters are not given to the core).
 
     Returns
     -------
@@ -400,11 +486,11 @@ def analyze_bag(
     for st in online:
         if st.samples is not None:
             wanted.setdefault(st.samples, []).append(st)
-
-    core, core_name = _make_core(scenario)
+    declared = _monitor_declarations(bag)
+    core, core_name = _make_core(scenario, source, declared, predict)
     friction_topic = _friction_topic(bag)
     topics = [name]
-    if PARAMETER_EVENTS in bag.topics:
+    if PARAMETER_EVENTS in bag.topics and predict:
         topics.append(PARAMETER_EVENTS)
     if friction_topic:
         topics.append(friction_topic)
@@ -419,15 +505,15 @@ def analyze_bag(
     index: int | None = None
     names_seen: tuple[str, ...] | None = None
     changes = 0
-    compared = 0
-    mismatches: list[str] = []
+    cmp = _Comparer()
     for m, msg in bag.decoded(topics):
         if m.topic == PARAMETER_EVENTS:
             params = {p.name: parameter_value(p.value)
                       for p in [*msg.new_parameters, *msg.changed_parameters]}
-            node = str(msg.node).lstrip("/")
-            if params and node != "monitor_offline":
-                core.on_parameters(node, params)
+            # The node takes events of its plant and PID nodes only (by role).
+            role = str(msg.node).rstrip("/").rsplit("/", 1)[-1]
+            if params and role in _ONLINE_SECTIONS:
+                core.on_parameters(role, params)
                 changes += 1
             continue
         if m.topic == friction_topic:
@@ -448,11 +534,17 @@ def analyze_bag(
         assert index is not None
         if index >= len(msg.position):
             continue  # a JointState without positions carries nothing to measure
+        # Header stamp, as the node takes it (a robot that leaves it 0: the receive time).
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if stamp == 0:
             stamp = m.log_time_ns
         x = float(msg.position[index])
-        core.on_sample(stamp, x)
+        if not math.isfinite(x):
+            continue  # the core skips it too; keep the sample counts aligned
+        try:
+            core.on_sample(stamp, x)
+        except ValueError:
+            continue  # a stamp going back: the node logs and ignores it, so do we
         ts.append(stamp)
         xs.append(x)
         if have_v and index < len(msg.velocity):
@@ -468,15 +560,15 @@ def analyze_bag(
             offline_values = _status_values(core.status())
             for st in match:
                 if st.last_stamp_ns is not None and st.last_stamp_ns != stamp:
-                    mismatches.append(f"samples={st.samples}: last_stamp_ns online="
-                                      f"{st.last_stamp_ns} offline={stamp}")
+                    cmp.mismatches.append(f"samples={st.samples}: last_stamp_ns online="
+                                          f"{st.last_stamp_ns} offline={stamp}")
                     continue
-                compared += 1
-                mismatches.extend(_compare(st, offline_values))
+                cmp.check(st, offline_values)
     if not ts:
         if joint is not None and names_seen is None:
             raise BagError(f"topic {name} in {bag.path} has no messages")
         raise BagError(f"no samples of joint {joint!r} on {name} in {bag.path}")
+    compared, mismatches = cmp.compared, cmp.mismatches
     status = core.status()
     t = (np.asarray(ts, dtype=np.int64) - ts[0]) * 1e-9
     friction = None
@@ -493,6 +585,7 @@ def analyze_bag(
         online_statuses=len(online), compared=compared, mismatches=mismatches,
         unmatched=sum(len(v) for k, v in wanted.items() if k > len(ts))
         + sum(1 for st in online if st.samples is None),
+        pending_predictions=cmp.pending, stale_predictions=cmp.stale,
         truncated=bag.truncated, core=core_name,
         t=t, x=np.asarray(xs), v=np.asarray(vs) if have_v and vs else None,
         effort=np.asarray(es) if have_e and es else None, friction=friction,

@@ -100,20 +100,26 @@ def recorder_throughput(n: int = N_MESSAGES) -> dict[str, Any]:
 
 
 def analyze_200s() -> dict[str, Any]:
-    """``lcsim analyze`` (bag read + decode + measurement (+ prediction)) on a 200 s bag."""
+    """``lcsim analyze`` on a 200 s bag (paper scenario, 200 Hz JointState, scenario stored):
+    measurement only (bag read + CDR decode + detector), and with the prediction."""
     from lc_monitor.analyze import analyze_bag, synthetic_bag
 
     with tempfile.TemporaryDirectory(prefix="lcsim-bench-") as tmp:
         folder = synthetic_bag(Path(tmp) / "run200", duration=200.0)
         t0 = time.perf_counter()
-        result = analyze_bag(folder)
-        seconds = time.perf_counter() - t0
+        result = analyze_bag(folder, predict=False)
+        measure_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        analyze_bag(folder)
+        full_s = time.perf_counter() - t0
     return {
         "name": "analyze_200s",
-        "target": "lcsim analyze of a 200 s run (reported; no fixed goal in the issue)",
+        "target": "lcsim analyze of a 200 s run (reported; the issue sets no goal)",
         "samples": result.samples,
-        "seconds": seconds,
-        "samples_per_s": result.samples / seconds if seconds > 0 else float("inf"),
+        "seconds_measure_only": measure_s,
+        "samples_per_s_measure_only": result.samples / measure_s,
+        "seconds_with_prediction": full_s,
+        "prediction_share": (full_s - measure_s) / full_s if full_s > 0 else float("nan"),
     }
 
 

@@ -29,6 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--recover", action="store_true",
                         help="read a truncated recording (killed recorder) up to its last "
                              "complete chunk")
+    parser.add_argument("--no-predict", dest="predict", action="store_false",
+                        help="measurement only, even when a loop model is known")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--report", default=None, metavar="DIR",
                         help="write an HTML report (index.html + PNGs) into DIR")
@@ -46,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     elif args.overrides:
         raise ValueError("--set needs --scenario")
     result = analyze_bag(args.bag, topic=args.topic, joint=args.joint, scenario=scenario,
-                         recover=args.recover)
+                         recover=args.recover, predict=args.predict)
     report = None
     if args.report:
         report = write_report(result, args.report)
