@@ -67,8 +67,10 @@ def test_invalid_parameter_sets_rejected_with_reason_node_keeps_running(dds):
     assert ok.successful, ok.reason
     assert _get(dds, plant, ["mass"]) == [2.0]
 
-    (res,) = _set(dds, pid, [Parameter("u_clamp_min", value=5.0),
-                             Parameter("u_clamp_max", value=1.0)])
+    fut = pid.set_parameters_atomically([Parameter("u_clamp_min", value=5.0),
+                                         Parameter("u_clamp_max", value=1.0)])
+    assert dds.spin_until(fut.done, 10.0)
+    res = fut.result().result
     assert not res.successful and "u_clamp" in res.reason, res.reason
     (res,) = _set(dds, pid, [Parameter("antiwindup_strategy", value="bogus")])
     assert not res.successful and "antiwindup_strategy" in res.reason, res.reason
@@ -133,11 +135,16 @@ def test_watchdog_zeroes_effort_when_pid_dies_and_restart_resumes(dds):
     assert dds.spin_until(lambda: len(states) > 200, 60.0), dds.logs()
     assert states[-1].effort[0] != 0.0  # the PID is pushing towards the setpoint
     dds.group.stop_one(pid)  # SIGINT to its group, reaped
-    k_kill = len(states)
-    # command_timeout 0.05 s = 10 periods of plant time; each missing command costs 20 ms wall
-    assert dds.spin_until(lambda: len(states) > k_kill + 20, 30.0), dds.logs()
-    tail = [s.effort[0] for s in states[k_kill + 15: k_kill + 20]]
-    assert tail == [0.0] * 5, tail
+
+    def zeroed(run: int = 5) -> bool:
+        return len(states) > run and all(s.effort[0] == 0.0 for s in states[-run:])
+
+    assert dds.spin_until(zeroed, 30.0), dds.logs()
+    effort = [s.effort[0] for s in states]
+    z = next(k for k in range(len(effort) - 1, 0, -1) if effort[k - 1] != 0.0)
+    # the last fresh command is held for command_timeout / control_period = 10 samples, then 0
+    held = effort[z - 10:z]
+    assert held == [effort[z - 1]] * 10 and effort[z - 11] != effort[z - 1], effort[z - 12:z + 1]
     assert "effort 0" in dds.logs()
     dds.start("pid2", "pid_controller", "pid", params)
     k_restart = len(states)
