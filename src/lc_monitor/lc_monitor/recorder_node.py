@@ -28,6 +28,7 @@ from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -41,6 +42,19 @@ from rclpy.qos import (
 from lc_monitor.recorder import DEFAULT_CHUNK_SIZE, BagRecorder, qos_profile
 
 ALWAYS = ("/clock", "/diagnostics", "/parameter_events", "/rosout")
+# Subscribed at start-up, before any publisher is seen, so nothing published after discovery is
+# lost to the scan period. (A node's declarations published before DDS matched it are lost
+# anyway, as with rosbag2.) Not /clock: its publisher may be best effort, which a reliable
+# request would not match. Offers as rclcpp/rclpy make them.
+EARLY = {
+    "/parameter_events": ("rcl_interfaces/msg/ParameterEvent",
+                          qos_profile(depth=1000, reliability="reliable", durability="volatile")),
+    "/rosout": ("rcl_interfaces/msg/Log",
+                qos_profile(depth=1000, reliability="reliable", durability="transient_local",
+                            lifespan_ns=10_000_000_000)),
+    "/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray",
+                     qos_profile(depth=10, reliability="reliable", durability="volatile")),
+}
 SUBSCRIPTION_DEPTH = 1000  # deep queue: a burst is buffered, not dropped
 DRAIN_MAX = 256  # messages taken per callback beyond the first (fairness between topics)
 
@@ -129,6 +143,11 @@ class RecorderNode(Node):
         self._scan_timer = self.create_timer(
             float(self.get_parameter("discovery_period").value), self._discover,
             clock=Clock(clock_type=ClockType.STEADY_TIME))
+        for name, (type_name, offer) in EARLY.items():
+            self._subscribe(name, type_name, [offer],
+                            QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SUBSCRIPTION_DEPTH,
+                                       reliability=ReliabilityPolicy.RELIABLE,
+                                       durability=DurabilityPolicy.VOLATILE))
         self._discover()
         self.get_logger().info(f"recording into {self.recorder.mcap_path}")
 
@@ -150,27 +169,33 @@ class RecorderNode(Node):
                 self._subs[name] = None
                 continue
             offers = [i.qos_profile for i in infos]
-            cid = self.recorder.add_topic(name, type_name, [offered_qos(q) for q in offers])
-            write = self.recorder.make_callback(cid, self._now_ns)
-            holder: list[Any] = []
-
-            # One executor wake-up per message costs more than writing it; drain whatever else
-            # is already queued on this subscription in the same callback.
-            def callback(data: bytes, info: Any, write: Any = write, holder: list = holder,
-                         cls: Any = cls) -> None:
-                write(data, info)
-                handle = holder[0].handle
-                for _ in range(DRAIN_MAX):
-                    with handle:
-                        more = handle.take_message(cls, True)
-                    if more is None:
-                        break
-                    write(more[0], more[1])
-
-            sub = self.create_subscription(cls, name, callback, request_qos(offers), raw=True)
-            holder.append(sub)
-            self._subs[name] = sub
+            self._subscribe(name, type_name, [offered_qos(q) for q in offers],
+                            request_qos(offers), cls)
             self.get_logger().debug(f"recording {name} [{type_name}]")
+
+    def _subscribe(self, name: str, type_name: str, offers: list[dict[str, Any]],
+                   qos: QoSProfile, cls: Any = None) -> None:
+        cls = message_class(type_name) if cls is None else cls
+        cid = self.recorder.add_topic(name, type_name, offers)
+        write = self.recorder.make_callback(cid, self._now_ns)
+        holder: list[Any] = []
+
+        # One executor wake-up per message costs more than writing it; drain whatever else is
+        # already queued on this subscription in the same callback.
+        def callback(data: bytes, info: Any, write: Any = write, holder: list = holder,
+                     cls: Any = cls) -> None:
+            write(data, info)
+            handle = holder[0].handle
+            for _ in range(DRAIN_MAX):
+                with handle:
+                    more = handle.take_message(cls, True)
+                if more is None:
+                    break
+                write(more[0], more[1])
+
+        sub = self.create_subscription(cls, name, callback, qos, raw=True)
+        holder.append(sub)
+        self._subs[name] = sub
 
     def finish(self) -> None:
         """Finish the bag (idempotent)."""
@@ -192,6 +217,11 @@ def main(args: list[str] | None = None) -> None:
     except ValueError as err:
         print(f"recorder: error: {err}", file=sys.stderr)
         sys.exit(2)
+    except RCLError:
+        # A SIGINT/SIGTERM between construction and spin shuts the context down first: that is
+        # a stop request, not a failure (the bag is still finished below).
+        if rclpy.ok():
+            raise
     finally:
         # Ignore further signals while the summary is written: a second SIGINT must not leave
         # a file without its index.
