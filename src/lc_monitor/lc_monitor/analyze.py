@@ -31,7 +31,7 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
-from lc_monitor.bag import Bag, BagError, open_bag
+from lc_monitor.bag import Bag, BagError, decode_joint_state, open_bag
 
 __all__ = [
     "JOINT_STATE",
@@ -506,8 +506,21 @@ def analyze_bag(
     names_seen: tuple[str, ...] | None = None
     changes = 0
     cmp = _Comparer()
-    for m, msg in bag.decoded(topics):
+    decoders: dict[str, Any] = {}
+
+    def decode(m: Any) -> Any:
+        dec = decoders.get(m.topic)
+        if dec is None:
+            dec = decoders[m.topic] = bag.decoder(m.topic)
+        try:
+            return dec(m.data)
+        except Exception as err:  # the generic CDR decoder raises many kinds
+            raise BagError(f"cannot decode a {m.type} message on {m.topic} in {bag.path}: "
+                           f"{type(err).__name__}: {err}") from None
+
+    for m in bag.messages(topics, file_order=bag.file_order_is_time_order):
         if m.topic == PARAMETER_EVENTS:
+            msg = decode(m)
             params = {p.name: parameter_value(p.value)
                       for p in [*msg.new_parameters, *msg.changed_parameters]}
             # The node takes events of its plant and PID nodes only (by role).
@@ -518,9 +531,17 @@ def analyze_bag(
             continue
         if m.topic == friction_topic:
             fr_t.append(m.log_time_ns)
-            fr_v.append(float(msg.data))
+            fr_v.append(float(decode(m).data))
             continue
-        names = tuple(msg.name)
+        try:
+            fast = decode_joint_state(m.data)
+        except ValueError as err:
+            raise BagError(f"cannot decode a JointState on {name} in {bag.path}: {err}") from None
+        if fast is None:
+            g = decode(m)
+            fast = (g.header.stamp.sec * 1_000_000_000 + g.header.stamp.nanosec, tuple(g.name),
+                    tuple(g.position), tuple(g.velocity), tuple(g.effort))
+        stamp, names, position, velocity, effort = fast
         if names != names_seen:
             names_seen = names
             if joint is None:
@@ -532,13 +553,12 @@ def analyze_bag(
                                f"(joints: {', '.join(names) or 'none'})")
             index = names.index(joint)
         assert index is not None
-        if index >= len(msg.position):
+        if index >= len(position):
             continue  # a JointState without positions carries nothing to measure
         # Header stamp, as the node takes it (a robot that leaves it 0: the receive time).
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if stamp == 0:
             stamp = m.log_time_ns
-        x = float(msg.position[index])
+        x = float(position[index])
         if not math.isfinite(x):
             continue  # the core skips it too; keep the sample counts aligned
         try:
@@ -547,12 +567,12 @@ def analyze_bag(
             continue  # a stamp going back: the node logs and ignores it, so do we
         ts.append(stamp)
         xs.append(x)
-        if have_v and index < len(msg.velocity):
-            vs.append(float(msg.velocity[index]))
+        if have_v and index < len(velocity):
+            vs.append(float(velocity[index]))
         else:
             have_v = False
-        if have_e and index < len(msg.effort):
-            es.append(float(msg.effort[index]))
+        if have_e and index < len(effort):
+            es.append(float(effort[index]))
         else:
             have_e = False
         match = wanted.get(len(ts))

@@ -19,6 +19,7 @@ import struct
 import zlib
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
+from itertools import pairwise
 from pathlib import Path
 from typing import IO, Any
 
@@ -30,7 +31,7 @@ from mcap.stream_reader import StreamReader
 
 from lc_monitor.recorder import SCENARIO_KEY, SCENARIO_METADATA
 
-__all__ = ["Bag", "BagError", "BagMessage", "BagTopic", "open_bag"]
+__all__ = ["Bag", "BagError", "BagMessage", "BagTopic", "decode_joint_state", "open_bag"]
 
 MAGIC = b"\x89MCAP0\r\n"
 # What a damaged file can make the mcap/zstd/lz4 readers raise.
@@ -85,6 +86,7 @@ class _File:
     recovered_bytes: int = 0
     start_ns: int | None = None
     end_ns: int | None = None
+    chunks_in_time_order: bool = True  # no chunk starts before the previous one ended
 
 
 class Bag:
@@ -164,13 +166,26 @@ class Bag:
         return self.topics[name]
 
     # -- messages ---------------------------------------------------------------------------------
-    def messages(self, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
+    @property
+    def file_order_is_time_order(self) -> bool:
+        """True when reading in file order gives log-time order up to reorderings inside a
+        chunk (the recorder's arrival order): chunks do not overlap in time, files neither."""
+        if not all(f.chunks_in_time_order for f in self._files):
+            return False
+        spans = [(f.start_ns, f.end_ns) for f in self._files if f.start_ns is not None]
+        return all(b[0] >= a[1] for a, b in pairwise(spans))
+
+    def messages(self, topics: Iterable[str] | None = None, *,
+                 file_order: bool = False) -> Iterator[BagMessage]:
         """Raw messages in log-time order (file order for a recovered file).
 
         Parameters
         ----------
         topics
             Only these topics (None: all).
+        file_order
+            Read in file order (the order the recorder received them; cheaper than the
+            log-time merge).
 
         Yields
         ------
@@ -183,15 +198,16 @@ class Bag:
         """
         wanted = None if topics is None else set(topics)
         for f in self._files:
-            yield from self._iter_file(f, wanted)
+            yield from self._iter_file(f, wanted, file_order)
 
-    def _iter_file(self, f: _File, wanted: set[str] | None) -> Iterator[BagMessage]:
+    def _iter_file(self, f: _File, wanted: set[str] | None,
+                   file_order: bool = False) -> Iterator[BagMessage]:
         try:
             with open(f.path, "rb") as stream:
                 if f.complete:
                     reader = SeekingReader(stream, validate_crcs=True)
                     it = reader.iter_messages(topics=None if wanted is None else sorted(wanted),
-                                              log_time_order=True)
+                                              log_time_order=not file_order)
                     for schema, channel, msg in it:
                         yield BagMessage(channel.topic, schema.name if schema else "",
                                          msg.log_time, msg.publish_time, msg.sequence, msg.data)
@@ -208,7 +224,8 @@ class Bag:
         except _READ_ERRORS as err:
             raise BagError(f"corrupted MCAP file {f.path}: {_one_line(err)}") from None
 
-    def decoded(self, topics: Iterable[str] | None = None) -> Iterator[tuple[BagMessage, Any]]:
+    def decoded(self, topics: Iterable[str] | None = None, *,
+                file_order: bool = False) -> Iterator[tuple[BagMessage, Any]]:
         """Messages with their decoded content (``mcap_ros2`` dynamic objects, no rclpy).
 
         Yields
@@ -223,7 +240,7 @@ class Bag:
             For a damaged chunk or a payload that does not match its schema.
         """
         decoders: dict[str, Callable[[bytes], Any]] = {}
-        for m in self.messages(topics):
+        for m in self.messages(topics, file_order=file_order):
             dec = decoders.get(m.topic)
             if dec is None:
                 dec = decoders[m.topic] = self._decoder(m.topic)
@@ -233,6 +250,10 @@ class Bag:
                 raise BagError(f"cannot decode a {m.type} message on {m.topic} in {self.path}: "
                                f"{_one_line(err)}") from None
             yield m, obj
+
+    def decoder(self, topic: str) -> Callable[[bytes], Any]:
+        """A function decoding the payloads of ``topic`` (``mcap_ros2``, from its schema)."""
+        return self._decoder(topic)
 
     def _decoder(self, topic: str) -> Callable[[bytes], Any]:
         from mcap_ros2.decoder import DecoderFactory
@@ -252,6 +273,55 @@ class Bag:
                         break
                     return dec
         raise BagError(f"no ros2msg schema to decode topic {topic} in {self.path}")
+
+
+_U32 = struct.Struct("<I")
+_STAMP = struct.Struct("<iI")
+
+
+def decode_joint_state(data: bytes) -> tuple[int, tuple[str, ...], tuple[float, ...],
+                                               tuple[float, ...], tuple[float, ...]] | None:
+    """Decode a little-endian CDR ``sensor_msgs/msg/JointState`` without a schema walk.
+
+    Returns ``(stamp_ns, names, position, velocity, effort)``, or None when the payload is not
+    little-endian CDR (use the schema decoder then). About 10x faster than the generic decoder;
+    the tests hold it against rclpy's own deserialisation.
+
+    Raises
+    ------
+    ValueError
+        For a payload too short for what it declares.
+    """
+    if len(data) < 4 or data[1] != 0x01:
+        return None
+    try:
+        sec, nsec = _STAMP.unpack_from(data, 4)
+        pos = 12  # 4 header + 8 stamp; alignment is relative to byte 4
+        (n,) = _U32.unpack_from(data, pos)
+        pos += 4 + n  # frame_id
+        pos += (-(pos - 4)) % 4
+        (count,) = _U32.unpack_from(data, pos)
+        pos += 4
+        names = []
+        for _ in range(count):
+            pos += (-(pos - 4)) % 4
+            (n,) = _U32.unpack_from(data, pos)
+            names.append(data[pos + 4: pos + 3 + n].decode())
+            pos += 4 + n
+        arrays = []
+        for _ in range(3):
+            pos += (-(pos - 4)) % 4
+            (count,) = _U32.unpack_from(data, pos)
+            pos += 4
+            if count:
+                pos += (-(pos - 4)) % 8
+                arrays.append(struct.unpack_from(f"<{count}d", data, pos))
+                pos += 8 * count
+            else:
+                arrays.append(())
+    except (struct.error, UnicodeDecodeError) as err:
+        raise ValueError(f"malformed JointState payload: {err}") from None
+    return sec * 1_000_000_000 + nsec, tuple(names), arrays[0], arrays[1], arrays[2]
 
 
 def _one_line(err: BaseException) -> str:
@@ -309,6 +379,9 @@ def _scan(path: Path, recover: bool) -> _File:
                 raise BagError(f"corrupted MCAP file {path}: summary unreadable "
                                f"({_one_line(err)})") from None
         if summary is not None and summary.statistics is not None:
+            idx = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+            f.chunks_in_time_order = all(b.message_start_time >= a.message_end_time
+                                         for a, b in pairwise(idx))
             f.schemas = dict(summary.schemas)
             f.channels = dict(summary.channels)
             f.counts = dict(summary.statistics.channel_message_counts)
