@@ -27,8 +27,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="also run the sampled lock-step `simulate` and report how far it is from the orbit",
     )
     parser.add_argument(
-        "--harmonic", action="store_true",
-        help="also solve the multi-harmonic balance and report its error against the orbit",
+        "--better", action="store_true",
+        help="also predict the cycle with the better-than-DF stick-slip map and report its "
+        "error against the orbit",
     )
     parser.add_argument(
         "--tol", type=positive_float, default=1e-9,
@@ -65,15 +66,15 @@ def run(args: argparse.Namespace) -> int:
         out["long_simulation"] = _check(orbit, scenario)
     if orbit.found and args.sampled:
         out["sampled_simulation"] = compare_sampled(orbit, scenario)
-    if args.harmonic:
-        from lc_monitor.harmonic import harmonic_balance
+    if args.better:
+        from lc_monitor.harmonic import stick_slip_cycle
 
-        hb = harmonic_balance(scenario)
-        hd = hb.to_dict()
-        if orbit.found and hb.found:
-            hd["amplitude_rel_error"] = hb.amplitude / orbit.amplitude - 1.0
-            hd["period_rel_error"] = hb.period / orbit.period - 1.0
-        out["harmonic_balance"] = hd
+        ss = stick_slip_cycle(scenario)
+        hd = ss.to_dict()
+        if orbit.found and ss.found:
+            hd["amplitude_rel_error"] = ss.amplitude / orbit.amplitude - 1.0
+            hd["period_rel_error"] = ss.period / orbit.period - 1.0
+        out["stick_slip_map"] = hd
     if args.json:
         print_json(out)
         return 0
@@ -109,12 +110,13 @@ def run(args: argparse.Namespace) -> int:
               f"{fmt(ss['period'], 's')} ({ss['period_rel_diff']:+.2%}) vs the orbit\n")
         else:
             w("sampled lock-step simulate: no sustained cycle detected\n")
-    if "harmonic_balance" in out:
-        hd = out["harmonic_balance"]
+    if "stick_slip_map" in out:
+        hd = out["stick_slip_map"]
         if hd.get("found"):
-            w(f"harmonic balance (K = {hd['harmonics']}): amplitude {fmt(hd['amplitude'], 'm')} "
+            w(f"stick-slip map (better than the DF): amplitude {fmt(hd['amplitude'], 'm')} "
               f"({hd.get('amplitude_rel_error', float('nan')):+.2%}), period "
-              f"{fmt(hd['period'], 's')} ({hd.get('period_rel_error', float('nan')):+.2%})\n")
+              f"{fmt(hd['period'], 's')} ({hd.get('period_rel_error', float('nan')):+.2%})"
+              " vs the orbit\n")
         else:
-            w(f"harmonic balance: no solution ({hd.get('reason', '')})\n")
+            w(f"stick-slip map: no cycle ({hd.get('reason', '')})\n")
     return 0
