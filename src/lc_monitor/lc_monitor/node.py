@@ -307,7 +307,7 @@ def main(args: list[str] | None = None) -> None:
     node: MonitorNode | None = None
     try:
         node = MonitorNode()
-        spin_fast(node, FastPath(node, node._sub_state, node._on_state))
+        spin_fast(node, FastPath(node, node._sub_state, node._on_state), every=100)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as err:
