@@ -501,7 +501,10 @@ def main(args: list[str] | None = None) -> None:
     node: PlantNode | None = None
     try:
         node = PlantNode()
-        spin_fast(node, FastPath(node, node._sub_cmd, node._on_command))
+        if node._cfg.clock_mode == "lockstep":
+            spin_fast(node, FastPath(node, node._sub_cmd, node._on_command))
+        else:
+            rclpy.spin(node)  # real time: the wall timer paces the loop, not the commands
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as err:

@@ -210,14 +210,19 @@ def run(args: argparse.Namespace) -> int:
             if dead:
                 raise CliError(f"node(s) {', '.join(dead)} exited early; logs in {run_dir}")
             stamp = watcher.last_stamp_ns
-            if stamp is not None and stamp >= final_ns:
+            # lock-step stamps start at 0; real-time ones at the wall clock: count samples there
+            if args.realtime:
+                if watcher.samples >= n:
+                    break
+            elif stamp is not None and stamp >= final_ns:
                 break
             if time.monotonic() > deadline:
                 raise CliError(f"run did not finish within {budget:.0f} s wall "
                                f"(monitor at {(stamp or 0) * 1e-9:.2f} s); logs in {run_dir}")
             if tty and time.monotonic() - last_progress > 0.25:
                 last_progress = time.monotonic()
-                t = (stamp or 0) * 1e-9
+                t = watcher.samples * scenario.control_period if args.realtime \
+                    else (stamp or 0) * 1e-9
                 cyc = "CYCLE" if watcher.values.get("detected") == "true" else "no cycle"
                 sys.stderr.write(f"\r  lcsim run: t = {t:8.2f} / {duration:.2f} s  {cyc:<9}"
                                  f" {watcher.rate():7.0f} steps/s ")
