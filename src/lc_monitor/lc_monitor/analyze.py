@@ -90,7 +90,7 @@ class AnalysisResult:
     online_statuses: int
     compared: int
     mismatches: list[str]
-    unmatched: int  # online statuses whose samples were never reached offline
+    unmatched: int  # online statuses not compared (more samples than the bag holds, no key)
     truncated: bool
     core: str  # which core produced `offline`
     pending_predictions: int = 0  # compared statuses whose online prediction was pending
@@ -346,6 +346,7 @@ class _Comparer:
         self.compared = 0
         self.pending = 0
         self.stale = 0
+        self.stamp_mismatches = 0
         self.mismatches: list[str] = []
         self._history: list[dict[str, str]] = []  # offline predicted key/values, per change
 
@@ -422,11 +423,26 @@ def _monitor_declarations(bag: Bag) -> dict[str, Any]:
     return out
 
 
+_FRICTION_TYPES = ("geometry_msgs/msg/WrenchStamped", "std_msgs/msg/Float64")
+
+
 def _friction_topic(bag: Bag) -> str | None:
-    for name, t in sorted(bag.topics.items()):
-        if "friction" in name.lower() and t.type == "std_msgs/msg/Float64":
-            return name
+    """A recorded friction force: a topic named ``*friction*`` of a type we can read (the plant
+    node publishes ``friction_force`` as WrenchStamped, force.x, stamped like joint_states)."""
+    for kind in _FRICTION_TYPES:
+        for name, t in sorted(bag.topics.items()):
+            if "friction" in name.lower() and t.type == kind:
+                return name
     return None
+
+
+def _friction_sample(m: Any, msg: Any) -> tuple[int, float]:
+    """(stamp ns, force) of a friction message: its header stamp when it has one."""
+    if hasattr(msg, "wrench"):
+        st = msg.header.stamp
+        ns = st.sec * 1_000_000_000 + st.nanosec
+        return (ns if ns else m.log_time_ns), float(msg.wrench.force.x)
+    return m.log_time_ns, float(msg.data)
 
 
 def analyze_bag(
@@ -506,6 +522,8 @@ def analyze_bag(
     names_seen: tuple[str, ...] | None = None
     changes = 0
     cmp = _Comparer()
+    for st in wanted.get(0, []):  # published before the first sample
+        cmp.check(st, _status_values(core.status()))
     decoders: dict[str, Any] = {}
 
     def decode(m: Any) -> Any:
@@ -530,8 +548,9 @@ def analyze_bag(
                 changes += 1
             continue
         if m.topic == friction_topic:
-            fr_t.append(m.log_time_ns)
-            fr_v.append(float(decode(m).data))
+            ft, fv = _friction_sample(m, decode(m))
+            fr_t.append(ft)
+            fr_v.append(fv)
             continue
         try:
             fast = decode_joint_state(m.data)
@@ -580,6 +599,7 @@ def analyze_bag(
             offline_values = _status_values(core.status())
             for st in match:
                 if st.last_stamp_ns is not None and st.last_stamp_ns != stamp:
+                    cmp.stamp_mismatches += 1
                     cmp.mismatches.append(f"samples={st.samples}: last_stamp_ns online="
                                           f"{st.last_stamp_ns} offline={stamp}")
                     continue
@@ -592,9 +612,12 @@ def analyze_bag(
     status = core.status()
     t = (np.asarray(ts, dtype=np.int64) - ts[0]) * 1e-9
     friction = None
-    if fr_t:
-        friction = np.interp(np.asarray(ts, dtype=np.float64), np.asarray(fr_t, float),
-                             np.asarray(fr_v, float))
+    if len(fr_t) > 1:
+        order = np.argsort(np.asarray(fr_t, dtype=np.int64), kind="stable")
+        ft = np.asarray(fr_t, dtype=np.int64)[order]
+        fv = np.asarray(fr_v, dtype=np.float64)[order]
+        # Same stamps as the samples in our runs: interpolation is then the identity.
+        friction = np.interp(np.asarray(ts, dtype=np.int64) - ts[0], ft - ts[0], fv)
     return AnalysisResult(
         bag=str(path), topic=name, joint=str(joint), samples=len(ts),
         first_stamp_ns=ts[0], last_stamp_ns=ts[-1],
@@ -603,8 +626,7 @@ def analyze_bag(
         online=(dict(online[-1].values) | {"level": online[-1].level,
                                            "message": online[-1].message}) if online else None,
         online_statuses=len(online), compared=compared, mismatches=mismatches,
-        unmatched=sum(len(v) for k, v in wanted.items() if k > len(ts))
-        + sum(1 for st in online if st.samples is None),
+        unmatched=len(online) - cmp.compared - cmp.stamp_mismatches,
         pending_predictions=cmp.pending, stale_predictions=cmp.stale,
         truncated=bag.truncated, core=core_name,
         t=t, x=np.asarray(xs), v=np.asarray(vs) if have_v and vs else None,

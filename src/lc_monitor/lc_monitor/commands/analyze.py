@@ -71,15 +71,17 @@ def run(args: argparse.Namespace) -> int:
         if result.equal is None:
             w(f"online monitor: {result.online_statuses} statuses in the bag, none compared\n")
         elif result.equal:
-            w(f"online monitor: offline == online ({result.compared} statuses compared)\n")
+            w(f"online monitor: offline == online ({result.compared} statuses compared; "
+              f"online prediction pending in {result.pending_predictions}, stale in "
+              f"{result.stale_predictions})\n")
         else:
             w(f"online monitor: {len(result.mismatches)} differences in {result.compared} "
               "statuses compared:\n")
             for line in result.mismatches[:20]:
                 w(f"  {line}\n")
         if result.unmatched:
-            w(f"online monitor: {result.unmatched} statuses with more samples than the bag "
-              "holds (not compared)\n")
+            w(f"online monitor: {result.unmatched} statuses not compared (more samples than "
+              "the bag holds, or no samples key)\n")
         if report is not None:
             w(f"report: {report}\n")
     return 1 if result.equal is False else 0
