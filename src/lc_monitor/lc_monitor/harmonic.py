@@ -68,6 +68,7 @@ __all__ = [
     "df_check",
     "loop_gx",
     "position_df",
+    "refine_df_roots",
     "stick_slip_cycle",
     "stick_slip_levels",
 ]
@@ -404,11 +405,53 @@ def position_df(
     return ((b1 + 1j * a1) / a).reshape(A.shape)
 
 
+def refine_df_roots(
+    phi: Any, A: NDArray[np.float64], W: NDArray[np.float64], values: NDArray[np.complex128],
+    *, max_candidates: int = 12,
+) -> list[tuple[float, float, float]]:
+    """Verified roots of ``phi(A, w) = 1 + G N`` from a grid scan.
+
+    ``values[iw, iA]`` is ``phi`` on the grid; cells where both ``Re`` and ``Im`` change sign are
+    candidates (a sign change alone can be a jump of ``N``, not a root), each polished by a
+    least-squares solve in ``(ln A, ln w)`` and kept only if ``|phi| < 1e-8`` inside the grid.
+    Returns ``[(A, w, |phi|), ...]``.
+    """
+    from scipy.optimize import least_squares
+
+    def changes(f: NDArray[np.float64]) -> NDArray[np.bool_]:
+        c = np.sign(f)
+        return np.ptp(np.stack([c[:-1, :-1], c[1:, :-1], c[:-1, 1:], c[1:, 1:]]), axis=0) > 0
+
+    cand = np.argwhere(changes(values.real) & changes(values.imag))[:max_candidates]
+    roots: list[tuple[float, float, float]] = []
+    lo = np.log([A[0], W[0]])
+    hi = np.log([A[-1], W[-1]])
+    for iw, ia in cand:
+        u0 = np.log([math.sqrt(A[ia] * A[ia + 1]), math.sqrt(W[iw] * W[iw + 1])])
+
+        def f(u: NDArray[np.float64]) -> NDArray[np.float64]:
+            z = complex(phi(math.exp(u[0]), math.exp(u[1])))
+            return np.array([z.real, z.imag])
+
+        try:
+            sol = least_squares(f, u0, bounds=(lo, hi), xtol=1e-14, ftol=1e-14, gtol=1e-14)
+        except ValueError:
+            continue
+        res = float(np.hypot(*sol.fun))
+        if res < 1e-8:
+            a, w = float(np.exp(sol.x[0])), float(np.exp(sol.x[1]))
+            if not any(abs(a / r[0] - 1) < 1e-6 and abs(w / r[1] - 1) < 1e-6 for r in roots):
+                roots.append((a, w, res))
+    return roots
+
+
 @dataclass(frozen=True)
 class DFCheck:
     """Does the position-input DF of the scenario's friction predict a cycle?"""
 
     has_solution: bool
+    roots: tuple[tuple[float, float, float], ...]
+    """Verified solutions ``(A, w, |1 + G N|)``."""
     min_residual: float
     """Smallest ``|1 + G_x(jw) N(A, w)|`` on the grid."""
     at_amplitude: float
@@ -438,22 +481,21 @@ def df_check(
     G = loop_gx(scenario, W)[:, None]
     phi = 1.0 + G * N
     k = np.unravel_index(int(np.argmin(np.abs(phi))), phi.shape)
-    re, im = phi.real, phi.imag
 
-    def changes(f: NDArray[np.float64]) -> NDArray[np.bool_]:
-        c = np.sign(f)
-        return (np.ptp(np.stack([c[:-1, :-1], c[1:, :-1], c[:-1, 1:], c[1:, 1:]]), axis=0) > 0)
+    def phi_at(a: float, w: float) -> complex:
+        return complex(1.0 + loop_gx(scenario, w) * position_df(model, a, w))
 
-    has = bool(np.any(changes(re) & changes(im)))
+    roots = refine_df_roots(phi_at, A, W, phi)
+    has = bool(roots)
     passive = bool(np.all(N.imag >= -1e-9 * np.abs(N)))
     gq = loop_gx(scenario, np.geomspace(1e-3, 1e3, 4000))
     second = bool(np.any((gq.real < 0) & (gq.imag > 0)))
     if has:
-        reason = "1 + G N changes sign in Re and Im inside the grid: a DF solution exists"
+        reason = f"DF solution(s) at (A, w) = {[(r[0], r[1]) for r in roots]}"
     elif passive and not second:
         reason = ("no intersection: the friction is passive (a1 >= 0), so -1/N lies in the "
                   "second quadrant, and G_x(jw) never enters it (p/m > i/d)")
     else:
         reason = "no intersection on the scanned grid"
-    return DFCheck(has, float(np.abs(phi[k])), float(A[k[1]]), float(W[k[0]]), passive, second,
-                   reason)
+    return DFCheck(has, tuple(roots), float(np.abs(phi[k])), float(A[k[1]]), float(W[k[0]]),
+                   passive, second, reason)
