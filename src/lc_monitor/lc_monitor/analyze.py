@@ -794,22 +794,24 @@ def _find(d: Mapping[str, Any], key: str) -> Any:
 
 
 def _nyquist(result: AnalysisResult, out: Path) -> tuple[str, str] | None:
-    """Nyquist plot of the loop seen by the friction with −1/N(A), when both can be built."""
+    """Nyquist plot of the loop seen by the friction with −1/N(A) (the scenario report's
+    figure), when the bag or the caller gave a loop model."""
     if result.scenario is None:
         return None
     try:
         from lc_monitor import report
-
-        plot = getattr(report, "plot_nyquist", None)
     except ImportError:
-        plot = None
+        return None
+    plot = getattr(report, "plot_nyquist", None) or getattr(report, "_fig_nyquist", None)
     if plot is None:
         return None
+    omega = _find(result.offline, "predicted.omega") or _find(result.offline, "measured.omega")
     try:
-        plot(result.scenario, out / "nyquist.png")
+        plot(result.scenario, out / "nyquist.png",
+             float(omega) if isinstance(omega, int | float) and math.isfinite(omega) else None)
     except Exception:  # a missing figure must not cost the report
         return None
-    return ("nyquist.png", "Nyquist plot of G(jω) with −1/N(A)")
+    return ("nyquist.png", "Nyquist plot of G(jω) with −1/N(A) of the scenario's friction model")
 
 
 def iter_offline_statuses(result: AnalysisResult) -> Iterable[str]:
