@@ -165,44 +165,48 @@ def _fig_nyquist(sc: Scenario, path: Path, orbit_omega: float | None) -> None:
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(8.5, 6.5), constrained_layout=True)
+    fig, axes = plt.subplots(1, 2, figsize=(13, 6.2), constrained_layout=True)
     w = np.geomspace(0.02, 50.0, 1500)
     g = loop_gx(sc, w)
-    ax.plot(g.real, g.imag, "k-", lw=1.5, label="G_x(jw) = X/(-F) of mass + PID")
-    for wm in (0.1, 0.3, 1.0, 2.35, 5.0):
-        gm = complex(loop_gx(sc, wm))
-        ax.plot(gm.real, gm.imag, "k.", ms=5)
-        ax.annotate(f"w={wm:g}", (gm.real, gm.imag), fontsize=7)
     model = sc.make_friction()
     A = np.geomspace(1e-5, 0.5, 60)
     wd = orbit_omega if orbit_omega else 1.0
-    N = position_df(model, A, wd)
-    loc = -1.0 / N
-    ax.plot(loc.real, loc.imag, "b--", lw=1.2,
-            label=f"-1/N correct DF of the {sc.friction_model} model (w = {wd:.3g} rad/s)")
-    for k in range(0, A.size, 12):
-        ax.annotate(f"A={A[k]:.1e}", (loc.real[k], loc.imag[k]), fontsize=7, color="b")
-    if model.kind == kernels.PAPER:
-        Zb, Fs = float(model.params["Z_b"]), float(model.params["F_s"])
-        Ap = np.geomspace(1.001 * Zb, 0.5, 300)
-        lp = -1.0 / eq23_as_printed(Ap, Fs, Zb)
-        ax.plot(lp.real, lp.imag, "r:", lw=1.5, label="-1/N eq. 23 as printed")
-        pa = PAPER_NUMBERS["df"]
-        zp = complex(-1.0 / eq23_as_printed(pa["amplitude"], Fs, Zb))
-        ax.plot(zp.real, zp.imag, "r^", ms=7, label=f"paper's point A = {pa['amplitude']}")
-        gp = complex(loop_gx(sc, pa["omega"]))
-        ax.plot(gp.real, gp.imag, "ks", ms=6, mfc="none",
-                label=f"G_x at the paper's w = {pa['omega']} rad/s")
+    loc = -1.0 / position_df(model, A, wd)
     ext = 1.3 * float(np.max(np.abs(g)))
-    ax.set_xlim(-ext, ext)
-    ax.set_ylim(-ext, ext)
-    ax.axhline(0, color="0.6", lw=0.6)
-    ax.axvline(0, color="0.6", lw=0.6)
-    ax.set_xlabel("Re")
-    ax.set_ylabel("Im")
-    ax.set_title("Nyquist plot of G_x and the -1/N loci (the paper's fig. 4, redone)")
-    ax.legend(fontsize=7, loc="lower left")
-    ax.grid(alpha=0.3)
+    for ax, lim, marks in ((axes[0], ext, True), (axes[1], 0.1 * ext, False)):
+        ax.plot(g.real, g.imag, "k-", lw=1.5, label="G_x(jw) = X/(-F) of mass + PID")
+        for wm in (0.1, 0.3, 1.0, 2.35, 5.0):
+            gm = complex(loop_gx(sc, wm))
+            ax.plot(gm.real, gm.imag, "k.", ms=5)
+            if marks or abs(gm) < lim:
+                ax.annotate(f"w={wm:g}", (gm.real, gm.imag), fontsize=7)
+        ax.plot(loc.real, loc.imag, "b--", lw=1.2,
+                label=f"-1/N, correct DF of the {sc.friction_model} model (w = {wd:.3g})")
+        for k in range(0, A.size, 8):
+            if abs(loc[k]) < lim:
+                ax.annotate(f"A={A[k]:.0e}", (loc.real[k], loc.imag[k]), fontsize=6, color="b")
+        if model.kind == kernels.PAPER:
+            Zb, Fs = float(model.params["Z_b"]), float(model.params["F_s"])
+            Ap = np.geomspace(1.001 * Zb, 0.5, 300)
+            lp = -1.0 / eq23_as_printed(Ap, Fs, Zb)
+            ax.plot(lp.real, lp.imag, "r:", lw=1.5, label="-1/N, eq. 23 as printed")
+            pa = PAPER_NUMBERS["df"]
+            zp = complex(-1.0 / eq23_as_printed(pa["amplitude"], Fs, Zb))
+            ax.plot(zp.real, zp.imag, "r^", ms=7, label=f"eq. 23 at the paper's A = "
+                    f"{pa['amplitude']}")
+            gp = complex(loop_gx(sc, pa["omega"]))
+            ax.plot(gp.real, gp.imag, "ks", ms=6, mfc="none",
+                    label=f"G_x at the paper's w = {pa['omega']} rad/s")
+        ax.set_xlim(-lim, lim)
+        ax.set_ylim(-lim, lim)
+        ax.axhline(0, color="0.6", lw=0.6)
+        ax.axvline(0, color="0.6", lw=0.6)
+        ax.set_xlabel("Re")
+        ax.set_ylabel("Im")
+        ax.grid(alpha=0.3)
+    axes[0].set_title("Nyquist plot of G_x and the -1/N loci (the paper's fig. 4, redone)")
+    axes[1].set_title("zoom: -1/N stays in the 2nd quadrant; G_x never enters it")
+    axes[0].legend(fontsize=7, loc="lower left")
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
