@@ -56,9 +56,10 @@ from friction_plant.models import MODEL_NAMES, FrictionModel, make_model
 from friction_plant.plant import DEFAULT_SUBSTEP, Plant, PlantParams
 
 # Reliable queues. A reader that lags (monitor, recorder on a loaded machine) loses samples once
-# the writer's keep-last history overflows: 100 lost ~1 % of a 200 s run under load, so the
-# state writer keeps 1000 (bounded, ~5 s of sim time at 200 Hz).
-STATE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+# the writer's keep-last history overflows: 100 lost ~1 % of a 200 s run under load, 1000 still
+# 2.5 % of a 75 s run with two runs at once on a loaded machine; 10000 = 50 s of sim time at
+# 200 Hz, bounded (a few MB).
+STATE_QOS = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE,
                        history=HistoryPolicy.KEEP_LAST)
 COMMAND_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST)

@@ -35,7 +35,7 @@ from typing import IO, Any
 DOMAIN_MIN = 1
 DOMAIN_MAX = 101
 # Queue depth for joint_states readers that must not lose a sample (reliable, keep-last).
-STATE_QOS_DEPTH = 1000
+STATE_QOS_DEPTH = 10000
 
 
 def lock_dir() -> Path:

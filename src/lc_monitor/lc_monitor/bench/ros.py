@@ -26,7 +26,7 @@ from typing import Any
 
 TARGET_RATIO = 0.8
 PING_COUNT = 4000
-LOOP_SIM_SECONDS = 30.0
+LOOP_SIM_SECONDS = 100.0  # 20000 steps: past the 10000-deep writer history (steady state)
 
 
 def _cpu_seconds(pid: int) -> float:
