@@ -250,3 +250,42 @@ def test_sigkill_keeps_every_finished_chunk(tmp_path: Path, mode: str) -> None:
         assert len(values) == n - in_last
     else:
         assert len(values) >= n - in_last
+
+
+def test_reception_sim_clock_equals_brute_force() -> None:
+    from lc_monitor.recorder import ReceptionSimClock
+
+    rng = np.random.default_rng(11)
+    recv = np.cumsum(rng.integers(0, 1000, size=3000))
+    sim = np.cumsum(rng.integers(1, 5_000_000, size=3000))
+    clock = ReceptionSimClock(capacity=5000)
+    for r, s_ in zip(recv, sim, strict=True):
+        clock.on_clock(int(r), int(s_))
+    for q in rng.integers(-10, int(recv[-1]) + 10, size=500):
+        earlier = np.nonzero(recv <= q)[0]
+        want = int(sim[earlier[-1]]) if earlier.size else 0
+        assert clock.at(int(q)) == want
+    small = ReceptionSimClock(capacity=10)  # bounded: only the recent receptions are kept
+    for k in range(100):
+        small.on_clock(k, 1000 * k)
+    assert len(small._recv) <= 20 and small.at(99) == 99_000 and small.at(0) == small._sim[0]
+
+
+def test_sim_time_log_is_the_clock_at_reception_not_at_processing(tmp_path: Path) -> None:
+    from lc_monitor.recorder import ReceptionSimClock
+
+    sim_clock = ReceptionSimClock()
+    with BagRecorder(tmp_path / "s") as rec:
+        ck = rec.add_topic("/clock", "rosgraph_msgs/msg/Clock")
+        js = rec.add_topic("/x", "std_msgs/msg/Float64")
+        cb_clock = rec.make_callback(ck, lambda: -1, sim_clock=sim_clock, is_clock=True)
+        cb_x = rec.make_callback(js, lambda: -1, sim_clock=sim_clock)
+        # The clock callbacks run first, all of them, then the messages: a node clock would now
+        # say 3 s for every message; the receptions say which clock each one followed.
+        for k in range(4):
+            c = Clock(clock=Time(sec=k))
+            cb_clock(serialize_message(c), {"received_timestamp": 100 * k + 1})
+        for k in range(4):
+            cb_x(serialize_message(Float64(data=float(k))), {"received_timestamp": 100 * k + 2})
+    logs = [m.log_time_ns for m in open_bag(tmp_path / "s").messages(["/x"])]
+    assert logs == [0, 1_000_000_000, 2_000_000_000, 3_000_000_000]

@@ -176,14 +176,15 @@ def test_recorder_records_a_live_publisher_in_sim_time(tmp_path: Path) -> None:
         for g, o in zip(got, sent, strict=True):
             assert g[: len(o)] == o and set(g[len(o):]) <= {0}
             assert len(g) % 4 == 0 and len(g) - len(o) < 4
-    # Log time is sim time: the latest /clock the recorder had when it took the message. The
-    # replay publishes each message's clock just before it, but /clock and /joint_states are
-    # separate topics, so the recorder may have seen a few more (or fewer) ticks.
+    # Log time is sim time at the message's DDS reception: the replay publishes each message's
+    # /clock just before it, so the recorder logs the message at exactly its original time,
+    # whatever order its executor ran the two callbacks in (a clock and its message may, rarely,
+    # arrive the other way round).
     sent_t = [m.log_time_ns for m in original.messages(["/joint_states"])]
     got_t = [m.log_time_ns for m in live.messages(["/joint_states"])]
     lag = [s - g for s, g in zip(sent_t, got_t, strict=True)]
-    assert all(abs(d) <= 10 * PERIOD_NS and d % PERIOD_NS == 0 for d in lag), sorted(set(lag))
-    assert sum(d == 0 for d in lag) >= len(lag) // 2
+    assert all(0 <= d <= 2 * PERIOD_NS for d in lag), sorted(set(lag))
+    assert sum(d == 0 for d in lag) >= 0.95 * len(lag)
     assert got_t == sorted(got_t)
     assert live.topics["/clock"].message_count >= len(sent_t)
     info = live.metadata
@@ -196,3 +197,23 @@ def test_recorder_records_a_live_publisher_in_sim_time(tmp_path: Path) -> None:
     assert js_meta["type_description_hash"].startswith("RIHS01_")
     term = open_bag(tmp_path / "term")
     assert not term.truncated and term.metadata is not None
+
+
+def test_lcsim_run_record_then_analyze_equals_online(tmp_path: Path) -> None:
+    """A real run (plant, PID, monitor, recorder over DDS): the offline analysis of its bag
+    gives exactly the statuses the monitor published."""
+    from lc_monitor.analyze import analyze_bag
+
+    bag = tmp_path / "bags" / "run1"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.run(
+        [*lcsim_exe(), "run", "--scenario", "coulomb-pid", "--duration", "4", "--record",
+         str(bag), "--no-reference", "--log-dir", str(tmp_path / "logs")],
+        env=env, capture_output=True, text=True, timeout=240)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    res = analyze_bag(bag)
+    assert res.scenario_source == "bag" and res.scenario_name == "coulomb-pid"
+    assert res.samples == 801  # 4 s at 5 ms, k = 0..800
+    assert res.online_statuses > 0 and res.compared == res.online_statuses
+    assert res.equal is True, res.mismatches[:5]
+    assert res.friction is not None and len(res.friction) == res.samples

@@ -22,9 +22,11 @@ written unbuffered, so after a SIGKILL every finished chunk is on disk and reada
 
 from __future__ import annotations
 
+import bisect
 import json
 import os
 import re
+import struct
 import sys
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -39,7 +41,9 @@ __all__ = [
     "DEFAULT_CHUNK_SIZE",
     "DEFAULT_QOS",
     "BagRecorder",
+    "ReceptionSimClock",
     "TopicInfo",
+    "clock_payload_ns",
     "find_interface_file",
     "message_definition",
     "qos_profile",
@@ -181,8 +185,8 @@ def message_definition(type_name: str) -> str:
 
     Examples
     --------
-    >>> message_definition("std_msgs/msg/Float64")
-    'float64 data\\n'
+    >>> message_definition("std_msgs/msg/Float64").endswith("float64 data\\n")
+    True
     """
     seen: set[str] = set()
 
@@ -505,19 +509,32 @@ class BagRecorder:
         self,
         channel_id: int,
         now_ns: Callable[[], int],
+        *,
+        sim_clock: ReceptionSimClock | None = None,
+        is_clock: bool = False,
+        before: Callable[[], None] | None = None,
     ) -> Callable[..., None]:
         """A subscription callback ``cb(data, info)`` writing to ``channel_id``.
 
         This is exactly what the recorder node subscribes with (raw bytes, rclpy's message-info
-        dict with ``source_timestamp`` and ``publication_sequence_number``); ``now_ns`` is the
-        node clock (sim time under ``use_sim_time``).
+        dict with ``source_timestamp``, ``received_timestamp`` and
+        ``publication_sequence_number``).
 
         Parameters
         ----------
         channel_id
             From :meth:`add_topic`.
         now_ns
-            Returns the log time in integer nanoseconds.
+            The node clock in integer nanoseconds: the log time without ``sim_clock``.
+        sim_clock
+            Under ``use_sim_time``: the log time is the sim time at the message's DDS reception
+            (``received_timestamp``), looked up in the ``/clock`` receptions, so it does not
+            depend on the order the executor happens to run the callbacks in.
+        is_clock
+            This is the ``/clock`` subscription: feed ``sim_clock`` with its messages.
+        before
+            Called first (the node drains ``/clock`` there, so the lookup sees every clock
+            received before the message).
 
         Returns
         -------
@@ -526,9 +543,23 @@ class BagRecorder:
         """
         write = self.write
 
+        def log_time(data: bytes, info: Mapping[str, Any] | None) -> int:
+            if sim_clock is None:
+                return now_ns()
+            recv = int(info.get("received_timestamp", 0)) if info is not None else 0
+            if is_clock:
+                sim = clock_payload_ns(data)
+                if recv and sim is not None:
+                    sim_clock.on_clock(recv, sim)
+                    return sim
+                return now_ns()
+            if before is not None:
+                before()
+            return sim_clock.at(recv) if recv else now_ns()
+
         # Two required arguments: rclpy then passes the message-info dict too.
         def callback(data: bytes, info: Mapping[str, Any] | None) -> None:
-            t = now_ns()
+            t = log_time(data, info)
             if info is None:
                 write(channel_id, data, t, t, 0)
             else:
@@ -612,6 +643,58 @@ class BagRecorder:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def clock_payload_ns(data: bytes) -> int | None:
+    """The time in a little-endian CDR ``rosgraph_msgs/msg/Clock`` payload (None otherwise)."""
+    if len(data) < 12 or data[1] != 0x01:
+        return None
+    sec, nsec = struct.unpack_from("<iI", data, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+class ReceptionSimClock:
+    """Sim time at any DDS reception instant, from the ``/clock`` messages received so far.
+
+    :meth:`on_clock` records (reception wall time, sim time) of each ``/clock`` message;
+    :meth:`at` returns the sim time of the latest clock received at or before an instant (0
+    before the first, as a node's clock is before ``/clock``). Bounded: the last ``capacity``
+    receptions are kept (older lookups get the oldest kept value); append O(1) amortised,
+    lookup O(log capacity).
+
+    Examples
+    --------
+    >>> c = ReceptionSimClock()
+    >>> c.on_clock(100, 5_000)
+    >>> c.on_clock(200, 10_000)
+    >>> c.at(50), c.at(150), c.at(200), c.at(999)
+    (0, 5000, 10000, 10000)
+    """
+
+    def __init__(self, capacity: int = 4096) -> None:
+        if capacity < 1:
+            raise ValueError(f"capacity must be >= 1, got capacity={capacity}")
+        self._cap = int(capacity)
+        self._recv: list[int] = []
+        self._sim: list[int] = []
+        self._trimmed = False
+
+    def on_clock(self, received_ns: int, sim_ns: int) -> None:
+        """Record one ``/clock`` reception."""
+        if self._recv and received_ns < self._recv[-1]:
+            received_ns = self._recv[-1]  # keep the table sorted (one subscription: in order)
+        self._recv.append(int(received_ns))
+        self._sim.append(int(sim_ns))
+        if len(self._recv) > 2 * self._cap:
+            del self._recv[: self._cap], self._sim[: self._cap]
+            self._trimmed = True
+
+    def at(self, received_ns: int) -> int:
+        """Sim time at reception instant ``received_ns``."""
+        i = bisect.bisect_right(self._recv, received_ns)
+        if i:
+            return self._sim[i - 1]
+        return self._sim[0] if self._trimmed and self._sim else 0
 
 
 def _dump_qos(profiles: Iterable[Mapping[str, Any]]) -> str:

@@ -39,7 +39,12 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 
-from lc_monitor.recorder import DEFAULT_CHUNK_SIZE, BagRecorder, qos_profile
+from lc_monitor.recorder import (
+    DEFAULT_CHUNK_SIZE,
+    BagRecorder,
+    ReceptionSimClock,
+    qos_profile,
+)
 
 ALWAYS = ("/clock", "/diagnostics", "/parameter_events", "/rosout")
 # Subscribed at start-up, before any publisher is seen, so nothing published after discovery is
@@ -139,6 +144,11 @@ class RecorderNode(Node):
         self._subs: dict[str, Any] = {}
         clock = self.get_clock()
         self._now_ns = lambda: clock.now().nanoseconds
+        # Under sim time: log times from the /clock receptions, by each message's reception time.
+        sim = bool(self.get_parameter("use_sim_time").value)
+        self._sim_clock = ReceptionSimClock() if sim else None
+        self._clock_sub: Any = None
+        self._clock_cb: Any = None
         # Steady clock: under use_sim_time a ROS-time timer would not fire before /clock.
         self._scan_timer = self.create_timer(
             float(self.get_parameter("discovery_period").value), self._discover,
@@ -177,7 +187,10 @@ class RecorderNode(Node):
                    qos: QoSProfile, cls: Any = None) -> None:
         cls = message_class(type_name) if cls is None else cls
         cid = self.recorder.add_topic(name, type_name, offers)
-        write = self.recorder.make_callback(cid, self._now_ns)
+        is_clock = name == "/clock" and type_name == "rosgraph_msgs/msg/Clock"
+        write = self.recorder.make_callback(
+            cid, self._now_ns, sim_clock=self._sim_clock, is_clock=is_clock,
+            before=None if is_clock else self._drain_clock)
         holder: list[Any] = []
 
         # One executor wake-up per message costs more than writing it; drain whatever else is
@@ -196,6 +209,21 @@ class RecorderNode(Node):
         sub = self.create_subscription(cls, name, callback, qos, raw=True)
         holder.append(sub)
         self._subs[name] = sub
+        if is_clock:
+            self._clock_sub, self._clock_cb, self._clock_cls = sub, write, cls
+
+    def _drain_clock(self) -> None:
+        """Write every /clock message already received, so sim-time lookups are complete."""
+        sub = self._clock_sub
+        if sub is None:
+            return
+        handle = sub.handle
+        for _ in range(DRAIN_MAX):
+            with handle:
+                more = handle.take_message(self._clock_cls, True)
+            if more is None:
+                break
+            self._clock_cb(more[0], more[1])
 
     def finish(self) -> None:
         """Finish the bag (idempotent)."""
