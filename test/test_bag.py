@@ -333,3 +333,20 @@ def test_fast_joint_state_decoder_equals_rclpy() -> None:
     assert decode_joint_state(b"\x00\x00\x00\x00" + data[4:]) is None  # big endian: not ours
     with pytest.raises(ValueError, match="malformed"):
         decode_joint_state(data[:20])
+
+
+def test_replay_schedule_and_bad_input() -> None:
+    from lc_monitor.replay import wall_offset
+
+    assert wall_offset(3_000_000_000, 1_000_000_000, 2.0) == pytest.approx(1.0)
+    assert wall_offset(500, 1_000, 1.0) == 0.0  # before the start: at once
+    for bad in (0.0, -1.0, float("inf"), float("nan")):
+        with pytest.raises(ValueError, match="rate"):
+            wall_offset(0, 0, bad)
+
+
+@pytest.mark.parametrize("kind", ["empty", "text", "truncated"])
+def test_replay_of_a_bad_bag_exits_2_before_ros(tmp_path: Path, capsys, kind: str) -> None:
+    rc = lcsim(["replay", str(damaged(tmp_path, kind))])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and err.startswith("lcsim replay: error:")
