@@ -143,7 +143,7 @@ def test_metadata_yaml_consistent_with_file(tmp_path: Path) -> None:
                   if e["topic_metadata"]["name"] == "/effort")
     assert effort["topic_metadata"]["offered_qos_profiles"][0]["durability"] == "transient_local"
     # rosbag2 also embeds metadata.yaml in the MCAP file; the scenario is stored beside it.
-    assert records["rosbag2"]["serialized_metadata"] == text
+    assert yaml.safe_load(records["rosbag2"]["serialized_metadata"]) == info
     assert records["lcsim_scenario"]["scenario_yaml"].startswith("pid:")
 
 

@@ -620,7 +620,9 @@ class BagRecorder:
         self._closed = True
         text = dump_metadata_yaml(meta)
         try:
-            self._writer.add_metadata("rosbag2", {"serialized_metadata": text})
+            # rosbag2 embeds the BagMetadata mapping itself (no top-level key) in the file.
+            inner = yaml.safe_dump(meta, sort_keys=False, default_flow_style=False)
+            self._writer.add_metadata("rosbag2", {"serialized_metadata": inner})
             self._writer.finish()
         finally:
             self._stream.close()
