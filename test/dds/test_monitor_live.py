@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.parameter import Parameter
@@ -46,6 +48,7 @@ def test_live_p_change_changes_published_prediction(dds):
     assert before["predicted_state"] in ("ok", "none"), before
     pid = AsyncParameterClient(obs, "pid")
     assert dds.spin_until(pid.services_are_ready, 10.0)
+    t_set = time.monotonic()
     fut = pid.set_parameters([Parameter("p", value=12.0)])
     assert dds.spin_until(fut.done, 10.0) and fut.result().results[0].successful
 
@@ -55,4 +58,6 @@ def test_live_p_change_changes_published_prediction(dds):
             and cur.get("predicted_state") != "pending"
 
     assert dds.spin_until(changed, 60.0), f"prediction unchanged: {before}\n{dds.logs()}"
+    # reported, not asserted (speed lives in benchmarks): gain change -> new prediction published
+    print(f"\nnew prediction published {time.monotonic() - t_set:.3f} s after the p change")
     assert "fetched" in dds.logs()

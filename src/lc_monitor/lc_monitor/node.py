@@ -215,6 +215,11 @@ class MonitorNode(Node):
         revision, sections = req
         fut = self._pool.submit(_predict, sections, "online", revision)
         self._inflight = fut
+        cur = self._core.prediction
+        if cur.state == "pending":  # say what we wait for; a real old prediction stays shown
+            self._core.set_prediction(Prediction(
+                state="pending", revision=cur.revision,
+                reason="computing (a new friction model's DF table can take minutes)"))
 
         def done(f: Future) -> None:
             try:

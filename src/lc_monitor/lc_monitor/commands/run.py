@@ -301,8 +301,12 @@ def _print_summary(out: dict[str, Any], online: dict[str, str],
     widths = [max(len(str(r[i])) for r in rows) for i in range(4)]
     for r in rows:
         w("  " + "  ".join(str(c).ljust(widths[i]) for i, c in enumerate(r)).rstrip() + "\n")
-    if online.get("predicted_state") in ("none", "error", "pending"):
-        w(f"  prediction: {online.get('predicted_state')} {online.get('predicted_reason', '')}\n")
+    state = online.get("predicted_state")
+    if state == "pending":
+        w("  prediction: still computing when the run ended "
+          f"({online.get('predicted_reason', '')}); `lcsim predict` gives it offline\n")
+    elif state in ("none", "error"):
+        w(f"  prediction: {state}: {online.get('predicted_reason', '')}\n")
     if reference and not reference.get("detected") and reference.get("reason"):
         w(f"  reference: {reference['reason']}\n")
     if out["record"]:
