@@ -139,7 +139,7 @@ def df_relay_dead_zone(
     """Relay with dead zone ``y = M sgn(x)`` for ``|x| > delta``, else 0.
 
     ``N = (4M/(pi A)) sqrt(1 - delta²/A²)`` for ``A > delta``, else 0. Peaks at
-    ``A = sqrt(2) delta`` with ``2M/(pi delta)``: against a suitable ``G`` it gives two limit cycles.
+    ``A = sqrt(2) delta`` with ``2M/(pi delta)``: against a suitable ``G``, two limit cycles.
     """
     a = _amplitude(A)
     d = _positive(dead_zone, "dead_zone")
@@ -845,7 +845,7 @@ def _df_group(model, A, omega, input, rtol, P, k, max_periods, min_periods, peri
         harmonic integrals (R, H), its integral of y (R,) and the output at its end.
 
         Mean mode integrates the primitive ``Y(psi) = ∫_a^psi y``, known exactly at the nodes
-        from the step means, by parts: ``∫ y e^{-jn psi} = [Y e^{-jn psi}]_a^b + jn ∫ Y e^{-jn psi}``;
+        from the step means, by parts (``∫ y e^{-jn psi} = [Y e^{-jn psi}] + jn ∫ Y e^{-jn psi}``);
         ``Y`` is one degree smoother than ``y`` (a jump of y is a kink of Y)."""
         if mode == "mean":
             Y = np.zeros(psi_a.size)

@@ -44,7 +44,7 @@ from lc_monitor.describing import (
 from lc_monitor.loop import LoopModel, scenario_loops
 
 RELIABILITY_THRESHOLD = 0.1
-DEFAULT_BOX: dict[str, tuple[float, float]] = {"amplitude": (1e-5, 1.0), "omega": (0.01, 100.0)}
+DEFAULT_BOX: dict[str, tuple[float, float]] = {"amplitude": (1e-4, 1.0), "omega": (0.03, 30.0)}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -167,7 +167,8 @@ class TableSource(DFSource):
     def _fit1(A: NDArray[np.float64], N: NDArray[np.complex128]):
         if np.all(np.abs(N) > 0):
             L = np.log(N)
-            return ("log", CubicSpline(np.log(A), L.real), CubicSpline(np.log(A), np.unwrap(L.imag)))
+            la = np.log(A)
+            return ("log", CubicSpline(la, L.real), CubicSpline(la, np.unwrap(L.imag)))
         return ("lin", CubicSpline(np.log(A), N.real), CubicSpline(np.log(A), N.imag))
 
     def _n1(self, A):
@@ -213,7 +214,7 @@ _TABLES_MAX = 16  # bounded memory: a table is ~10^4 complex numbers plus spline
 
 
 def table_source(model: Any, input: str, box: dict[str, tuple[float, float]], *,
-                 per_decade: int = 12, rtol: float = 1e-7) -> TableSource:
+                 per_decade: int = 10, rtol: float = 1e-5) -> TableSource:
     """The tabulated DF of ``model`` for ``input`` covering ``box`` (cached by parameters).
 
     The cache key is the model name and full parameter set, the input and the grid, so a gain
@@ -232,11 +233,11 @@ def table_source(model: Any, input: str, box: dict[str, tuple[float, float]], *,
     if key in _TABLES:
         _TABLES.move_to_end(key)
         return _TABLES[key] if _TABLES[key].input == input else _retag(_TABLES[key], input)
-    na = max(8, int(math.ceil(per_decade * math.log10(a_hi / a_lo))) + 1)
+    na = max(8, math.ceil(per_decade * math.log10(a_hi / a_lo)) + 1)
     amps = np.geomspace(a_lo / 1.05, a_hi * 1.05, na)
     omegas = None
     if not rate_ind:
-        nw = max(6, int(math.ceil(per_decade * 0.75 * math.log10(w_hi / w_lo))) + 1)
+        nw = max(6, math.ceil(per_decade * 0.75 * math.log10(w_hi / w_lo)) + 1)
         omegas = np.geomspace(w_lo / 1.05, w_hi * 1.05, nw)
     src = TableSource(model, "position" if rate_ind else input, amps, omegas, rtol=rtol)
     _TABLES[key] = src
@@ -681,7 +682,8 @@ def plot_prediction(result: PredictionResult, path: str | None = None, *, ax: An
         pts = [e for e in result.estimates if e.input == inp]
         extent = [np.abs(g)]
         for src in (s for s in result.sources if s.input == inp):
-            ws = sorted({e.omega for e in pts if e.method == src.method}) or [math.sqrt(w_lo * w_hi)]
+            ws = sorted({e.omega for e in pts if e.method == src.method})
+            ws = ws or [math.sqrt(w_lo * w_hi)]
             for wv in ws[:3]:
                 X = np.geomspace(a_lo, a_hi, 400)
                 A = X * wv if inp == "velocity" else X
