@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -60,3 +62,45 @@ def test_two_concurrent_runs_isolated_and_monitor_verdicts(tmp_path):
     coul = results["coulomb-pid"]["online"]
     assert coul["detected"] == "false", coul
     assert results["coulomb-pid"]["online"]["message"].startswith("no limit cycle")
+
+
+def _processes_mentioning(text: str) -> list[int]:
+    out = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/cmdline", "rb") as f:
+                cmd = f.read().decode(errors="replace")
+            with open(f"/proc/{d}/stat") as f:
+                state = f.read().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if text in cmd and state != "Z":
+            out.append(int(d))
+    return out
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_run_stopped_by_signal_leaves_no_processes(tmp_path, sig):
+    log_dir = tmp_path / "run"
+    cmd = [sys.executable, "-m", "lc_monitor.cli", "run", "--scenario", "paper",
+           "--duration", "1000", "--no-reference", "--log-dir", str(log_dir)]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        # wait until the nodes run (the params file path is on each node's command line)
+        while len(_processes_mentioning(str(log_dir))) < 3 and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert len(_processes_mentioning(str(log_dir))) >= 3
+        time.sleep(1.0)
+        p.send_signal(sig)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    assert p.returncode == 130, err.decode()[-1000:]
+    assert "interrupted" in err.decode()
+    assert _processes_mentioning(str(log_dir)) == []
