@@ -152,3 +152,38 @@ def test_watchdog_zeroes_effort_when_pid_dies_and_restart_resumes(dds):
     resumed = [s.effort[0] for s in states[k_restart + 250:k_restart + 300]]
     assert any(e != 0.0 for e in resumed), "effort did not resume after the PID restarted"
     assert "commands resumed" in dds.logs()
+
+
+def test_pid_setpoint_from_parameter_then_reference_topic(dds):
+    """The test plays the plant; with i = d = 0 the command is exactly p (r - x)."""
+    from std_msgs.msg import Float64
+
+    sc = load_scenario("coulomb-pid", ["pid.i=0", "pid.d=0", "pid.p=2.5", "pid.setpoint=1.0"])
+    params = dds.params(node_sections(sc.sections, duration=None))
+    obs = dds.node("fake_plant")
+    pub_state = obs.create_publisher(JointState, "joint_states", 100)
+    pub_ref = obs.create_publisher(Float64, "reference", 10)
+    cmds: list[JointState] = []
+    obs.create_subscription(JointState, "joint_commands", cmds.append, 100)
+    dds.start("pid", "pid_controller", "pid", params)
+    assert dds.spin_until(lambda: pub_state.get_subscription_count() >= 1
+                          and pub_ref.get_subscription_count() >= 1, 30.0), dds.logs()
+    dds.spin_for(0.3)
+
+    def send(k: int, x: float) -> JointState:
+        n = len(cmds)
+        msg = JointState(name=["other", "joint1"], position=[9.0, x], velocity=[9.0, 0.0],
+                         effort=[0.0, 0.0])
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * 5_000_000, 1_000_000_000)
+        pub_state.publish(msg)
+        assert dds.spin_until(lambda: len(cmds) > n, 10.0), dds.logs()
+        return cmds[-1]
+
+    assert send(0, 0.2).effort[0] == 0.0          # dt_0 = 0: the initial command
+    c = send(1, 0.2)
+    assert c.effort[0] == pytest.approx(2.5 * (1.0 - 0.2), abs=1e-12)
+    assert _stamp(c) == 5_000_000 and list(c.name) == ["joint1"]
+    pub_ref.publish(Float64(data=-0.5))
+    pub_ref.publish(Float64(data=math.nan))       # ignored
+    dds.spin_for(0.3)
+    assert send(2, 0.2).effort[0] == pytest.approx(2.5 * (-0.5 - 0.2), abs=1e-12)
