@@ -509,7 +509,9 @@ class OrbitResult:
     substep: float = math.nan
     wall_time: float = math.nan
     start_time: float = math.nan
-    """Simulated time of the short start-up simulation, s."""
+    """Simulated time of the short start-up simulation, s (0 when seeded by the map)."""
+    start_method: str = ""
+    """``"stick-slip map"`` or ``"simulation"``: where Newton started."""
     waveform_t: NDArray[np.float64] = field(default_factory=lambda: np.empty(0), repr=False)
     waveform_x: NDArray[np.float64] = field(default_factory=lambda: np.empty(0), repr=False)
 
@@ -546,6 +548,7 @@ class OrbitResult:
             "switch_crossed": self.switch_crossed,
             "substep": self.substep,
             "start_time": self.start_time,
+            "start_method": self.start_method,
             "wall_time": self.wall_time,
         }
 
@@ -596,6 +599,57 @@ def _start(loop: ClosedLoop, max_time: float) -> tuple[LoopState, float, float, 
     )
 
 
+def _seed_from_map(loop: ClosedLoop) -> tuple[LoopState, float, float] | None:
+    """A section state from the stick-slip map's cycle (LuGre and paper models): the state of
+    the map's upward slip where it crosses the mid-level, with the friction in steady sliding."""
+    from lc_monitor.harmonic import _Map, stick_slip_cycle
+
+    sc = loop.scenario
+    if loop.kind not in (kernels.LUGRE, kernels.PAPER):
+        return None
+    try:
+        ss = stick_slip_cycle(sc)
+    except ValueError:
+        return None
+    if not ss.found:
+        return None
+    r = sc.setpoint
+    y0, y1 = ss.stick_positions[0] - r, ss.stick_positions[1] - r
+    yc = 0.5 * (y0 + y1)
+    mp = _Map(sc, ss.F_s, ss.F_c)
+    integ0 = ss.F_s + sc.gains.p * y0 - sc.external_force
+    xi0 = np.array([y0, 0.0, integ0])
+    _, _, t_slip = mp.slip(y0, integ0, 1.0)
+    try:
+        from scipy.optimize import brentq
+
+        tc = brentq(lambda t: float(mp._state(1.0, xi0, np.array([t]))[0, 0]) - yc,
+                    1e-12, t_slip)
+    except ValueError:
+        return None
+    yv = mp._state(1.0, xi0, np.array([tc]))[:, 0]
+    v = float(yv[1])
+    if not v > 0:
+        return None
+    st = loop.initial_state()
+    level = r + yc
+    st.y[kernels.Y_X] = level
+    st.y[kernels.Y_V] = v
+    st.c[_C_I] = float(yv[2])
+    st.c[_C_D] = -v
+    fp = loop.friction.params
+    g = float(kernels.stribeck_curve(v, fp["F_c"], fp["F_s"], fp["v_s"], fp.get("delta", 2.0)))
+    if loop.kind == kernels.LUGRE:
+        st.fs[0] = g / fp["sigma0"]  # steady sliding: z = sgn(v) g(v) / sigma0
+    else:
+        st.fs[0] = level
+        st.fs[1] = g  # gross sliding, no memory
+        st.fs[2] = 1.0
+        st.fs[3] = 1.0
+        st.fs[4] = 0.0
+    return st, level, ss.period
+
+
 def find_orbit(
     scenario: Scenario,
     *,
@@ -605,6 +659,7 @@ def find_orbit(
     max_iterations: int = 20,
     start_time: float | None = None,
     waveform_points: int = 2000,
+    seed: str = "map",
 ) -> OrbitResult:
     """Find the periodic orbit of the scenario's continuous closed loop by shooting.
 
@@ -627,7 +682,11 @@ def find_orbit(
     start_time : float, optional
         Longest start-up simulation, s (default the scenario duration).
     waveform_points : int
-        Samples of x over one period kept for plotting.
+        Samples of x over one period kept for plotting (0: none, saves one period).
+    seed : {"map", "simulation"}
+        Start Newton from the stick-slip map's prediction (:mod:`lc_monitor.harmonic`; LuGre and
+        paper models, no start-up simulation) and fall back to a short simulation when that
+        fails, or always start from the simulation.
 
     Returns
     -------
@@ -641,41 +700,60 @@ def find_orbit(
     """
     if not (tol > 0.0):
         raise ValueError(f"tol must be > 0, got tol={tol!r}")
+    if seed not in ("map", "simulation"):
+        raise ValueError(f"seed must be 'map' or 'simulation', got seed={seed!r}")
     if int(max_iterations) < 1:
         raise ValueError(f"max_iterations must be >= 1, got max_iterations={max_iterations!r}")
     t_wall = time.perf_counter()
     loop = ClosedLoop(scenario, substep)
     horizon = scenario.duration if start_time is None else float(start_time)
-    started = _start(loop, horizon)
-    if isinstance(started, str):
-        return OrbitResult(scenario.name, False, started, substep=loop.h,
-                           wall_time=time.perf_counter() - t_wall)
-    st, level, t_guess, t_start = started
-    res = loop.run(st, 4.0 * t_guess + 10.0, level=level)
-    if not res["crossed"]:
-        return OrbitResult(scenario.name, False, "the start-up cycle does not cross its mid-level",
-                           substep=loop.h, wall_time=time.perf_counter() - t_wall)
-    template = _interpolate(res["state_prev"], st, res["theta"], level,
-                           loop.kind == kernels.PAPER)
-    pmap = _ReturnMap(loop, template, level, t_guess)
+    info = None
+    seeded = _seed_from_map(loop) if seed == "map" else None
+    t_start = 0.0
+    start_method = "stick-slip map"
+    if seeded is not None:
+        template, level, t_guess = seeded
+        pmap = _ReturnMap(loop, template, level, t_guess)
+        try:
+            q, info = _newton(pmap, pmap.pack(template), tol, int(max_iterations), accept_tol)
+            if info["residual"] > accept_tol or not info["final"]["discrete_ok"]:
+                info = None
+        except _NoReturn:
+            info = None
+    if info is None:
+        start_method = "simulation"
+        started = _start(loop, horizon)
+        if isinstance(started, str):
+            return OrbitResult(scenario.name, False, started, substep=loop.h,
+                               wall_time=time.perf_counter() - t_wall)
+        st, level, t_guess, t_start = started
+        res = loop.run(st, 4.0 * t_guess + 10.0, level=level)
+        if not res["crossed"]:
+            return OrbitResult(scenario.name, False,
+                               "the start-up cycle does not cross its mid-level",
+                               substep=loop.h, wall_time=time.perf_counter() - t_wall)
+        template = _interpolate(res["state_prev"], st, res["theta"], level,
+                               loop.kind == kernels.PAPER)
+        pmap = _ReturnMap(loop, template, level, t_guess)
+        try:
+            q, info = _newton(pmap, pmap.pack(template), tol, int(max_iterations), accept_tol)
+        except _NoReturn as err:
+            return OrbitResult(scenario.name, False, str(err), substep=loop.h,
+                               wall_time=time.perf_counter() - t_wall)
     lay = pmap.layout
-    q = pmap.pack(template)
-    try:
-        q, info = _newton(pmap, q, tol, int(max_iterations))
-    except _NoReturn as err:
-        return OrbitResult(scenario.name, False, str(err), substep=loop.h,
-                           wall_time=time.perf_counter() - t_wall)
     final = info["final"]
     J = info["jacobian"]
     mult = tuple(complex(m) for m in np.linalg.eigvals(J)) if J is not None else ()
     mult = tuple(sorted(mult, key=abs, reverse=True))
     period = float(final["period"])
-    # one more period, recorded, for the waveform (plots, harmonic content)
-    rec = period / max(10, waveform_points)
-    rec = max(loop.h, round(rec / loop.h) * loop.h)
-    wave = pmap(q, record_every=rec)
-    wx = np.asarray(wave["x"])
-    wt = rec * np.arange(1, wx.size + 1)
+    wx = wt = np.empty(0)
+    if waveform_points > 0:
+        # one more period, recorded, for the waveform (plots)
+        rec = period / max(10, waveform_points)
+        rec = max(loop.h, round(rec / loop.h) * loop.h)
+        wave = pmap(q, record_every=rec)
+        wx = np.asarray(wave["x"])
+        wt = rec * np.arange(1, wx.size + 1)
     converged = info["residual"] <= accept_tol
     reason = "" if converged else (
         f"Newton did not converge (residual {info['residual']:.3g} > accept_tol="
@@ -707,6 +785,7 @@ def find_orbit(
         substep=loop.h,
         wall_time=time.perf_counter() - t_wall,
         start_time=t_start,
+        start_method=start_method,
         waveform_t=wt,
         waveform_x=wx,
     )
@@ -731,7 +810,9 @@ def _jacobian(pmap: _ReturnMap, q, base) -> tuple[NDArray[np.float64], bool]:
     return J, crossed
 
 
-def _newton(pmap: _ReturnMap, q, tol: float, max_it: int) -> tuple[NDArray[np.float64], dict]:
+def _newton(
+    pmap: _ReturnMap, q, tol: float, max_it: int, accept_tol: float = 0.0
+) -> tuple[NDArray[np.float64], dict]:
     """Chord-Newton on ``P(q) - q``: the Jacobian is rebuilt only when convergence is slow, and
     once more at the accepted point for the Floquet multipliers."""
     scales = pmap.layout.scales
@@ -760,6 +841,10 @@ def _newton(pmap: _ReturnMap, q, tol: float, max_it: int) -> tuple[NDArray[np.fl
     while it < max_it and resid > tol:
         # stalled: the map's own discontinuity (fixed-step events) sets the floor
         if len(history) >= 3 and history[-1] > 0.5 * history[-3]:
+            break
+        # within the acceptance and converging only linearly (a finite-difference Jacobian
+        # across the map's small jumps): further periods buy little accuracy
+        if resid <= accept_tol and len(history) >= 2 and history[-1] > 0.3 * history[-2]:
             break
         if len(history) >= 2 and history[-1] > 0.1 * history[-2] and J_at != it:
             J, cr = _jacobian(pmap, q, base)

@@ -60,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     from lc_monitor.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, args.overrides)
-    orbit = find_orbit(scenario, tol=args.tol)
+    orbit = find_orbit(scenario, tol=args.tol, waveform_points=0)
     out = orbit.to_dict()
     if orbit.found and args.check:
         out["long_simulation"] = _check(orbit, scenario)
