@@ -224,8 +224,10 @@ def run(args: argparse.Namespace) -> int:
                 t = watcher.samples * scenario.control_period if args.realtime \
                     else (stamp or 0) * 1e-9
                 cyc = "CYCLE" if watcher.values.get("detected") == "true" else "no cycle"
+                rate = watcher.rate()
+                rtxt = f"{rate:7.0f} steps/s" if math.isfinite(rate) else "starting"
                 sys.stderr.write(f"\r  lcsim run: t = {t:8.2f} / {duration:.2f} s  {cyc:<9}"
-                                 f" {watcher.rate():7.0f} steps/s ")
+                                 f" {rtxt:<16}")
                 sys.stderr.flush()
         wait_end = time.monotonic() + args.prediction_wait
         while watcher.values.get("predicted_state") == "pending" and time.monotonic() < wait_end:
@@ -303,8 +305,8 @@ def _print_summary(out: dict[str, Any], online: dict[str, str],
         w("  " + "  ".join(str(c).ljust(widths[i]) for i, c in enumerate(r)).rstrip() + "\n")
     state = online.get("predicted_state")
     if state == "pending":
-        w("  prediction: still computing when the run ended "
-          f"({online.get('predicted_reason', '')}); `lcsim predict` gives it offline\n")
+        w("  prediction: still computing when the run ended (the first DF table of a friction "
+          "model can take minutes); `lcsim predict` gives it offline\n")
     elif state in ("none", "error"):
         w(f"  prediction: {state}: {online.get('predicted_reason', '')}\n")
     if reference and not reference.get("detected") and reference.get("reason"):
