@@ -543,30 +543,41 @@ class BagRecorder:
         """
         write = self.write
 
-        def log_time(data: bytes, info: Mapping[str, Any] | None) -> int:
-            if sim_clock is None:
-                return now_ns()
+        if sim_clock is None:
+            # The common case, kept to one clock read and one call (this is the hot path).
+            # Two required arguments: rclpy then passes the message-info dict too.
+            def callback(data: bytes, info: Mapping[str, Any] | None) -> None:
+                t = now_ns()
+                if info is None:
+                    write(channel_id, data, t, t, 0)
+                else:
+                    write(channel_id, data, t, info.get("source_timestamp", t),
+                          info.get("publication_sequence_number", 0))
+
+            return callback
+
+        def sim_callback(data: bytes, info: Mapping[str, Any] | None) -> None:
             recv = int(info.get("received_timestamp", 0)) if info is not None else 0
+            t = -1
             if is_clock:
                 sim = clock_payload_ns(data)
                 if recv and sim is not None:
                     sim_clock.on_clock(recv, sim)
-                    return sim
-                return now_ns()
-            if before is not None:
-                before()
-            return sim_clock.at(recv) if recv else now_ns()
-
-        # Two required arguments: rclpy then passes the message-info dict too.
-        def callback(data: bytes, info: Mapping[str, Any] | None) -> None:
-            t = log_time(data, info)
+                    t = sim
+            else:
+                if before is not None:
+                    before()
+                if recv:
+                    t = sim_clock.at(recv)
+            if t < 0:
+                t = now_ns()
             if info is None:
                 write(channel_id, data, t, t, 0)
             else:
                 write(channel_id, data, t, int(info.get("source_timestamp", t)),
                       int(info.get("publication_sequence_number", 0)))
 
-        return callback
+        return sim_callback
 
     # -- finishing ------------------------------------------------------------------------------
     def metadata(self) -> dict[str, Any]:

@@ -41,61 +41,87 @@ def _joint_state_payloads(n_distinct: int = 1000) -> list[bytes]:
     return out
 
 
-def recorder_throughput(n: int = N_MESSAGES) -> dict[str, Any]:
-    """Recorder write path vs a plain mcap writer loop, same messages, same run."""
+def recorder_throughput(n: int = N_MESSAGES, repeats: int = 3) -> dict[str, Any]:
+    """Recorder write path vs a plain mcap writer loop, same messages, same run.
+
+    The two are run alternately ``repeats`` times (``n`` messages each, each into a new file)
+    and the best rate of each is kept, so load from other processes on the machine hits both
+    alike.
+    """
     from mcap.reader import make_reader
     from mcap.writer import CompressionType, Writer
     from rclpy.clock import Clock, ClockType
 
-    from lc_monitor.recorder import DEFAULT_CHUNK_SIZE, BagRecorder, message_definition
+    from lc_monitor.recorder import (
+        DEFAULT_CHUNK_SIZE,
+        BagRecorder,
+        ReceptionSimClock,
+        message_definition,
+    )
 
     payloads = _joint_state_payloads()
     m = len(payloads)
     clock = Clock(clock_type=ClockType.ROS_TIME)
+    definition = message_definition("sensor_msgs/msg/JointState").encode()
+    plain_best = rec_best = 0.0
+    dropped = 0
     with tempfile.TemporaryDirectory(prefix="lcsim-bench-") as tmp:
-        # Plain loop: the reference a hand-written recorder would be.
-        plain_path = Path(tmp) / "plain.mcap"
-        t0 = time.perf_counter()
-        with open(plain_path, "wb") as f:
-            w = Writer(f, chunk_size=DEFAULT_CHUNK_SIZE, compression=CompressionType.ZSTD)
-            w.start(profile="ros2", library="bench")
-            sid = w.register_schema("sensor_msgs/msg/JointState", "ros2msg",
-                                    message_definition("sensor_msgs/msg/JointState").encode())
-            cid = w.register_channel("/joint_states", "cdr", sid)
-            for k in range(n):
-                t = clock.now().nanoseconds
-                w.add_message(cid, t, payloads[k % m], t, k)
-            w.finish()
-        plain_s = time.perf_counter() - t0
+        for r in range(repeats):
+            # Plain loop: the reference a hand-written recorder would be.
+            plain_path = Path(tmp) / f"plain{r}.mcap"
+            t0 = time.perf_counter()
+            with open(plain_path, "wb") as f:
+                w = Writer(f, chunk_size=DEFAULT_CHUNK_SIZE, compression=CompressionType.ZSTD)
+                w.start(profile="ros2", library="bench")
+                sid = w.register_schema("sensor_msgs/msg/JointState", "ros2msg", definition)
+                cid = w.register_channel("/joint_states", "cdr", sid)
+                for k in range(n):
+                    t = clock.now().nanoseconds
+                    w.add_message(cid, t, payloads[k % m], t, k)
+                w.finish()
+            plain_best = max(plain_best, n / (time.perf_counter() - t0))
 
-        # The recorder, through the very callback the node subscribes with.
+            # The recorder, through the very callback the node subscribes with.
+            t0 = time.perf_counter()
+            rec = BagRecorder(Path(tmp) / f"rec{r}")
+            rcid = rec.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+            callback: Callable[[bytes, Any], None] = rec.make_callback(
+                rcid, lambda: clock.now().nanoseconds)
+            for k in range(n):
+                callback(payloads[k % m],
+                         {"source_timestamp": k, "publication_sequence_number": k})
+            rec.close()
+            rec_best = max(rec_best, n / (time.perf_counter() - t0))
+            with open(rec.mcap_path, "rb") as f:
+                dropped += n - make_reader(f).get_summary().statistics.message_count
+        # Under use_sim_time (lcsim run): the log time is looked up in the /clock receptions.
+        sim = ReceptionSimClock()
+        for k in range(4096):
+            sim.on_clock(k * 1000, k * 5_000_000)
         t0 = time.perf_counter()
-        rec = BagRecorder(Path(tmp) / "rec")
+        rec = BagRecorder(Path(tmp) / "recsim")
         rcid = rec.add_topic("/joint_states", "sensor_msgs/msg/JointState")
-        callback: Callable[[bytes, Any], None] = rec.make_callback(
-            rcid, lambda: clock.now().nanoseconds)
+        callback = rec.make_callback(rcid, lambda: clock.now().nanoseconds, sim_clock=sim)
         for k in range(n):
-            callback(payloads[k % m], {"source_timestamp": k, "publication_sequence_number": k})
+            callback(payloads[k % m], {"source_timestamp": k, "received_timestamp": k,
+                                       "publication_sequence_number": k})
         rec.close()
-        rec_s = time.perf_counter() - t0
-        with open(rec.mcap_path, "rb") as f:
-            stats = make_reader(f).get_summary().statistics
-        written = stats.message_count
-    rec_rate = n / rec_s
-    plain_rate = n / plain_s
-    ratio = rec_rate / plain_rate
+        sim_rate = n / (time.perf_counter() - t0)
+    ratio = rec_best / plain_best
     return {
         "name": "recorder_throughput",
         "target": f"recorder >= {TARGET_RATIO} x plain mcap loop and >= {TARGET_RATE:.0f} "
                   "JointState msgs/s, zero drops",
         "messages": n,
-        "recorder_msgs_per_s": rec_rate,
-        "plain_mcap_msgs_per_s": plain_rate,
+        "repeats": repeats,
+        "recorder_msgs_per_s": rec_best,
+        "recorder_sim_time_msgs_per_s": sim_rate,
+        "plain_mcap_msgs_per_s": plain_best,
         "ratio": ratio,
         "ratio_vs_target": ratio / TARGET_RATIO,
-        "rate_vs_target": rec_rate / TARGET_RATE,
-        "dropped": n - written,
-        "met": bool(ratio >= TARGET_RATIO and rec_rate >= TARGET_RATE and written == n),
+        "rate_vs_target": rec_best / TARGET_RATE,
+        "dropped": dropped,
+        "met": bool(ratio >= TARGET_RATIO and rec_best >= TARGET_RATE and dropped == 0),
     }
 
 
