@@ -377,9 +377,10 @@ def build_report(scenario: Scenario, out_dir: str | Path) -> Report:
     paper_note = "" if is_paper else "the paper's numbers refer to its own model (paper scenario)"
     rows.append(_row("paper: DF prediction (as published)", pn["df"]["amplitude"],
                      pn["df"]["omega"], paper_note or "quoted as 0.35 rad/s in sec. IV",
-                     ptp=None, stable=True))
+                     ptp=math.nan, stable=True))
     rows.append(_row("paper: PID simulation (as published)", pn["simulation"]["amplitude"],
-                     pn["simulation"]["omega"], paper_note or "0.3927 = pi/8: a 16 s period"))
+                     pn["simulation"]["omega"], paper_note or "0.3927 = pi/8: a 16 s period",
+                     ptp=math.nan))
     if eq23 is not None:
         if eq23["has_solution"]:
             rows.append(_row("ours: eq. 23 as printed, this loop", *eq23["at"],
