@@ -135,3 +135,16 @@ def test_cli_bad_input_exit_2_one_line(argv, capsys) -> None:
     err = capsys.readouterr().err.strip()
     assert err.startswith("lcsim orbit: error:")
     assert len(err.splitlines()) == 1
+
+
+def test_map_seed_and_simulation_seed_find_the_same_orbit() -> None:
+    # two independent starts (the stick-slip map's prediction, a start-up simulation)
+    sc = load_scenario("paper-lugre")
+    a = _orbit("paper-lugre")
+    b = find_orbit(sc, seed="simulation", waveform_points=0)
+    assert a.start_method == "stick-slip map" and b.start_method == "simulation"
+    assert b.start_time > 0
+    assert b.period == pytest.approx(a.period, rel=1e-8)
+    assert b.amplitude == pytest.approx(a.amplitude, rel=1e-8)
+    with pytest.raises(ValueError, match="seed"):
+        find_orbit(sc, seed="guess")
