@@ -610,14 +610,14 @@ def analyze_bag(
         raise BagError(f"no samples of joint {joint!r} on {name} in {bag.path}")
     compared, mismatches = cmp.compared, cmp.mismatches
     status = core.status()
-    t = (np.asarray(ts, dtype=np.int64) - ts[0]) * 1e-9
+    t = ((np.asarray(ts, dtype=np.int64) - ts[0]) * 1e-9).astype(np.float64)
     friction = None
     if len(fr_t) > 1:
         order = np.argsort(np.asarray(fr_t, dtype=np.int64), kind="stable")
-        ft = np.asarray(fr_t, dtype=np.int64)[order]
-        fv = np.asarray(fr_v, dtype=np.float64)[order]
+        f_t = np.asarray(fr_t, dtype=np.int64)[order]
+        f_v = np.asarray(fr_v, dtype=np.float64)[order]
         # Same stamps as the samples in our runs: interpolation is then the identity.
-        friction = np.interp(np.asarray(ts, dtype=np.int64) - ts[0], ft - ts[0], fv)
+        friction = np.interp(np.asarray(ts, dtype=np.int64) - ts[0], f_t - ts[0], f_v)
     return AnalysisResult(
         bag=str(path), topic=name, joint=str(joint), samples=len(ts),
         first_stamp_ns=ts[0], last_stamp_ns=ts[-1],

@@ -172,7 +172,8 @@ class Bag:
         chunk (the recorder's arrival order): chunks do not overlap in time, files neither."""
         if not all(f.chunks_in_time_order for f in self._files):
             return False
-        spans = [(f.start_ns, f.end_ns) for f in self._files if f.start_ns is not None]
+        spans = [(f.start_ns, f.end_ns) for f in self._files
+                 if f.start_ns is not None and f.end_ns is not None]
         return all(b[0] >= a[1] for a, b in pairwise(spans))
 
     def messages(self, topics: Iterable[str] | None = None, *,
