@@ -217,3 +217,38 @@ def test_lcsim_run_record_then_analyze_equals_online(tmp_path: Path) -> None:
     assert res.online_statuses > 0 and res.compared == res.online_statuses
     assert res.equal is True, res.mismatches[:5]
     assert res.friction is not None and len(res.friction) == res.samples
+
+
+def test_recorder_node_killed_keeps_its_finished_chunks(tmp_path: Path) -> None:
+    src = source_bag(tmp_path / "src", n=600)  # 3 s at 200 Hz
+    sent = [deserialize_message(m.data, JointState)
+            for m in open_bag(src).messages(["/joint_states"])]
+    with domain_id() as dom:
+        env = {**os.environ, "ROS_DOMAIN_ID": str(dom), "PYTHONUNBUFFERED": "1"}
+        procs = Procs(env, tmp_path)
+        try:
+            rec = start_recorder(procs, tmp_path, "recorder", output=str(tmp_path / "killed"),
+                                 use_sim_time=True, topics=["/joint_states"],
+                                 max_chunk_age=0.3)
+            replay = procs.start("replay", [*lcsim_exe(), "replay", str(src), "--topics",
+                                            "/joint_states", "--wait-for-subscribers", "30",
+                                            "--delay", "0.5"])
+            # Kill the recorder while the replay is half-way through.
+            wait_for(tmp_path / "killed" / "killed_0.mcap", "", 5.0)
+            deadline = time.monotonic() + 30
+            while time.monotonic() < deadline and (
+                    (tmp_path / "killed" / "killed_0.mcap").stat().st_size < 4000):
+                time.sleep(0.05)
+            assert procs.stop(rec, signal.SIGKILL) == -signal.SIGKILL
+            procs.stop(replay, timeout=30)
+        finally:
+            procs.stop_all()
+    folder = tmp_path / "killed"
+    assert not (folder / "metadata.yaml").exists()
+    with pytest.raises(ValueError, match="truncated"):
+        open_bag(folder)
+    bag = open_bag(folder, recover=True)
+    got = [deserialize_message(m.data, JointState) for m in bag.messages(["/joint_states"])]
+    # Something was saved, and it is exactly the start of what was sent.
+    assert 0 < len(got) < len(sent)
+    assert got == sent[: len(got)]
