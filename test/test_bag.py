@@ -350,3 +350,10 @@ def test_replay_of_a_bad_bag_exits_2_before_ros(tmp_path: Path, capsys, kind: st
     rc = lcsim(["replay", str(damaged(tmp_path, kind))])
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and err.startswith("lcsim replay: error:")
+
+
+def test_offline_detector_defaults_are_the_monitor_nodes() -> None:
+    # analyze cannot import the node (rclpy); this guards the copy it keeps.
+    from lc_monitor import node
+
+    assert an._NODE_DETECTOR_DEFAULTS == node._DET_DEFAULTS
