@@ -413,9 +413,11 @@ class _ReturnMap:
         self.layout = _layout(loop, template)
         self.evaluations = 0
         # Events snap to substep boundaries, so P of a model with discrete memory has jumps of
-        # ~1e-7 of the scales: difference over steps much larger than that.
+        # ~1e-7 of the scales: difference over steps much larger than that (for the paper model
+        # the dominant multiplier is 0.12 / 0.076 / 0.054 / 0.050 with steps 1e-5 / 1e-4 / 1e-3 /
+        # 1e-2: it settles from 1e-3 on).
         smooth = loop.kind in (kernels.LUGRE, kernels.DAHL, kernels.GMS)
-        self.fd_step = 1e-6 if smooth else 1e-4
+        self.fd_step = 1e-6 if smooth else 1e-3
 
     def pack(self, st: LoopState) -> NDArray[np.float64]:
         lay = self.layout
