@@ -213,7 +213,11 @@ def _diag(core, stamp_ns: int, tamper: bool = False) -> DiagnosticArray:
         values["measured_mean"] = "12345.0"
     st = DiagnosticStatus(name="lc_monitor: joint1", message="x", hardware_id="joint1",
                           values=[KeyValue(key=k, value=v) for k, v in values.items()])
-    arr = DiagnosticArray(status=[st])
+    # A second monitor, watching another joint, publishes in the same array: not ours.
+    other = dict(values, measured_mean="999.0", detected="true")
+    st2 = DiagnosticStatus(name="lc_monitor: joint9", message="y", hardware_id="joint9",
+                           values=[KeyValue(key=k, value=v) for k, v in other.items()])
+    arr = DiagnosticArray(status=[st, st2])
     arr.header.stamp = Time(sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9)
     return arr
 

@@ -60,6 +60,7 @@ class OnlineStatus:
     level: int
     message: str
     values: dict[str, str]
+    hardware_id: str = ""  # the monitor node puts its joint name here
 
     @property
     def samples(self) -> int | None:
@@ -406,7 +407,7 @@ def _online_statuses(bag: Bag) -> list[OnlineStatus]:
                 level = st.level if isinstance(st.level, int) else int.from_bytes(
                     bytes(st.level), "little")
                 out.append(OnlineStatus(m.log_time_ns, str(st.name), level, str(st.message),
-                                        values))
+                                        values, str(st.hardware_id)))
     return out
 
 
@@ -497,7 +498,16 @@ def analyze_bag(
     if joint is None and scenario is not None:
         joint = (scenario.sections.get("monitor", {}).get("ros__parameters", {})
                  .get("joint_name"))
+    if joint is None:  # the first joint of the first message, as below
+        for m in bag.messages([name], file_order=True):
+            first = decode_joint_state(m.data)
+            if first is not None and first[1]:
+                joint = first[1][0]
+            break
     online = _online_statuses(bag)
+    # Several monitors (one per joint) may publish: keep ours when they say which is which.
+    if joint is not None and any(st.hardware_id == joint for st in online):
+        online = [st for st in online if st.hardware_id == joint]
     wanted: dict[int, list[OnlineStatus]] = {}
     for st in online:
         if st.samples is not None:
