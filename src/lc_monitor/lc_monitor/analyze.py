@@ -194,62 +194,6 @@ def _flat(params: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
 
 
 # -- the core
-class _MeasureOnlyCore:
-    """Stand-in with MonitorCore's interface when lc_monitor.monitor_core is not available:
-    the same detector (lc_monitor.measure) and prediction (lc_monitor.predict), no levels."""
-
-    def __init__(self, scenario: Any) -> None:
-        from lc_monitor.measure import LimitCycleDetector
-
-        self._det = LimitCycleDetector()
-        self._scenario = scenario
-        self._prediction: Any = None
-        self._samples = 0
-        self._last: int | None = None
-        self._predict()
-
-    def _predict(self) -> None:
-        self._prediction = None
-        if self._scenario is None:
-            return
-        try:
-            from lc_monitor.predict import predict_scenario
-        except ImportError:
-            return
-        self._prediction = predict_scenario(self._scenario)
-
-    def on_sample(self, stamp_ns: int, position: float) -> None:
-        self._det.update(stamp_ns * 1e-9, position)
-        self._samples += 1
-        self._last = stamp_ns
-
-    def on_parameters(self, node: str, params: Mapping[str, Any]) -> None:
-        if self._scenario is None:
-            return
-        from lc_monitor.scenario import scenario_from_sections
-
-        sections = {k: {"ros__parameters": dict(v.get("ros__parameters", {}))}
-                    for k, v in self._scenario.sections.items()}
-        sec = sections.setdefault(node, {"ros__parameters": {}})["ros__parameters"]
-        for key, value in params.items():
-            cur = sec
-            parts = key.split(".")
-            for part in parts[:-1]:
-                cur = cur.setdefault(part, {})
-            cur[parts[-1]] = value
-        self._scenario = scenario_from_sections(sections, self._scenario.name)
-        self._predict()
-
-    def status(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"samples": self._samples, "last_stamp_ns": self._last}
-        res = self._det.result()
-        out.update({f"measured_{k}": v for k, v in _as_dict(res).items()})
-        if self._prediction is not None:
-            out.update({f"predicted_{k}": v for k, v in _as_dict(self._prediction).items()
-                        if isinstance(v, int | float | str | bool) or v is None})
-        return out
-
-
 def _as_dict(obj: Any) -> dict[str, Any]:
     if obj is None:
         return {}
@@ -291,11 +235,8 @@ def _detector(scenario: Any, declared: Mapping[str, Any]) -> dict[str, Any]:
 
 def _make_core(scenario: Any, source: str | None, declared: Mapping[str, Any],
                predict: bool) -> tuple[Any, str]:
-    try:
-        from lc_monitor import monitor_core
-    except ImportError:
-        return (_MeasureOnlyCore(scenario if predict else None),
-                "measure+predict (monitor_core not available)")
+    from lc_monitor import monitor_core
+
     core = monitor_core.MonitorCore(detector=_detector(scenario, declared), auto_predict=predict,
                                     name=getattr(scenario, "name", "online"))
     if scenario is not None and predict:
@@ -307,19 +248,10 @@ def _make_core(scenario: Any, source: str | None, declared: Mapping[str, Any],
 
 
 def _status_values(status: Any) -> dict[str, str]:
-    """The key/values the monitor node publishes for a status (same conversion when we can)."""
-    try:
-        from lc_monitor import monitor_core
+    """The key/values the monitor node publishes for a status (the same conversion)."""
+    from lc_monitor.monitor_core import status_key_values
 
-        conv = getattr(monitor_core, "status_key_values", None)
-    except ImportError:
-        conv = None
-    if conv is not None:
-        return {str(k): str(v) for k, v in dict(conv(status)).items()}
-    kv = getattr(status, "key_values", None)
-    if callable(kv):
-        return {str(k): str(v) for k, v in dict(kv()).items()}
-    return {k: str(v) for k, v in _flat(_as_dict(status)).items()}
+    return status_key_values(status)
 
 
 def _same(a: str, b: str) -> bool:
