@@ -41,6 +41,17 @@ Floquet multipliers are the eigenvalues of ``J`` at the fixed point: the nontriv
 (the trivial multiplier 1 along the flow is removed by the section). The orbit is stable iff all
 of them lie inside the unit circle.
 
+Cost (measured, bench/orbit.py)
+-------------------------------
+Newton starts from the stick-slip map's prediction (:mod:`lc_monitor.harmonic`), so no start-up
+simulation is needed for LuGre and paper models; a converged orbit then costs about 7 (LuGre) to
+12 (paper) integrated periods, three of them for the Jacobian that gives the multipliers. Hunting
+orbits are *strongly* attracting (sticking collapses the state: max |mu| = 4e-4 .. 5e-2 for the
+shipped scenarios), so a forward simulation from rest also settles to 1e-6 within ~4 periods:
+shooting is then not cheaper (ratio 0.4-0.8 against an oracle-stopped simulation); what it adds
+is the multipliers, a residual-certified period/amplitude, and orbits a simulation cannot reach
+(unstable ones, or slowly attracting ones near a bifurcation).
+
 Example
 -------
 >>> from lc_monitor.scenario import load_scenario
