@@ -183,7 +183,7 @@ class _Map:
         t0 = 0.0
         n = 512
         while t0 < self.t_max:
-            t = t0 + self.dt * np.arange(1, n + 1)
+            t = t0 + self.dt * np.arange(1, n + 1, dtype=np.float64)
             v = self._state(s, xi0, t)[1]
             bad = np.nonzero(s * v <= 0.0)[0]
             if bad.size:
@@ -291,7 +291,7 @@ def stick_slip_cycle(scenario: Scenario, *, scan: int = 60) -> StickSlipResult:
         a, b = vals[k], vals[k + 1]
         if math.isfinite(a) and math.isfinite(b) and a * b < 0:
             roots.append(brentq(defect, float(ys[k]), float(ys[k + 1]), xtol=1e-14, rtol=1e-12))
-    common = {"F_s": fs, "F_c": fc, "notes": tuple(notes)}
+    common: dict[str, Any] = {"F_s": fs, "F_c": fc, "notes": tuple(notes)}
     if not roots:
         why = (
             "the cycle map has no nontrivial fixed point: every stick-slip cycle is smaller than "

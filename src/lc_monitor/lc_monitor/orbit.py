@@ -759,14 +759,15 @@ def find_orbit(
     mult = tuple(complex(m) for m in np.linalg.eigvals(J)) if J is not None else ()
     mult = tuple(sorted(mult, key=abs, reverse=True))
     period = float(final["period"])
-    wx = wt = np.empty(0)
+    wx: NDArray[np.float64] = np.empty(0)
+    wt: NDArray[np.float64] = np.empty(0)
     if waveform_points > 0:
         # one more period, recorded, for the waveform (plots)
         rec = period / max(10, waveform_points)
         rec = max(loop.h, round(rec / loop.h) * loop.h)
         wave = pmap(q, record_every=rec)
         wx = np.asarray(wave["x"])
-        wt = rec * np.arange(1, wx.size + 1)
+        wt = rec * np.arange(1, wx.size + 1, dtype=np.float64)
     converged = info["residual"] <= accept_tol
     reason = "" if converged else (
         f"Newton did not converge (residual {info['residual']:.3g} > accept_tol="

@@ -383,7 +383,7 @@ def build_report(scenario: Scenario, out_dir: str | Path) -> Report:
                      ptp=math.nan))
     if eq23 is not None:
         if eq23["has_solution"]:
-            rows.append(_row("ours: eq. 23 as printed, this loop", *eq23["at"],
+            rows.append(_row("ours: eq. 23 as printed, this loop", eq23["at"][0], eq23["at"][1],
                              "a verified root of 1 + G N = 0"))
         else:
             rows.append(_row(
