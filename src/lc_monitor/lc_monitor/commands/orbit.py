@@ -93,9 +93,10 @@ def run(args: argparse.Namespace) -> int:
     mults = ", ".join(f"{abs(m):.3g}" for m in orbit.multipliers)
     verdict = "stable" if orbit.stable else "UNSTABLE"
     w(f"  Floquet multipliers |mu|: {mults} -> {verdict}\n")
+    start = ("seeded by the stick-slip map" if orbit.start_method == "stick-slip map"
+             else f"after a {orbit.start_time:.4g} s start-up simulation")
     w(f"  Newton iterations {orbit.iterations}, residual {orbit.residual:.2g}, "
-      f"{orbit.evaluations} periods integrated after a {orbit.start_time:.4g} s start-up, "
-      f"wall time {orbit.wall_time:.2f} s\n")
+      f"{orbit.evaluations} periods integrated, {start}, wall time {orbit.wall_time:.2f} s\n")
     if "long_simulation" in out:
         ls = out["long_simulation"]
         if ls.get("cycles", 0):
