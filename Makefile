@@ -24,7 +24,7 @@ install/.built: $(STAMP) $(SOURCES)
 	@touch $@
 
 run: build
-	@$(ENV) lcsim demo && $(ENV) lcsim simulate --scenario paper
+	@$(ENV) lcsim run --scenario paper --duration 200 --record bags/paper-$$(date +%Y%m%d-%H%M%S)
 
 test: build
 	@$(ENV) ruff check src test
