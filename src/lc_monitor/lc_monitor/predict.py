@@ -125,8 +125,9 @@ class FunctionSource(DFSource):
 class TableSource(DFSource):
     """A numerical DF tabulated on a log grid and interpolated (complex log, cubic splines).
 
-    Rate-independent models are tabulated in ``A`` only; their velocity-input DF follows exactly
-    from the position one, ``N_v(A, w) = N_x(A/w) / (j w)``.
+    Always tabulated for position input (in ``A`` only for rate-independent models): a velocity
+    input ``v = A sin wt`` is the motion ``x = (A/w) sin(wt - pi/2)``, so for any model, with or
+    without memory or rate dependence, ``N_v(A, w) = N_x(A/w, w) / (j w)`` exactly.
     """
 
     method = "df-numerical"
@@ -139,8 +140,8 @@ class TableSource(DFSource):
         self.label = f"{getattr(model, 'name', type(model).__name__)} (numerical DF)"
         self.rtol = rtol
         t0 = time.perf_counter()
-        self._via_position = self.rate_independent and self.input == "velocity"
-        inp = "position" if self._via_position or self.rate_independent else self.input
+        self._via_position = self.input == "velocity"
+        inp = "position"
         if self.rate_independent:
             self.amplitudes = np.asarray(amplitudes, float)
             r = numerical_df(model, self.amplitudes, 1.0, input=inp, rtol=rtol)
@@ -178,21 +179,25 @@ class TableSource(DFSource):
             return np.exp(sr(la) + 1j * si(la))
         return sr(la) + 1j * si(la)
 
-    def N(self, A, omega):
-        A, omega = np.broadcast_arrays(np.asarray(A, float), np.asarray(omega, float))
+    def _nx(self, A, omega):
         if self.rate_independent:
-            if self._via_position:
-                return self._n1(A / omega) / (1j * omega)
             return self._n1(A)
         la = np.log(np.clip(A, self.amplitudes[0], self.amplitudes[-1]))
         lw = np.log(np.clip(omega, self.omegas[0], self.omegas[-1]))
         sr, si = self._spl2
         return np.exp(sr.ev(la, lw) + 1j * si.ev(la, lw))
 
+    def N(self, A, omega):
+        A, omega = np.broadcast_arrays(np.asarray(A, float), np.asarray(omega, float))
+        if self._via_position:
+            # same motion, phase referred to v: N_v(A, w) = N_x(A/w, w) / (j w), exact
+            return self._nx(A / omega, omega) / (1j * omega)
+        return self._nx(A, omega)
+
     def covers(self, A: float, omega: float) -> bool:
         """Whether ``(A, w)`` lies inside the tabulated range."""
         a = A / omega if self._via_position else A
-        ok = self.amplitudes[0] <= a <= self.amplitudes[-1]
+        ok = bool(self.amplitudes[0] <= a <= self.amplitudes[-1])
         if not self.rate_independent:
             ok = ok and self.omegas[0] <= omega <= self.omegas[-1]
         return bool(ok)
@@ -223,35 +228,32 @@ def table_source(model: Any, input: str, box: dict[str, tuple[float, float]], *,
     a_lo, a_hi = box["amplitude"]
     w_lo, w_hi = box["omega"]
     rate_ind = bool(getattr(model, "rate_independent", False))
-    if input == "velocity" and not rate_ind:
-        a_lo, a_hi = a_lo * w_lo, a_hi * w_hi
-    if input == "velocity" and rate_ind:
-        pass  # tabulated in position amplitude A/w, which the box already gives
     key = (getattr(model, "name", type(model).__name__),
-           tuple(sorted(dict(getattr(model, "params", {})).items())), input if not rate_ind
-           else "position", a_lo, a_hi, None if rate_ind else (w_lo, w_hi), per_decade, rtol)
+           tuple(sorted(dict(getattr(model, "params", {})).items())), a_lo, a_hi,
+           None if rate_ind else (w_lo, w_hi), per_decade, rtol)
     if key in _TABLES:
         _TABLES.move_to_end(key)
-        return _TABLES[key] if _TABLES[key].input == input else _retag(_TABLES[key], input)
-    na = max(8, math.ceil(per_decade * math.log10(a_hi / a_lo)) + 1)
-    amps = np.geomspace(a_lo / 1.05, a_hi * 1.05, na)
-    omegas = None
-    if not rate_ind:
-        nw = max(6, math.ceil(per_decade * 0.75 * math.log10(w_hi / w_lo)) + 1)
-        omegas = np.geomspace(w_lo / 1.05, w_hi * 1.05, nw)
-    src = TableSource(model, "position" if rate_ind else input, amps, omegas, rtol=rtol)
-    _TABLES[key] = src
-    while len(_TABLES) > _TABLES_MAX:
-        _TABLES.popitem(last=False)
-    return src if src.input == input else _retag(src, input)
+        src = _TABLES[key]
+    else:
+        na = max(8, math.ceil(per_decade * math.log10(a_hi / a_lo)) + 1)
+        amps = np.geomspace(a_lo / 1.05, a_hi * 1.05, na)
+        omegas = None
+        if not rate_ind:
+            nw = max(6, math.ceil(per_decade * 0.75 * math.log10(w_hi / w_lo)) + 1)
+            omegas = np.geomspace(w_lo / 1.05, w_hi * 1.05, nw)
+        src = TableSource(model, "position", amps, omegas, rtol=rtol)
+        _TABLES[key] = src
+        while len(_TABLES) > _TABLES_MAX:
+            _TABLES.popitem(last=False)
+    return src if input == "position" else _retag(src, input)
 
 
 def _retag(src: TableSource, input: str) -> TableSource:
-    """A velocity-input view of a rate-independent position table (shares the data)."""
+    """A velocity-input view of a position table (shares the data)."""
     view = object.__new__(TableSource)
     view.__dict__.update(src.__dict__)
     view.input = input
-    view._via_position = src.rate_independent and input == "velocity"
+    view._via_position = input == "velocity"
     return view
 
 
@@ -371,12 +373,40 @@ _QUADRANTS = {
 }
 
 
-def _quadrants(z: NDArray[np.complex128]) -> set[tuple[bool, bool]]:
+def _quadrants(z: NDArray[np.complex128]) -> set[tuple[bool, bool] | str]:
+    """Open quadrants (as (Re>0, Im>0)) and axes (as names) that the points ``z`` occupy."""
     z = z[np.isfinite(z)]
     scale = np.max(np.abs(z)) if z.size else 0.0
-    keep = np.abs(z) > 1e-9 * max(scale, 1e-300)
-    z = z[keep]
-    return {(bool(r > 0), bool(i > 0)) for r, i in zip(z.real, z.imag, strict=True)}
+    z = z[np.abs(z) > 1e-9 * max(scale, 1e-300)]
+    out: set[tuple[bool, bool] | str] = set()
+    for r, i in zip(z.real, z.imag, strict=True):
+        m = math.hypot(r, i)
+        if abs(i) <= 1e-9 * m:
+            out.add("positive real axis" if r > 0 else "negative real axis")
+        elif abs(r) <= 1e-9 * m:
+            out.add("positive imaginary axis" if i > 0 else "negative imaginary axis")
+        else:
+            out.add((bool(r > 0), bool(i > 0)))
+    return out
+
+
+def _region_name(q: tuple[bool, bool] | str) -> str:
+    return q if isinstance(q, str) else _QUADRANTS[q]
+
+
+def _meets(qn: set, qg: set) -> bool:
+    """Whether a locus in regions ``qn`` can meet a curve visiting regions ``qg``."""
+    if qn & qg:
+        return True
+    axes = {"positive real axis": [(True, True), (True, False)],
+            "negative real axis": [(False, True), (False, False)],
+            "positive imaginary axis": [(True, True), (False, True)],
+            "negative imaginary axis": [(True, False), (False, False)]}
+    # a continuous G passing between the two quadrants beside an axis crosses that axis
+    for a, (q1, q2) in axes.items():
+        if a in qn and q1 in qg and q2 in qg:
+            return True
+    return False
 
 
 def find_limit_cycles(
@@ -530,8 +560,8 @@ def find_limit_cycles(
     wr = f"w in [{math.exp(lw[0]):.3g}, {math.exp(lw[-1]):.3g}] rad/s"
     if not qn:
         reason = "N is zero over the whole box (the element never responds), so 1 + G N != 0"
-    elif not (qn & qg):
-        where = " and ".join(sorted(_QUADRANTS[q] for q in qn))
+    elif not _meets(qn, qg):
+        where = " and ".join(sorted(_region_name(q) for q in qn))
         reason = (f"{name}(jw) never enters the {where} where -1/N lies "
                   f"({wr}, A in [{box['amplitude'][0]:.3g}, {box['amplitude'][1]:.3g}] m)")
     else:

@@ -1,0 +1,141 @@
+"""Describing functions: analytic vs numerical (independent truths), passivity, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lc_monitor.describing import (
+    ELEMENT_NAMES,
+    df_coulomb,
+    make_element,
+    numerical_df,
+)
+
+AMPS = np.geomspace(0.13, 25.0, 40)
+CASES = [
+    ("relay", {"amplitude": 2.0}),
+    ("relay_hysteresis", {"amplitude": 1.5, "hysteresis": 0.1}),
+    ("relay_dead_zone", {"amplitude": 1.0, "dead_zone": 0.1}),
+    ("saturation", {"limit": 1.0, "slope": 2.0}),
+    ("dead_zone", {"width": 0.1, "slope": 1.5}),
+    ("backlash", {"width": 0.2}),
+]
+
+
+@pytest.mark.parametrize(("name", "params"), CASES)
+def test_numerical_matches_analytic(name, params):
+    el = make_element(name, **params)
+    r = numerical_df(el, AMPS)
+    exact = el.analytic(AMPS)
+    rel = np.abs(r.N - exact) / np.abs(exact)
+    assert np.all(r.periodic)
+    assert rel.max() < 1e-6, (name, rel.max())
+
+
+@pytest.mark.parametrize("name", ["coulomb", "viscous"])
+@pytest.mark.parametrize("inp", ["position", "velocity"])
+def test_friction_elements_both_inputs(name, inp):
+    el = make_element(name)
+    for w in (0.3, 4.0):
+        r = numerical_df(el, AMPS, w, input=inp)
+        exact = el.analytic(AMPS, w, input=inp)
+        assert np.max(np.abs(r.N / exact - 1)) < 1e-6
+
+
+def test_relay_harmonics_are_those_of_a_square_wave():
+    r = numerical_df(make_element("relay"), [0.5, 3.0])
+    # square wave: c_n = 4M/(n pi) for odd n
+    np.testing.assert_allclose(r.harmonic_ratio, [[1 / 3, 1 / 5]] * 2, rtol=1e-6)
+
+
+def test_coulomb_model_from_friction_plant():
+    from friction_plant.models import make_model
+
+    m = make_model("coulomb", F_c=0.7)
+    A = np.geomspace(1e-3, 1.0, 12)
+    for inp in ("position", "velocity"):
+        r = numerical_df(m, A, 1.7, input=inp)
+        exact = df_coulomb(A, 0.7, input=inp)
+        assert np.max(np.abs(r.N / exact - 1)) < 1e-6
+
+
+def _models():
+    from friction_plant.models import MODEL_NAMES
+
+    return MODEL_NAMES
+
+
+@pytest.mark.parametrize("name", _models())
+def test_passivity_sign_every_friction_model(name):
+    """A dissipative element: ∮F dx = pi A a1 > 0 (position), ∮F v dt = pi A b1/w > 0 (velocity)."""
+    from friction_plant.models import make_model
+
+    m = make_model(name)
+    A = np.array([2e-4, 3e-3, 0.05, 0.5])
+    rp = numerical_df(m, A, 1.0, input="position", rtol=1e-4)
+    assert np.all(rp.N.imag > 0), (name, rp.N)
+    rv = numerical_df(m, A, 1.0, input="velocity", rtol=1e-4)
+    assert np.all(rv.N.real > 0), (name, rv.N)
+
+
+def test_velocity_input_is_the_same_motion():
+    """v = A sin wt is x = (A/w) sin(wt - pi/2): N_v(A, w) = N_x(A/w, w)/(jw), any model."""
+    from friction_plant.models import make_model
+
+    m = make_model("lugre")
+    A_v, w = np.array([1e-3, 0.02, 0.3]), 2.0
+    nv = numerical_df(m, A_v, w, input="velocity", rtol=1e-6).N
+    nx = numerical_df(m, A_v / w, w, input="position", rtol=1e-6).N
+    np.testing.assert_allclose(nv, nx / (1j * w), rtol=1e-5)
+
+
+def test_rate_dependent_model_depends_on_omega_and_independent_does_not():
+    from friction_plant.models import make_model
+
+    A = np.array([0.01, 0.1])
+    lug = make_model("lugre")
+    n1 = numerical_df(lug, A, 0.5, rtol=1e-6).N
+    n2 = numerical_df(lug, A, 5.0, rtol=1e-6).N
+    assert np.max(np.abs(n1 / n2 - 1)) > 1e-3
+    dahl = make_model("dahl")
+    assert dahl.rate_independent
+    d1 = numerical_df(dahl, A, 0.5).N
+    d2 = numerical_df(dahl, A, 5.0).N
+    np.testing.assert_allclose(d1, d2, rtol=1e-8)
+
+
+def test_vectorised_over_amplitude_and_frequency_matches_scalar_calls():
+    el = make_element("viscous", c=2.0)
+    A = np.array([[0.1], [1.0]])
+    w = np.array([[0.5, 2.0, 8.0]])
+    r = numerical_df(el, A, w, input="position")
+    assert r.N.shape == (2, 3)
+    np.testing.assert_allclose(r.N, 1j * 2.0 * np.broadcast_to(w, (2, 3)), rtol=1e-10)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "word"),
+    [
+        ({"amplitude": [1.0, 0.0]}, "amplitude"),
+        ({"amplitude": [-1.0]}, "amplitude"),
+        ({"amplitude": [1.0], "omega": 0.0}, "omega"),
+        ({"amplitude": [1.0], "input": "force"}, "input"),
+        ({"amplitude": [1.0], "panels": 6}, "panels"),
+    ],
+)
+def test_bad_numerical_input(kwargs, word):
+    with pytest.raises(ValueError, match=word):
+        numerical_df(make_element("relay"), **kwargs)
+
+
+def test_bad_elements():
+    with pytest.raises(ValueError, match="unknown nonlinearity 'sat'"):
+        make_element("sat")
+    with pytest.raises(ValueError, match="unknown parameter 'width'"):
+        make_element("relay", width=1.0)
+    with pytest.raises(ValueError, match="limit"):
+        make_element("saturation", limit=-1.0)
+    with pytest.raises(ValueError, match="A must be"):
+        make_element("relay").analytic(0.0)
+    assert set(ELEMENT_NAMES) >= {"relay", "saturation", "backlash", "coulomb"}
