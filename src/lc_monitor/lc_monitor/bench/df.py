@@ -1,0 +1,119 @@
+"""Benchmarks of the describing-function area: our numerical DF against python-control's.
+
+For the ``paper`` model (the paper's parameters, tau = 0.002) and LuGre (the ``paper-lugre``
+parameters) over 200 amplitudes at one frequency, in the same run:
+
+* ours: :func:`lc_monitor.describing.numerical_df` at ``rtol = 1e-7`` (target accuracy 1e-6);
+* python-control: ``control.describing_function`` at its default (100 samples per period, one
+  warm-up cycle at the smallest amplitude, state carried from one amplitude to the next) on the
+  same friction model wrapped as a ``DescribingFunctionNonlinearity`` (one ``step`` per sample,
+  velocity from the sample spacing);
+* the reference: ours at ``rtol = 1e-10`` with 4x the panels (self-convergence; for the paper
+  model with tau = 0 the closed form of :mod:`lc_monitor.paper_df` is checked too).
+
+Reported: times, worst relative errors against the reference, and ``ratio`` = python-control's
+time / ours, target >= 20 with our error <= 1e-6.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+N_AMPLITUDES = 200
+OMEGA = 0.4
+TARGET_RATIO = 20.0
+TARGET_ERROR = 1e-6
+
+
+def _wrap(model: Any, omega: float, num_points: int = 100):
+    import control as ct
+
+    dt = 2 * np.pi / num_points / omega
+
+    class Wrapped(ct.DescribingFunctionNonlinearity):
+        def __init__(self) -> None:
+            super().__init__()
+            self.state = model.initial_state(1)
+            self.x_prev = 0.0
+
+        def _isstatic(self) -> bool:
+            return False
+
+        def __call__(self, x: float) -> float:
+            v = (x - self.x_prev) / dt
+            self.x_prev = x
+            f = model.step(self.state, np.array([x]), np.array([v]), dt)
+            return float(f[0])
+
+    return Wrapped()
+
+
+def _compare(name: str, params: dict[str, float]) -> dict[str, Any]:
+    import control as ct
+
+    from friction_plant.models import make_model
+    from lc_monitor.describing import numerical_df
+
+    model = make_model(name, **params)
+    A = np.geomspace(2e-4, 0.5, N_AMPLITUDES)
+    numerical_df(model, A[:2], OMEGA)  # compile outside the timing
+    t0 = time.perf_counter()
+    ref = numerical_df(model, A, OMEGA, rtol=1e-10, panels=128).N
+    t_ref = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ours = numerical_df(model, A, OMEGA, rtol=1e-7).N
+    t_ours = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    pc = ct.describing_function(_wrap(model, OMEGA), A)
+    t_pc = time.perf_counter() - t0
+    err_ours = float(np.max(np.abs(ours / ref - 1)))
+    err_pc = float(np.max(np.abs(pc / ref - 1)))
+    ratio = t_pc / t_ours
+    return {
+        "name": f"df_{name}_200_amplitudes",
+        "target": f">= {TARGET_RATIO:g}x faster than python-control at <= {TARGET_ERROR:g} error",
+        "ours_s": t_ours, "python_control_s": t_pc, "reference_s": t_ref,
+        "ours_max_rel_error": err_ours, "python_control_max_rel_error": err_pc,
+        "python_control_median_rel_error": float(np.median(np.abs(pc / ref - 1))),
+        "ratio": ratio, "met": bool(ratio >= TARGET_RATIO and err_ours <= TARGET_ERROR),
+    }
+
+
+def bench_paper() -> dict[str, Any]:
+    """Paper model, the paper's parameters (tau = 0.002), w = 0.4 rad/s."""
+    from lc_monitor.paper_df import PAPER_PARAMS
+
+    out = _compare("paper", dict(PAPER_PARAMS))
+    # independent check of the engine on the same model with tau = 0 (closed form exists)
+    from friction_plant.models import make_model
+    from lc_monitor.describing import numerical_df
+    from lc_monitor.paper_df import closed_form
+
+    p = dict(PAPER_PARAMS, tau=0.0)
+    A = np.geomspace(2e-4, 0.5, N_AMPLITUDES)
+    n = numerical_df(make_model("paper", **p), A, OMEGA, rtol=1e-7).N
+    c = closed_form(A, OMEGA, F_s=p["F_s"], F_c=p["F_c"], Z_b=p["Z_b"], v_s=p["v_s"],
+                    sigma=p["sigma"])
+    out["tau0_ours_vs_closed_form_max_rel_error"] = float(np.max(np.abs(n / c - 1)))
+    return out
+
+
+def bench_lugre() -> dict[str, Any]:
+    """LuGre with the paper-lugre parameters, w = 0.4 rad/s."""
+    params = {"sigma0": 1570.7963267948965, "sigma1": 39.63327297606011, "sigma2": 100.0,
+              "F_c": 0.6, "F_s": 1.0, "v_s": 0.01}
+    try:
+        from lc_monitor.scenario import load_scenario
+
+        sc = load_scenario("paper-lugre")
+        params = dict(sc.friction_params)
+    except Exception:  # the bench still runs with the values above
+        pass
+    return _compare("lugre", params)
+
+
+BENCHMARKS: list[Callable[[], dict[str, Any]]] = [bench_paper, bench_lugre]
