@@ -110,8 +110,9 @@ def test_predict_sections_builds_the_scenario_the_parameters_describe(monkeypatc
     the scenario, which must equal the scenario file's (gains, friction, mass)."""
     seen = {}
 
-    def fake_predict(scenario):
+    def fake_predict(scenario, **kwargs):
         seen["s"] = scenario
+        seen["kwargs"] = kwargs
         return type("R", (), {"estimates": (), "no_intersection": ()})()
 
     import lc_monitor.predict as predict
@@ -128,7 +129,23 @@ def test_predict_sections_builds_the_scenario_the_parameters_describe(monkeypatc
     assert got.gains == ref.gains and got.mass == ref.mass
     assert got.friction_model == ref.friction_model
     assert dict(got.friction_params) == dict(ref.friction_params)
-    assert st.predicted.state == "none"
+    # The paper's eq. 23 is never asked for online; with no DF intersection the stick-slip
+    # map stands in, for the very scenario the parameters describe.
+    assert seen["kwargs"].get("paper_eq23") is False
+    from lc_monitor.harmonic import stick_slip_cycle
+
+    expected = stick_slip_cycle(ref)
+    assert st.predicted.state == "ok" and st.predicted.method == "stick-slip-map"
+    assert st.predicted.amplitude == expected.amplitude
+    assert st.predicted.period == expected.period
+    assert st.predicted.reason.startswith("DF: ")
+
+
+def test_no_cycle_anywhere_is_reported_with_both_reasons():
+    flat = _flat("coulomb-pid")
+    p = predict_sections({"plant": flat["plant"], "pid": flat["pid"]})
+    assert p.state == "none"
+    assert "-1/N" in p.reason and "stick-slip map" in p.reason
 
 
 def test_predict_sections_reports_missing_sections_and_bad_values():
@@ -152,7 +169,7 @@ def test_primary_estimate_prefers_stable_reliable_and_not_the_paper_formula():
                                        est(True, False, "df-numerical", 4.0)),
                          "no_intersection": ()})()
     p = monitor_core._pick(res, 7)
-    assert (p.amplitude, p.method, p.count, p.revision) == (3.0, "df-analytic", 4, 7)
+    assert (p.amplitude, p.method, p.count, p.revision) == (3.0, "df-analytic", 3, 7)
 
 
 def test_key_values_round_trip_exactly():

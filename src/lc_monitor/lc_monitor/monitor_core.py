@@ -108,6 +108,10 @@ class MonitorStatus:
                 "measured": self.measured.to_dict(), "predicted": self.predicted.to_dict()}
 
 
+STICK_SLIP_METHOD = "stick-slip-map"
+"""Method name of the stick-slip event map when it stands in for a DF that finds no cycle."""
+
+
 def _nest(flat: Mapping[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, val in flat.items():
@@ -133,29 +137,52 @@ def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def _pick(result: Any, revision: int) -> Prediction:
-    """Choose the primary estimate: stable and reliable first, then stable, then any; the
-    paper's eq. 23 (printed form) only when nothing else intersects."""
-    est = list(getattr(result, "estimates", ()))
-    if not est:
-        misses = list(getattr(result, "no_intersection", ()))
-        if not misses:
-            return Prediction(state="none", reason="no intersection in the search box",
-                              revision=revision)
+def _pick(result: Any, revision: int, scenario: Any = None) -> Prediction:
+    """Choose the primary estimate of the loop.
+
+    A describing-function intersection wins when there is one (stable and reliable first, then
+    stable, then any). When the DF finds none — the usual case for PID hunting with stiction,
+    where G_x(jw) never enters the quadrant of a passive friction's -1/N — the stick-slip event
+    map (:func:`lc_monitor.harmonic.stick_slip_cycle`) predicts the cycle instead, and the DF's
+    verdict is kept in ``reason``. The paper's eq. 23 as printed is never a prediction: it is
+    dimensionally wrong and only appears in the audit (``lcsim predict``/``report``).
+    """
+    est = [e for e in getattr(result, "estimates", ()) if "eq23" not in str(e.method)]
+    if est:
+        def rank(e: Any) -> tuple[int, int]:
+            return (0 if e.stable else 1, 0 if e.reliable else 1)
+        best = min(est, key=rank)  # min is stable: ties keep predict_scenario's order
+        return Prediction(state="ok", amplitude=float(best.position_amplitude),
+                          omega=float(best.omega), period=float(best.period),
+                          stable=bool(best.stable), reliable=bool(best.reliable),
+                          method=str(best.method), count=len(est), revision=revision)
+    misses = list(getattr(result, "no_intersection", ()))
+    near = None
+    if misses:
         near = min(misses, key=lambda m: m.closest_residual
                    if math.isfinite(m.closest_residual) else math.inf)
-        return Prediction(state="none", reason=near.reason, revision=revision,
-                          closest_amplitude=float(near.closest_amplitude),
-                          closest_omega=float(near.closest_omega),
-                          closest_residual=float(near.closest_residual))
-    def rank(e: Any) -> tuple[int, int, int]:
-        # The paper's eq. 23 as printed is dimensionally inconsistent: last resort only.
-        return (0 if e.stable else 1, 0 if e.reliable else 1, 1 if "paper" in e.method else 0)
-    best = min(est, key=rank)  # min is stable: ties keep predict_scenario's order
-    return Prediction(state="ok", amplitude=float(best.position_amplitude),
-                      omega=float(best.omega), period=float(best.period),
-                      stable=bool(best.stable), reliable=bool(best.reliable),
-                      method=str(best.method), count=len(est), revision=revision)
+    df_reason = near.reason if near is not None else "no intersection in the search box"
+    closest = {}
+    if near is not None:
+        closest = {"closest_amplitude": float(near.closest_amplitude),
+                   "closest_omega": float(near.closest_omega),
+                   "closest_residual": float(near.closest_residual)}
+    if scenario is not None and scenario.linear_plant is None:
+        from lc_monitor.harmonic import stick_slip_cycle
+
+        try:
+            ss = stick_slip_cycle(scenario)
+        except ValueError:
+            ss = None
+        if ss is not None and ss.found:
+            return Prediction(state="ok", amplitude=float(ss.amplitude),
+                              omega=float(ss.omega), period=float(ss.period),
+                              stable=ss.stable, reliable=None, method=STICK_SLIP_METHOD,
+                              count=1, revision=revision,
+                              reason=f"DF: {df_reason}", **closest)
+        if ss is not None:
+            df_reason = f"{df_reason}; stick-slip map: {ss.reason}"
+    return Prediction(state="none", reason=df_reason, revision=revision, **closest)
 
 
 def predict_sections(sections: Mapping[str, Any], name: str = "online",
@@ -188,7 +215,7 @@ def predict_sections(sections: Mapping[str, Any], name: str = "online",
                               reason=f"no parameters of {', '.join(missing)} yet")
         _keep_model_friction(secs["plant"]["ros__parameters"])
         scenario = scenario_from_sections(secs, name)
-        return _pick(predict_scenario(scenario), revision)
+        return _pick(predict_scenario(scenario, paper_eq23=False), revision, scenario)
     except ValueError as err:
         return Prediction(state="error", reason=str(err).splitlines()[0], revision=revision)
 
