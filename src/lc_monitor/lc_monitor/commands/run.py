@@ -287,7 +287,7 @@ def _print_summary(out: dict[str, Any], online: dict[str, str],
       f"{out['wall_time']:.1f} s wall, ~{out['steps_per_second']:.0f} steps/s, "
       f"{out['samples']} samples, ROS_DOMAIN_ID {out['domain_id']}\n")
     w(f"  monitor: {out['online'].get('message', '')}\n")
-    rows = [("", "online (monitor)", "predicted (DF)", "in-process reference")]
+    rows = [("", "online (monitor)", "predicted (monitor)", "in-process reference")]
     ref = reference or {}
     rows.append(("cycle", online.get("detected", "?"),
                  online.get("predicted_state", "?"),
@@ -309,6 +309,8 @@ def _print_summary(out: dict[str, Any], online: dict[str, str],
           "model can take minutes); `lcsim predict` gives it offline\n")
     elif state in ("none", "error"):
         w(f"  prediction: {state}: {online.get('predicted_reason', '')}\n")
+    elif online.get("predicted_reason"):
+        w(f"  prediction by {online['predicted_method']}; {online['predicted_reason']}\n")
     if reference and not reference.get("detected") and reference.get("reason"):
         w(f"  reference: {reference['reason']}\n")
     if out["record"]:
