@@ -38,7 +38,7 @@ def test_closed_form_full_model_vs_numerical(w):
 
 
 def test_bessel_series_against_quadrature():
-    for k, us in [(3.0, 1.2), (62.0, 0.2), (400.0, 0.07)]:
+    for k, us in [(3.0, 1.2), (62.0, 0.2), (400.0, 0.07), (7000.0, 0.02)]:
         ref = quad(lambda u, k=k: np.sin(k - k * np.cos(u)) * np.cos(u), 0, us,
                    epsabs=1e-14, epsrel=1e-13, limit=200)[0]
         assert abs(P._bessel_B(k, us) - ref) < 1e-12

@@ -177,7 +177,17 @@ def eq23_printed(A: ArrayLike, *, F_s: float, Z_b: float, out_of_range: str = "r
 
 
 def _bessel_B(k: float, us: float) -> float:
-    """``∫_0^{us} sin(k - k cos u) cos u du`` by the Jacobi-Anger series, summed exactly."""
+    """``∫_0^{us} sin(k - k cos u) cos u du`` by the Jacobi-Anger series, summed exactly.
+
+    The series needs about ``k`` terms; beyond ``k = 5000`` (``A > 6000 Z_b``) the same integral
+    is evaluated by a 64-point Gauss-Legendre rule instead: on ``[0, u_s]`` the sine's argument
+    rises monotonically from 0 to ``pi/2``, so the integrand is smooth and the rule exact to
+    rounding.
+    """
+    if k > 5000.0:
+        t, wt = np.polynomial.legendre.leggauss(64)
+        u = 0.5 * us * (t + 1.0)
+        return float(0.5 * us * np.dot(wt, np.sin(k * (1.0 - np.cos(u))) * np.cos(u)))
     M = int(k + 40 + 6 * k ** (1 / 3))
     m = np.arange(M + 1)
     J = special.jv(m, k)
