@@ -16,6 +16,7 @@ from lc_monitor.monitor_core import (
     predict_sections,
     status_key_values,
 )
+from lc_monitor.params import flatten_params
 from lc_monitor.scenario import load_scenario
 
 PERIOD_NS = 5_000_000
@@ -29,7 +30,7 @@ def _sine(duration: float, amp: float, period: float, mean: float = 1.0):
 
 def _flat(scenario_name: str, overrides=()) -> dict[str, dict]:
     sc = load_scenario(scenario_name, list(overrides))
-    return {sec: monitor_core._flatten(body["ros__parameters"])
+    return {sec: flatten_params(body["ros__parameters"])
             for sec, body in sc.sections.items()}
 
 

@@ -31,6 +31,7 @@ from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
 from lc_monitor.measure import LimitCycleDetector, LimitCycleMeasurement
+from lc_monitor.params import flatten_params, nest_params
 
 __all__ = [
     "MonitorCore",
@@ -110,31 +111,6 @@ class MonitorStatus:
 
 STICK_SLIP_METHOD = "stick-slip-map"
 """Method name of the stick-slip event map when it stands in for a DF that finds no cycle."""
-
-
-def _nest(flat: Mapping[str, Any]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, val in flat.items():
-        cur = out
-        parts = str(key).split(".")
-        for part in parts[:-1]:
-            nxt = cur.get(part)
-            if not isinstance(nxt, dict):
-                nxt = cur[part] = {}
-            cur = nxt
-        cur[parts[-1]] = val
-    return out
-
-
-def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, Mapping) and key not in ("linear_plant", "nonlinearity", "box"):
-            out.update(_flatten(v, key + "."))
-        else:
-            out[key] = v
-    return out
 
 
 def _pick(result: Any, revision: int, scenario: Any = None) -> Prediction:
@@ -303,7 +279,7 @@ class MonitorCore:
         ``friction.model`` drops the friction parameters of the old model.
         """
         sec = str(node).rstrip("/").rsplit("/", 1)[-1]
-        flat = _flatten(params)
+        flat = flatten_params(params)
         if sec not in MODEL_SECTIONS:
             return
         cur = self._sections.setdefault(sec, {})
@@ -333,7 +309,7 @@ class MonitorCore:
         """``(revision, sections)`` to predict if the current prediction is out of date."""
         if self._prediction.revision == self._revision or not self._sections:
             return None
-        return self._revision, {k: _nest(v) for k, v in copy.deepcopy(self._sections).items()}
+        return self._revision, {k: nest_params(v) for k, v in copy.deepcopy(self._sections).items()}
 
     def set_prediction(self, prediction: Prediction) -> bool:
         """Install a prediction computed for ``prediction.revision``; stale ones are ignored."""

@@ -39,6 +39,7 @@ import yaml
 
 from friction_plant.models import FrictionModel, make_model
 from friction_plant.plant import Plant, PlantParams
+from lc_monitor.params import flatten_params, nest_params
 from pid_controller.pid import Pid, PidGains
 
 SECTIONS: tuple[str, ...] = ("plant", "pid", "monitor", "lcsim")
@@ -165,7 +166,7 @@ class Scenario:
         """All parameters as ``{"section.key": value}`` (nested keys joined with dots)."""
         out: dict[str, Any] = {}
         for sec, body in self.sections.items():
-            for key, val in _flatten(body.get("ros__parameters", {})).items():
+            for key, val in flatten_params(body.get("ros__parameters", {})).items():
                 out[f"{sec}.{key}"] = val
         return out
 
@@ -181,18 +182,6 @@ def _to_plain(obj: Any) -> Any:
     if isinstance(obj, list | tuple):
         return [_to_plain(v) for v in obj]
     return obj
-
-
-def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        key = f"{prefix}{k}"
-        # linear_plant / nonlinearity / box are structured values, not parameter groups
-        if isinstance(v, Mapping) and key not in ("linear_plant", "nonlinearity", "box"):
-            out.update(_flatten(v, key + "."))
-        else:
-            out[key] = v
-    return out
 
 
 def _coerce(key: str, value: Any) -> Any:
@@ -349,14 +338,8 @@ def scenario_from_sections(sections: Mapping[str, Any], name: str) -> Scenario:
     secs: dict[str, Any] = {}
     for sec, body in sections.items():
         params = body.get("ros__parameters", body) if isinstance(body, Mapping) else {}
-        nested: dict[str, Any] = {}
-        for key, val in _flatten(params).items():
-            cur = nested
-            parts = key.split(".")
-            for part in parts[:-1]:
-                cur = cur.setdefault(part, {})
-            cur[parts[-1]] = _coerce(key, val)
-        secs[sec] = {"ros__parameters": nested}
+        flat = {k: _coerce(k, v) for k, v in flatten_params(params).items()}
+        secs[sec] = {"ros__parameters": nest_params(flat)}
     secs = check_sections(secs, name)
     plant = secs.get("plant", {}).get("ros__parameters", {})
     pid = secs.get("pid", {}).get("ros__parameters", {})
