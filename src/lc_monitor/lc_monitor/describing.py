@@ -50,7 +50,10 @@ from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol
 
 import numpy as np
+from numba import njit, prange
 from numpy.typing import ArrayLike, NDArray
+
+from friction_plant.kernels import friction_step
 
 Input = Literal["position", "velocity"]
 INPUTS: tuple[str, ...] = ("position", "velocity")
@@ -558,172 +561,167 @@ def _lobatto(k: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
 # leave its discretisation error in the start states. Memory per row: three states.
 
 _MODE_CODES = {"point": 0, "probe": 1, "mean": 2}
-_ENGINE: Any = None
+
+
+@njit(cache=True)
+def _nodes(kind, p, st, X, w, lag, mode, a, h, y_a, t, wt, out):
+    # Step `st` through the Lobatto nodes of [a, a+h]; out = [J1r, J1i, J3r, J3i, J5r, J5i,
+    # integral of y, y_end].
+    k = t.shape[0]
+    for q in range(8):
+        out[q] = 0.0
+    Y = 0.0
+    y = y_a
+    if mode != 2:
+        for n in range(3):
+            hn = 2 * n + 1
+            out[2 * n] += wt[0] * h * y_a * math.cos(hn * a)
+            out[2 * n + 1] -= wt[0] * h * y_a * math.sin(hn * a)
+        out[6] += wt[0] * h * y_a
+    for i in range(1, k):
+        psi = a + h * t[i]
+        dpsi = h * (t[i] - t[i - 1])
+        dt = dpsi / w
+        x = X * math.sin(psi)
+        v_end = X * w * math.cos(psi)
+        if mode == 2:
+            v = X * w * math.cos(psi - 0.5 * dpsi)
+            ym = friction_step(kind, p, st, x, v, dt)
+            Y += ym * dpsi
+            val = Y
+        else:
+            dl = min(lag, 0.5 * dt) * w
+            v = v_end if dl == 0.0 else X * w * math.cos(psi - dl)
+            y = friction_step(kind, p, st, x, v, dt)
+            if mode == 1:
+                vp = v_end
+                if vp == 0.0:
+                    vp = 1e-300 if v > 0.0 else (-1e-300 if v < 0.0 else 0.0)
+                y = friction_step(kind, p, st, x, vp, 0.0)
+            val = y
+        for n in range(3):
+            hn = 2 * n + 1
+            out[2 * n] += wt[i] * h * val * math.cos(hn * psi)
+            out[2 * n + 1] -= wt[i] * h * val * math.sin(hn * psi)
+        out[6] += wt[i] * h * val
+    if mode == 2:
+        # by parts: ∫ y e^{-jn psi} = Y(b) e^{-jn b} + jn ∫ Y e^{-jn psi}
+        b = a + h
+        for n in range(3):
+            hn = 2 * n + 1
+            re = out[2 * n]
+            im = out[2 * n + 1]
+            out[2 * n] = Y * math.cos(hn * b) - hn * im
+            out[2 * n + 1] = -Y * math.sin(hn * b) + hn * re
+        out[6] = Y
+        out[7] = y_a
+    else:
+        out[7] = y
+
+@njit(cache=True, parallel=True)
+def _rows(kind, p, S, X, W, lag, mode, P, t, wt, rtol, periodic_rtol, max_periods,
+          min_periods, max_level, J, mean, res, err, periods, steps):
+    R = S.shape[0]
+    ns = S.shape[1]
+    h0 = 2.0 * math.pi / P
+    k = t.shape[0]
+    for r in prange(R):
+        st_a = np.empty(max_level + 2)
+        st_h = np.empty(max_level + 2)
+        st_l = np.empty(max_level + 2, np.int64)
+        st_k = np.empty(max_level + 2, np.int64)
+        st_e = np.empty((max_level + 2, 8))
+        ow = np.empty(8)
+        oL = np.empty(8)
+        oR = np.empty(8)
+        yprev = np.empty(P)
+        ycur = np.empty(P)
+        cur = S[r].copy()
+        s1 = np.empty(ns)
+        s2 = np.empty(ns)
+        y_now = 0.0
+        scale = 0.0
+        res[r] = np.inf
+        nsteps = 0
+        for per in range(max_periods):
+            acc = np.zeros(8)
+            e_sum = 0.0
+            # period 0 only settles (no refinement); later ones use its |J1| as the scale
+            tol = rtol * max(scale, 1e-300) / (16.0 * P)
+            for j in range(P):
+                st_a[0] = j * h0
+                st_h[0] = h0
+                st_l[0] = 0
+                st_k[0] = 0
+                top = 1
+                while top > 0:
+                    top -= 1
+                    a = st_a[top]
+                    h = st_h[top]
+                    lev = st_l[top]
+                    if st_k[top] == 1:
+                        # the parent's half estimate serves as this interval's whole one
+                        for q in range(8):
+                            ow[q] = st_e[top, q]
+                    else:
+                        s1[:] = cur
+                        _nodes(kind, p, s1, X[r], W[r], lag, mode, a, h, y_now, t, wt, ow)
+                        nsteps += k - 1
+                    s2[:] = cur
+                    _nodes(kind, p, s2, X[r], W[r], lag, mode, a, 0.5 * h, y_now, t, wt,
+                           oL)
+                    _nodes(kind, p, s2, X[r], W[r], lag, mode, a + 0.5 * h, 0.5 * h,
+                           oL[7], t, wt, oR)
+                    nsteps += 2 * (k - 1)
+                    dre = oL[0] + oR[0] - ow[0]
+                    dim = oL[1] + oR[1] - ow[1]
+                    d = math.sqrt(dre * dre + dim * dim)
+                    if d <= tol or lev >= max_level or per == 0:
+                        for q in range(7):
+                            acc[q] += oL[q] + oR[q]
+                        e_sum += d
+                        cur[:] = s2
+                        y_now = oR[7]
+                    else:
+                        st_a[top] = a + 0.5 * h
+                        st_h[top] = 0.5 * h
+                        st_l[top] = lev + 1
+                        st_k[top] = 1
+                        for q in range(8):
+                            st_e[top, q] = oR[q]
+                        st_a[top + 1] = a
+                        st_h[top + 1] = 0.5 * h
+                        st_l[top + 1] = lev + 1
+                        st_k[top + 1] = 1
+                        for q in range(8):
+                            st_e[top + 1, q] = oL[q]
+                        top += 2
+                ycur[j] = y_now if mode != 2 else acc[6]
+            scale = math.sqrt(acc[0] * acc[0] + acc[1] * acc[1])
+            if per > 0:
+                ymax = 0.0
+                dmax = 0.0
+                for j in range(P):
+                    ymax = max(ymax, abs(ycur[j]))
+                    dmax = max(dmax, abs(ycur[j] - yprev[j]))
+                res[r] = dmax / ymax if ymax > 0 else dmax
+            for j in range(P):
+                yprev[j] = ycur[j]
+            periods[r] = per + 1
+            for q in range(6):
+                J[r, q] = acc[q]
+            mean[r] = acc[6]
+            err[r] = e_sum / max(scale, 1e-300)
+            if per + 1 >= min_periods and res[r] <= periodic_rtol:
+                break
+        steps[r] = nsteps
+
 
 
 def _compiled_engine():
-    global _ENGINE
-    if _ENGINE is not None:
-        return _ENGINE
-    from numba import njit, prange
+    return _rows
 
-    from friction_plant.kernels import friction_step
 
-    @njit(cache=True)
-    def _nodes(kind, p, st, X, w, lag, mode, a, h, y_a, t, wt, out):
-        # Step `st` through the Lobatto nodes of [a, a+h]; out = [J1r, J1i, J3r, J3i, J5r, J5i,
-        # integral of y, y_end].
-        k = t.shape[0]
-        for q in range(8):
-            out[q] = 0.0
-        Y = 0.0
-        y = y_a
-        if mode != 2:
-            for n in range(3):
-                hn = 2 * n + 1
-                out[2 * n] += wt[0] * h * y_a * math.cos(hn * a)
-                out[2 * n + 1] -= wt[0] * h * y_a * math.sin(hn * a)
-            out[6] += wt[0] * h * y_a
-        for i in range(1, k):
-            psi = a + h * t[i]
-            dpsi = h * (t[i] - t[i - 1])
-            dt = dpsi / w
-            x = X * math.sin(psi)
-            v_end = X * w * math.cos(psi)
-            if mode == 2:
-                v = X * w * math.cos(psi - 0.5 * dpsi)
-                ym = friction_step(kind, p, st, x, v, dt)
-                Y += ym * dpsi
-                val = Y
-            else:
-                dl = min(lag, 0.5 * dt) * w
-                v = v_end if dl == 0.0 else X * w * math.cos(psi - dl)
-                y = friction_step(kind, p, st, x, v, dt)
-                if mode == 1:
-                    vp = v_end
-                    if vp == 0.0:
-                        vp = 1e-300 if v > 0.0 else (-1e-300 if v < 0.0 else 0.0)
-                    y = friction_step(kind, p, st, x, vp, 0.0)
-                val = y
-            for n in range(3):
-                hn = 2 * n + 1
-                out[2 * n] += wt[i] * h * val * math.cos(hn * psi)
-                out[2 * n + 1] -= wt[i] * h * val * math.sin(hn * psi)
-            out[6] += wt[i] * h * val
-        if mode == 2:
-            # by parts: ∫ y e^{-jn psi} = Y(b) e^{-jn b} + jn ∫ Y e^{-jn psi}
-            b = a + h
-            for n in range(3):
-                hn = 2 * n + 1
-                re = out[2 * n]
-                im = out[2 * n + 1]
-                out[2 * n] = Y * math.cos(hn * b) - hn * im
-                out[2 * n + 1] = -Y * math.sin(hn * b) + hn * re
-            out[6] = Y
-            out[7] = y_a
-        else:
-            out[7] = y
-
-    @njit(cache=True, parallel=True)
-    def _rows(kind, p, S, X, W, lag, mode, P, t, wt, rtol, periodic_rtol, max_periods,
-              min_periods, max_level, J, mean, res, err, periods, steps):
-        R = S.shape[0]
-        ns = S.shape[1]
-        h0 = 2.0 * math.pi / P
-        k = t.shape[0]
-        for r in prange(R):
-            st_a = np.empty(max_level + 2)
-            st_h = np.empty(max_level + 2)
-            st_l = np.empty(max_level + 2, np.int64)
-            st_k = np.empty(max_level + 2, np.int64)
-            st_e = np.empty((max_level + 2, 8))
-            ow = np.empty(8)
-            oL = np.empty(8)
-            oR = np.empty(8)
-            yprev = np.empty(P)
-            ycur = np.empty(P)
-            cur = S[r].copy()
-            s1 = np.empty(ns)
-            s2 = np.empty(ns)
-            y_now = 0.0
-            scale = 0.0
-            res[r] = np.inf
-            nsteps = 0
-            for per in range(max_periods):
-                acc = np.zeros(8)
-                e_sum = 0.0
-                # period 0 only settles (no refinement); later ones use its |J1| as the scale
-                tol = rtol * max(scale, 1e-300) / (16.0 * P)
-                for j in range(P):
-                    st_a[0] = j * h0
-                    st_h[0] = h0
-                    st_l[0] = 0
-                    st_k[0] = 0
-                    top = 1
-                    while top > 0:
-                        top -= 1
-                        a = st_a[top]
-                        h = st_h[top]
-                        lev = st_l[top]
-                        if st_k[top] == 1:
-                            # the parent's half estimate serves as this interval's whole one
-                            for q in range(8):
-                                ow[q] = st_e[top, q]
-                        else:
-                            s1[:] = cur
-                            _nodes(kind, p, s1, X[r], W[r], lag, mode, a, h, y_now, t, wt, ow)
-                            nsteps += k - 1
-                        s2[:] = cur
-                        _nodes(kind, p, s2, X[r], W[r], lag, mode, a, 0.5 * h, y_now, t, wt,
-                               oL)
-                        _nodes(kind, p, s2, X[r], W[r], lag, mode, a + 0.5 * h, 0.5 * h,
-                               oL[7], t, wt, oR)
-                        nsteps += 2 * (k - 1)
-                        dre = oL[0] + oR[0] - ow[0]
-                        dim = oL[1] + oR[1] - ow[1]
-                        d = math.sqrt(dre * dre + dim * dim)
-                        if d <= tol or lev >= max_level or per == 0:
-                            for q in range(7):
-                                acc[q] += oL[q] + oR[q]
-                            e_sum += d
-                            cur[:] = s2
-                            y_now = oR[7]
-                        else:
-                            st_a[top] = a + 0.5 * h
-                            st_h[top] = 0.5 * h
-                            st_l[top] = lev + 1
-                            st_k[top] = 1
-                            for q in range(8):
-                                st_e[top, q] = oR[q]
-                            st_a[top + 1] = a
-                            st_h[top + 1] = 0.5 * h
-                            st_l[top + 1] = lev + 1
-                            st_k[top + 1] = 1
-                            for q in range(8):
-                                st_e[top + 1, q] = oL[q]
-                            top += 2
-                    ycur[j] = y_now if mode != 2 else acc[6]
-                scale = math.sqrt(acc[0] * acc[0] + acc[1] * acc[1])
-                if per > 0:
-                    ymax = 0.0
-                    dmax = 0.0
-                    for j in range(P):
-                        ymax = max(ymax, abs(ycur[j]))
-                        dmax = max(dmax, abs(ycur[j] - yprev[j]))
-                    res[r] = dmax / ymax if ymax > 0 else dmax
-                for j in range(P):
-                    yprev[j] = ycur[j]
-                periods[r] = per + 1
-                for q in range(6):
-                    J[r, q] = acc[q]
-                mean[r] = acc[6]
-                err[r] = e_sum / max(scale, 1e-300)
-                if per + 1 >= min_periods and res[r] <= periodic_rtol:
-                    break
-            steps[r] = nsteps
-
-    _ENGINE = _rows
-    return _ENGINE
 
 
 def _df_compiled(model, A, W, input, rtol, P, k, max_periods, min_periods, periodic_rtol,
