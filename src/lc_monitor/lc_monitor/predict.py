@@ -219,7 +219,7 @@ _TABLES_MAX = 16  # bounded memory: a table is ~10^4 complex numbers plus spline
 
 
 def table_source(model: Any, input: str, box: dict[str, tuple[float, float]], *,
-                 per_decade: int = 10, rtol: float = 1e-5) -> TableSource:
+                 per_decade: int = 10, rtol: float = 1e-4) -> TableSource:
     """The tabulated DF of ``model`` for ``input`` covering ``box`` (cached by parameters).
 
     The cache key is the model name and full parameter set, the input and the grid, so a gain
