@@ -191,7 +191,9 @@ def predict_sections(sections: Mapping[str, Any], name: str = "online",
                               reason=f"no parameters of {', '.join(missing)} yet")
         _keep_model_friction(secs["plant"]["ros__parameters"])
         scenario = scenario_from_sections(secs, name)
-        return _pick(predict_scenario(scenario, paper_eq23=False), revision, scenario)
+        # Velocity input is the same motion (N_v(A, w) = N_x(A/w, w)/(jw)): same roots, half work.
+        result = predict_scenario(scenario, inputs=("position",), paper_eq23=False)
+        return _pick(result, revision, scenario)
     except ValueError as err:
         return Prediction(state="error", reason=str(err).splitlines()[0], revision=revision)
 
