@@ -453,9 +453,12 @@ class FastPath:
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
         self._ctx = node.context
+        handle = self._ctx.handle
+        assert handle is not None  # a node's context is initialised (and keeps its handle)
+        self._ctx_handle = handle
         self._sub = subscription
         self._cb = callback
-        self._ws = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, self._ctx.handle)
+        self._ws = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, handle)
 
     def poll(self, timeout: float) -> bool:
         """Handle one message if one arrives within ``timeout`` s; return whether one did."""
@@ -463,7 +466,7 @@ class FastPath:
         with sub.handle:
             info = sub.handle.take_message(sub.msg_type, False)
             if info is None:
-                with self._ctx.handle:
+                with self._ctx_handle:
                     ws = self._ws
                     ws.clear_entities()
                     ws.add_subscription(sub.handle)

@@ -45,7 +45,7 @@ samples (first order on a jump, a few percent off on a relay); here the analytic
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol
 
@@ -312,7 +312,7 @@ class Element:
         return np.broadcast_to(fn(A, **p), np.broadcast(np.asarray(A), np.asarray(omega)).shape)
 
 
-_ANALYTIC = {
+_ANALYTIC: dict[str, Callable[..., NDArray[np.complex128]]] = {
     "relay": df_relay,
     "relay_hysteresis": df_relay_hysteresis,
     "relay_dead_zone": df_relay_dead_zone,

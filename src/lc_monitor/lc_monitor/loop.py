@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import control as ct
 import numpy as np
@@ -91,7 +91,9 @@ class LoopModel:
         return ct.tf(self._num, self._den, self.dt)
 
     def _var(self, omega: NDArray[np.float64]) -> NDArray[np.complex128]:
-        return 1j * omega if self.dt is None else np.exp(1j * omega * self.dt)
+        # omega is float64, so both branches are complex128
+        return cast(NDArray[np.complex128],
+                    1j * omega if self.dt is None else np.exp(1j * omega * self.dt))
 
     def __call__(self, omega: ArrayLike) -> NDArray[np.complex128]:
         """``G`` at ``s = jw`` (or ``z = e^{jwT}``), vectorised over ``omega`` [rad/s]."""
@@ -102,7 +104,8 @@ class LoopModel:
         return np.polyval(self._num, s) / np.polyval(self._den, s)
 
     def _ss_eval(self, z: NDArray[np.complex128], power: int) -> NDArray[np.complex128]:
-        A, B, C = self.ss  # type: ignore[misc]
+        assert self.ss is not None  # callers evaluate this way only when ss is set
+        A, B, C = self.ss
         n = A.shape[0]
         zf = np.atleast_1d(z).ravel()
         M = zf[:, None, None] * np.eye(n)[None] - A[None]
@@ -117,12 +120,14 @@ class LoopModel:
         w = np.asarray(omega, dtype=float)
         s = self._var(w)
         if self.ss is not None:
+            assert self.dt is not None  # ss is set only for sampled models
             # G = -C (zI-A)^-1 B  =>  dG/dz = C (zI-A)^-2 B ; dz/dw = j T z
             return self._ss_eval(s, 2) * (1j * self.dt * s)
         n, d = np.polyval(self._num, s), np.polyval(self._den, s)
         dn, dd = np.polyval(np.polyder(self._num), s), np.polyval(np.polyder(self._den), s)
         ds_dw = 1j if self.dt is None else 1j * self.dt * s
-        return (dn * d - n * dd) / (d * d) * ds_dw
+        # real coefficients evaluated at complex128 points: complex128
+        return cast(NDArray[np.complex128], (dn * d - n * dd) / (d * d) * ds_dw)
 
     @property
     def nyquist_omega(self) -> float:

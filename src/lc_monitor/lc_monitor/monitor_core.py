@@ -138,11 +138,11 @@ def _pick(result: Any, revision: int, scenario: Any = None) -> Prediction:
         near = min(misses, key=lambda m: m.closest_residual
                    if math.isfinite(m.closest_residual) else math.inf)
     df_reason = near.reason if near is not None else "no intersection in the search box"
-    closest = {}
+    closest_amplitude = closest_omega = closest_residual = math.nan
     if near is not None:
-        closest = {"closest_amplitude": float(near.closest_amplitude),
-                   "closest_omega": float(near.closest_omega),
-                   "closest_residual": float(near.closest_residual)}
+        closest_amplitude = float(near.closest_amplitude)
+        closest_omega = float(near.closest_omega)
+        closest_residual = float(near.closest_residual)
     if scenario is not None and scenario.linear_plant is None:
         from lc_monitor.harmonic import stick_slip_cycle
 
@@ -155,10 +155,13 @@ def _pick(result: Any, revision: int, scenario: Any = None) -> Prediction:
                               omega=float(ss.omega), period=float(ss.period),
                               stable=ss.stable, reliable=None, method=STICK_SLIP_METHOD,
                               count=1, revision=revision,
-                              reason=f"DF: {df_reason}", **closest)
+                              reason=f"DF: {df_reason}", closest_amplitude=closest_amplitude,
+                              closest_omega=closest_omega, closest_residual=closest_residual)
         if ss is not None:
             df_reason = f"{df_reason}; stick-slip map: {ss.reason}"
-    return Prediction(state="none", reason=df_reason, revision=revision, **closest)
+    return Prediction(state="none", reason=df_reason, revision=revision,
+                      closest_amplitude=closest_amplitude, closest_omega=closest_omega,
+                      closest_residual=closest_residual)
 
 
 def predict_sections(sections: Mapping[str, Any], name: str = "online",

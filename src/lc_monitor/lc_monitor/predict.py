@@ -37,6 +37,7 @@ from scipy.interpolate import CubicSpline, RectBivariateSpline
 
 from lc_monitor.describing import (
     Element,
+    Input,
     _check_input,
     make_element,
     numerical_df,
@@ -81,7 +82,7 @@ class DFSource:
         """``(|c3|/|c1|, |c5|/|c1|)`` of the element at ``(A, w)``, ``None`` if unknown."""
         if self.model is None:
             return None
-        r = numerical_df(self.model, A, omega, input=self.input, rtol=1e-6)  # type: ignore[arg-type]
+        r = numerical_df(self.model, A, omega, input=_check_input(self.input), rtol=1e-6)
         h = r.harmonic_ratio
         return float(h[0]), float(h[1])
 
@@ -98,10 +99,11 @@ class AnalyticSource(DFSource):
     def __init__(self, element: Element, input: str = "position") -> None:
         self.element = element
         self.model = element
-        self.input = _check_input(input)
+        inp = _check_input(input)
+        self.input = inp
         self.rate_independent = element.rate_independent
         self.label = f"{element.name} {dict(element.params)}"
-        if element.analytic(1.0, 1.0, input=self.input) is None:  # type: ignore[arg-type]
+        if element.analytic(1.0, 1.0, input=inp) is None:
             raise ValueError(f"nonlinearity {element.name!r} has no analytic DF for "
                              f"input={input!r}")
 
@@ -141,7 +143,7 @@ class TableSource(DFSource):
         self.rtol = rtol
         t0 = time.perf_counter()
         self._via_position = self.input == "velocity"
-        inp = "position"
+        inp: Input = "position"
         if self.rate_independent:
             self.amplitudes = np.asarray(amplitudes, float)
             r = numerical_df(model, self.amplitudes, 1.0, input=inp, rtol=rtol)
@@ -207,7 +209,8 @@ class TableSource(DFSource):
         pts_w = np.array([omega, omega, omega, omega * (1 + rel), omega * (1 - rel)])
         if self.rate_independent and self.input == "position":
             pts_A, pts_w = pts_A[:3], np.ones(3)
-        r = numerical_df(self.model, pts_A, pts_w, input=self.input, rtol=min(self.rtol, 1e-8))
+        r = numerical_df(self.model, pts_A, pts_w, input=_check_input(self.input),
+                         rtol=min(self.rtol, 1e-8))
         n = r.N
         dA = (n[1] - n[2]) / (2 * rel * A)
         dW = 0j if n.size == 3 else (n[3] - n[4]) / (2 * rel * omega)
@@ -353,7 +356,7 @@ class PredictionResult:
 
 
 def _check_box(box: dict[str, tuple[float, float]]) -> dict[str, tuple[float, float]]:
-    out = {}
+    out: dict[str, tuple[float, float]] = {}
     for key in ("amplitude", "omega"):
         if key not in box:
             raise ValueError(f"box needs '{key}': [lo, hi], got box={box!r}")
@@ -449,8 +452,10 @@ def find_limit_cycles(
     if G.input != source.input:
         raise ValueError(f"G is for input={G.input!r} but the DF for input={source.input!r}")
     vel = source.input == "velocity"
-    la = np.linspace(*np.log(box["amplitude"]), n_amplitude)
-    lw = np.linspace(*np.log(box["omega"]), n_omega)
+    la_lo, la_hi = np.log(box["amplitude"])
+    lw_lo, lw_hi = np.log(box["omega"])
+    la = np.linspace(la_lo, la_hi, n_amplitude)
+    lw = np.linspace(lw_lo, lw_hi, n_omega)
     if G.dt is not None:  # stay below the Nyquist frequency of a sampled loop
         lw = lw[lw < math.log(0.999 * G.nyquist_omega)]
         if lw.size < 2:
@@ -697,9 +702,10 @@ def plot_prediction(result: PredictionResult, path: str | None = None, *, ax: An
     import matplotlib.pyplot as plt
 
     inputs = [input] if input else list(result.loops)
+    axes: list[Any]
     if ax is None:
-        fig, axes = plt.subplots(1, len(inputs), figsize=(6.4 * len(inputs), 5.6), squeeze=False)
-        axes = list(axes[0])
+        fig, grid = plt.subplots(1, len(inputs), figsize=(6.4 * len(inputs), 5.6), squeeze=False)
+        axes = list(grid[0])
     else:
         fig, axes = ax.figure, [ax]
     w_lo, w_hi = result.box["omega"]

@@ -206,7 +206,8 @@ class RecorderNode(Node):
                     break
                 write(more[0], more[1])
 
-        sub = self.create_subscription(cls, name, callback, qos, raw=True)
+        # rclpy's stub types the callback as (msg) -> None; it also accepts (msg, MessageInfo)
+        sub = self.create_subscription(cls, name, callback, qos, raw=True)  # type: ignore[arg-type]
         holder.append(sub)
         self._subs[name] = sub
         if is_clock:

@@ -18,6 +18,7 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -114,7 +115,7 @@ def simulate(
     if progress is not None:
         progress(duration, duration)
     return SimResult(
-        t=stamps * 1e-9,
+        t=cast(NDArray[np.float64], stamps * 1e-9),  # int64 * float: float64
         stamp_ns=stamps,
         x=x,
         v=v,
@@ -165,6 +166,7 @@ def plot_simulation(result: SimResult, path: str) -> None:
             ax.legend(loc="best", fontsize=8)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
+    assert first is not None  # series is not empty
     first.set_title(f"scenario '{result.scenario.name}'")
     ax.set_xlabel("time t [s]")
     loop = fig.add_subplot(grid[:, 1])

@@ -93,7 +93,10 @@ def recorder_throughput(n: int = N_MESSAGES, repeats: int = 3) -> dict[str, Any]
             rec.close()
             rec_best = max(rec_best, n / (time.perf_counter() - t0))
             with open(rec.mcap_path, "rb") as f:
-                dropped += n - make_reader(f).get_summary().statistics.message_count
+                summary = make_reader(f).get_summary()
+            # the recorder finishes the file with a summary section holding the statistics
+            assert summary is not None and summary.statistics is not None
+            dropped += n - summary.statistics.message_count
         # Under use_sim_time (lcsim run): the log time is looked up in the /clock receptions.
         sim = ReceptionSimClock()
         for k in range(4096):

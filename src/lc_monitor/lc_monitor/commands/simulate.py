@@ -31,6 +31,7 @@ def run(args: argparse.Namespace) -> int:
     lc = measure_limit_cycle(result.t, result.x).to_dict()
     if args.plot:
         plot_simulation(result, args.plot)
+    final = {"x": float(result.x[-1]), "v": float(result.v[-1]), "u": float(result.u[-1])}
     out = {
         "scenario": scenario.name,
         "parameters": scenario.flat_parameters(),
@@ -38,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
         "duration": float(result.t[-1]),
         "samples": len(result.t),
         "control_period": scenario.control_period,
-        "final": {"x": float(result.x[-1]), "v": float(result.v[-1]), "u": float(result.u[-1])},
+        "final": final,
         "wall_time": result.wall_time,
         "amplitude_convention": "amplitude = half peak-to-peak of position; peak_to_peak = full",
     }
@@ -60,8 +61,8 @@ def run(args: argparse.Namespace) -> int:
           f"harmonic ratio {fmt(lc['harmonic_ratio'])}\n")
     else:
         w("sustained limit cycle: no\n")
-        w(f"  final position {out['final']['x']:.6g} m (setpoint {scenario.setpoint} m), "
-          f"velocity {out['final']['v']:.3g} m/s\n")
+        w(f"  final position {final['x']:.6g} m (setpoint {scenario.setpoint} m), "
+          f"velocity {final['v']:.3g} m/s\n")
     if args.plot:
         w(f"plot written to {args.plot}\n")
     return 0
