@@ -177,8 +177,8 @@ def pid_loop(mass: float, p: float, i: float, d: float, *, input: Input = "posit
     Examples
     --------
     >>> g = pid_loop(1.0, 3.0, 4.0, 6.0)
-    >>> g.den
-    (1.0, 6.0, 3.0, 4.0)
+    >>> [float(c) for c in g.den]
+    [1.0, 6.0, 3.0, 4.0]
     """
     _check_input(input)
     if not (math.isfinite(mass) and mass > 0):

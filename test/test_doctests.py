@@ -1,0 +1,37 @@
+"""The Examples sections of the core modules' docstrings run as tests."""
+
+from __future__ import annotations
+
+import doctest
+import importlib
+import pkgutil
+
+import pytest
+
+import friction_plant
+import lc_monitor
+import pid_controller
+
+# Node modules import rclpy and do ROS plumbing; their examples are the DDS tests.
+SKIP = {"node", "recorder_node", "launcher"}
+
+
+def _modules_with_examples() -> list[str]:
+    names = []
+    finder = doctest.DocTestFinder()
+    for pkg in (friction_plant, pid_controller, lc_monitor):
+        for info in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + "."):
+            if info.name.rsplit(".", 1)[-1] in SKIP:
+                continue
+            module = importlib.import_module(info.name)
+            if any(t.examples for t in finder.find(module)):
+                names.append(info.name)
+    return sorted(names)
+
+
+@pytest.mark.parametrize("name", _modules_with_examples())
+def test_docstring_examples(name: str) -> None:
+    module = importlib.import_module(name)
+    result = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted > 0
+    assert result.failed == 0, f"{result.failed} docstring example(s) failed in {name}"
