@@ -24,7 +24,9 @@ def _modules_with_examples() -> list[str]:
             if info.name.rsplit(".", 1)[-1] in SKIP:
                 continue
             module = importlib.import_module(info.name)
-            if any(t.examples for t in finder.find(module)):
+            runnable = [ex for t in finder.find(module) for ex in t.examples
+                        if not ex.options.get(doctest.SKIP)]
+            if runnable:
                 names.append(info.name)
     return sorted(names)
 
@@ -32,6 +34,9 @@ def _modules_with_examples() -> list[str]:
 @pytest.mark.parametrize("name", _modules_with_examples())
 def test_docstring_examples(name: str) -> None:
     module = importlib.import_module(name)
-    result = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    for test in doctest.DocTestFinder().find(module):
+        runner.run(test)
+    result = runner.summarize(verbose=False)
     assert result.attempted > 0
     assert result.failed == 0, f"{result.failed} docstring example(s) failed in {name}"
