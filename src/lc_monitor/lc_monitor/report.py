@@ -105,6 +105,33 @@ def _hysteresis(sc: Scenario, A: float, omega: float = 1.0, periods: int = 3, n:
     return t, x, F
 
 
+def _polish_minima(phi_at: Any, A: np.ndarray, W: np.ndarray, mag: np.ndarray,
+                   Z_b: float, starts: int = 8) -> list[tuple[float, float]]:
+    """Least-squares polish from the ``starts`` smallest grid values of ``|1 + G N|`` and from a
+    coarse 6 x 6 log-grid of starts over the box (the residual has narrow valleys)."""
+    from scipy.optimize import least_squares
+
+    def resid(p: np.ndarray) -> list[float]:
+        a, w = np.exp(p)
+        if a <= Z_b:
+            return [1e3, 1e3]
+        r = complex(np.asarray(phi_at(float(a), float(w))).ravel()[0])
+        return [r.real, r.imag] if np.isfinite(r) else [1e3, 1e3]
+
+    found: list[tuple[float, float]] = []
+    flat = np.argsort(np.nan_to_num(mag, nan=np.inf), axis=None)[:starts]
+    points = [(A[ia], W[iw]) for iw, ia in (np.unravel_index(int(i), mag.shape) for i in flat)]
+    points += [(a, w) for a in np.geomspace(A[0], A[-1], 6) for w in np.geomspace(W[0], W[-1], 6)]
+    for a0, w0 in points:
+        sol = least_squares(resid, np.log([a0, w0]), xtol=1e-14, ftol=1e-14, gtol=1e-14)
+        a, w = (float(v) for v in np.exp(sol.x))
+        if max(abs(v) for v in resid(sol.x)) < 1e-9 and not any(
+            abs(a / fa - 1) < 1e-6 and abs(w / fw - 1) < 1e-6 for fa, fw in found
+        ):
+            found.append((a, w))
+    return found
+
+
 def _eq23_intersections(sc: Scenario, F_s: float, Z_b: float) -> dict[str, Any]:
     A = np.geomspace(1.001 * Z_b, 1.0, 400)
     W = np.geomspace(0.01, 50.0, 400)
@@ -118,6 +145,10 @@ def _eq23_intersections(sc: Scenario, F_s: float, Z_b: float) -> dict[str, Any]:
         return complex(1.0 + loop_gx(sc, w) * eq23_as_printed(a, F_s, Z_b))
 
     roots = refine_df_roots(phi_at, A, W, np.nan_to_num(phi, nan=1.0))
+    if not roots:
+        # The sign-change scan can step over a root where the printed formula turns sharply
+        # (near A = 2 Z_b); polish the grid's best points by least squares before saying "none".
+        roots = _polish_minima(phi_at, A, W, mag, Z_b)
     has = bool(roots)
     A_p, w_p = PAPER_NUMBERS["df"]["amplitude"], PAPER_NUMBERS["df"]["omega"]
     at_paper = complex(1.0 + loop_gx(sc, w_p) * eq23_as_printed(A_p, F_s, Z_b))
@@ -384,7 +415,8 @@ def build_report(scenario: Scenario, out_dir: str | Path) -> Report:
     if eq23 is not None:
         if eq23["has_solution"]:
             rows.append(_row("ours: eq. 23 as printed, this loop", eq23["at"][0], eq23["at"][1],
-                             "a verified root of 1 + G N = 0"))
+                             f"the printed formula's root(s) of 1 + G N = 0 (not the paper's "
+                             f"point: there |1 + G N| = {eq23['residual_at_paper_point']:.3g})"))
         else:
             rows.append(_row(
                 "ours: eq. 23 as printed, this loop", None, None,
