@@ -30,6 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from friction_plant import kernels
 from friction_plant.models import FrictionModel
+from friction_plant.models import _check_finite as _finite
 
 __all__ = ["DEFAULT_SUBSTEP", "Plant", "PlantParams", "PlantState"]
 
@@ -37,18 +38,6 @@ __all__ = ["DEFAULT_SUBSTEP", "Plant", "PlantParams", "PlantState"]
 #: by about 1e-6 relative (test/test_plant.py asserts < 0.1 %); the Plant refuses substeps with
 #: sqrt(k/m) * substep > 1 for the contact's rest stiffness k (canudas1995: 0.03).
 DEFAULT_SUBSTEP = 1e-4
-
-
-def _finite(name: str, value: float) -> float:
-    if isinstance(value, bool):
-        raise ValueError(f"{name} must be a number, got {name}={value!r}")
-    try:
-        f = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {name}={value!r}") from None
-    if not math.isfinite(f):
-        raise ValueError(f"{name} must be finite, got {name}={value!r}")
-    return f
 
 
 @dataclass(frozen=True)
