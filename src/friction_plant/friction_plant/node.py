@@ -30,13 +30,13 @@ the sample at ``end_time`` (what ``lcsim run`` uses to end a run of known length
 from __future__ import annotations
 
 import math
+import struct
 import time
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import rclpy
-from builtin_interfaces.msg import Time as TimeMsg
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -140,6 +140,142 @@ def _model_keys(model: str) -> set[str]:
         return set()
 
 
+# ---------------------------------------------------------------- pre-serialised CDR
+# rclpy converts a message object to C and back on every publish and take (~10-20 us each in
+# Python); the hot path instead publishes bytes packed with struct into a template serialised
+# by rclpy itself, and decodes the few JointState fields it needs with struct. What goes on the
+# wire is the same standard little-endian CDR any subscriber reads.
+_U32 = struct.Struct("<I")
+_STAMP = struct.Struct("<iI")
+_SENTINELS = {"i": 0x5A3C1E2D, "I": 0x2B4D6F01}
+
+
+def _set_sec(m: Any, v: int) -> None:
+    m.header.stamp.sec = v
+
+
+def _set_nsec(m: Any, v: int) -> None:
+    m.header.stamp.nanosec = v
+
+
+def _set_pos0(m: Any, v: float) -> None:
+    m.position[0] = v
+
+
+def _set_vel0(m: Any, v: float) -> None:
+    m.velocity[0] = v
+
+
+def _set_eff0(m: Any, v: float) -> None:
+    m.effort[0] = v
+
+
+class CdrTemplate:
+    """Packer for a message whose layout is fixed except for a few scalar fields.
+
+    ``fields`` is a list of ``(struct code, setter(msg, value))`` in wire order. The offsets
+    are found by serialising ``msg`` with distinct sentinel values; :meth:`pack` returns the
+    serialised message with the given values (``len(fields)`` of them, in order).
+    """
+
+    def __init__(self, msg: Any, fields: list[tuple[str, Any]]) -> None:
+        from rclpy.serialization import deserialize_message, serialize_message
+
+        sentinels = []
+        for n, (code, setter) in enumerate(fields):
+            s = _SENTINELS[code] + n if code in _SENTINELS else 1.2345678912345e-300 * (n + 3)
+            setter(msg, s)
+            sentinels.append(s)
+        data = serialize_message(msg)
+        if len(data) < 4 or data[1] != 0x01:
+            raise RuntimeError("not little-endian CDR")
+        fmt, pos, chunks = "<", 0, []
+        for (code, _), s in zip(fields, sentinels, strict=True):
+            pat = struct.pack("<" + code, s)
+            off = data.find(pat, pos)
+            if off < 0 or data.find(pat, off + 1) >= 0:
+                raise RuntimeError(f"field {code} not found once in the serialised template")
+            chunks.append(data[pos:off])
+            fmt += f"{off - pos}s{code}"
+            pos = off + len(pat)
+        chunks.append(data[pos:])
+        fmt += f"{len(data) - pos}s"
+        self._struct = struct.Struct(fmt)
+        self._chunks = chunks
+        # Check: what we pack is read back by rclpy as the message with those values.
+        probe = [(-3 if c == "i" else 7) if c in "iI" else 0.125 * (n + 1)
+                 for n, (c, _) in enumerate(fields)]
+        for (_, setter), v in zip(fields, probe, strict=True):
+            setter(msg, v)
+        back = deserialize_message(self.pack(*probe), type(msg))
+        if repr(back) != repr(msg):  # repr: NaN fields compare equal
+            raise RuntimeError("pre-serialised template does not round-trip")
+
+    def pack(self, *values: Any) -> bytes:
+        """The serialised message with ``values`` in the fields' places."""
+        args: list[Any] = []
+        for c, v in zip(self._chunks, values, strict=False):
+            args.append(c)
+            args.append(v)
+        args.append(self._chunks[-1])
+        return self._struct.pack(*args)
+
+    @property
+    def chunks(self) -> list[bytes]:
+        """The fixed byte runs around the fields (for an unrolled ``struct`` call)."""
+        return self._chunks
+
+    @property
+    def struct(self) -> struct.Struct:
+        """The ``struct`` of chunks and fields, alternating (chunk first and last)."""
+        return self._struct
+
+
+def decode_joint_state(data: bytes) -> tuple[int, int, tuple[str, ...], tuple[float, ...],
+                                             tuple[float, ...], tuple[float, ...]]:
+    """``(sec, nanosec, names, position, velocity, effort)`` of a serialised JointState.
+
+    Little-endian CDR with struct; anything else through rclpy's own deserialisation.
+    Raises ValueError for a malformed payload.
+    """
+    if len(data) < 4 or data[1] != 0x01:
+        from rclpy.serialization import deserialize_message
+
+        m = deserialize_message(data, JointState)
+        return (m.header.stamp.sec, m.header.stamp.nanosec, tuple(m.name), tuple(m.position),
+                tuple(m.velocity), tuple(m.effort))
+    try:
+        sec, nsec = _STAMP.unpack_from(data, 4)
+        pos = 12  # 4 encapsulation + 8 stamp; alignment is relative to byte 4
+        (n,) = _U32.unpack_from(data, pos)
+        pos += 4 + n  # frame_id
+        pos += (-(pos - 4)) % 4
+        (count,) = _U32.unpack_from(data, pos)
+        pos += 4
+        names = []
+        for _ in range(count):
+            pos += (-(pos - 4)) % 4
+            (n,) = _U32.unpack_from(data, pos)
+            if n < 1 or pos + 4 + n > len(data):
+                raise ValueError("bad string length")
+            names.append(data[pos + 4: pos + 3 + n].decode())
+            pos += 4 + n
+        arrays: list[tuple[float, ...]] = []
+        for _ in range(3):
+            pos += (-(pos - 4)) % 4
+            (count,) = _U32.unpack_from(data, pos)
+            pos += 4
+            if count:
+                pos += (-(pos - 4)) % 8
+                arrays.append(struct.unpack_from(f"<{count}d", data, pos))
+                pos += 8 * count
+            else:
+                arrays.append(())
+    except (struct.error, UnicodeDecodeError) as err:
+        raise ValueError(f"malformed JointState payload: {err}") from None
+    return sec, nsec, tuple(names), arrays[0], arrays[1], arrays[2]
+
+
 class PlantNode(Node):
     """Plant node; see the module docstring for topics, modes and parameters."""
 
@@ -207,12 +343,23 @@ class PlantNode(Node):
         self._friction_msg = WrenchStamped()
         self._friction_msg.header.frame_id = name
         self._clock_msg = ClockMsg()
+        self._state_cdr = CdrTemplate(self._state_msg, [
+            ("i", _set_sec), ("I", _set_nsec), ("d", _set_pos0), ("d", _set_vel0),
+            ("d", _set_eff0)])
+        self._clock_cdr = CdrTemplate(self._clock_msg, [
+            ("i", lambda m, v: setattr(m.clock, "sec", v)),
+            ("I", lambda m, v: setattr(m.clock, "nanosec", v))])
+        self._friction_cdr = CdrTemplate(self._friction_msg, [
+            ("i", _set_sec), ("I", _set_nsec),
+            ("d", lambda m, v: setattr(m.wrench.force, "x", v))])
+        self._cmd_names: tuple[str, ...] | None = None
+        self._cmd_idx = 0
         self._pub_state = self.create_publisher(JointState, "joint_states", STATE_QOS)
         self._pub_friction = self.create_publisher(WrenchStamped, "friction_force", STATE_QOS)
         self._pub_clock = (self.create_publisher(ClockMsg, "/clock", CLOCK_QOS)
                            if cfg.clock_mode == "lockstep" else None)
-        self._sub_cmd = self.create_subscription(JointState, "joint_commands", self._on_command,
-                                                 COMMAND_QOS)
+        self._sub_cmd = self.create_subscription(JointState, "joint_commands",
+                                                 self._on_command_raw, COMMAND_QOS, raw=True)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         if cfg.clock_mode == "lockstep":
             # Steady-clock timer: start-up matching and the lock-step timeout (never sim time).
@@ -291,24 +438,19 @@ class PlantNode(Node):
         return self._k * self._cfg.control_period
 
     def _publish(self) -> None:
-        ns = self._stamp_ns(self._k)
-        stamp = TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+        sec, nsec = divmod(self._stamp_ns(self._k), 1_000_000_000)
         st = self._plant.state
-        m = self._state_msg
-        m.header.stamp = stamp
-        m.position[0] = st.x
-        m.velocity[0] = st.v
-        m.effort[0] = self._u_applied
         # The state first: it is the critical path to the controller; the rest overlaps its work.
-        self._pub_state.publish(m)
+        c = self._state_cdr.chunks
+        self._pub_state.publish(self._state_cdr.struct.pack(
+            c[0], sec, c[1], nsec, c[2], st.x, c[3], st.v, c[4], self._u_applied, c[5]))
         if self._pub_clock is not None:
-            self._clock_msg.clock = stamp
-            self._pub_clock.publish(self._clock_msg)
+            c = self._clock_cdr.chunks
+            self._pub_clock.publish(self._clock_cdr.struct.pack(c[0], sec, c[1], nsec, c[2]))
         if self._cfg.publish_friction:
-            f = self._friction_msg
-            f.header.stamp = stamp
-            f.wrench.force.x = st.friction_force
-            self._pub_friction.publish(f)
+            c = self._friction_cdr.chunks
+            self._pub_friction.publish(self._friction_cdr.struct.pack(
+                c[0], sec, c[1], nsec, c[2], st.friction_force, c[3]))
 
     def _last_sample(self) -> bool:
         end = self._cfg.end_time
@@ -336,29 +478,40 @@ class PlantNode(Node):
         self._publish()
 
     # ---------------------------------------------------------------- commands
+    def _on_command_raw(self, data: bytes) -> None:
+        try:
+            sec, nsec, names, _, _, effort = decode_joint_state(data)
+        except ValueError as err:
+            self.get_logger().warning(f"joint_commands ignored: {err}",
+                                      throttle_duration_sec=WARN_THROTTLE)
+            return
+        self._command_in(sec * 1_000_000_000 + nsec, names, effort)
+
     def _on_command(self, msg: JointState) -> None:
-        name = self._cfg.joint_name
-        if msg.name:
-            try:
-                idx = list(msg.name).index(name)
-            except ValueError:
-                self.get_logger().warning(f"joint_commands without joint {name!r}: ignored",
-                                          throttle_duration_sec=WARN_THROTTLE)
-                return
-        else:
-            idx = 0
-        if idx >= len(msg.effort):
+        ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        self._command_in(ns, tuple(msg.name), msg.effort)
+
+    def _command_in(self, ns: int, names: tuple[str, ...], effort: Any) -> None:
+        if names != self._cmd_names:  # cache the index: the name list rarely changes
+            name = self._cfg.joint_name
+            self._cmd_names = names
+            self._cmd_idx = names.index(name) if name in names else (-1 if names else 0)
+        idx = self._cmd_idx
+        if idx < 0:
+            self.get_logger().warning(f"joint_commands without joint {self._cfg.joint_name!r}: "
+                                      "ignored", throttle_duration_sec=WARN_THROTTLE)
+            return
+        if idx >= len(effort):
             self.get_logger().warning("joint_commands without effort: ignored",
                                       throttle_duration_sec=WARN_THROTTLE)
             return
-        u = float(msg.effort[idx])
+        u = float(effort[idx])
         if not math.isfinite(u):
             self.rejected_commands += 1
             self.get_logger().warning(f"non-finite command {u!r} ignored",
                                       throttle_duration_sec=WARN_THROTTLE)
             return
         if self._cfg.clock_mode == "lockstep":
-            ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             if self._pending_ns is None or ns != self._pending_ns:
                 return  # a late answer to a sample we already gave up on
             self._accept(u)
@@ -464,14 +617,14 @@ class FastPath:
         """Handle one message if one arrives within ``timeout`` s; return whether one did."""
         sub = self._sub
         with sub.handle:
-            info = sub.handle.take_message(sub.msg_type, False)
+            info = sub.handle.take_message(sub.msg_type, sub.raw)
             if info is None:
                 with self._ctx_handle:
                     ws = self._ws
                     ws.clear_entities()
                     ws.add_subscription(sub.handle)
                     ws.wait(int(timeout * 1e9))
-                info = sub.handle.take_message(sub.msg_type, False)
+                info = sub.handle.take_message(sub.msg_type, sub.raw)
         if info is None:
             return False
         self._cb(info[0])
@@ -506,7 +659,7 @@ def main(args: list[str] | None = None) -> None:
     try:
         node = PlantNode()
         if node._cfg.clock_mode == "lockstep":
-            spin_fast(node, FastPath(node, node._sub_cmd, node._on_command))
+            spin_fast(node, FastPath(node, node._sub_cmd, node._on_command_raw))
         else:
             rclpy.spin(node)  # real time: the wall timer paces the loop, not the commands
     except (KeyboardInterrupt, ExternalShutdownException):

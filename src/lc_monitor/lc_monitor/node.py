@@ -41,10 +41,12 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from friction_plant.node import FastPath, spin_fast
+from lc_monitor.bag import decode_joint_state
 from lc_monitor.measure import LimitCycleDetector
 from lc_monitor.monitor_core import (
     MonitorCore,
@@ -110,7 +112,7 @@ class MonitorNode(Node):
         self._inflight: Future[Prediction] | None = None
         self._pool: ProcessPoolExecutor | None = None
         self._joint = str(self.get_parameter("joint_name").value)
-        self._names: list[str] = []
+        self._names: tuple[str, ...] | None = None
         self._idx = -1
         self._since_check = 0
         self._level_detected = False
@@ -121,8 +123,8 @@ class MonitorNode(Node):
         self._plots = {name: self.create_publisher(Float64, f"~/{name}", OUT_QOS) for name in (
             "measured/amplitude", "measured/period", "measured/omega", "predicted/amplitude",
             "predicted/period", "predicted/omega", "cycle_detected")}
-        self._sub_state = self.create_subscription(JointState, "joint_states", self._on_state,
-                                                   STATE_QOS)
+        self._sub_state = self.create_subscription(JointState, "joint_states",
+                                                   self._on_state_raw, STATE_QOS, raw=True)
         self.create_subscription(ParameterEvent, "/parameter_events", self._on_param_event,
                                  EVENTS_QOS)
         self._param_clients = {
@@ -149,7 +151,7 @@ class MonitorNode(Node):
     def _post_set(self, changes: list[Parameter]) -> None:
         for p in changes:
             if p.name == "joint_name":
-                self._joint, self._names, self._idx = str(p.value), [], -1
+                self._joint, self._names, self._idx = str(p.value), None, -1
             if p.name == "publish_rate":
                 self._pub_timer.timer_period_ns = int(1e9 / float(p.value))
 
@@ -249,18 +251,33 @@ class MonitorNode(Node):
             self._schedule()
 
     # ---------------------------------------------------------------- samples and output
+    def _on_state_raw(self, data: bytes) -> None:
+        # Raw CDR and a struct decoder: no message object per sample (the loop's CPU budget).
+        try:
+            dec = decode_joint_state(data)
+        except ValueError as err:
+            self.get_logger().warning(f"sample ignored: {err}", throttle_duration_sec=WARN_THROTTLE)
+            return
+        if dec is None:  # not little-endian CDR: rclpy's own deserialisation
+            self._on_state(deserialize_message(data, JointState))
+            return
+        self._sample(dec[0], dec[1], dec[2])
+
     def _on_state(self, msg: JointState) -> None:
-        if msg.name != self._names:
-            self._names = list(msg.name)
-            self._idx = self._names.index(self._joint) if self._joint in self._names else -1
+        ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        self._sample(ns, tuple(msg.name), msg.position)
+
+    def _sample(self, ns: int, names: tuple[str, ...], position: Any) -> None:
+        if names != self._names:
+            self._names = names
+            self._idx = names.index(self._joint) if self._joint in names else -1
         i = self._idx
-        if i < 0 or i >= len(msg.position):
+        if i < 0 or i >= len(position):
             self.get_logger().warning(f"joint_states without joint {self._joint!r}",
                                       throttle_duration_sec=WARN_THROTTLE)
             return
-        ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         try:
-            self._core.on_sample(ns, msg.position[i])
+            self._core.on_sample(ns, position[i])
         except ValueError as err:
             self.get_logger().warning(f"sample ignored: {err}", throttle_duration_sec=WARN_THROTTLE)
             return
@@ -312,7 +329,7 @@ def main(args: list[str] | None = None) -> None:
     node: MonitorNode | None = None
     try:
         node = MonitorNode()
-        spin_fast(node, FastPath(node, node._sub_state, node._on_state), every=100)
+        spin_fast(node, FastPath(node, node._sub_state, node._on_state_raw), every=100)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as err:

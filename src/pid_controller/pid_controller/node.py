@@ -17,6 +17,7 @@ a set is validated by building :class:`PidGains` and swapped in whole between tw
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Iterable
 from typing import Any
 
@@ -45,6 +46,140 @@ def _desc(text: str, lo: float | None = None) -> ParameterDescriptor:
     return d
 
 
+# ---------------------------------------------------------------- pre-serialised CDR
+# (Same helpers as in friction_plant.node; pid_controller does not depend on friction_plant.)
+# rclpy converts a message object to C and back on every publish and take (~10-20 us each in
+# Python); the hot path instead publishes bytes packed with struct into a template serialised
+# by rclpy itself, and decodes the few JointState fields it needs with struct. What goes on the
+# wire is the same standard little-endian CDR any subscriber reads.
+_U32 = struct.Struct("<I")
+_STAMP = struct.Struct("<iI")
+_SENTINELS = {"i": 0x5A3C1E2D, "I": 0x2B4D6F01}
+
+
+class CdrTemplate:
+    """Packer for a message whose layout is fixed except for a few scalar fields.
+
+    ``fields`` is a list of ``(struct code, setter(msg, value))`` in wire order. The offsets
+    are found by serialising ``msg`` with distinct sentinel values; :meth:`pack` returns the
+    serialised message with the given values (``len(fields)`` of them, in order).
+    """
+
+    def __init__(self, msg: Any, fields: list[tuple[str, Any]]) -> None:
+        from rclpy.serialization import deserialize_message, serialize_message
+
+        sentinels = []
+        for n, (code, setter) in enumerate(fields):
+            s = _SENTINELS[code] + n if code in _SENTINELS else 1.2345678912345e-300 * (n + 3)
+            setter(msg, s)
+            sentinels.append(s)
+        data = serialize_message(msg)
+        if len(data) < 4 or data[1] != 0x01:
+            raise RuntimeError("not little-endian CDR")
+        fmt, pos, chunks = "<", 0, []
+        for (code, _), s in zip(fields, sentinels, strict=True):
+            pat = struct.pack("<" + code, s)
+            off = data.find(pat, pos)
+            if off < 0 or data.find(pat, off + 1) >= 0:
+                raise RuntimeError(f"field {code} not found once in the serialised template")
+            chunks.append(data[pos:off])
+            fmt += f"{off - pos}s{code}"
+            pos = off + len(pat)
+        chunks.append(data[pos:])
+        fmt += f"{len(data) - pos}s"
+        self._struct = struct.Struct(fmt)
+        self._chunks = chunks
+        # Check: what we pack is read back by rclpy as the message with those values.
+        probe = [(-3 if c == "i" else 7) if c in "iI" else 0.125 * (n + 1)
+                 for n, (c, _) in enumerate(fields)]
+        for (_, setter), v in zip(fields, probe, strict=True):
+            setter(msg, v)
+        back = deserialize_message(self.pack(*probe), type(msg))
+        if repr(back) != repr(msg):  # repr: NaN fields compare equal
+            raise RuntimeError("pre-serialised template does not round-trip")
+
+    def pack(self, *values: Any) -> bytes:
+        """The serialised message with ``values`` in the fields' places."""
+        args: list[Any] = []
+        for c, v in zip(self._chunks, values, strict=False):
+            args.append(c)
+            args.append(v)
+        args.append(self._chunks[-1])
+        return self._struct.pack(*args)
+
+    @property
+    def chunks(self) -> list[bytes]:
+        """The fixed byte runs around the fields (for an unrolled ``struct`` call)."""
+        return self._chunks
+
+    @property
+    def struct(self) -> struct.Struct:
+        """The ``struct`` of chunks and fields, alternating (chunk first and last)."""
+        return self._struct
+
+
+def decode_joint_state(data: bytes) -> tuple[int, int, tuple[str, ...], tuple[float, ...],
+                                             tuple[float, ...], tuple[float, ...]]:
+    """``(sec, nanosec, names, position, velocity, effort)`` of a serialised JointState.
+
+    Little-endian CDR with struct; anything else through rclpy's own deserialisation.
+    Raises ValueError for a malformed payload.
+    """
+    if len(data) < 4 or data[1] != 0x01:
+        from rclpy.serialization import deserialize_message
+
+        m = deserialize_message(data, JointState)
+        return (m.header.stamp.sec, m.header.stamp.nanosec, tuple(m.name), tuple(m.position),
+                tuple(m.velocity), tuple(m.effort))
+    try:
+        sec, nsec = _STAMP.unpack_from(data, 4)
+        pos = 12  # 4 encapsulation + 8 stamp; alignment is relative to byte 4
+        (n,) = _U32.unpack_from(data, pos)
+        pos += 4 + n  # frame_id
+        pos += (-(pos - 4)) % 4
+        (count,) = _U32.unpack_from(data, pos)
+        pos += 4
+        names = []
+        for _ in range(count):
+            pos += (-(pos - 4)) % 4
+            (n,) = _U32.unpack_from(data, pos)
+            if n < 1 or pos + 4 + n > len(data):
+                raise ValueError("bad string length")
+            names.append(data[pos + 4: pos + 3 + n].decode())
+            pos += 4 + n
+        arrays: list[tuple[float, ...]] = []
+        for _ in range(3):
+            pos += (-(pos - 4)) % 4
+            (count,) = _U32.unpack_from(data, pos)
+            pos += 4
+            if count:
+                pos += (-(pos - 4)) % 8
+                arrays.append(struct.unpack_from(f"<{count}d", data, pos))
+                pos += 8 * count
+            else:
+                arrays.append(())
+    except (struct.error, UnicodeDecodeError) as err:
+        raise ValueError(f"malformed JointState payload: {err}") from None
+    return sec, nsec, tuple(names), arrays[0], arrays[1], arrays[2]
+
+
+def _set_sec(m: Any, v: int) -> None:
+    m.header.stamp.sec = v
+
+
+def _set_nsec(m: Any, v: int) -> None:
+    m.header.stamp.nanosec = v
+
+
+def _set_eff0(m: Any, v: float) -> None:
+    m.effort[0] = v
+
+
+def _command_template(joint: str) -> CdrTemplate:
+    msg = JointState(name=[joint], position=[math.nan], velocity=[math.nan], effort=[0.0])
+    return CdrTemplate(msg, [("i", _set_sec), ("I", _set_nsec), ("d", _set_eff0)])
+
+
 class PidNode(Node):
     """PID node; see the module docstring."""
 
@@ -70,15 +205,14 @@ class PidNode(Node):
         self._setpoint = float(self.get_parameter("setpoint").value)
         self._check_setpoint(self._setpoint)
         self._joint = str(self.get_parameter("joint_name").value)
-        self._names: list[str] = []
+        self._names: tuple[str, ...] | None = None
         self._idx = -1
         self._prev_ns: int | None = None
 
-        self._cmd = JointState(name=[self._joint], position=[math.nan], velocity=[math.nan],
-                               effort=[0.0])
+        self._cmd = _command_template(self._joint)
         self._pub = self.create_publisher(JointState, "joint_commands", QOS)
-        self._sub_state = self.create_subscription(JointState, "joint_states", self._on_state,
-                                                   QOS)
+        self._sub_state = self.create_subscription(JointState, "joint_states",
+                                                   self._on_state_raw, QOS, raw=True)
         self.create_subscription(Float64, "reference", self._on_reference, QOS)
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._post_set)
@@ -116,8 +250,8 @@ class PidNode(Node):
             self._setpoint = float(self.get_parameter("setpoint").value)
         if "joint_name" in names:
             self._joint = str(self.get_parameter("joint_name").value)
-            self._cmd.name = [self._joint]
-            self._names, self._idx = [], -1
+            self._cmd = _command_template(self._joint)
+            self._names, self._idx = None, -1
 
     # ---------------------------------------------------------------- callbacks
     def _on_reference(self, msg: Float64) -> None:
@@ -127,17 +261,30 @@ class PidNode(Node):
             return
         self._setpoint = float(msg.data)
 
+    def _on_state_raw(self, data: bytes) -> None:
+        try:
+            sec, nsec, names, position, velocity, _ = decode_joint_state(data)
+        except ValueError as err:
+            self.get_logger().warning(f"joint_states ignored: {err}",
+                                      throttle_duration_sec=WARN_THROTTLE)
+            return
+        self._state_in(sec, nsec, names, position, velocity)
+
     def _on_state(self, msg: JointState) -> None:
-        names = msg.name
+        st = msg.header.stamp
+        self._state_in(st.sec, st.nanosec, tuple(msg.name), msg.position, msg.velocity)
+
+    def _state_in(self, sec: int, nsec: int, names: tuple[str, ...], position: Any,
+                  velocity: Any) -> None:
         if names != self._names:  # cache the index: the name list rarely changes
-            self._names = list(names)
-            self._idx = self._names.index(self._joint) if self._joint in self._names else -1
+            self._names = names
+            self._idx = names.index(self._joint) if self._joint in names else -1
         i = self._idx
-        if i < 0 or i >= len(msg.position) or i >= len(msg.velocity):
+        if i < 0 or i >= len(position) or i >= len(velocity):
             self.get_logger().warning(f"joint_states without joint {self._joint!r}: ignored",
                                       throttle_duration_sec=WARN_THROTTLE)
             return
-        ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        ns = sec * 1_000_000_000 + nsec
         prev = self._prev_ns
         dt = 0.0 if prev is None else (ns - prev) * 1e-9
         if dt < 0.0:
@@ -146,12 +293,9 @@ class PidNode(Node):
             self._pid.reset()
             dt = 0.0
         self._prev_ns = ns
-        u = self._pid.update(self._setpoint, msg.position[i], dt,
-                             measurement_rate=msg.velocity[i])
-        cmd = self._cmd
-        cmd.header.stamp = msg.header.stamp
-        cmd.effort[0] = u
-        self._pub.publish(cmd)
+        u = self._pid.update(self._setpoint, position[i], dt, measurement_rate=velocity[i])
+        c = self._cmd.chunks
+        self._pub.publish(self._cmd.struct.pack(c[0], sec, c[1], nsec, c[2], u, c[3]))
 
 
 class FastPath:
@@ -177,14 +321,14 @@ class FastPath:
         """Handle one message if one arrives within ``timeout`` s; return whether one did."""
         sub = self._sub
         with sub.handle:
-            info = sub.handle.take_message(sub.msg_type, False)
+            info = sub.handle.take_message(sub.msg_type, sub.raw)
             if info is None:
                 with self._ctx_handle:
                     ws = self._ws
                     ws.clear_entities()
                     ws.add_subscription(sub.handle)
                     ws.wait(int(timeout * 1e9))
-                info = sub.handle.take_message(sub.msg_type, False)
+                info = sub.handle.take_message(sub.msg_type, sub.raw)
         if info is None:
             return False
         self._cb(info[0])
@@ -215,7 +359,7 @@ def main(args: list[str] | None = None) -> None:
     node: PidNode | None = None
     try:
         node = PidNode()
-        spin_fast(node, FastPath(node, node._sub_state, node._on_state))
+        spin_fast(node, FastPath(node, node._sub_state, node._on_state_raw))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as err:
