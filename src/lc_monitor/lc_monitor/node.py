@@ -24,6 +24,7 @@ import multiprocessing
 import os
 import signal
 import threading
+import time
 from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Any
 
@@ -45,7 +46,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from friction_plant.node import FastPath, spin_fast
+from friction_plant.node import FastPath
 from lc_monitor.bag import decode_joint_state
 from lc_monitor.measure import LimitCycleDetector
 from lc_monitor.monitor_core import (
@@ -62,6 +63,7 @@ OUT_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                      history=HistoryPolicy.KEEP_LAST)
 EVENTS_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                         history=HistoryPolicy.KEEP_LAST)
+BATCH_SLEEP = 0.01  # s between drains of joint_states (see _spin_batched)
 LEVEL_CHECK_EVERY = 10  # samples between checks for a change of level (cheap, O(cycles))
 WARN_THROTTLE = 2.0
 _DET_DEFAULTS = {
@@ -323,13 +325,38 @@ class MonitorNode(Node):
         self._pool = None
 
 
+def _spin_batched(node: Node, fast: FastPath, *, every: int = 100, idle: float = 0.002,
+                  batch: float = BATCH_SLEEP) -> None:
+    """Spin like :func:`friction_plant.node.spin_fast`, but drain samples in batches.
+
+    The monitor is off the loop's critical path: after draining what has arrived it sleeps
+    ``batch`` s (the writer's deep history keeps every sample), so it wakes a few hundred times
+    a second instead of once per sample, and leaves the CPU to the plant and the controller.
+    """
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while node.context.ok():
+            n = 0
+            while n < every and fast.poll(idle if n == 0 else 0.0):
+                n += 1
+            executor.spin_once(timeout_sec=0.0)
+            if n:
+                time.sleep(batch)
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
+
+
 def main(args: list[str] | None = None) -> None:
     """Console entry point ``monitor``."""
     rclpy.init(args=args)
     node: MonitorNode | None = None
     try:
         node = MonitorNode()
-        spin_fast(node, FastPath(node, node._sub_state, node._on_state_raw), every=100)
+        _spin_batched(node, FastPath(node, node._sub_state, node._on_state_raw))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as err:
