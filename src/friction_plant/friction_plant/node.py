@@ -30,6 +30,7 @@ the sample at ``end_time`` (what ``lcsim run`` uses to end a run of known length
 from __future__ import annotations
 
 import math
+import operator
 import struct
 import time
 from collections.abc import Iterable, Mapping
@@ -148,6 +149,83 @@ def _model_keys(model: str) -> set[str]:
 _U32 = struct.Struct("<I")
 _STAMP = struct.Struct("<iI")
 _SENTINELS = {"i": 0x5A3C1E2D, "I": 0x2B4D6F01}
+
+
+class JointStateDecoder:
+    """:func:`decode_joint_state` with a fast path for a repeated layout.
+
+    A lock-step peer sends the same names and array lengths every time; after one full decode
+    the layout becomes one ``struct`` that unpacks everything at once, and the fixed fields
+    (lengths, counts, frame_id and name bytes) are compared with the learnt ones. Any other
+    message takes the full decoder (and is learnt in turn).
+    """
+
+    def __init__(self) -> None:
+        self._fast: tuple[Any, ...] | None = None
+
+    def __call__(self, data: bytes) -> tuple[int, int, tuple[str, ...], tuple[float, ...],
+                                             tuple[float, ...], tuple[float, ...]]:
+        f = self._fast
+        if f is not None and len(data) == f[0]:
+            v = f[1].unpack(data)
+            if f[2](v) == f[3]:
+                s = f[4]
+                return v[0], v[1], f[5], v[s[0]], v[s[1]], v[s[2]]
+        out = decode_joint_state(data)
+        self._learn(data, out)
+        return out
+
+    def _learn(self, data: bytes, out: tuple[Any, ...]) -> None:
+        self._fast = None
+        if len(data) < 16 or data[1] != 0x01:
+            return
+        fmt = ["<4xiI"]
+        fixed_idx: list[int] = []
+        fixed: list[Any] = []
+        pos, vi = 12, 2
+
+        def field(code: str, value: Any, size: int) -> None:
+            nonlocal pos, vi
+            fmt.append(code)
+            fixed_idx.append(vi)
+            fixed.append(value)
+            vi += 1
+            pos += size
+
+        def align(a: int) -> None:
+            nonlocal pos
+            pad = (-(pos - 4)) % a
+            if pad:
+                fmt.append(f"{pad}x")
+                pos += pad
+
+        (n,) = _U32.unpack_from(data, pos)
+        field("I", n, 4)
+        field(f"{n}s", data[pos:pos + n], n)
+        align(4)
+        field("I", len(out[2]), 4)
+        for _ in out[2]:
+            align(4)
+            (n,) = _U32.unpack_from(data, pos)
+            field("I", n, 4)
+            field(f"{n}s", data[pos:pos + n], n)
+        slices = []
+        for arr in out[3:6]:
+            align(4)
+            field("I", len(arr), 4)
+            if arr:
+                align(8)
+                fmt.append(f"{len(arr)}d")
+                pos += 8 * len(arr)
+            slices.append(slice(vi, vi + len(arr)))
+            vi += len(arr)
+        if pos != len(data):
+            return
+        st = struct.Struct("".join(fmt))
+        if st.size != len(data):
+            return
+        self._fast = (len(data), st, operator.itemgetter(*fixed_idx), tuple(fixed), slices,
+                      out[2])
 
 
 def _set_sec(m: Any, v: int) -> None:
@@ -353,6 +431,7 @@ class PlantNode(Node):
             ("i", _set_sec), ("I", _set_nsec),
             ("d", lambda m, v: setattr(m.wrench.force, "x", v))])
         self._cmd_names: tuple[str, ...] | None = None
+        self._cmd_decode = JointStateDecoder()
         self._cmd_idx = 0
         self._pub_state = self.create_publisher(JointState, "joint_states", STATE_QOS)
         self._pub_friction = self.create_publisher(WrenchStamped, "friction_force", STATE_QOS)
@@ -480,7 +559,7 @@ class PlantNode(Node):
     # ---------------------------------------------------------------- commands
     def _on_command_raw(self, data: bytes) -> None:
         try:
-            sec, nsec, names, _, _, effort = decode_joint_state(data)
+            sec, nsec, names, _, _, effort = self._cmd_decode(data)
         except ValueError as err:
             self.get_logger().warning(f"joint_commands ignored: {err}",
                                       throttle_duration_sec=WARN_THROTTLE)
