@@ -236,11 +236,11 @@ def _bag_with_online_statuses(folder: Path, tamper: bool = False) -> tuple[Path,
     /parameter_events, and the statuses of a monitor core run the way the node runs it (its
     detector defaults, parameters of plant and pid only, predictions arriving 150 samples after
     they are asked for, as from the node's worker process)."""
-    from lc_monitor.monitor_core import MonitorCore
+    from lc_monitor.monitor_core import NODE_DETECTOR_DEFAULTS, MonitorCore
     from lc_monitor.scenario import load_scenario
 
     scen = load_scenario("paper")
-    core = MonitorCore(detector=an._NODE_DETECTOR_DEFAULTS, auto_predict=False)
+    core = MonitorCore(detector=NODE_DETECTOR_DEFAULTS, auto_predict=False)
     for sec in ("plant", "pid"):
         core.on_parameters(sec, an._flat(scen.sections[sec]["ros__parameters"]))
     x = 1.0 + 0.01 * np.sin(2 * np.pi * 1.3 * np.arange(0, 12.0, 0.005))
@@ -356,8 +356,3 @@ def test_replay_of_a_bad_bag_exits_2_before_ros(tmp_path: Path, capsys, kind: st
     assert rc == 2 and err.count("\n") == 1 and err.startswith("lcsim replay: error:")
 
 
-def test_offline_detector_defaults_are_the_monitor_nodes() -> None:
-    # analyze cannot import the node (rclpy); this guards the copy it keeps.
-    from lc_monitor import node
-
-    assert an._NODE_DETECTOR_DEFAULTS == node._DET_DEFAULTS

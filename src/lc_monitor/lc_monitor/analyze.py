@@ -206,15 +206,6 @@ def _as_dict(obj: Any) -> dict[str, Any]:
     return {"value": obj}
 
 
-# The monitor node's detector defaults (node.py declares them as ``detector.*`` parameters; it
-# cannot be imported here, it needs rclpy). Used only when the bag does not record the monitor's
-# own parameter declarations on /parameter_events.
-_NODE_DETECTOR_DEFAULTS: dict[str, Any] = {
-    "cycles": 4, "amplitude_tolerance": 0.05, "period_tolerance": 0.05, "growth_tolerance": 0.01,
-    "min_amplitude": 1e-9, "min_relative_amplitude": 1e-6, "hysteresis": 0.0,
-    "noise_factor": 10.0, "early_cycles": 2, "early_tolerance": 0.1, "stale_factor": 2.0,
-    "swing_fraction": 0.3,
-}
 # Sections the monitor node itself learns (parameter services of the plant and PID nodes); the
 # lcsim section only reaches the loop model when the user gives the scenario.
 _ONLINE_SECTIONS = ("plant", "pid")
@@ -225,7 +216,7 @@ def _detector(scenario: Any, declared: Mapping[str, Any]) -> dict[str, Any]:
     scenario's ``monitor.detector.*`` over the node's defaults."""
     from lc_monitor import monitor_core
 
-    det = dict(getattr(monitor_core, "NODE_DETECTOR_DEFAULTS", _NODE_DETECTOR_DEFAULTS))
+    det = dict(monitor_core.NODE_DETECTOR_DEFAULTS)
     if scenario is not None:
         mon = scenario.sections.get("monitor", {}).get("ros__parameters", {})
         det.update(monitor_core.detector_config(_flat(mon)))

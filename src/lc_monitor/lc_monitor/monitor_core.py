@@ -109,6 +109,15 @@ class MonitorStatus:
                 "measured": self.measured.to_dict(), "predicted": self.predicted.to_dict()}
 
 
+NODE_DETECTOR_DEFAULTS: dict[str, Any] = {
+    "cycles": 4, "amplitude_tolerance": 0.05, "period_tolerance": 0.05, "growth_tolerance": 0.01,
+    "min_amplitude": 1e-9, "min_relative_amplitude": 1e-6, "hysteresis": 0.0,
+    "noise_factor": 10.0, "early_cycles": 2, "early_tolerance": 0.1, "stale_factor": 2.0,
+    "swing_fraction": 0.3,
+}
+"""The monitor node's ``detector.*`` parameter defaults (here, so ``lcsim analyze`` uses the
+same ones without importing the node)."""
+
 STICK_SLIP_METHOD = "stick-slip-map"
 """Method name of the stick-slip event map when it stands in for a DF that finds no cycle."""
 

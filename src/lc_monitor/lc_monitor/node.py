@@ -50,6 +50,7 @@ from friction_plant.node import FastPath
 from lc_monitor.bag import decode_joint_state
 from lc_monitor.measure import LimitCycleDetector
 from lc_monitor.monitor_core import (
+    NODE_DETECTOR_DEFAULTS,
     MonitorCore,
     MonitorStatus,
     Prediction,
@@ -66,12 +67,6 @@ EVENTS_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
 BATCH_SLEEP = 0.01  # s between drains of joint_states (see _spin_batched)
 LEVEL_CHECK_EVERY = 10  # samples between checks for a change of level (cheap, O(cycles))
 WARN_THROTTLE = 2.0
-_DET_DEFAULTS = {
-    "cycles": 4, "amplitude_tolerance": 0.05, "period_tolerance": 0.05, "growth_tolerance": 0.01,
-    "min_amplitude": 1e-9, "min_relative_amplitude": 1e-6, "hysteresis": 0.0,
-    "noise_factor": 10.0, "early_cycles": 2, "early_tolerance": 0.1, "stale_factor": 2.0,
-    "swing_fraction": 0.3,
-}
 
 
 def _worker_init() -> None:
@@ -103,10 +98,10 @@ class MonitorNode(Node):
             floating_point_range=[FloatingPointRange(from_value=0.1, to_value=100.0, step=0.0)]))
         d("predict", True, ParameterDescriptor(
             description="predict the cycle from the loop model (false: measure only)"))
-        for key, val in _DET_DEFAULTS.items():
+        for key, val in NODE_DETECTOR_DEFAULTS.items():
             d(f"detector.{key}", val, ParameterDescriptor(
                 description=f"LimitCycleDetector {key} (fixed after start-up)", read_only=True))
-        det = {k: self.get_parameter(f"detector.{k}").value for k in _DET_DEFAULTS}
+        det = {k: self.get_parameter(f"detector.{k}").value for k in NODE_DETECTOR_DEFAULTS}
         LimitCycleDetector(**det)  # validate: a bad file stops the node with the reason
         self._core = MonitorCore(detector=det, auto_predict=False)
         self._lock = threading.Lock()   # guards _done (set from the pool's callback thread)

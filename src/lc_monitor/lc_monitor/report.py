@@ -106,9 +106,12 @@ def _hysteresis(sc: Scenario, A: float, omega: float = 1.0, periods: int = 3, n:
 
 
 def _polish_minima(phi_at: Any, A: np.ndarray, W: np.ndarray, mag: np.ndarray,
-                   Z_b: float, starts: int = 8) -> list[tuple[float, float]]:
+                   Z_b: float, starts: int = 8) -> list[tuple[float, float, float]]:
     """Least-squares polish from the ``starts`` smallest grid values of ``|1 + G N|`` and from a
-    coarse 6 x 6 log-grid of starts over the box (the residual has narrow valleys)."""
+    coarse 6 x 6 log-grid of starts over the box (the residual has narrow valleys).
+
+    Returns ``[(A, w, |1 + G N|), ...]`` like :func:`lc_monitor.harmonic.refine_df_roots`.
+    """
     from scipy.optimize import least_squares
 
     def resid(p: np.ndarray) -> list[float]:
@@ -118,17 +121,18 @@ def _polish_minima(phi_at: Any, A: np.ndarray, W: np.ndarray, mag: np.ndarray,
         r = complex(np.asarray(phi_at(float(a), float(w))).ravel()[0])
         return [r.real, r.imag] if np.isfinite(r) else [1e3, 1e3]
 
-    found: list[tuple[float, float]] = []
+    found: list[tuple[float, float, float]] = []
     flat = np.argsort(np.nan_to_num(mag, nan=np.inf), axis=None)[:starts]
     points = [(A[ia], W[iw]) for iw, ia in (np.unravel_index(int(i), mag.shape) for i in flat)]
     points += [(a, w) for a in np.geomspace(A[0], A[-1], 6) for w in np.geomspace(W[0], W[-1], 6)]
     for a0, w0 in points:
         sol = least_squares(resid, np.log([a0, w0]), xtol=1e-14, ftol=1e-14, gtol=1e-14)
         a, w = (float(v) for v in np.exp(sol.x))
-        if max(abs(v) for v in resid(sol.x)) < 1e-9 and not any(
-            abs(a / fa - 1) < 1e-6 and abs(w / fw - 1) < 1e-6 for fa, fw in found
+        res = max(abs(v) for v in resid(sol.x))
+        if res < 1e-9 and not any(
+            abs(a / fa - 1) < 1e-6 and abs(w / fw - 1) < 1e-6 for fa, fw, _ in found
         ):
-            found.append((a, w))
+            found.append((a, w, res))
     return found
 
 
