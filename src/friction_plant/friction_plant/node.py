@@ -53,6 +53,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
+from friction_plant.cdr import U32, parse_joint_state
 from friction_plant.models import MODEL_NAMES, FrictionModel, make_model
 from friction_plant.plant import DEFAULT_SUBSTEP, Plant, PlantParams
 
@@ -146,8 +147,7 @@ def _model_keys(model: str) -> set[str]:
 # Python); the hot path instead publishes bytes packed with struct into a template serialised
 # by rclpy itself, and decodes the few JointState fields it needs with struct. What goes on the
 # wire is the same standard little-endian CDR any subscriber reads.
-_U32 = struct.Struct("<I")
-_STAMP = struct.Struct("<iI")
+
 _SENTINELS = {"i": 0x5A3C1E2D, "I": 0x2B4D6F01}
 
 
@@ -199,14 +199,14 @@ class JointStateDecoder:
                 fmt.append(f"{pad}x")
                 pos += pad
 
-        (n,) = _U32.unpack_from(data, pos)
+        (n,) = U32.unpack_from(data, pos)
         field("I", n, 4)
         field(f"{n}s", data[pos:pos + n], n)
         align(4)
         field("I", len(out[2]), 4)
         for _ in out[2]:
             align(4)
-            (n,) = _U32.unpack_from(data, pos)
+            (n,) = U32.unpack_from(data, pos)
             field("I", n, 4)
             field(f"{n}s", data[pos:pos + n], n)
         slices = []
@@ -316,42 +316,14 @@ def decode_joint_state(data: bytes) -> tuple[int, int, tuple[str, ...], tuple[fl
     Little-endian CDR with struct; anything else through rclpy's own deserialisation.
     Raises ValueError for a malformed payload.
     """
-    if len(data) < 4 or data[1] != 0x01:
+    out = parse_joint_state(data)
+    if out is None:
         from rclpy.serialization import deserialize_message
 
         m = deserialize_message(data, JointState)
         return (m.header.stamp.sec, m.header.stamp.nanosec, tuple(m.name), tuple(m.position),
                 tuple(m.velocity), tuple(m.effort))
-    try:
-        sec, nsec = _STAMP.unpack_from(data, 4)
-        pos = 12  # 4 encapsulation + 8 stamp; alignment is relative to byte 4
-        (n,) = _U32.unpack_from(data, pos)
-        pos += 4 + n  # frame_id
-        pos += (-(pos - 4)) % 4
-        (count,) = _U32.unpack_from(data, pos)
-        pos += 4
-        names = []
-        for _ in range(count):
-            pos += (-(pos - 4)) % 4
-            (n,) = _U32.unpack_from(data, pos)
-            if n < 1 or pos + 4 + n > len(data):
-                raise ValueError("bad string length")
-            names.append(data[pos + 4: pos + 3 + n].decode())
-            pos += 4 + n
-        arrays: list[tuple[float, ...]] = []
-        for _ in range(3):
-            pos += (-(pos - 4)) % 4
-            (count,) = _U32.unpack_from(data, pos)
-            pos += 4
-            if count:
-                pos += (-(pos - 4)) % 8
-                arrays.append(struct.unpack_from(f"<{count}d", data, pos))
-                pos += 8 * count
-            else:
-                arrays.append(())
-    except (struct.error, UnicodeDecodeError) as err:
-        raise ValueError(f"malformed JointState payload: {err}") from None
-    return sec, nsec, tuple(names), arrays[0], arrays[1], arrays[2]
+    return out
 
 
 class PlantNode(Node):

@@ -29,6 +29,7 @@ from mcap.reader import SeekingReader
 from mcap.records import Channel, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
+from friction_plant.cdr import parse_joint_state
 from lc_monitor.recorder import SCENARIO_KEY, SCENARIO_METADATA
 
 __all__ = ["Bag", "BagError", "BagMessage", "BagTopic", "decode_joint_state", "open_bag"]
@@ -276,10 +277,6 @@ class Bag:
         raise BagError(f"no ros2msg schema to decode topic {topic} in {self.path}")
 
 
-_U32 = struct.Struct("<I")
-_STAMP = struct.Struct("<iI")
-
-
 def decode_joint_state(data: bytes) -> tuple[int, tuple[str, ...], tuple[float, ...],
                                                tuple[float, ...], tuple[float, ...]] | None:
     """Decode a little-endian CDR ``sensor_msgs/msg/JointState`` without a schema walk.
@@ -293,36 +290,11 @@ def decode_joint_state(data: bytes) -> tuple[int, tuple[str, ...], tuple[float, 
     ValueError
         For a payload too short for what it declares.
     """
-    if len(data) < 4 or data[1] != 0x01:
+    out = parse_joint_state(data)
+    if out is None:
         return None
-    try:
-        sec, nsec = _STAMP.unpack_from(data, 4)
-        pos = 12  # 4 header + 8 stamp; alignment is relative to byte 4
-        (n,) = _U32.unpack_from(data, pos)
-        pos += 4 + n  # frame_id
-        pos += (-(pos - 4)) % 4
-        (count,) = _U32.unpack_from(data, pos)
-        pos += 4
-        names = []
-        for _ in range(count):
-            pos += (-(pos - 4)) % 4
-            (n,) = _U32.unpack_from(data, pos)
-            names.append(data[pos + 4: pos + 3 + n].decode())
-            pos += 4 + n
-        arrays = []
-        for _ in range(3):
-            pos += (-(pos - 4)) % 4
-            (count,) = _U32.unpack_from(data, pos)
-            pos += 4
-            if count:
-                pos += (-(pos - 4)) % 8
-                arrays.append(struct.unpack_from(f"<{count}d", data, pos))
-                pos += 8 * count
-            else:
-                arrays.append(())
-    except (struct.error, UnicodeDecodeError) as err:
-        raise ValueError(f"malformed JointState payload: {err}") from None
-    return sec * 1_000_000_000 + nsec, tuple(names), arrays[0], arrays[1], arrays[2]
+    sec, nsec, names, position, velocity, effort = out
+    return sec * 1_000_000_000 + nsec, names, position, velocity, effort
 
 
 def _one_line(err: BaseException) -> str:
