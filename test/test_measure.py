@@ -8,12 +8,11 @@ from __future__ import annotations
 
 import json
 import math
-import sys
-from collections import deque
 
 import numpy as np
 import pytest
 
+from lc_monitor.bench.measure import deep_size
 from lc_monitor.measure import LimitCycleDetector, LimitCycleMeasurement, measure_limit_cycle
 
 TWO_PI = 2.0 * math.pi
@@ -277,25 +276,6 @@ def test_incremental_equals_batch_exactly() -> None:
     for n in (1000, 3777):
         det2.update_many(t[det2.samples : n], x[det2.samples : n])
         assert det2.result() == measure_limit_cycle(t[:n], x[:n], cycles=3)
-
-
-def deep_size(obj: object, seen: set[int] | None = None) -> int:
-    """Bytes reachable from ``obj`` (containers, dataclasses and slotted objects followed)."""
-    seen = set() if seen is None else seen
-    if id(obj) in seen or isinstance(obj, type):
-        return 0
-    seen.add(id(obj))
-    size = sys.getsizeof(obj)
-    if isinstance(obj, dict):
-        size += sum(deep_size(k, seen) + deep_size(v, seen) for k, v in obj.items())
-    elif isinstance(obj, list | tuple | deque | set):
-        size += sum(deep_size(v, seen) for v in obj)
-    else:
-        if hasattr(obj, "__dict__"):
-            size += deep_size(vars(obj), seen)
-        for name in getattr(type(obj), "__slots__", ()):
-            size += deep_size(getattr(obj, name, None), seen)
-    return size
 
 
 def test_memory_is_bounded_on_a_long_stream() -> None:

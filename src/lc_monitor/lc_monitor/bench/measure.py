@@ -34,21 +34,22 @@ def _signal(n: int, dt: float, seed: int = 0) -> tuple[list[float], list[float]]
     return t.tolist(), x.tolist()
 
 
-def _deep_size(obj: object, seen: set[int] | None = None) -> int:
+def deep_size(obj: object, seen: set[int] | None = None) -> int:
+    """Bytes reachable from ``obj`` (containers, dataclasses and slotted objects followed)."""
     seen = set() if seen is None else seen
     if id(obj) in seen or isinstance(obj, type):
         return 0
     seen.add(id(obj))
     size = sys.getsizeof(obj)
     if isinstance(obj, dict):
-        size += sum(_deep_size(k, seen) + _deep_size(v, seen) for k, v in obj.items())
+        size += sum(deep_size(k, seen) + deep_size(v, seen) for k, v in obj.items())
     elif isinstance(obj, list | tuple | deque | set):
-        size += sum(_deep_size(v, seen) for v in obj)
+        size += sum(deep_size(v, seen) for v in obj)
     else:
         if hasattr(obj, "__dict__"):
-            size += _deep_size(vars(obj), seen)
+            size += deep_size(vars(obj), seen)
         for name in getattr(type(obj), "__slots__", ()):
-            size += _deep_size(getattr(obj, name, None), seen)
+            size += deep_size(getattr(obj, name, None), seen)
     return size
 
 
@@ -61,11 +62,11 @@ def detector_per_sample(n: int = N_SAMPLES) -> dict[str, Any]:
     start = time.process_time()
     for k in range(split):
         update(t[k], x[k])
-    mem_early = _deep_size(det)
+    mem_early = deep_size(det)
     for k in range(split, n):
         update(t[k], x[k])
     cpu = time.process_time() - start
-    mem_late = _deep_size(det)
+    mem_late = deep_size(det)
     us = cpu / n * 1e6
     res = det.result()
     return {
