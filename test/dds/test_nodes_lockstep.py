@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
 from lc_monitor.launcher import STATE_QOS_DEPTH, node_sections
@@ -27,6 +28,18 @@ def _collect(dds, n_expected: int):
     return got
 
 
+def _collect_friction(dds):
+    obs = dds.node("friction_observer")
+    got: list[tuple[int, float]] = []
+
+    def on_friction(msg: WrenchStamped) -> None:
+        ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        got.append((ns, msg.wrench.force.x))
+
+    obs.create_subscription(WrenchStamped, "friction_force", on_friction, STATE_QOS_DEPTH)
+    return got
+
+
 def test_lockstep_paper_lugre_equals_in_process_simulation(dds):
     scenario = load_scenario("paper-lugre")
     duration = 2.0
@@ -36,6 +49,9 @@ def test_lockstep_paper_lugre_equals_in_process_simulation(dds):
     sections = node_sections(scenario.sections, duration=duration, subscribers=2)
     params = dds.params(sections)
     got = _collect(dds, n)
+    # The plant skips friction_force while nobody reads it; a reader matched before t = 0
+    # must still get every sample.
+    fric = _collect_friction(dds)
     dds.start("plant", "friction_plant", "plant", params)
     dds.start("pid", "pid_controller", "pid", params)
     ok = dds.spin_until(lambda: len(got) >= n, timeout=60.0)
@@ -52,5 +68,8 @@ def test_lockstep_paper_lugre_equals_in_process_simulation(dds):
     # effort of sample k is the command held over [t_{k-1}, t_k): u_{k-1} of the reference.
     np.testing.assert_allclose(effort[1:], ref.u[:-1], rtol=0, atol=1e-9)
     assert effort[0] == 0.0
+    assert len(fric) == n, f"friction_force: {len(fric)} of {n} samples"
+    np.testing.assert_array_equal([f[0] for f in fric], ref.stamp_ns)
+    np.testing.assert_allclose([f[1] for f in fric], ref.friction, rtol=0, atol=1e-9)
     # the loop actually moved (not a trivially equal resting plant)
     assert math.isclose(ref.x.max(), x.max()) and x.max() > 0.1

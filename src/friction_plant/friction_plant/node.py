@@ -407,6 +407,7 @@ class PlantNode(Node):
         self._cmd_idx = 0
         self._pub_state = self.create_publisher(JointState, "joint_states", STATE_QOS)
         self._pub_friction = self.create_publisher(WrenchStamped, "friction_force", STATE_QOS)
+        self._friction_readers = 0
         self._pub_clock = (self.create_publisher(ClockMsg, "/clock", CLOCK_QOS)
                            if cfg.clock_mode == "lockstep" else None)
         self._sub_cmd = self.create_subscription(JointState, "joint_commands",
@@ -498,10 +499,18 @@ class PlantNode(Node):
         if self._pub_clock is not None:
             c = self._clock_cdr.chunks
             self._pub_clock.publish(self._clock_cdr.struct.pack(c[0], sec, c[1], nsec, c[2]))
-        if self._cfg.publish_friction:
+        if self._cfg.publish_friction and self._friction_listened():
             c = self._friction_cdr.chunks
             self._pub_friction.publish(self._friction_cdr.struct.pack(
                 c[0], sec, c[1], nsec, c[2], st.friction_force, c[3]))
+
+    def _friction_listened(self) -> bool:
+        # A publish that nobody reads still costs ~10 us of the loop's critical path. Without
+        # readers the count is asked every sample (~2 us), so a new reader misses nothing after
+        # its match; with readers, every 64th.
+        if self._friction_readers == 0 or self._k % 64 == 0:
+            self._friction_readers = self._pub_friction.get_subscription_count()
+        return self._friction_readers > 0
 
     def _last_sample(self) -> bool:
         end = self._cfg.end_time
@@ -682,21 +691,25 @@ class FastPath:
         return True
 
 
-def spin_fast(node: Node, fast: FastPath, *, every: int = 20, idle: float = 0.002) -> None:
+def spin_fast(node: Node, fast: FastPath, *, turn: float = 0.02, idle: float = 0.002) -> None:
     """Spin ``node``: the hot subscription via ``fast``, the rest via a normal executor.
 
-    The executor gets a turn after ``every`` hot messages or ``idle`` s without one, so
-    parameter calls and timers are served within a few ms of wall time.
+    The executor gets a turn every ``turn`` s of wall time while hot messages flow, and after
+    ``idle`` s without one, so parameter calls and timers are served within tens of ms. A turn
+    costs ~0.2-0.4 ms (the wait set over all of the node's entities is rebuilt in Python): in a
+    lock-step loop it sits on the critical path, so it is paced by time, not by message count.
     """
     from rclpy.executors import SingleThreadedExecutor
 
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
+    poll = fast.poll
+    clock = time.monotonic
     try:
         while node.context.ok():
-            for _ in range(every):
-                if not fast.poll(idle):
-                    break
+            end = clock() + turn
+            while poll(idle) and clock() < end:
+                pass
             executor.spin_once(timeout_sec=0.0)
     finally:
         executor.remove_node(node)

@@ -42,12 +42,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from friction_plant.node import FastPath
-from lc_monitor.bag import decode_joint_state
+from friction_plant.node import FastPath, JointStateDecoder
 from lc_monitor.measure import LimitCycleDetector
 from lc_monitor.monitor_core import (
     NODE_DETECTOR_DEFAULTS,
@@ -65,6 +63,7 @@ OUT_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
 EVENTS_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                         history=HistoryPolicy.KEEP_LAST)
 BATCH_SLEEP = 0.01  # s between drains of joint_states (see _spin_batched)
+EXECUTOR_TURN = 0.05  # s of wall time between executor turns while samples flow
 LEVEL_CHECK_EVERY = 10  # samples between checks for a change of level (cheap, O(cycles))
 WARN_THROTTLE = 2.0
 
@@ -112,6 +111,7 @@ class MonitorNode(Node):
         self._names: tuple[str, ...] | None = None
         self._idx = -1
         self._since_check = 0
+        self._decode = JointStateDecoder()
         self._level_detected = False
         self._fetched: set[str] = set()
         self._fetching: set[str] = set()
@@ -249,20 +249,14 @@ class MonitorNode(Node):
 
     # ---------------------------------------------------------------- samples and output
     def _on_state_raw(self, data: bytes) -> None:
-        # Raw CDR and a struct decoder: no message object per sample (the loop's CPU budget).
+        # Raw CDR and a learnt fixed-layout decoder: no message object per sample (the loop's
+        # CPU budget: this process shares two cores with the plant and the controller).
         try:
-            dec = decode_joint_state(data)
+            sec, nsec, names, position, _, _ = self._decode(data)
         except ValueError as err:
             self.get_logger().warning(f"sample ignored: {err}", throttle_duration_sec=WARN_THROTTLE)
             return
-        if dec is None:  # not little-endian CDR: rclpy's own deserialisation
-            self._on_state(deserialize_message(data, JointState))
-            return
-        self._sample(dec[0], dec[1], dec[2])
-
-    def _on_state(self, msg: JointState) -> None:
-        ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        self._sample(ns, tuple(msg.name), msg.position)
+        self._sample(sec * 1_000_000_000 + nsec, names, position)
 
     def _sample(self, ns: int, names: tuple[str, ...], position: Any) -> None:
         if names != self._names:
@@ -321,23 +315,29 @@ class MonitorNode(Node):
 
 
 def _spin_batched(node: Node, fast: FastPath, *, every: int = 100, idle: float = 0.002,
-                  batch: float = BATCH_SLEEP) -> None:
+                  batch: float = BATCH_SLEEP, turn: float = EXECUTOR_TURN) -> None:
     """Spin like :func:`friction_plant.node.spin_fast`, but drain samples in batches.
 
     The monitor is off the loop's critical path: after draining what has arrived it sleeps
-    ``batch`` s (the writer's deep history keeps every sample), so it wakes a few hundred times
-    a second instead of once per sample, and leaves the CPU to the plant and the controller.
+    ``batch`` s (the writer's deep history keeps every sample), so it wakes a hundred times a
+    second instead of once per sample, and leaves the CPU to the plant and the controller. The
+    executor (parameter services, timers, parameter events) gets a turn every ``turn`` s: one
+    turn rebuilds a wait set over all of the node's entities in Python (~0.4 ms here).
     """
     from rclpy.executors import SingleThreadedExecutor
 
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
+    next_turn = 0.0
     try:
         while node.context.ok():
             n = 0
             while n < every and fast.poll(idle if n == 0 else 0.0):
                 n += 1
-            executor.spin_once(timeout_sec=0.0)
+            now = time.monotonic()
+            if not n or now >= next_turn:
+                executor.spin_once(timeout_sec=0.0)
+                next_turn = now + turn
             if n:
                 time.sleep(batch)
     finally:

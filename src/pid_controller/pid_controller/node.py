@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import operator
 import struct
+import time
 from collections.abc import Iterable
 from typing import Any
 
@@ -414,18 +415,25 @@ class FastPath:
         return True
 
 
-def spin_fast(node: Node, fast: FastPath, *, every: int = 20, idle: float = 0.002) -> None:
-    """Spin ``node``: the hot subscription via ``fast``, everything else via an executor turn
-    after ``every`` hot messages or ``idle`` s without one."""
+def spin_fast(node: Node, fast: FastPath, *, turn: float = 0.02, idle: float = 0.002) -> None:
+    """Spin ``node``: the hot subscription via ``fast``, the rest via a normal executor.
+
+    The executor gets a turn every ``turn`` s of wall time while hot messages flow, and after
+    ``idle`` s without one, so parameter calls and timers are served within tens of ms. A turn
+    costs ~0.2-0.4 ms (the wait set over all of the node's entities is rebuilt in Python): in a
+    lock-step loop it sits on the critical path, so it is paced by time, not by message count.
+    """
     from rclpy.executors import SingleThreadedExecutor
 
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
+    poll = fast.poll
+    clock = time.monotonic
     try:
         while node.context.ok():
-            for _ in range(every):
-                if not fast.poll(idle):
-                    break
+            end = clock() + turn
+            while poll(idle) and clock() < end:
+                pass
             executor.spin_once(timeout_sec=0.0)
     finally:
         executor.remove_node(node)
