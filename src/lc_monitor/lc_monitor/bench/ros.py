@@ -4,7 +4,8 @@
 
 1. the raw round-trip rate of a two-process rclpy ping-pong (std_msgs/Float64, reliable, wait
    for the echo before the next send) -- the physical limit of any lock-step loop over DDS here --
-   both with the hot-subscription fast path the nodes use and with a plain rclpy executor;
+   with the hot-subscription fast path the nodes use (before and after the loop; the reference
+   is their mean) and with a plain rclpy executor;
 2. the lock-step control steps per second of the three-node loop (plant + PID + monitor, the
    ``paper`` scenario), as the plant measures it between t = 0 and ``end_time``;
 3. the monitor process's CPU time per sample over that run (``/proc/<pid>/stat``).
@@ -158,12 +159,15 @@ def lockstep_vs_pingpong() -> dict[str, Any]:
 
     with DomainLease() as lease, TemporaryDirectory(prefix="lcsim-bench-ros-") as tmp:
         base = Path(tmp)
-        (base / "pp").mkdir()
-        (base / "ppx").mkdir()
-        (base / "loop").mkdir()
-        pp_fast = _pingpong(lease.domain_id, base / "pp", fast=True)
+        for d in ("pp", "pp2", "ppx", "loop"):
+            (base / d).mkdir()
+        # The reference is taken before and after the loop: this machine's DDS rate drifts by
+        # 10 % over a minute, and the mean of both brackets the loop's conditions.
+        pp_before = _pingpong(lease.domain_id, base / "pp", fast=True)
         loop = _lockstep(lease.domain_id, base / "loop")
+        pp_after = _pingpong(lease.domain_id, base / "pp2", fast=True)
         pp_exec = _pingpong(lease.domain_id, base / "ppx", fast=False)
+    pp_fast = 0.5 * (pp_before + pp_after)
     ratio = loop["loop_steps_per_s"] / pp_fast
     return {
         "name": "ros.lockstep_vs_pingpong",
@@ -171,6 +175,7 @@ def lockstep_vs_pingpong() -> dict[str, Any]:
         "ratio": ratio,
         "met": ratio >= TARGET_RATIO,
         "pingpong_round_trips_per_s": pp_fast,
+        "pingpong_before_after": [pp_before, pp_after],
         "pingpong_executor_round_trips_per_s": pp_exec,
         **loop,
         "loop_over_executor_pingpong": loop["loop_steps_per_s"] / pp_exec,
