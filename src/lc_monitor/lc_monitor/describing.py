@@ -433,7 +433,7 @@ def numerical_df(
     *,
     input: Input = "position",
     rtol: float = 1e-9,
-    panels: int = 32,
+    panels: int = 16,
     nodes: int = 9,
     max_periods: int = 200,
     min_periods: int = 2,
@@ -620,7 +620,7 @@ def _nodes(kind, p, st, X, w, lag, mode, a, h, y_a, t, wt, out):
 
 @njit(cache=True, parallel=True)
 def _rows(kind, p, S, X, W, lag, mode, P, t, wt, rtol, periodic_rtol, max_periods,
-          min_periods, max_level, J, mean, res, err, periods, steps):
+          min_periods, max_level, extrapolate, J, mean, res, err, periods, steps):
     R = S.shape[0]
     ns = S.shape[1]
     h0 = 2.0 * math.pi / P
@@ -639,11 +639,31 @@ def _rows(kind, p, S, X, W, lag, mode, P, t, wt, rtol, periodic_rtol, max_period
         cur = S[r].copy()
         s1 = np.empty(ns)
         s2 = np.empty(ns)
+        hist0 = np.empty(ns)
+        hist1 = np.empty(ns)
+        n_hist = 0
         y_now = 0.0
         scale = 0.0
         res[r] = np.inf
         nsteps = 0
         for per in range(max_periods):
+            if extrapolate and per >= 2:
+                # Aitken's delta-squared on the period-start states of the refined periods: the
+                # period map of a continuous-state model (LuGre's z, Dahl's F) is close to affine,
+                # and slowly contracting at small amplitudes (0.3 per period), so this saves tens
+                # of periods; the periodicity test below still decides.
+                if n_hist >= 2:
+                    for i in range(ns):
+                        d1 = hist1[i] - hist0[i]
+                        d2 = cur[i] - hist1[i]
+                        if d1 != 0.0 and d2 != 0.0:
+                            q = d2 / d1
+                            if -0.95 < q < 0.95:
+                                cur[i] += d2 * q / (1.0 - q)
+                    n_hist = 0
+                hist0[:] = hist1
+                hist1[:] = cur
+                n_hist += 1
             acc = np.zeros(8)
             e_sum = 0.0
             # period 0 only settles (no refinement); later ones use its |J1| as the scale
@@ -727,7 +747,7 @@ def _compiled_engine():
 def _df_compiled(model, A, W, input, rtol, P, k, max_periods, min_periods, periodic_rtol,
                  max_level):
     """All (A, w) rows in one compiled call (per-row frequency)."""
-    from friction_plant import kernels  # noqa: F401 - ensures the kernels are importable
+    from friction_plant import kernels
 
     eng = _compiled_engine()
     n = A.size
@@ -743,9 +763,11 @@ def _df_compiled(model, A, W, input, rtol, P, k, max_periods, min_periods, perio
     err = np.zeros(n)
     periods = np.zeros(n, np.int64)
     steps = np.zeros(n, np.int64)
+    # Only models whose whole state is continuous may be extrapolated (no flags, no stacks).
+    extrapolate = int(model.kind) in (kernels.LUGRE, kernels.DAHL)
     eng(int(model.kind), np.asarray(model.kernel_params, dtype=float), S, X, W, lag, mode, P,
-        t, wt, rtol, periodic_rtol, max_periods, min_periods, max_level, J, mean, res, err,
-        periods, steps)
+        t, wt, rtol, periodic_rtol, max_periods, min_periods, max_level, extrapolate, J, mean,
+        res, err, periods, steps)
     total = J[:, 0::2] + 1j * J[:, 1::2]
     if input == "velocity":
         total = total * np.exp(-1j * np.asarray(HARMONICS, float)[None, :] * np.pi / 2)

@@ -3,13 +3,16 @@
 For the ``paper`` model (the paper's parameters, tau = 0.002) and LuGre (the ``paper-lugre``
 parameters) over 200 amplitudes at one frequency, in the same run:
 
-* ours: :func:`lc_monitor.describing.numerical_df` at ``rtol = 1e-7`` (target accuracy 1e-6);
+* ours: :func:`lc_monitor.describing.numerical_df` asked for the target itself, ``rtol = 1e-6``
+  (default panels);
 * python-control: ``control.describing_function`` at its default (100 samples per period, one
   warm-up cycle at the smallest amplitude, state carried from one amplitude to the next) on the
   same friction model wrapped as a ``DescribingFunctionNonlinearity`` (one ``step`` per sample,
   velocity from the sample spacing);
-* the reference: ours at ``rtol = 1e-10`` with 4x the panels (self-convergence; for the paper
-  model with tau = 0 the closed form of :mod:`lc_monitor.paper_df` is checked too).
+* the reference: ours at ``rtol = 1e-10`` with 128 panels (self-convergence), itself checked
+  against independent truths: for LuGre, scipy's Radau (``rtol = 1e-12``, split at the
+  reversals) at a few amplitudes; for the paper model with tau = 0, the closed form of
+  :mod:`lc_monitor.paper_df`.
 
 Reported: times, worst relative errors against the reference, and ``ratio`` = python-control's
 time / ours, target >= 20 with our error <= 1e-6.
@@ -65,7 +68,7 @@ def _compare(name: str, params: dict[str, float]) -> dict[str, Any]:
     ref = numerical_df(model, A, OMEGA, rtol=1e-10, panels=128).N
     t_ref = time.perf_counter() - t0
     t0 = time.perf_counter()
-    ours = numerical_df(model, A, OMEGA, rtol=1e-7).N
+    ours = numerical_df(model, A, OMEGA, rtol=TARGET_ERROR).N
     t_ours = time.perf_counter() - t0
     t0 = time.perf_counter()
     pc = ct.describing_function(_wrap(model, OMEGA), A)
@@ -80,6 +83,7 @@ def _compare(name: str, params: dict[str, float]) -> dict[str, Any]:
         "ours_max_rel_error": err_ours, "python_control_max_rel_error": err_pc,
         "python_control_median_rel_error": float(np.median(np.abs(pc / ref - 1))),
         "ratio": ratio, "met": bool(ratio >= TARGET_RATIO and err_ours <= TARGET_ERROR),
+        "_reference": ref, "_amplitudes": A,
     }
 
 
@@ -95,11 +99,44 @@ def bench_paper() -> dict[str, Any]:
 
     p = dict(PAPER_PARAMS, tau=0.0)
     A = np.geomspace(2e-4, 0.5, N_AMPLITUDES)
-    n = numerical_df(make_model("paper", **p), A, OMEGA, rtol=1e-7).N
+    n = numerical_df(make_model("paper", **p), A, OMEGA, rtol=TARGET_ERROR).N
     c = closed_form(A, OMEGA, F_s=p["F_s"], F_c=p["F_c"], Z_b=p["Z_b"], v_s=p["v_s"],
                     sigma=p["sigma"])
     out["tau0_ours_vs_closed_form_max_rel_error"] = float(np.max(np.abs(n / c - 1)))
+    out.pop("_reference"), out.pop("_amplitudes")
     return out
+
+
+def _lugre_radau(params: dict[str, float], A: float, omega: float) -> complex:
+    """LuGre's DF by scipy's Radau on the z-ODE plus the two Fourier integrals (independent)."""
+    from scipy.integrate import solve_ivp
+
+    s0, s1, s2 = params["sigma0"], params["sigma1"], params["sigma2"]
+    F_c, F_s, v_s = params["F_c"], params["F_s"], params["v_s"]
+    delta = params.get("delta", 2.0)
+
+    def rhs(t: float, y: np.ndarray) -> list[float]:
+        v = A * omega * np.cos(omega * t)
+        g = F_c + (F_s - F_c) * np.exp(-abs(v / v_s) ** delta)
+        zd = v - s0 * abs(v) * y[0] / g
+        F = s0 * y[0] + s1 * zd + s2 * v
+        return [zd, F * np.sin(omega * t), F * np.cos(omega * t)]
+
+    T = 2 * np.pi / omega
+    z = 0.0
+    prev = None
+    N = 0j
+    for k in range(200):
+        y = np.array([z, 0.0, 0.0])
+        for a, b in ((0.0, 0.25), (0.25, 0.75), (0.75, 1.0)):  # |v| has kinks at reversals
+            y = solve_ivp(rhs, ((k + a) * T, (k + b) * T), y, method="Radau", rtol=1e-12,
+                          atol=1e-16).y[:, -1]
+        z = float(y[0])
+        N = complex(y[1], y[2]) * omega / (np.pi * A)
+        if prev is not None and abs(N / prev - 1) < 1e-13:
+            break
+        prev = N
+    return N
 
 
 def bench_lugre() -> dict[str, Any]:
@@ -113,7 +150,12 @@ def bench_lugre() -> dict[str, Any]:
         params = dict(sc.friction_params)
     except Exception:  # the bench still runs with the values above
         pass
-    return _compare("lugre", params)
+    out = _compare("lugre", params)
+    ref, A = out.pop("_reference"), out.pop("_amplitudes")
+    idx = [0, len(A) // 2, len(A) - 1]
+    radau = np.array([_lugre_radau(params, float(A[i]), OMEGA) for i in idx])
+    out["reference_vs_radau_max_rel_error"] = float(np.max(np.abs(ref[idx] / radau - 1)))
+    return out
 
 
 BENCHMARKS: list[Callable[[], dict[str, Any]]] = [bench_paper, bench_lugre]
