@@ -563,6 +563,20 @@ def _lobatto(k: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
 _MODE_CODES = {"point": 0, "probe": 1, "mean": 2}
 
 
+@njit(cache=True, inline="always")
+def _harmonics(sn, cs, c, out):
+    # out[2n] += c cos((2n+1) psi), out[2n+1] -= c sin((2n+1) psi) for n = 0, 1, 2, from sin and
+    # cos of psi alone (multiple-angle identities: two trig calls per node instead of six).
+    s2 = sn * sn
+    c2 = cs * cs
+    out[0] += c * cs
+    out[1] -= c * sn
+    out[2] += c * cs * (4.0 * c2 - 3.0)
+    out[3] -= c * sn * (3.0 - 4.0 * s2)
+    out[4] += c * cs * (16.0 * c2 * c2 - 20.0 * c2 + 5.0)
+    out[5] -= c * sn * (16.0 * s2 * s2 - 20.0 * s2 + 5.0)
+
+
 @njit(cache=True)
 def _nodes(kind, p, st, X, w, lag, mode, a, h, y_a, t, wt, out):
     # Step `st` through the Lobatto nodes of [a, a+h]; out = [J1r, J1i, J3r, J3i, J5r, J5i,
@@ -573,17 +587,16 @@ def _nodes(kind, p, st, X, w, lag, mode, a, h, y_a, t, wt, out):
     Y = 0.0
     y = y_a
     if mode != 2:
-        for n in range(3):
-            hn = 2 * n + 1
-            out[2 * n] += wt[0] * h * y_a * math.cos(hn * a)
-            out[2 * n + 1] -= wt[0] * h * y_a * math.sin(hn * a)
+        _harmonics(math.sin(a), math.cos(a), wt[0] * h * y_a, out)
         out[6] += wt[0] * h * y_a
     for i in range(1, k):
         psi = a + h * t[i]
         dpsi = h * (t[i] - t[i - 1])
         dt = dpsi / w
-        x = X * math.sin(psi)
-        v_end = X * w * math.cos(psi)
+        sn = math.sin(psi)
+        cs = math.cos(psi)
+        x = X * sn
+        v_end = X * w * cs
         if mode == 2:
             v = X * w * math.cos(psi - 0.5 * dpsi)
             ym = friction_step(kind, p, st, x, v, dt)
@@ -599,10 +612,7 @@ def _nodes(kind, p, st, X, w, lag, mode, a, h, y_a, t, wt, out):
                     vp = 1e-300 if v > 0.0 else (-1e-300 if v < 0.0 else 0.0)
                 y = friction_step(kind, p, st, x, vp, 0.0)
             val = y
-        for n in range(3):
-            hn = 2 * n + 1
-            out[2 * n] += wt[i] * h * val * math.cos(hn * psi)
-            out[2 * n + 1] -= wt[i] * h * val * math.sin(hn * psi)
+        _harmonics(sn, cs, wt[i] * h * val, out)
         out[6] += wt[i] * h * val
     if mode == 2:
         # by parts: ∫ y e^{-jn psi} = Y(b) e^{-jn b} + jn ∫ Y e^{-jn psi}
