@@ -563,6 +563,62 @@ def _lobatto(k: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
 _MODE_CODES = {"point": 0, "probe": 1, "mean": 2}
 
 
+@njit(cache=True)
+def _lag_delay(tau, dt):
+    """Delay ``d`` such that a lag ``tau F' = g(t) - F`` stepped over ``dt`` with ``g`` held at
+    ``g(t_end - d)`` (the kernel's exact exponential) is exact for ``g`` linear in time.
+
+    ``d = tau (1 - (1 + r) e^-r) / (1 - e^-r)``, ``r = dt / tau``: ``dt/2`` for short steps,
+    ``tau`` for long ones, smooth in between. (The kink of ``min(tau, dt/2)`` made a panel and
+    its halves disagree wherever the node spacing crossed ``2 tau``, and the refinement went
+    down to ``tau`` across the whole Stribeck region: 5x the steps.)
+    """
+    if tau <= 0.0 or dt <= 0.0:
+        return 0.0
+    r = dt / tau
+    if r < 1e-4:
+        return dt * (0.5 - r / 12.0)
+    em = -math.expm1(-r)  # 1 - e^-r
+    return tau * (em - r * (1.0 - em)) / em
+
+
+SPLIT_R = 0.25  # steps longer than this many tau take two held velocities
+
+
+@njit(cache=True)
+def _lag_split(tau, dt):
+    """Split a lag step ``dt`` into ``dt - b`` then ``b`` with held ``g(t_end - d1)``,
+    ``g(t_end - d2)``, exact for ``g`` quadratic in time: returns ``(b, d1, d2)`` (``b = 0`` if
+    no valid split).
+
+    With ``r = dt/tau`` the step maps ``F0 -> e^-r F0 + ∫_0^dt e^(-u/tau) g(t_end - u) du/tau``.
+    Holding ``g`` over the two parts gives weights ``W1 = e^(-b/tau) - e^-r`` and
+    ``W2 = 1 - e^(-b/tau)``; ``d1, d2`` then match the measure's mean and variance (the
+    two-point rule with given weights). For ``r -> inf`` with ``b = 1.92 tau`` this is the
+    2-point Gauss-Laguerre rule (``d = (2 -+ sqrt 2) tau``). One held velocity reproduces only
+    ``g - tau g'``: a ``tau² g''/2`` bias that no refinement sees on steps longer than ``tau``
+    (~1e-6 of N for the paper's tau near the Stribeck rise before each reversal).
+    """
+    r = dt / tau
+    b = min(0.5 * dt, 1.9189 * tau)
+    em = -math.expm1(-r)  # 1 - e^-r = M0
+    e = 1.0 - em
+    mu = tau * (em - r * e) / em
+    m2 = tau * tau * (2.0 * em - e * r * (r + 2.0)) / em
+    var = m2 - mu * mu
+    W2 = -math.expm1(-b / tau)
+    p2 = W2 / em
+    p1 = 1.0 - p2
+    if not (var > 0.0 and p1 > 1e-12 and p2 > 1e-12):
+        return 0.0, 0.0, 0.0
+    sd = math.sqrt(var)
+    d1 = mu + sd * math.sqrt(p2 / p1)
+    d2 = mu - sd * math.sqrt(p1 / p2)
+    if not (0.0 <= d2 <= d1 <= dt):
+        return 0.0, 0.0, 0.0
+    return b, d1, d2
+
+
 @njit(cache=True, inline="always")
 def _harmonics(sn, cs, c, out):
     # out[2n] += c cos((2n+1) psi), out[2n+1] -= c sin((2n+1) psi) for n = 0, 1, 2, from sin and
@@ -603,9 +659,21 @@ def _nodes(kind, p, st, X, w, lag, mode, a, h, y_a, t, wt, out):
             Y += ym * dpsi
             val = Y
         else:
-            dl = min(lag, 0.5 * dt) * w
-            v = v_end if dl == 0.0 else X * w * math.cos(psi - dl)
-            y = friction_step(kind, p, st, x, v, dt)
+            if lag > 0.0 and dt > SPLIT_R * lag:
+                # two held velocities: exact for F_ss(t) quadratic (see _lag_split)
+                b, d1, d2 = _lag_split(lag, dt)
+                if b > 0.0:
+                    friction_step(kind, p, st, X * math.sin(psi - b * w),
+                                  X * w * math.cos(psi - d1 * w), dt - b)
+                    v = X * w * math.cos(psi - d2 * w)
+                    y = friction_step(kind, p, st, x, v, b)
+                else:
+                    v = X * w * math.cos(psi - _lag_delay(lag, dt) * w)
+                    y = friction_step(kind, p, st, x, v, dt)
+            else:
+                dl = _lag_delay(lag, dt) * w
+                v = v_end if dl == 0.0 else X * w * math.cos(psi - dl)
+                y = friction_step(kind, p, st, x, v, dt)
             if mode == 1:
                 vp = v_end
                 if vp == 0.0:
@@ -805,9 +873,9 @@ class _Driver:
 
     The held velocity of a step ending at ``t`` is ``v(t - delay)``: ``delay = 0`` gives the exact
     end value a static map or the paper model's tau = 0 sliding curve needs; for a first-order lag
-    ``tau F' = F_ss(v) - F`` (paper model, tau > 0), ``delay = min(tau, dt/2)`` makes the kernel's
-    exact-for-held-v exponential reproduce the lagged force to O(tau² w²) on long steps and to
-    second order on short ones; ``mean`` mode holds the mid-step velocity.
+    ``tau F' = F_ss(v) - F`` (paper model, tau > 0), :func:`_lag_delay` makes the kernel's
+    exact-for-held-v exponential exact for a linearly varying ``F_ss(t)`` at every step length;
+    ``mean`` mode holds the mid-step velocity.
     """
 
     def __init__(self, model: Any, X: NDArray[np.float64], omega: float, mode: str,
@@ -843,7 +911,7 @@ class _Driver:
         if self.mode == "mean":
             v = self.X * self.omega * np.cos(psi - 0.5 * dpsi)
             return self._step(state, x, v, dt)
-        delay = min(self.lag, 0.5 * dt) * self.omega
+        delay = _lag_delay(self.lag, dt) * self.omega
         v_end = self.X * self.omega * np.cos(psi)
         v = v_end if delay == 0.0 else self.X * self.omega * np.cos(psi - delay)
         y = self._step(state, x, v, dt)
