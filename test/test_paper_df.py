@@ -91,6 +91,14 @@ def test_audit_rows_and_text():
     assert "N/m^2" in text and "2.35" in text
 
 
+def test_event_driven_rejects_what_it_cannot_solve():
+    kw = dict(F_s=1.0, F_c=0.6, Z_b=1e-3, v_s=0.01, sigma=100.0)
+    with pytest.raises(ValueError, match="tau"):
+        P.event_driven(0.1, 0.4, tau=0.0, **kw)
+    with pytest.raises(ValueError, match="A="):
+        P.event_driven(5e-4, 0.4, tau=0.002, **kw)
+
+
 def test_bad_inputs():
     with pytest.raises(ValueError, match="A must be"):
         P.closed_form([0.0], F_s=1.0, Z_b=1e-3)
@@ -102,3 +110,39 @@ def test_bad_inputs():
         P.eq23_printed([5e-4], F_s=1.0, Z_b=1e-3)
     with pytest.raises(ValueError, match="Z_b"):
         P.eq23_printed([0.1], F_s=1.0, Z_b=0.0)
+
+
+
+@pytest.mark.parametrize("A", [0.02, 0.2])
+def test_numerical_df_with_lag_matches_event_driven_solution(A):
+    # tau > 0 has no closed form: an independent event-driven solution is the truth
+    from friction_plant.models import make_model
+    from lc_monitor.describing import numerical_df
+
+    p = dict(P.PAPER_PARAMS)
+    assert p["tau"] > 0
+    truth = P.event_driven(A, 0.4, **{k: p[k] for k in ("F_s", "F_c", "Z_b", "v_s", "sigma",
+                                                          "tau")})
+    got = numerical_df(make_model("paper", **p), [A], 0.4, rtol=1e-8).N[0]
+    assert abs(got / truth - 1) < 1e-8
+
+
+def test_lag_split_is_exact_for_quadratic_forcing():
+    import math
+
+    from lc_monitor.describing import _lag_split
+
+    tau, F0 = 0.002, 0.7
+
+    def g(t: float) -> float:
+        return 0.3 + 2.0 * t - 40.0 * t * t
+
+    for dt in (0.0006, 0.003, 0.05, 5.0):
+        exact = math.exp(-dt / tau) * F0 + quad(
+            lambda s, dt=dt: math.exp(-(dt - s) / tau) * g(s) / tau, 0.0, dt, epsabs=1e-15,
+            epsrel=1e-13, limit=200, points=[max(0.0, dt - 10 * tau)])[0]
+        b, d1, d2 = _lag_split(tau, dt)
+        assert 0.0 < b < dt and 0.0 <= d2 <= d1 <= dt
+        F1 = g(dt - d1) + (F0 - g(dt - d1)) * math.exp(-(dt - b) / tau)
+        F2 = g(dt - d2) + (F1 - g(dt - d2)) * math.exp(-b / tau)
+        assert F2 == pytest.approx(exact, rel=1e-12, abs=1e-12)

@@ -342,6 +342,64 @@ class AuditRow:
         return d
 
 
+def event_driven(A: float, omega: float, *, F_s: float, F_c: float, Z_b: float, v_s: float,
+                 sigma: float, tau: float) -> complex:
+    """The model's steady DF for ``tau > 0`` in gross sliding, independently of the kernels.
+
+    The pre-slide branch from the reversal ``(-A, F_r)`` is evaluated as a function of ``x``,
+    saturation is where the branch reaches its target, and the lag ``tau F' = F_ss(v) - F``
+    (from ``F_s + sigma v`` at saturation) is integrated by scipy's Radau (``rtol = 1e-12``)
+    together with the Fourier integrals up to the next reversal; odd symmetry closes the cycle
+    (``F_r = -F`` at the reversal, iterated to 1e-14) and doubles the half-cycle integrals. A
+    second method for what has no closed form; slow (a fraction of a second per amplitude).
+
+    Raises
+    ------
+    ValueError
+        For ``tau <= 0`` (use :func:`closed_form`) or an ``A`` too small to saturate.
+    """
+    from scipy.integrate import quad, solve_ivp
+
+    if not tau > 0.0:
+        raise ValueError(f"event_driven needs tau > 0 (tau = 0 has closed_form), got tau={tau}")
+    w = float(omega)
+
+    def F_ss(v: float) -> float:
+        return F_c + (F_s - F_c) * math.exp(-((v / v_s) ** 2))
+
+    Fr = -F_s
+    psi_sat = 0.0
+    Is = Ic = 0.0
+    for _ in range(100):
+        zr, zt = -A, -A + Z_b * abs(F_s - Fr) / F_s
+        if zt >= A:
+            raise ValueError(f"A={A} does not reach gross sliding (needs A > ~Z_b={Z_b})")
+        psi_sat = math.asin(zt / A)
+
+        def lag(t: float, y: NDArray[np.float64]) -> list[float]:
+            psi = w * t
+            return [(F_ss(A * w * math.cos(psi)) - y[0]) / tau,
+                    y[0] * math.sin(psi) * w, y[0] * math.cos(psi) * w]
+
+        F0 = F_s + sigma * A * w * math.cos(psi_sat)
+        sol = solve_ivp(lag, (psi_sat / w, 0.5 * math.pi / w), [F0, 0.0, 0.0], method="Radau",
+                        rtol=1e-12, atol=1e-14)
+        Fend, Is, Ic = (float(v) for v in sol.y[:, -1])
+        done = abs(-Fend - Fr) < 1e-14
+        Fr = -Fend
+        if done:
+            break
+    zr, zt = -A, -A + Z_b * abs(F_s - Fr) / F_s
+
+    def pre(psi: float) -> float:
+        x, v = A * math.sin(psi), A * w * math.cos(psi)
+        return Fr + (F_s - Fr) * math.sin((x - zr) / (zt - zr) * math.pi / 2) + sigma * v
+
+    Ps = quad(lambda s: pre(s) * math.sin(s), -math.pi / 2, psi_sat, epsabs=1e-14, limit=200)[0]
+    Pc = quad(lambda s: pre(s) * math.cos(s), -math.pi / 2, psi_sat, epsabs=1e-14, limit=200)[0]
+    return complex(Ps + Is, Pc + Ic) * (2.0 / math.pi) / A
+
+
 def audit_rows(amplitudes: Sequence[float] = (0.0787, 0.093),
                omegas: Sequence[float] = (2.35, 0.3927),
                params: dict[str, float] | None = None) -> list[AuditRow]:

@@ -10,9 +10,9 @@ parameters) over 200 amplitudes at one frequency, in the same run:
   same friction model wrapped as a ``DescribingFunctionNonlinearity`` (one ``step`` per sample,
   velocity from the sample spacing);
 * the reference: ours at ``rtol = 1e-10`` with 128 panels (self-convergence), itself checked
-  against independent truths: for LuGre, scipy's Radau (``rtol = 1e-12``, split at the
-  reversals) at a few amplitudes; for the paper model with tau = 0, the closed form of
-  :mod:`lc_monitor.paper_df`.
+  against independent truths at a few amplitudes: for LuGre, scipy's Radau (``rtol = 1e-12``,
+  split at the reversals); for the paper model, :func:`lc_monitor.paper_df.event_driven` (branch
+  as a function of x, located saturation, Radau on the lag), and with tau = 0 the closed form.
 
 Reported: times, worst relative errors against the reference, and ``ratio`` = python-control's
 time / ours, target >= 20 with our error <= 1e-6.
@@ -103,7 +103,14 @@ def bench_paper() -> dict[str, Any]:
     c = closed_form(A, OMEGA, F_s=p["F_s"], F_c=p["F_c"], Z_b=p["Z_b"], v_s=p["v_s"],
                     sigma=p["sigma"])
     out["tau0_ours_vs_closed_form_max_rel_error"] = float(np.max(np.abs(n / c - 1)))
-    out.pop("_reference"), out.pop("_amplitudes")
+    from lc_monitor.paper_df import event_driven
+
+    ref, A = out.pop("_reference"), out.pop("_amplitudes")
+    keys = ("F_s", "F_c", "Z_b", "v_s", "sigma", "tau")
+    idx = [int(np.searchsorted(A, a)) for a in (0.005, 0.05, 0.5 - 1e-12)]
+    ev = np.array([event_driven(float(A[i]), OMEGA, **{k: PAPER_PARAMS[k] for k in keys})
+                   for i in idx])
+    out["reference_vs_event_driven_max_rel_error"] = float(np.max(np.abs(ref[idx] / ev - 1)))
     return out
 
 
