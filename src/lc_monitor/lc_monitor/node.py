@@ -314,6 +314,33 @@ class MonitorNode(Node):
         self._pool = None
 
 
+def executor_turn(executor: Any, *, budget: float = 0.001, limit: int = 8) -> int:
+    """Run callbacks that are ready now (at most ``limit``, for about ``budget`` s); return how
+    many ran.
+
+    ``spin_once`` runs one callback per call, so a chain such as parameter event -> work timer ->
+    publication takes one (paced) turn per link. The bounds matter under sim time: a ``/clock``
+    message is ready again at every wait, and each further wait rebuilds the wait set (~0.4 ms).
+    """
+    from rclpy.executors import ShutdownException, TimeoutException
+
+    end = time.monotonic() + budget
+    done = 0
+    while done < limit:
+        try:
+            handler, _, _ = executor.wait_for_ready_callbacks(0.0)
+        except (TimeoutException, ShutdownException):
+            break
+        handler()
+        if handler.exception() is not None:
+            raise handler.exception()
+        handler.result()
+        done += 1
+        if time.monotonic() >= end:
+            break
+    return done
+
+
 def _spin_batched(node: Node, fast: FastPath, *, every: int = 100, idle: float = 0.002,
                   batch: float = BATCH_SLEEP, turn: float = EXECUTOR_TURN) -> None:
     """Spin like :func:`friction_plant.node.spin_fast`, but drain samples in batches.
@@ -336,7 +363,7 @@ def _spin_batched(node: Node, fast: FastPath, *, every: int = 100, idle: float =
                 n += 1
             now = time.monotonic()
             if not n or now >= next_turn:
-                executor.spin_once(timeout_sec=0.0)
+                executor_turn(executor)
                 next_turn = now + turn
             if n:
                 time.sleep(batch)
