@@ -757,6 +757,14 @@ def _rows(kind, p, S, X, W, lag, mode, P, t, wt, rtol, periodic_rtol, max_period
                     a = st_a[top]
                     h = st_h[top]
                     lev = st_l[top]
+                    if per == 0:
+                        # the settling period: one pass per panel, nothing to compare
+                        _nodes(kind, p, cur, X[r], W[r], lag, mode, a, h, y_now, t, wt, ow)
+                        nsteps += k - 1
+                        for q in range(7):
+                            acc[q] += ow[q]
+                        y_now = ow[7]
+                        continue
                     if st_k[top] == 1:
                         # the parent's half estimate serves as this interval's whole one
                         for q in range(8):
@@ -774,7 +782,7 @@ def _rows(kind, p, S, X, W, lag, mode, P, t, wt, rtol, periodic_rtol, max_period
                     dre = oL[0] + oR[0] - ow[0]
                     dim = oL[1] + oR[1] - ow[1]
                     d = math.sqrt(dre * dre + dim * dim)
-                    if d <= tol or lev >= max_level or per == 0:
+                    if d <= tol or lev >= max_level:
                         for q in range(7):
                             acc[q] += oL[q] + oR[q]
                         e_sum += d
