@@ -122,6 +122,7 @@ def test_vectorised_over_amplitude_and_frequency_matches_scalar_calls():
         ({"amplitude": [1.0], "omega": 0.0}, "omega"),
         ({"amplitude": [1.0], "input": "force"}, "input"),
         ({"amplitude": [1.0], "panels": 6}, "panels"),
+        ({"amplitude": [1.0], "periodic_rtol": 0.0}, "periodic_rtol=0.0"),
     ],
 )
 def test_bad_numerical_input(kwargs, word):

@@ -437,7 +437,7 @@ def numerical_df(
     nodes: int = 9,
     max_periods: int = 200,
     min_periods: int = 2,
-    periodic_rtol: float = 1e-10,
+    periodic_rtol: float | None = None,
     max_level: int = 52,
     max_rows: int = 4_000_000,
 ) -> DFResult:
@@ -463,7 +463,9 @@ def numerical_df(
     max_periods, min_periods
         Bounds on the periods stepped until the response repeats.
     periodic_rtol
-        Period-to-period change (relative to max |y|) accepted as periodic.
+        Period-to-period change (relative to max |y|) accepted as periodic; default
+        ``rtol / 100`` (a residual r moves N by about r, so this keeps the drift well inside
+        ``rtol`` without settling to 1e-10 when 1e-6 is asked).
     max_level
         Deepest bisection of a panel (2**-52 of a panel pins a jump to machine precision).
     max_rows
@@ -493,6 +495,10 @@ def numerical_df(
         raise ValueError(f"nodes must be in [3, 64], got nodes={nodes}")
     if not (0.0 < rtol < 1.0):
         raise ValueError(f"rtol must be in (0, 1), got rtol={rtol}")
+    if periodic_rtol is None:
+        periodic_rtol = 1e-2 * rtol
+    if not (0.0 < periodic_rtol < 1.0):
+        raise ValueError(f"periodic_rtol must be in (0, 1), got periodic_rtol={periodic_rtol}")
     if not hasattr(model, "step") or not hasattr(model, "initial_state"):
         raise ValueError(f"model must have step() and initial_state(), got {type(model).__name__}")
     a, w = np.broadcast_arrays(a, w)
