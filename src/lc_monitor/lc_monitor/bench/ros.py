@@ -4,8 +4,8 @@
 
 1. the raw round-trip rate of a two-process rclpy ping-pong (std_msgs/Float64, reliable, wait
    for the echo before the next send) -- the physical limit of any lock-step loop over DDS here --
-   with the hot-subscription fast path the nodes use (before and after the loop; the reference
-   is their mean) and with a plain rclpy executor;
+   with the hot-subscription fast path the nodes use (alternating with the loop runs: pp, loop,
+   pp, loop, pp; the reference is the mean of the ping-pongs) and with a plain rclpy executor;
 2. the lock-step control steps per second of the three-node loop (plant + PID + monitor, the
    ``paper`` scenario), as the plant measures it between t = 0 and ``end_time``;
 3. the monitor process's CPU time per sample over that run (``/proc/<pid>/stat``).
@@ -28,6 +28,7 @@ from typing import Any
 TARGET_RATIO = 0.8
 PING_COUNT = 4000
 LOOP_SIM_SECONDS = 100.0  # 20000 steps: past the 10000-deep writer history (steady state)
+LOOP_ROUNDS = 2  # loop runs, each bracketed by ping-pong runs
 
 
 def _cpu_seconds(pid: int) -> float:
@@ -159,15 +160,21 @@ def lockstep_vs_pingpong() -> dict[str, Any]:
 
     with DomainLease() as lease, TemporaryDirectory(prefix="lcsim-bench-ros-") as tmp:
         base = Path(tmp)
-        for d in ("pp", "pp2", "ppx", "loop"):
-            (base / d).mkdir()
-        # The reference is taken before and after the loop: this machine's DDS rate drifts by
-        # 10 % over a minute, and the mean of both brackets the loop's conditions.
-        pp_before = _pingpong(lease.domain_id, base / "pp", fast=True)
-        loop = _lockstep(lease.domain_id, base / "loop")
-        pp_after = _pingpong(lease.domain_id, base / "pp2", fast=True)
+        # Ping-pong and loop alternate (pp, loop, pp, loop, pp): this machine's DDS rate drifts
+        # by ~10 % within a minute, so each is averaged over the same stretch of time.
+        pps: list[float] = []
+        loops: list[dict[str, float]] = []
+        for i in range(LOOP_ROUNDS):
+            (base / f"pp{i}").mkdir()
+            pps.append(_pingpong(lease.domain_id, base / f"pp{i}", fast=True))
+            (base / f"loop{i}").mkdir()
+            loops.append(_lockstep(lease.domain_id, base / f"loop{i}"))
+        (base / "pp_end").mkdir()
+        pps.append(_pingpong(lease.domain_id, base / "pp_end", fast=True))
+        (base / "ppx").mkdir()
         pp_exec = _pingpong(lease.domain_id, base / "ppx", fast=False)
-    pp_fast = 0.5 * (pp_before + pp_after)
+    pp_fast = sum(pps) / len(pps)
+    loop = {k: sum(lp[k] for lp in loops) / len(loops) for k in loops[0]}
     ratio = loop["loop_steps_per_s"] / pp_fast
     return {
         "name": "ros.lockstep_vs_pingpong",
@@ -175,7 +182,8 @@ def lockstep_vs_pingpong() -> dict[str, Any]:
         "ratio": ratio,
         "met": ratio >= TARGET_RATIO,
         "pingpong_round_trips_per_s": pp_fast,
-        "pingpong_before_after": [pp_before, pp_after],
+        "pingpong_runs": pps,
+        "loop_runs_steps_per_s": [lp["loop_steps_per_s"] for lp in loops],
         "pingpong_executor_round_trips_per_s": pp_exec,
         **loop,
         "loop_over_executor_pingpong": loop["loop_steps_per_s"] / pp_exec,
