@@ -140,3 +140,17 @@ def test_bad_elements():
     with pytest.raises(ValueError, match="A must be"):
         make_element("relay").analytic(0.0)
     assert set(ELEMENT_NAMES) >= {"relay", "saturation", "backlash", "coulomb"}
+
+
+@pytest.mark.parametrize("A", [2e-3, 0.07])
+def test_lugre_numerical_df_matches_radau(A):
+    # LuGre's z-ODE solved by scipy's Radau (rtol 1e-9) with the Fourier integrals: a second,
+    # independent method (mostly pre-slide at 2 mm, gross sliding at 0.07 m)
+    from friction_plant.models import make_model
+    from lc_monitor.bench.df import lugre_radau_df
+    from lc_monitor.scenario import load_scenario
+
+    params = dict(load_scenario("paper-lugre").friction_params)
+    truth = lugre_radau_df(params, A, 0.4, rtol=1e-9)
+    got = numerical_df(make_model("lugre", **params), [A], 0.4, rtol=1e-6).N[0]
+    assert abs(got / truth - 1) < 1e-6

@@ -567,6 +567,7 @@ def _lobatto(k: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
 # leave its discretisation error in the start states. Memory per row: three states.
 
 _MODE_CODES = {"point": 0, "probe": 1, "mean": 2}
+_RICHARDSON = True
 
 
 @njit(cache=True)
@@ -704,7 +705,8 @@ def _nodes(kind, p, st, X, w, lag, mode, a, h, y_a, t, wt, out):
 
 @njit(cache=True, parallel=True)
 def _rows(kind, p, S, X, W, lag, mode, P, t, wt, rtol, periodic_rtol, max_periods,
-          min_periods, max_level, extrapolate, J, mean, res, err, periods, steps):
+          min_periods, max_level, extrapolate, richardson, J, mean, res, err, periods,
+          steps):
     R = S.shape[0]
     ns = S.shape[1]
     h0 = 2.0 * math.pi / P
@@ -725,6 +727,12 @@ def _rows(kind, p, S, X, W, lag, mode, P, t, wt, rtol, periodic_rtol, max_period
         s2 = np.empty(ns)
         hist0 = np.empty(ns)
         hist1 = np.empty(ns)
+        s3 = np.empty(ns)
+        oq = np.empty(8)
+        ot = np.empty(8)
+        r1 = np.empty(8)
+        r2 = np.empty(8)
+        rich = richardson
         n_hist = 0
         y_now = 0.0
         scale = 0.0
@@ -770,6 +778,51 @@ def _rows(kind, p, S, X, W, lag, mode, P, t, wt, rtol, periodic_rtol, max_period
                         for q in range(7):
                             acc[q] += ow[q]
                         y_now = ow[7]
+                        continue
+                    if rich:
+                        # three levels from the same start state; Richardson on the second-order
+                        # kernel: R1 from (h, h/2), R2 from (h/2, h/4); |R2 - R1| bounds R1's error
+                        s1[:] = cur
+                        _nodes(kind, p, s1, X[r], W[r], lag, mode, a, h, y_now, t, wt, ow)
+                        s2[:] = cur
+                        _nodes(kind, p, s2, X[r], W[r], lag, mode, a, 0.5 * h, y_now, t, wt, oL)
+                        _nodes(kind, p, s2, X[r], W[r], lag, mode, a + 0.5 * h, 0.5 * h, oL[7],
+                               t, wt, oR)
+                        s3[:] = cur
+                        for q in range(8):
+                            oq[q] = 0.0
+                        yq = y_now
+                        for m4 in range(4):
+                            _nodes(kind, p, s3, X[r], W[r], lag, mode, a + 0.25 * m4 * h,
+                                   0.25 * h, yq, t, wt, ot)
+                            for q in range(7):
+                                oq[q] += ot[q]
+                            yq = ot[7]
+                        nsteps += 7 * (k - 1)
+                        for q in range(7):
+                            hv = oL[q] + oR[q]
+                            r1[q] = hv + (hv - ow[q]) / 3.0
+                            r2[q] = oq[q] + (oq[q] - hv) / 3.0
+                        dre = r2[0] - r1[0]
+                        dim = r2[1] - r1[1]
+                        d = math.sqrt(dre * dre + dim * dim)
+                        if d <= tol or lev >= max_level:
+                            for q in range(7):
+                                acc[q] += r2[q]
+                            e_sum += d
+                            for i in range(ns):
+                                cur[i] = s3[i] + (s3[i] - s2[i]) / 3.0
+                            y_now = yq
+                        else:
+                            st_a[top] = a + 0.5 * h
+                            st_h[top] = 0.5 * h
+                            st_l[top] = lev + 1
+                            st_k[top] = 0
+                            st_a[top + 1] = a
+                            st_h[top + 1] = 0.5 * h
+                            st_l[top + 1] = lev + 1
+                            st_k[top + 1] = 0
+                            top += 2
                         continue
                     if st_k[top] == 1:
                         # the parent's half estimate serves as this interval's whole one
@@ -857,9 +910,10 @@ def _df_compiled(model, A, W, input, rtol, P, k, max_periods, min_periods, perio
     steps = np.zeros(n, np.int64)
     # Only models whose whole state is continuous may be extrapolated (no flags, no stacks).
     extrapolate = int(model.kind) in (kernels.LUGRE, kernels.DAHL)
+    richardson = _RICHARDSON and int(model.kind) == kernels.LUGRE
     eng(int(model.kind), np.asarray(model.kernel_params, dtype=float), S, X, W, lag, mode, P,
-        t, wt, rtol, periodic_rtol, max_periods, min_periods, max_level, extrapolate, J, mean,
-        res, err, periods, steps)
+        t, wt, rtol, periodic_rtol, max_periods, min_periods, max_level, extrapolate, richardson,
+        J, mean, res, err, periods, steps)
     total = J[:, 0::2] + 1j * J[:, 1::2]
     if input == "velocity":
         total = total * np.exp(-1j * np.asarray(HARMONICS, float)[None, :] * np.pi / 2)

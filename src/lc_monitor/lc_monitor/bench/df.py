@@ -114,7 +114,8 @@ def bench_paper() -> dict[str, Any]:
     return out
 
 
-def _lugre_radau(params: dict[str, float], A: float, omega: float) -> complex:
+def lugre_radau_df(params: dict[str, float], A: float, omega: float,
+                   rtol: float = 1e-12) -> complex:
     """LuGre's DF by scipy's Radau on the z-ODE plus the two Fourier integrals (independent)."""
     from scipy.integrate import solve_ivp
 
@@ -136,11 +137,11 @@ def _lugre_radau(params: dict[str, float], A: float, omega: float) -> complex:
     for k in range(200):
         y = np.array([z, 0.0, 0.0])
         for a, b in ((0.0, 0.25), (0.25, 0.75), (0.75, 1.0)):  # |v| has kinks at reversals
-            y = solve_ivp(rhs, ((k + a) * T, (k + b) * T), y, method="Radau", rtol=1e-12,
-                          atol=1e-16).y[:, -1]
+            y = solve_ivp(rhs, ((k + a) * T, (k + b) * T), y, method="Radau", rtol=rtol,
+                          atol=1e-4 * rtol * max(A, 1e-12)).y[:, -1]
         z = float(y[0])
         N = complex(y[1], y[2]) * omega / (np.pi * A)
-        if prev is not None and abs(N / prev - 1) < 1e-13:
+        if prev is not None and abs(N / prev - 1) < 0.1 * rtol:
             break
         prev = N
     return N
@@ -160,7 +161,7 @@ def bench_lugre() -> dict[str, Any]:
     out = _compare("lugre", params)
     ref, A = out.pop("_reference"), out.pop("_amplitudes")
     idx = [0, len(A) // 2, len(A) - 1]
-    radau = np.array([_lugre_radau(params, float(A[i]), OMEGA) for i in idx])
+    radau = np.array([lugre_radau_df(params, float(A[i]), OMEGA) for i in idx])
     out["reference_vs_radau_max_rel_error"] = float(np.max(np.abs(ref[idx] / radau - 1)))
     return out
 
