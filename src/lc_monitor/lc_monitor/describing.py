@@ -568,7 +568,6 @@ def _lobatto(k: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
 # leave its discretisation error in the start states. Memory per row: three states.
 
 _MODE_CODES = {"point": 0, "probe": 1, "mean": 2}
-_RICHARDSON = True
 
 
 @njit(cache=True)
@@ -667,17 +666,17 @@ def _nodes(kind, p, st, X, w, lag, mode, a, h, y_a, t, wt, out):
             Y += ym * dpsi
             val = Y
         else:
+            b = 0.0
+            d1 = 0.0
+            d2 = 0.0
             if lag > 0.0 and dt > SPLIT_R * lag:
-                # two held velocities: exact for F_ss(t) quadratic (see _lag_split)
                 b, d1, d2 = _lag_split(lag, dt)
-                if b > 0.0:
-                    friction_step(kind, p, st, X * math.sin(psi - b * w),
-                                  X * w * math.cos(psi - d1 * w), dt - b)
-                    v = X * w * math.cos(psi - d2 * w)
-                    y = friction_step(kind, p, st, x, v, b)
-                else:
-                    v = X * w * math.cos(psi - _lag_delay(lag, dt) * w)
-                    y = friction_step(kind, p, st, x, v, dt)
+            if b > 0.0:
+                # two held velocities: exact for F_ss(t) quadratic (see _lag_split)
+                friction_step(kind, p, st, X * math.sin(psi - b * w),
+                              X * w * math.cos(psi - d1 * w), dt - b)
+                v = X * w * math.cos(psi - d2 * w)
+                y = friction_step(kind, p, st, x, v, b)
             else:
                 dl = _lag_delay(lag, dt) * w
                 v = v_end if dl == 0.0 else X * w * math.cos(psi - dl)
@@ -733,7 +732,6 @@ def _rows(kind, p, S, X, W, lag, mode, P, t, wt, rtol, periodic_rtol, max_period
         ot = np.empty(8)
         r1 = np.empty(8)
         r2 = np.empty(8)
-        rich = richardson
         n_hist = 0
         y_now = 0.0
         scale = 0.0
@@ -780,7 +778,7 @@ def _rows(kind, p, S, X, W, lag, mode, P, t, wt, rtol, periodic_rtol, max_period
                             acc[q] += ow[q]
                         y_now = ow[7]
                         continue
-                    if rich:
+                    if richardson:
                         # three levels from the same start state; Richardson on the second-order
                         # kernel: R1 from (h, h/2), R2 from (h/2, h/4); |R2 - R1| bounds R1's error
                         s1[:] = cur
@@ -903,28 +901,23 @@ def _df_compiled(model, A, W, input, rtol, P, k, max_periods, min_periods, perio
     mode = _MODE_CODES[_value_mode(model)]
     lag = float(dict(model.params).get("tau", 0.0)) if model.name == "paper" else 0.0
     S = np.ascontiguousarray(model.initial_state(n), dtype=float).reshape(n, -1)
-    J = np.zeros((n, 6))
-    mean = np.zeros(n)
-    res = np.zeros(n)
-    err = np.zeros(n)
-    periods = np.zeros(n, np.int64)
-    steps = np.zeros(n, np.int64)
     # Only models whose whole state is continuous may be extrapolated (no flags, no stacks).
     extrapolate = int(model.kind) in (kernels.LUGRE, kernels.DAHL)
-    richardson = _RICHARDSON and int(model.kind) == kernels.LUGRE
+    # Richardson needs a second-order kernel error: LuGre's held-velocity z-step.
+    richardson = int(model.kind) == kernels.LUGRE
     # Rows cost very different amounts (small LuGre amplitudes settle over many periods) and
     # usually come sorted, while prange hands each thread one contiguous chunk: deal the rows
     # out round-robin (30 % faster for LuGre over 200 sorted amplitudes on 2 threads).
     nt = max(1, int(numba.get_num_threads()))
     order = np.concatenate([np.arange(i, n, nt) for i in range(nt)])
-    Jp, meanp, resp, errp = np.zeros((n, 6)), np.zeros(n), np.zeros(n), np.zeros(n)
-    periodsp, stepsp = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    J, mean, res, err = np.zeros((n, 6)), np.zeros(n), np.zeros(n), np.zeros(n)
+    periods, steps = np.zeros(n, np.int64), np.zeros(n, np.int64)
     eng(int(model.kind), np.asarray(model.kernel_params, dtype=float),
         np.ascontiguousarray(S[order]), np.ascontiguousarray(X[order]),
         np.ascontiguousarray(W[order]), lag, mode, P, t, wt, rtol, periodic_rtol, max_periods,
-        min_periods, max_level, extrapolate, richardson, Jp, meanp, resp, errp, periodsp, stepsp)
-    J[order], mean[order], res[order], err[order] = Jp, meanp, resp, errp
-    periods[order], steps[order] = periodsp, stepsp
+        min_periods, max_level, extrapolate, richardson, J, mean, res, err, periods, steps)
+    back = np.argsort(order)  # output row i belongs to input row order[i]
+    J, mean, res, err = J[back], mean[back], res[back], err[back]  # (periods, steps: max, sum)
     total = J[:, 0::2] + 1j * J[:, 1::2]
     if input == "velocity":
         total = total * np.exp(-1j * np.asarray(HARMONICS, float)[None, :] * np.pi / 2)

@@ -47,6 +47,18 @@ DEFAULT_DURATION = 60.0
 # Friction parameters that are integers; every other numeric value is a float for ROS typing.
 INT_KEYS: frozenset[str] = frozenset()
 
+# The PidGains fields, as the pid section names them.
+_PID_FIELDS = (
+    "p",
+    "i",
+    "d",
+    "u_clamp_min",
+    "u_clamp_max",
+    "antiwindup_strategy",
+    "tracking_time_constant",
+    "derivative_on",
+    "derivative_filter_time_constant",
+)
 # Keys each section accepts (besides plant.friction.* which the friction model validates).
 _KNOWN: dict[str, frozenset[str]] = {
     "plant": frozenset(
@@ -64,35 +76,10 @@ _KNOWN: dict[str, frozenset[str]] = {
             "publish_friction",
         }
     ),
-    "pid": frozenset(
-        {
-            "p",
-            "i",
-            "d",
-            "u_clamp_min",
-            "u_clamp_max",
-            "antiwindup_strategy",
-            "tracking_time_constant",
-            "derivative_on",
-            "derivative_filter_time_constant",
-            "setpoint",
-            "joint_name",
-        }
-    ),
+    "pid": frozenset({*_PID_FIELDS, "setpoint", "joint_name"}),
     "monitor": frozenset(),  # the monitor node owns its keys; any are passed through
     "lcsim": frozenset({"duration", "description", "linear_plant", "nonlinearity", "box"}),
 }
-_PID_FIELDS = (
-    "p",
-    "i",
-    "d",
-    "u_clamp_min",
-    "u_clamp_max",
-    "antiwindup_strategy",
-    "tracking_time_constant",
-    "derivative_on",
-    "derivative_filter_time_constant",
-)
 
 
 def config_dir() -> Path:
