@@ -142,6 +142,42 @@ def test_bad_elements():
     assert set(ELEMENT_NAMES) >= {"relay", "saturation", "backlash", "coulomb"}
 
 
+@pytest.mark.parametrize("input", ["position", "velocity"])
+@pytest.mark.parametrize("omega", [0.1, 3.0])
+def test_lugre_fixed_point_matches_stepping_to_periodicity(input, omega):
+    # the affine fixed point over half a period (auto) against the general engine that steps
+    # the model period by period until it repeats (second method); harmonics 3 and 5 too
+    from friction_plant.models import make_model
+
+    m = make_model("lugre", sigma2=0.5)
+    A = np.geomspace(1e-4, 0.3, 7)
+    fast = numerical_df(m, A, omega, input=input, rtol=1e-6)
+    slow = numerical_df(m, A, omega, input=input, rtol=1e-10, method="step")
+    assert np.max(np.abs(fast.N / slow.N - 1)) < 1e-6
+    c1 = np.abs(slow.harmonics[:, :1])
+    assert np.max(np.abs(fast.harmonics - slow.harmonics) / c1) < 1e-5
+    assert fast.periodic.all() and fast.periods == 0 and np.all(fast.mean == 0.0)
+    assert np.all(fast.error < 1e-6)
+
+
+def test_lugre_fast_reversal_is_resolved():
+    # X w = 2.5 m/s: the Stribeck rise sits within 0.004 rad of the reversal, narrower than any
+    # initial panel's first node; without the graded edges this was off by 1e-4 (Radau: truth)
+    from friction_plant.models import make_model
+    from lc_monitor.bench.df import lugre_radau_df
+    from lc_monitor.scenario import load_scenario
+
+    params = dict(load_scenario("paper-lugre").friction_params)
+    truth = lugre_radau_df(params, 0.5, 5.0, rtol=1e-10)
+    got = numerical_df(make_model("lugre", **params), [0.5], 5.0, rtol=1e-6).N[0]
+    assert abs(got / truth - 1) < 1e-6
+
+
+def test_bad_method():
+    with pytest.raises(ValueError, match="method='fast'"):
+        numerical_df(make_element("relay"), [1.0], method="fast")
+
+
 @pytest.mark.parametrize("A", [2e-3, 0.07])
 def test_lugre_numerical_df_matches_radau(A):
     # LuGre's z-ODE solved by scipy's Radau (rtol 1e-9) with the Fourier integrals: a second,

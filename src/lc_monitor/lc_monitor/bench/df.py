@@ -9,10 +9,12 @@ parameters) over 200 amplitudes at one frequency, in the same run:
   warm-up cycle at the smallest amplitude, state carried from one amplitude to the next) on the
   same friction model wrapped as a ``DescribingFunctionNonlinearity`` (one ``step`` per sample,
   velocity from the sample spacing);
-* the reference: ours at ``rtol = 1e-10`` with 128 panels (self-convergence), itself checked
-  against independent truths at a few amplitudes: for LuGre, scipy's Radau (``rtol = 1e-12``,
-  split at the reversals); for the paper model, :func:`lc_monitor.paper_df.event_driven` (branch
-  as a function of x, located saturation, Radau on the lag), and with tau = 0 the closed form.
+* the reference: the stepping engine (``method="step"``) at ``rtol = 1e-10`` with 128 panels,
+  itself checked against independent truths at a few amplitudes: for LuGre, scipy's Radau
+  (``rtol = 1e-12``, split at the reversals); for the paper model,
+  :func:`lc_monitor.paper_df.event_driven` (branch as a function of x, located saturation, Radau
+  on the lag), and with tau = 0 the closed form. For LuGre the timed run uses the default
+  ``method="auto"`` (the affine fixed point), so the reference is a second method.
 
 Reported: times, worst relative errors against the reference, and ``ratio`` = python-control's
 time / ours, target >= 20 with our error <= 1e-6.
@@ -65,7 +67,7 @@ def _compare(name: str, params: dict[str, float]) -> dict[str, Any]:
     A = np.geomspace(2e-4, 0.5, N_AMPLITUDES)
     numerical_df(model, A[:2], OMEGA)  # compile outside the timing
     t0 = time.perf_counter()
-    ref = numerical_df(model, A, OMEGA, rtol=1e-10, panels=128).N
+    ref = numerical_df(model, A, OMEGA, rtol=1e-10, panels=128, method="step").N
     t_ref = time.perf_counter() - t0
     t0 = time.perf_counter()
     ours = numerical_df(model, A, OMEGA, rtol=TARGET_ERROR).N
