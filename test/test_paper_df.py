@@ -26,12 +26,14 @@ def test_closed_form_idealised_vs_numerical():
     assert np.max(np.abs(n / c - 1)) < 1e-6
 
 
+@pytest.mark.parametrize("method", ["auto", "step"])
 @pytest.mark.parametrize("w", [0.3927, 2.35])
-def test_closed_form_full_model_vs_numerical(w):
+def test_closed_form_full_model_vs_numerical(w, method):
+    # both numerical methods: events and quadrature (auto, where it saturates) and stepping
     from lc_monitor.describing import numerical_df
 
     p = dict(P.PAPER_PARAMS, tau=0.0)
-    n = numerical_df(_model(**p), A_BOTH, w).N
+    n = numerical_df(_model(**p), A_BOTH, w, method=method).N
     c = P.closed_form(A_BOTH, w, F_s=p["F_s"], F_c=p["F_c"], Z_b=p["Z_b"], v_s=p["v_s"],
                       sigma=p["sigma"])
     assert np.max(np.abs(n / c - 1)) < 1e-6
@@ -113,8 +115,37 @@ def test_bad_inputs():
 
 
 
+@pytest.mark.parametrize("input", ["position", "velocity"])
+def test_events_and_quadrature_match_stepping(input):
+    # auto (events + quadrature where the cycle saturates, stepping below) against the stepping
+    # engine over amplitudes on both sides of Z_b; harmonics 3, 5 and the mean too
+    from lc_monitor.describing import numerical_df
+
+    m = _model(**P.PAPER_PARAMS)
+    A = A_BOTH * (0.4 if input == "velocity" else 1.0)
+    fast = numerical_df(m, A, 0.4, input=input, rtol=1e-7)
+    slow = numerical_df(m, A, 0.4, input=input, rtol=1e-10, method="step")
+    assert np.max(np.abs(fast.N / slow.N - 1)) < 1e-7
+    c1 = np.abs(slow.harmonics[:, :1])
+    assert np.max(np.abs(fast.harmonics - slow.harmonics) / c1) < 1e-7
+    assert np.max(np.abs(fast.mean - slow.mean)) < 1e-9 and fast.periodic.all()
+
+
+def test_events_and_quadrature_at_a_slow_lag():
+    # w tau = 0.5: the lag does not forget within a stroke, so the fixed point in the reversal
+    # force carries e^-S terms; event_driven (Radau on the lag) is the truth
+    from lc_monitor.describing import numerical_df
+
+    p = dict(P.PAPER_PARAMS, tau=0.5)
+    truth = P.event_driven(0.0034, 1.0, **{k: p[k] for k in ("F_s", "F_c", "Z_b", "v_s",
+                                                            "sigma", "tau")})
+    got = numerical_df(_model(**p), [0.0034], 1.0, rtol=1e-8).N[0]
+    assert abs(got / truth - 1) < 1e-10
+
+
+@pytest.mark.parametrize("method", ["auto", "step"])
 @pytest.mark.parametrize("A", [0.02, 0.2])
-def test_numerical_df_with_lag_matches_event_driven_solution(A):
+def test_numerical_df_with_lag_matches_event_driven_solution(A, method):
     # tau > 0 has no closed form: an independent event-driven solution is the truth
     from friction_plant.models import make_model
     from lc_monitor.describing import numerical_df
@@ -123,7 +154,7 @@ def test_numerical_df_with_lag_matches_event_driven_solution(A):
     assert p["tau"] > 0
     truth = P.event_driven(A, 0.4, **{k: p[k] for k in ("F_s", "F_c", "Z_b", "v_s", "sigma",
                                                           "tau")})
-    got = numerical_df(make_model("paper", **p), [A], 0.4, rtol=1e-8).N[0]
+    got = numerical_df(make_model("paper", **p), [A], 0.4, rtol=1e-8, method=method).N[0]
     assert abs(got / truth - 1) < 1e-8
 
 

@@ -49,6 +49,13 @@ is integrated (Radau IIA collocation, order 5 and L-stable, with step doubling; 
 ``z(0)`` is carried through as ``z = p + q z(0)``). ``sigma1 z'`` enters the fundamental by parts
 as ``jn sigma1 w ∫ z e^{-jn psi}``, so the stiff ``z'`` is never differentiated numerically.
 ``method="step"`` steps LuGre like every other model: the two agree to the tolerance (tested).
+
+The paper model has one too where it saturates (:mod:`lc_monitor.df_paper`): its pre-slide branch
+is an explicit function of ``x``, the saturation point follows from the reversal force, and the
+gross-sliding lag is linear, so the half cycle is quadrature of known functions plus a fixed
+point in the reversal force. It agrees with :func:`lc_monitor.paper_df.event_driven` to 1e-12,
+where the stepping engine, whose held-velocity lag steps see ``w tau`` only through the step
+rules, drifts to 1e-4 at ``w tau = 0.4``.
 """
 
 from __future__ import annotations
@@ -484,10 +491,12 @@ def numerical_df(
         Bound on the stacked (amplitude, panel) rows of one refinement level (memory bound).
     method
         ``"auto"``: LuGre's periodic orbit is solved as the fixed point of its affine half-period
-        map (see the module docstring; ``nodes``, ``max_periods``, ``min_periods`` and
-        ``periodic_rtol`` do not apply, ``periods`` is 0); every other model is stepped.
+        map, and the paper model's, where it saturates, by events and quadrature
+        (:mod:`lc_monitor.df_paper`); both use the half-wave symmetry, ``nodes``,
+        ``max_periods``, ``min_periods`` do not apply to them and they count as 0 periods
+        stepped. Every other model (and the paper model below saturation) is stepped.
         ``"step"``: every model is stepped period by period until it repeats (the general engine,
-        a second method for LuGre).
+        a second method for both).
 
     Returns
     -------
@@ -1133,17 +1142,32 @@ def _df_compiled(model, A, W, input, rtol, P, k, max_periods, min_periods, perio
     J, mean, res, err = np.zeros((n, 6)), np.zeros(n), np.zeros(n), np.zeros(n)
     periods, steps = np.zeros(n, np.int64), np.zeros(n, np.int64)
     kp = np.asarray(model.kernel_params, dtype=float)
+    Xo, Wo, So = (np.ascontiguousarray(v[order]) for v in (X, W, S))
+    step_rows = np.arange(n)
     if method == "auto" and int(model.kind) == kernels.LUGRE:
         # the fixed point of the affine half-period map: nothing stepped before it (periods 0),
         # the mean is 0 by symmetry, the residual is that of the solved fixed point
-        _lugre_rows(kp, np.ascontiguousarray(X[order]), np.ascontiguousarray(W[order]), P,
-                    rtol, max_level, J, res, err, steps)
+        _lugre_rows(kp, Xo, Wo, P, rtol, max_level, J, res, err, steps)
         periodic_rtol = max(periodic_rtol, 1e-12)
-    else:
-        eng(int(model.kind), kp, np.ascontiguousarray(S[order]), np.ascontiguousarray(X[order]),
-            np.ascontiguousarray(W[order]), lag, mode, P, t, wt, rtol, periodic_rtol,
-            max_periods, min_periods, max_level, extrapolate, richardson, J, mean, res, err,
-            periods, steps)
+        step_rows = step_rows[:0]
+    elif method == "auto" and int(model.kind) == kernels.PAPER:
+        # saturating amplitudes by events and quadrature (lc_monitor.df_paper); the others,
+        # whose steady loop depends on the start, are stepped from the virgin state
+        from lc_monitor.df_paper import paper_rows
+
+        ok = np.zeros(n, np.int64)
+        paper_rows(kp, Xo, Wo, P, rtol, J, res, err, ok, steps)
+        step_rows = np.nonzero(ok == 0)[0]
+    if step_rows.size:
+        Js, ms, rs, es = (np.zeros((step_rows.size, 6)), np.zeros(step_rows.size),
+                          np.zeros(step_rows.size), np.zeros(step_rows.size))
+        ps, ss = np.zeros(step_rows.size, np.int64), np.zeros(step_rows.size, np.int64)
+        eng(int(model.kind), kp, np.ascontiguousarray(So[step_rows]),
+            np.ascontiguousarray(Xo[step_rows]), np.ascontiguousarray(Wo[step_rows]), lag,
+            mode, P, t, wt, rtol, periodic_rtol, max_periods, min_periods, max_level,
+            extrapolate, richardson, Js, ms, rs, es, ps, ss)
+        J[step_rows], mean[step_rows], res[step_rows], err[step_rows] = Js, ms, rs, es
+        periods[step_rows], steps[step_rows] = ps, ss
     back = np.argsort(order)  # output row i belongs to input row order[i]
     J, mean, res, err = J[back], mean[back], res[back], err[back]  # (periods, steps: max, sum)
     total = J[:, 0::2] + 1j * J[:, 1::2]
