@@ -62,7 +62,10 @@ Example
 from __future__ import annotations
 
 import math
+import os
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -146,7 +149,7 @@ def _substep(kind, p, brk, g, fs, y, c, h):
     return u
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # nogil: the Jacobian's columns run on threads
 def _run(kind, p, brk, g, fs, y, c, h, nmax, level, min_steps, dec, xs, fs_prev, y_prev, c_prev):
     """Integrate up to ``nmax`` substeps; stop at the first upward crossing of ``level`` after
     ``min_steps`` (``level`` NaN: never stop). Returns
@@ -423,6 +426,7 @@ class _ReturnMap:
         self.t_guess = t_guess
         self.layout = _layout(loop, template)
         self.evaluations = 0
+        self._count = threading.Lock()  # the Jacobian calls this from threads
         # Events snap to substep boundaries, so P of a model with discrete memory has jumps of
         # ~1e-7 of the scales: difference over steps much larger than that (for the paper model
         # the dominant multiplier is 0.12 / 0.076 / 0.054 / 0.050 with steps 1e-5 / 1e-4 / 1e-3 /
@@ -459,7 +463,8 @@ class _ReturnMap:
 
     def __call__(self, q: NDArray[np.float64], *, record_every: float = 0.0) -> dict[str, Any]:
         """One period from the section state ``q``: the next crossing ``P(q)`` and orbit stats."""
-        self.evaluations += 1
+        with self._count:
+            self.evaluations += 1
         st = self.unpack(q)
         start = st.copy()
         res = self.loop.run(
@@ -809,13 +814,26 @@ def _jacobian(pmap: _ReturnMap, q, base) -> tuple[NDArray[np.float64], bool]:
     n = q.size
     J = np.empty((n, n))
     crossed = False
+    steps = [pmap.fd_step * pmap.layout.scales[j] for j in range(n)]
+
+    def column(j: int, trial: float) -> dict[str, Any]:
+        dq = np.zeros(n)
+        dq[j] = trial
+        return pmap(q + dq)
+
+    # the first trial of every column at once (independent periods; the integrator releases the
+    # GIL): on 2 cores the three columns of a LuGre loop cost two periods of wall time
+    workers = min(n, os.cpu_count() or 1)
+    if workers > 1:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            first = list(pool.map(column, range(n), steps))
+    else:
+        first = [column(j, steps[j]) for j in range(n)]
     for j in range(n):
         ok = False
-        h = pmap.fd_step * pmap.layout.scales[j]
-        for trial in (h, -h, 0.1 * h, -0.1 * h):
-            dq = np.zeros(n)
-            dq[j] = trial
-            r = pmap(q + dq)
+        h = steps[j]
+        for k, trial in enumerate((h, -h, 0.1 * h, -0.1 * h)):
+            r = first[j] if k == 0 else column(j, trial)
             J[:, j] = (r["q"] - base["q"]) / trial
             if r["events"] == base["events"] and r["discrete_ok"]:
                 ok = True

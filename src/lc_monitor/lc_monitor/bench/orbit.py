@@ -2,7 +2,8 @@
 accuracy.
 
 For each hunting scenario the shooting method (:func:`lc_monitor.orbit.find_orbit`, best of two
-runs, no waveform recording, as ``lcsim orbit`` runs it) is timed. The competitor is the same
+runs, no waveform recording, Newton's ``tol`` = ``EPS`` = 1e-6, the accuracy the simulation is
+held to; ``lcsim orbit`` defaults to 1e-9) is timed. The competitor is the same
 compiled continuous closed loop run forward from the scenario's initial state
 (:func:`lc_monitor.orbit.simulate_continuous`, per-cycle statistics in O(1) memory): we find the
 first cycle from which every later cycle's period and amplitude lie within ``eps`` of the orbit's,
@@ -11,6 +12,18 @@ cost is linear in simulated time). This is an *oracle* stopping rule that favour
 (a user without the orbit would need at least one more cycle to see the agreement). ``eps`` is
 the orbit's own accuracy (1e-6, or its residual if larger) and, separately, the 0.1 % acceptance
 level. Besides wall times the simulated seconds are reported (machine-independent cost).
+
+A user without the orbit needs a stopping rule they can apply: ``detected`` stops at the end of
+the first cycle whose period and amplitude agree with the previous cycle's to ``eps`` (the
+detector's rule), and is reported next to the oracle (it can stop early on a slowly converging
+run, so its error against the orbit is reported too).
+
+The shipped hunting scenarios are superstable (max |mu| = 4e-4 .. 5e-2: sticking collapses the
+state), so a simulation settles within a few periods and shooting, which spends three periods on
+the Jacobian that gives the multipliers, is at best at parity. ``canudas1995-i17.5`` moves the
+integral gain towards the linear loop's stability limit (``i < p d / m = 18``), where the cycle
+attracts slowly (|mu| ~ 0.8): that is where simulating to steady state is expensive and
+shooting is not.
 """
 
 from __future__ import annotations
@@ -23,7 +36,9 @@ from typing import Any
 import numpy as np
 
 TARGET_RATIO = 1.0
+EPS = 1e-6  # the accuracy both are asked for: Newton's tol, the simulation's cycle agreement
 SCENARIOS = ("paper-lugre", "canudas1995", "paper")
+SLOW = ("canudas1995", ["pid.i=17.5"])  # near the linear stability limit: a slowly attracting cycle
 
 
 def _time_to_accuracy(run: Any, period: float, amplitude: float, eps: float) -> float | None:
@@ -39,26 +54,41 @@ def _time_to_accuracy(run: Any, period: float, amplitude: float, eps: float) -> 
     return float(run.crossing_times[first + 1])
 
 
-def _case(name: str) -> dict[str, Any]:
+def _time_detected(run: Any, eps: float) -> tuple[float, int] | None:
+    """Simulated time at the end of the first cycle that agrees with the previous one to eps,
+    and that cycle's index (the rule a user without the orbit can apply)."""
+    T = run.periods
+    A = run.amplitudes
+    same = (np.abs(T[1:] / T[:-1] - 1) <= eps) & (np.abs(A[1:] / A[:-1] - 1) <= eps)
+    hits = np.nonzero(same)[0]
+    if hits.size == 0:
+        return None
+    k = int(hits[0] + 1)
+    return float(run.crossing_times[k + 1]), k
+
+
+def _case(name: str, sets: list[str] | None = None, label: str | None = None,
+          min_duration: float = 400.0) -> dict[str, Any]:
     from lc_monitor.orbit import find_orbit, simulate_continuous
     from lc_monitor.scenario import load_scenario
 
-    sc = load_scenario(name)
+    sc = load_scenario(name, sets or [])
+    name = label or name
     walls = []
     orb = None
     for _ in range(2):
         t0 = time.perf_counter()
-        orb = find_orbit(sc, waveform_points=0)
+        orb = find_orbit(sc, waveform_points=0, tol=EPS)
         walls.append(time.perf_counter() - t0)
     assert orb is not None
     if not orb.found:
         return {"name": f"orbit_vs_simulation_{name}", "error": f"no orbit: {orb.reason}"}
     t_orbit = min(walls)
     sim_orbit = orb.start_time + orb.evaluations * orb.period
-    duration = max(sc.duration, 400.0)
+    duration = max(sc.duration, min_duration)
     run = simulate_continuous(sc, duration, orb.section_level, keep=4096)
     per_s = run.wall_time / duration
-    eps_orbit = max(1e-6, orb.residual)
+    eps_orbit = max(EPS, orb.residual)
     out: dict[str, Any] = {
         "name": f"orbit_vs_simulation_{name}",
         "target": f"lcsim orbit at least {TARGET_RATIO:g}x cheaper than simulating the same "
@@ -82,6 +112,14 @@ def _case(name: str) -> dict[str, Any]:
         out[f"ratio_{label}"] = wall / t_orbit
         if label == "same_accuracy":
             ratio = wall / t_orbit
+    det = _time_detected(run, eps_orbit)
+    if det is not None:
+        t_det, k = det
+        out["sim_detected_simulated_s"] = t_det
+        out["sim_detected_s"] = t_det * per_s
+        out["ratio_detected"] = t_det * per_s / t_orbit
+        out["sim_detected_rel_error"] = float(max(abs(run.periods[k] / orb.period - 1),
+                                                  abs(run.amplitudes[k] / orb.amplitude - 1)))
     out["ratio"] = ratio
     out["met"] = bool(ratio >= TARGET_RATIO) if math.isfinite(ratio) else False
     return out
@@ -102,8 +140,15 @@ def orbit_vs_simulation_paper() -> dict[str, Any]:
     return _case("paper")
 
 
+def orbit_vs_simulation_slow_cycle() -> dict[str, Any]:
+    """canudas1995 with i = 17.5 (near the linear stability limit): a slowly attracting cycle."""
+    name, sets = SLOW
+    return _case(name, sets, label="canudas1995-i17.5", min_duration=4000.0)
+
+
 BENCHMARKS: list[Callable[[], dict[str, Any]]] = [
     orbit_vs_simulation_paper_lugre,
     orbit_vs_simulation_canudas1995,
     orbit_vs_simulation_paper,
+    orbit_vs_simulation_slow_cycle,
 ]
