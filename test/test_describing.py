@@ -7,6 +7,7 @@ import pytest
 
 from lc_monitor.describing import (
     ELEMENT_NAMES,
+    df_backlash,
     df_coulomb,
     make_element,
     numerical_df,
@@ -171,6 +172,33 @@ def test_lugre_fast_reversal_is_resolved():
     truth = lugre_radau_df(params, 0.5, 5.0, rtol=1e-10)
     got = numerical_df(make_model("lugre", **params), [0.5], 5.0, rtol=1e-6).N[0]
     assert abs(got / truth - 1) < 1e-6
+
+
+@pytest.mark.parametrize("omega", [1.0, 10.0])
+def test_gms_all_sticking_is_its_spring_and_dampers(omega):
+    # below the smallest slip displacement every element sticks: GMS is the linear spring
+    # sum k_i = sigma0 with the damping sigma1 (sum of sigma1_i) and sigma2 in parallel
+    from friction_plant.models import make_model
+
+    m = make_model("gms")
+    p = m.params
+    got = numerical_df(m, [1e-6], omega, rtol=1e-9).N[0]
+    want = p["sigma0"] + 1j * omega * (p["sigma1"] + p["sigma2"])
+    assert abs(got / want - 1) < 1e-9
+
+
+def test_gms_single_element_is_the_jenkins_element():
+    # one element, flat Stribeck curve, instant slip: the elastic-perfectly-plastic (Jenkins)
+    # element F = k (x - b(x)), b a backlash of width 2 F_c / k: N = k (1 - N_backlash)
+    from friction_plant.models import make_model
+
+    k, F_c = 3e4, 1.0
+    g = make_model("gms", N=1, k_0=k, alpha_0=1.0, F_c=F_c, F_s=F_c, C=1e9, sigma1=0.0,
+                   sigma2=0.0)
+    A = np.geomspace(2e-5, 1e-2, 7)
+    got = numerical_df(g, A, 1.0, rtol=1e-7).N
+    want = k * (1.0 - df_backlash(A, width=2.0 * F_c / k))
+    assert np.max(np.abs(got / want - 1)) < 1e-6
 
 
 def test_bad_method():

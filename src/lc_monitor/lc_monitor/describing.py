@@ -70,6 +70,7 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import ArrayLike, NDArray
 
+from friction_plant.kernels import GMS as _GMS_KIND
 from friction_plant.kernels import friction_step, stribeck_curve
 
 Input = Literal["position", "velocity"]
@@ -705,6 +706,11 @@ def _nodes(kind, p, st, X, w, lag, mode, a, h, y_a, t, wt, out):
                               X * w * math.cos(psi - d1 * w), dt - b)
                 v = X * w * math.cos(psi - d2 * w)
                 y = friction_step(kind, p, st, x, v, b)
+            elif kind == _GMS_KIND:
+                # GMS integrates k v dt while sticking: the chord velocity dx/dt makes that k dx
+                # exactly (the end value was first order: cost ~ 1/rtol)
+                v = 2.0 * X * math.cos(psi - 0.5 * dpsi) * math.sin(0.5 * dpsi) / dt
+                y = friction_step(kind, p, st, x, v, dt)
             else:
                 dl = _lag_delay(lag, dt) * w
                 v = v_end if dl == 0.0 else X * w * math.cos(psi - dl)
@@ -1171,6 +1177,14 @@ def _df_compiled(model, A, W, input, rtol, P, k, max_periods, min_periods, perio
     back = np.argsort(order)  # output row i belongs to input row order[i]
     J, mean, res, err = J[back], mean[back], res[back], err[back]  # (periods, steps: max, sum)
     total = J[:, 0::2] + 1j * J[:, 1::2]
+    if int(model.kind) == kernels.GMS:
+        # GMS's damping sum_i sigma1_i z_i' = damp sum_i F_i' does not act back on the element
+        # forces, so over a period it adds exactly jn w damp times the harmonics of sum_i F_i
+        # (by parts); the probe read sum_i F_i + sigma2 v
+        visc = np.zeros_like(total)
+        visc[:, 0] = kp[5] * X * W * np.pi
+        hn = np.asarray(HARMONICS, float)[None, :]
+        total = (total - visc) * (1.0 + 1j * hn * W[:, None] * kp[7]) + visc
     if input == "velocity":
         total = total * np.exp(-1j * np.asarray(HARMONICS, float)[None, :] * np.pi / 2)
     Hn = total * (1j / np.pi)
@@ -1181,9 +1195,10 @@ def _df_compiled(model, A, W, input, rtol, P, k, max_periods, min_periods, perio
 def _value_mode(model: Any) -> str:
     """How to read the element's output at a node: ``point`` (``step`` returns the value at the
     end of the step: our :class:`Element`), ``probe`` (``step`` returns the mean over the step, and
-    a zero-length step returns the force held in the state: Coulomb/Stribeck/Karnopp, Dahl, GMS,
-    paper) or ``mean`` (only the step mean is exact: LuGre, whose zero-length step omits
-    ``sigma1 z'``; the primitive of the force is integrated instead, see :func:`_df_group`)."""
+    a zero-length step returns the force held in the state: Coulomb/Stribeck/Karnopp, Dahl, GMS
+    (without its damping, added exactly afterwards, see :func:`_df_compiled`), paper) or ``mean``
+    (only the step mean is exact: LuGre, whose zero-length step omits ``sigma1 z'``; the
+    primitive of the force is integrated instead, see :func:`_df_group`)."""
     mode = getattr(model, "df_value_mode", None)
     if mode is not None:
         return str(mode)
