@@ -44,13 +44,16 @@ of them lie inside the unit circle.
 Cost (measured, bench/orbit.py)
 -------------------------------
 Newton starts from the stick-slip map's prediction (:mod:`lc_monitor.harmonic`), so no start-up
-simulation is needed for LuGre and paper models; a converged orbit then costs about 7 (LuGre) to
-12 (paper) integrated periods, three of them for the Jacobian that gives the multipliers. Hunting
-orbits are *strongly* attracting (sticking collapses the state: max |mu| = 4e-4 .. 5e-2 for the
-shipped scenarios), so a forward simulation from rest also settles to 1e-6 within ~4 periods:
-shooting is then not cheaper (ratio 0.4-0.8 against an oracle-stopped simulation); what it adds
-is the multipliers, a residual-certified period/amplitude, and orbits a simulation cannot reach
-(unstable ones, or slowly attracting ones near a bifurcation).
+simulation is needed for LuGre and paper models; at ``tol = 1e-6`` a converged orbit then costs
+about 6 (LuGre) to 10 (paper) integrated periods, three of them for the Jacobian that gives the
+multipliers (its columns run on threads: two periods of wall time on 2 cores). Hunting orbits
+are *strongly* attracting (sticking collapses the state: max |mu| = 4e-4 .. 5e-2 for the shipped
+scenarios), so a forward simulation from rest also settles to 1e-6 within ~4 periods: shooting
+is then not cheaper (ratio 0.7 against an oracle-stopped simulation, 0.85 against stopping when
+two cycles agree). Where the cycle attracts slowly it is: ``canudas1995`` with ``i = 17.5``
+(|mu| = 0.73) costs the simulation 320 s of simulated time to 1e-6, the orbit 89 s (3.6x in
+wall time). What shooting adds in every case is the multipliers, a residual-certified
+period/amplitude, and orbits a simulation cannot reach (unstable ones).
 
 Example
 -------
