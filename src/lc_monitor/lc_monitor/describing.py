@@ -434,7 +434,8 @@ class DFResult:
     error: NDArray[np.float64]
     """Quadrature error estimate of ``N`` (relative, conservative)."""
     steps: int
-    """Batched ``step`` calls made."""
+    """Work done: ``step`` calls of the stepping engine, plus stage (LuGre) or integrand (paper
+    model) evaluations of the solved routes."""
 
     @property
     def harmonic_ratio(self) -> NDArray[np.float64]:
