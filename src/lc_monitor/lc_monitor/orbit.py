@@ -46,14 +46,15 @@ Cost (measured, bench/orbit.py)
 Newton starts from the stick-slip map's prediction (:mod:`lc_monitor.harmonic`), so no start-up
 simulation is needed for LuGre and paper models; at ``tol = 1e-6`` a converged orbit then costs
 about 6 (LuGre) to 10 (paper) integrated periods, three of them for the Jacobian that gives the
-multipliers (its columns run on threads: two periods of wall time on 2 cores). Hunting orbits
-are *strongly* attracting (sticking collapses the state: max |mu| = 4e-4 .. 5e-2 for the shipped
-scenarios), so a forward simulation from rest also settles to 1e-6 within ~4 periods: shooting
-is then not cheaper (ratio 0.7 against an oracle-stopped simulation, 0.85 against stopping when
-two cycles agree). Where the cycle attracts slowly it is: ``canudas1995`` with ``i = 17.5``
-(|mu| = 0.73) costs the simulation 320 s of simulated time to 1e-6, the orbit 89 s (3.6x in
-wall time). What shooting adds in every case is the multipliers, a residual-certified
-period/amplitude, and orbits a simulation cannot reach (unstable ones).
+multipliers (its columns run on threads, the first one alongside each plain iteration, so on 2
+cores they add one period of wall time). Hunting orbits are *strongly* attracting (sticking
+collapses the state: max |mu| = 4e-4 .. 5e-2 for the shipped scenarios), so a forward simulation
+from rest also settles to 1e-6 within ~4 periods: shooting is then not cheaper (ratio 0.8
+against an oracle-stopped simulation, 1.0 against stopping when two cycles agree). Where the
+cycle attracts slowly it is: ``canudas1995`` with ``i = 17.5`` (|mu| = 0.73) costs the
+simulation 320 s of simulated time to 1e-6, the orbit 95 s (3.7x in wall time). What shooting
+adds in every case is the multipliers, a residual-certified period/amplitude, and orbits a
+simulation cannot reach (unstable ones).
 
 Example
 -------
@@ -813,30 +814,41 @@ def find_orbit(
     )
 
 
-def _jacobian(pmap: _ReturnMap, q, base) -> tuple[NDArray[np.float64], bool]:
+def _column(pmap: _ReturnMap, q, j: int, trial: float) -> dict[str, Any]:
+    dq = np.zeros(q.size)
+    dq[j] = trial
+    return pmap(q + dq)
+
+
+def _first_step(pmap: _ReturnMap, j: int) -> float:
+    return float(pmap.fd_step * pmap.layout.scales[j])
+
+
+_WORKERS = max(1, min(4, os.cpu_count() or 1))
+
+
+def _jacobian(pmap: _ReturnMap, q, base,
+              first0: dict[str, Any] | None = None) -> tuple[NDArray[np.float64], bool]:
+    """Forward-difference Jacobian of the return map at ``q`` (``first0``: column 0's first
+    trial, if it was already run alongside ``P(q)``)."""
     n = q.size
     J = np.empty((n, n))
     crossed = False
-    steps = [pmap.fd_step * pmap.layout.scales[j] for j in range(n)]
-
-    def column(j: int, trial: float) -> dict[str, Any]:
-        dq = np.zeros(n)
-        dq[j] = trial
-        return pmap(q + dq)
-
+    steps = [_first_step(pmap, j) for j in range(n)]
+    todo = list(range(1 if first0 is not None else 0, n))
     # the first trial of every column at once (independent periods; the integrator releases the
     # GIL): on 2 cores the three columns of a LuGre loop cost two periods of wall time
-    workers = min(n, os.cpu_count() or 1)
-    if workers > 1:
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            first = list(pool.map(column, range(n), steps))
+    if _WORKERS > 1 and len(todo) > 1:
+        with ThreadPoolExecutor(max_workers=_WORKERS) as pool:
+            runs = list(pool.map(lambda j: _column(pmap, q, j, steps[j]), todo))
     else:
-        first = [column(j, steps[j]) for j in range(n)]
+        runs = [_column(pmap, q, j, steps[j]) for j in todo]
+    first = ([first0] if first0 is not None else []) + runs
     for j in range(n):
         ok = False
         h = steps[j]
         for k, trial in enumerate((h, -h, 0.1 * h, -0.1 * h)):
-            r = first[j] if k == 0 else column(j, trial)
+            r = first[j] if k == 0 else _column(pmap, q, j, trial)
             J[:, j] = (r["q"] - base["q"]) / trial
             if r["events"] == base["events"] and r["discrete_ok"]:
                 ok = True
@@ -855,20 +867,33 @@ def _newton(
     resid = float(np.max(np.abs(base["q"] - q) / scales))
     it = 0
     # Hunting orbits are strongly contracting (sticking collapses the state): plain iteration
-    # q <- P(q) costs one period and converges while it gains > 20x per step.
-    while resid > tol and it < max_it:
-        qn = base["q"]
-        rn = pmap(qn)
-        rn_res = float(np.max(np.abs(rn["q"] - qn) / scales))
-        if rn_res > 0.05 * resid:
-            if rn_res < resid:
-                q, base, resid = qn, rn, rn_res
-            break
-        q, base, resid = qn, rn, rn_res
-        it += 1
+    # q <- P(q) costs one period and converges while it gains > 20x per step. The Jacobian's
+    # first column at the new point runs alongside on a second core, so when that point is the
+    # answer, the multipliers need one period of wall time fewer.
+    col0 = None
+    pool = ThreadPoolExecutor(max_workers=2) if _WORKERS > 1 else None
+    try:
+        while resid > tol and it < max_it:
+            qn = base["q"]
+            spec = pool.submit(_column, pmap, qn, 0, _first_step(pmap, 0)) if pool else None
+            rn = pmap(qn)
+            try:
+                c0 = spec.result() if spec is not None else None
+            except _NoReturn:
+                c0 = None
+            rn_res = float(np.max(np.abs(rn["q"] - qn) / scales))
+            if rn_res > 0.05 * resid:
+                if rn_res < resid:
+                    q, base, resid, col0 = qn, rn, rn_res, c0
+                break
+            q, base, resid, col0 = qn, rn, rn_res, c0
+            it += 1
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True)
     history = [resid]
     if resid <= tol:
-        J, crossed = _jacobian(pmap, q, base)
+        J, crossed = _jacobian(pmap, q, base, col0)
         return q, {"final": base, "jacobian": J, "iterations": it, "residual": resid,
                    "switch_crossed": crossed}
     J, crossed = _jacobian(pmap, q, base)
