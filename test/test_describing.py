@@ -161,6 +161,22 @@ def test_lugre_fixed_point_matches_stepping_to_periodicity(input, omega):
     assert np.all(fast.error < 1e-6)
 
 
+@pytest.mark.parametrize("omega", [0.1, 10.0])
+def test_lugre_small_amplitude_is_its_linear_pre_slide(omega):
+    # A -> 0: z = x to first order, so N -> sigma0 + jw (sigma1 + sigma2), off by O(sigma0 A/F_s)
+    # (the |v| z term); the deviation is below that bound and linear in A. Small amplitudes
+    # contract slowly (exp(-4 sigma0 A/g) per period): the fixed point has no settling to do.
+    from friction_plant.models import make_model
+
+    m = make_model("lugre")
+    p = m.params
+    want = p["sigma0"] + 1j * omega * (p["sigma1"] + p["sigma2"])
+    A = np.array([1e-9, 1e-10])
+    dev = np.abs(numerical_df(m, A, omega, rtol=1e-10).N / want - 1)
+    assert np.all(dev < p["sigma0"] * A / p["F_s"])
+    assert 9.0 < dev[0] / dev[1] < 11.0
+
+
 def test_lugre_fast_reversal_is_resolved():
     # X w = 2.5 m/s: the Stribeck rise sits within 0.004 rad of the reversal, narrower than any
     # initial panel's first node; without the graded edges this was off by 1e-4 (Radau: truth)
