@@ -1046,12 +1046,13 @@ def _lugre_rows(p, X, W, P, rtol, max_level, J, res, err, steps):
         ne = ed.shape[0] - 1
         nmap = 0
         # coarse pass (one step per panel): an estimate of z(0) for the error test, and the
-        # scale |J1| the tolerance is relative to
+        # scale |J1| the tolerance is relative to; its maps are the refinement's first level
+        coarse = np.empty((ne, _MAP))
         pz = 0.0
         qz = 1.0
         for j in range(ne):
-            _lugre_map(p, Xr, w, ed[j], ed[j + 1] - ed[j], mw)
-            pz, qz = _lugre_apply(mw, pz, qz, Zp, Zq)
+            _lugre_map(p, Xr, w, ed[j], ed[j + 1] - ed[j], coarse[j])
+            pz, qz = _lugre_apply(coarse[j], pz, qz, Zp, Zq)
         nmap += ne
         z0c = -pz / (1.0 + qz)
         zr = Zp[0] + z0c * Zq[0]
@@ -1069,8 +1070,7 @@ def _lugre_rows(p, X, W, P, rtol, max_level, J, res, err, steps):
             st_a[0] = ed[j]
             st_h[0] = ed[j + 1] - ed[j]
             st_l[0] = 0
-            _lugre_map(p, Xr, w, st_a[0], st_h[0], st_m[0])
-            nmap += 1
+            st_m[0, :] = coarse[j]
             top = 1
             while top > 0:
                 top -= 1

@@ -33,6 +33,9 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from friction_plant.kernels import stribeck_curve
+from lc_monitor.describing import _harmonics
+
 # Gauss-Kronrod 7/15 on [-1, 1] (QUADPACK's qk15): Kronrod nodes, Kronrod weights, and the Gauss
 # weights of the odd-indexed nodes (1, 3, 5) and the centre
 _XK = np.array([0.991455371120812639206854697526329, 0.949107912342758524526189684047851,
@@ -53,9 +56,8 @@ _DEPTH = 60
 
 @njit(cache=True, inline="always")
 def _fss(q, v):
-    # sgn(v) (F_c + (F_s - F_c) exp(-(v/v_s)^2)), the kernel's Stribeck curve with delta = 2
-    r = v / q[3]
-    m = q[1] + (q[0] - q[1]) * math.exp(-r * r)
+    # sgn(v) F_ss(|v|) with the kernel's own Stribeck curve (the paper model's delta is 2)
+    m = stribeck_curve(v, q[1], q[0], q[3], 2.0)
     return m if v > 0.0 else -m
 
 
@@ -75,14 +77,9 @@ def _integrand(code, q, psi, out):
         F = Fr + (-q[0] - Fr) * math.sin((X * sn - X) / (q[9] - X) * (0.5 * math.pi)) + q[4] * v
     else:
         F = _fss(q, v)
-    s2 = sn * sn
-    c2 = cs * cs
-    out[0] = F * cs
-    out[1] = -F * sn
-    out[2] = F * cs * (4.0 * c2 - 3.0)
-    out[3] = -F * sn * (3.0 - 4.0 * s2)
-    out[4] = F * cs * (16.0 * c2 * c2 - 20.0 * c2 + 5.0)
-    out[5] = -F * sn * (16.0 * s2 * s2 - 20.0 * s2 + 5.0)
+    for m in range(_NV):
+        out[m] = 0.0
+    _harmonics(sn, cs, F, out)
 
 
 @njit(cache=True)
@@ -110,10 +107,21 @@ def _gk15(code, q, a, b, res, err, f):
 
 
 @njit(cache=True)
-def _adaptive(code, q, edges, tol, length, total, nev):
+def _first_level(code, q, edges, first):
+    # GK15 on every interval between ``edges``: first[i] = [K (6 values), |K - G| (6 values)];
+    # returns the evaluations made
+    f = np.empty(_NV)
+    for i in range(edges.shape[0] - 1):
+        _gk15(code, q, edges[i], edges[i + 1], first[i, :_NV], first[i, _NV:], f)
+    return 15 * (edges.shape[0] - 1)
+
+
+@njit(cache=True)
+def _adaptive(code, q, edges, tol, length, total, nev, first):
     """Adaptive GK15 over the intervals between ``edges``: an interval is accepted when its
     fundamental's |K - G| is within ``tol`` times its share ``h/length`` of the range. Adds the
-    integrals to ``total[0:6]`` and returns ``(error estimate, evaluations)``."""
+    integrals to ``total[0:6]`` and returns ``(error estimate, evaluations)``. ``first``: the
+    intervals' own rules from :func:`_first_level`, if already computed (else 0 rows)."""
     st_a = np.empty(_DEPTH + 2)
     st_b = np.empty(_DEPTH + 2)
     st_l = np.empty(_DEPTH + 2, np.int64)
@@ -132,8 +140,12 @@ def _adaptive(code, q, edges, tol, length, total, nev):
             top -= 1
             a = st_a[top]
             b = st_b[top]
-            _gk15(code, q, a, b, res, er, f)
-            nev += 15
+            if st_l[top] == 0 and first.shape[0] > 0:
+                res[:] = first[i, :_NV]
+                er[:] = first[i, _NV:]
+            else:
+                _gk15(code, q, a, b, res, er, f)
+                nev += 15
             if code == CONV:
                 e = er[0]
                 mag = abs(res[0])
@@ -186,7 +198,7 @@ def _reversal_force(q, psi_sat, Fsat, tol):
     us = q[3] / (q[6] * q[7]) / wt
     ed = _graded(0.0, Smax, 0.0, min(us, 1.0), 4.0, False)
     tot = np.zeros(_NV)
-    _, nev = _adaptive(CONV, q, ed, tol, Smax, tot, 0)
+    _, nev = _adaptive(CONV, q, ed, tol, Smax, tot, 0, np.empty((0, 2 * _NV)))
     return tot[0] + (math.exp(-S) * Fsat if S < 50.0 else 0.0), nev
 
 
@@ -255,25 +267,18 @@ def paper_rows(p, X, W, P, rtol, J, res, err, ok, evals):
         g0 = sl[1] if sl.shape[0] > 2 else 1.5 * math.pi
         nsl = max(1, math.ceil((g0 - psi_sat) / h0))
         sl_ed = np.concatenate((np.linspace(psi_sat, g0, nsl + 1)[:-1], sl[1:]))
-        est = np.zeros(_NV)
-        tmp = np.empty(_NV)
-        er = np.empty(_NV)
-        f = np.empty(_NV)
-        for i in range(pre_ed.shape[0] - 1):
-            _gk15(PRE, q, pre_ed[i], pre_ed[i + 1], tmp, er, f)
-            for m in range(_NV):
-                est[m] += tmp[m]
-        for i in range(sl_ed.shape[0] - 1):
-            _gk15(SLIDE, q, sl_ed[i], sl_ed[i + 1], tmp, er, f)
-            for m in range(_NV):
-                est[m] += tmp[m]
-        nev += 15 * (pre_ed.shape[0] + sl_ed.shape[0] - 2)
-        scale = max(2.0 * math.sqrt(est[0] * est[0] + est[1] * est[1]), 1e-300 * F_s)
+        # (the adaptive passes start from these same rules)
+        pre1 = np.empty((pre_ed.shape[0] - 1, 2 * _NV))
+        sl1 = np.empty((sl_ed.shape[0] - 1, 2 * _NV))
+        nev += _first_level(PRE, q, pre_ed, pre1) + _first_level(SLIDE, q, sl_ed, sl1)
+        e1r = pre1[:, 0].sum() + sl1[:, 0].sum()
+        e1i = pre1[:, 1].sum() + sl1[:, 1].sum()
+        scale = max(2.0 * math.sqrt(e1r * e1r + e1i * e1i), 1e-300 * F_s)
         tol = 0.25 * rtol * scale  # over the half period, shared by length
         pre = np.zeros(_NV)
-        e1, nev = _adaptive(PRE, q, pre_ed, tol, math.pi, pre, nev)
+        e1, nev = _adaptive(PRE, q, pre_ed, tol, math.pi, pre, nev, pre1)
         ss = np.zeros(_NV)
-        e2, nev = _adaptive(SLIDE, q, sl_ed, tol, math.pi, ss, nev)
+        e2, nev = _adaptive(SLIDE, q, sl_ed, tol, math.pi, ss, nev, sl1)
         # the lag by parts: (1 + jn w tau) I = ∫F_ss e^{-jn psi} - w tau [F e^{-jn psi}]
         for n in range(3):
             hn = 2 * n + 1

@@ -22,7 +22,7 @@ The shipped hunting scenarios are superstable (max |mu| = 4e-4 .. 5e-2: sticking
 state), so a simulation settles within a few periods and shooting, which spends three periods on
 the Jacobian that gives the multipliers, is at best at parity. ``canudas1995-i17.5`` moves the
 integral gain towards the linear loop's stability limit (``i < p d / m = 18``), where the cycle
-attracts slowly (|mu| ~ 0.8): that is where simulating to steady state is expensive and
+attracts slowly (|mu| = 0.73): that is where simulating to steady state is expensive and
 shooting is not.
 """
 
