@@ -18,10 +18,11 @@ from rcl_interfaces.msg import Parameter, ParameterEvent, ParameterValue
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 
-from lc_monitor import analyze as an
-from lc_monitor.bag import open_bag
-from lc_monitor.cli import main as lcsim
-from lc_monitor.recorder import BagRecorder, message_definition
+from lc_monitor.app.cli import main as lcsim
+from lc_monitor.monitor import offline as an
+from lc_monitor.params import flatten_params
+from lc_monitor.recording.reader import open_bag
+from lc_monitor.recording.writer import BagRecorder, message_definition
 
 ROBOT_EPOCH = 1_700_000_000_000_000_000
 A_ELBOW, F_ELBOW, MEAN_ELBOW = 0.02, 0.8, 0.5  # rad, Hz, rad
@@ -55,7 +56,7 @@ def foreign_bag(path: Path, seconds: float = 20.0) -> Path:
 
 def measured(d: dict, key: str):
     """A measured value from an analysis dict, whatever nesting the core uses."""
-    flat = an._flat(d["offline"])
+    flat = flatten_params(d["offline"])
     for cand in (f"measured_{key}", f"measured.{key}", f"measurement.{key}", key):
         if cand in flat:
             return flat[cand]
@@ -198,7 +199,7 @@ def test_bad_folders_exit_2(tmp_path: Path, capsys) -> None:
 def test_real_entry_point_no_traceback_no_hang(tmp_path: Path) -> None:
     path = damaged(tmp_path, "corrupted")
     exe = shutil.which("lcsim") or ""
-    argv = [exe] if exe else [sys.executable, "-m", "lc_monitor.cli"]
+    argv = [exe] if exe else [sys.executable, "-m", "lc_monitor.app.cli"]
     proc = subprocess.run([*argv, "analyze", str(path)], capture_output=True, text=True,
                           timeout=60)
     assert proc.returncode == 2
@@ -206,7 +207,7 @@ def test_real_entry_point_no_traceback_no_hang(tmp_path: Path) -> None:
 
 
 def _diag(core, stamp_ns: int, tamper: bool = False) -> DiagnosticArray:
-    from lc_monitor.monitor_core import status_key_values
+    from lc_monitor.monitor.core import status_key_values
 
     values = status_key_values(core.status())
     if tamper:  # change one published measured value
@@ -224,7 +225,7 @@ def _diag(core, stamp_ns: int, tamper: bool = False) -> DiagnosticArray:
 
 def fake_predict(sections, name="online", revision=-1):
     """A fast stand-in for the DF prediction: a different cycle for every gain p."""
-    from lc_monitor.monitor_core import Prediction
+    from lc_monitor.monitor.core import Prediction
 
     p = float(sections["pid"]["p"])
     return Prediction(state="ok", amplitude=1e-3 * p, omega=2.0 + p, period=6.28 / (2.0 + p),
@@ -236,13 +237,13 @@ def _bag_with_online_statuses(folder: Path, tamper: bool = False) -> tuple[Path,
     /parameter_events, and the statuses of a monitor core run the way the node runs it (its
     detector defaults, parameters of plant and pid only, predictions arriving 150 samples after
     they are asked for, as from the node's worker process)."""
-    from lc_monitor.monitor_core import NODE_DETECTOR_DEFAULTS, MonitorCore
+    from lc_monitor.monitor.core import NODE_DETECTOR_DEFAULTS, MonitorCore
     from lc_monitor.scenario import load_scenario
 
     scen = load_scenario("paper")
     core = MonitorCore(detector=NODE_DETECTOR_DEFAULTS, auto_predict=False)
     for sec in ("plant", "pid"):
-        core.on_parameters(sec, an._flat(scen.sections[sec]["ros__parameters"]))
+        core.on_parameters(sec, flatten_params(scen.sections[sec]["ros__parameters"]))
     x = 1.0 + 0.01 * np.sin(2 * np.pi * 1.3 * np.arange(0, 12.0, 0.005))
     published = 0
     asked: tuple[int, tuple] | None = None
@@ -275,7 +276,7 @@ def _bag_with_online_statuses(folder: Path, tamper: bool = False) -> tuple[Path,
 
 
 def test_offline_matches_online_statuses_by_samples(tmp_path: Path, monkeypatch) -> None:
-    from lc_monitor import monitor_core
+    from lc_monitor.monitor import core as monitor_core
 
     monkeypatch.setattr(monitor_core, "predict_sections", fake_predict)
     folder, published = _bag_with_online_statuses(tmp_path / "own")
@@ -291,7 +292,7 @@ def test_offline_matches_online_statuses_by_samples(tmp_path: Path, monkeypatch)
 
 
 def test_a_changed_online_value_is_reported(tmp_path: Path, capsys, monkeypatch) -> None:
-    from lc_monitor import monitor_core
+    from lc_monitor.monitor import core as monitor_core
 
     monkeypatch.setattr(monitor_core, "predict_sections", fake_predict)
     folder, _ = _bag_with_online_statuses(tmp_path / "own", tamper=True)
@@ -314,7 +315,7 @@ def test_parameter_values_decode() -> None:
 def test_fast_joint_state_decoder_equals_rclpy() -> None:
     from rclpy.serialization import deserialize_message
 
-    from lc_monitor.bag import decode_joint_state
+    from lc_monitor.recording.reader import decode_joint_state
 
     rng = np.random.default_rng(3)
     for k in range(300):
@@ -340,7 +341,7 @@ def test_fast_joint_state_decoder_equals_rclpy() -> None:
 
 
 def test_replay_schedule_and_bad_input() -> None:
-    from lc_monitor.replay import wall_offset
+    from lc_monitor.recording.replay import wall_offset
 
     assert wall_offset(3_000_000_000, 1_000_000_000, 2.0) == pytest.approx(1.0)
     assert wall_offset(500, 1_000, 1.0) == 0.0  # before the start: at once

@@ -181,7 +181,7 @@ def test_lugre_fast_reversal_is_resolved():
     # X w = 2.5 m/s: the Stribeck rise sits within 0.004 rad of the reversal, narrower than any
     # initial panel's first node; without the graded edges this was off by 1e-4 (Radau: truth)
     from friction_plant.models import make_model
-    from lc_monitor.bench.df import lugre_radau_df
+    from lc_monitor.app.bench.df import lugre_radau_df
     from lc_monitor.scenario import load_scenario
 
     params = dict(load_scenario("paper-lugre").friction_params)
@@ -227,7 +227,7 @@ def test_lugre_numerical_df_matches_radau(A):
     # LuGre's z-ODE solved by scipy's Radau (rtol 1e-9) with the Fourier integrals: a second,
     # independent method (mostly pre-slide at 2 mm, gross sliding at 0.07 m)
     from friction_plant.models import make_model
-    from lc_monitor.bench.df import lugre_radau_df
+    from lc_monitor.app.bench.df import lugre_radau_df
     from lc_monitor.scenario import load_scenario
 
     params = dict(load_scenario("paper-lugre").friction_params)

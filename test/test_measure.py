@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from lc_monitor.bench.measure import deep_size
+from lc_monitor.app.bench.measure import deep_size
 from lc_monitor.measure import LimitCycleDetector, LimitCycleMeasurement, measure_limit_cycle
 
 TWO_PI = 2.0 * math.pi

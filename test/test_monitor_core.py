@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from lc_monitor import monitor_core
 from lc_monitor.measure import measure_limit_cycle
-from lc_monitor.monitor_core import (
+from lc_monitor.monitor import core as monitor_core
+from lc_monitor.monitor.core import (
     MonitorCore,
     Prediction,
     detector_config,
@@ -133,7 +133,7 @@ def test_predict_sections_builds_the_scenario_the_parameters_describe(monkeypatc
     # The paper's eq. 23 is never asked for online; with no DF intersection the stick-slip
     # map stands in, for the very scenario the parameters describe.
     assert seen["kwargs"].get("paper_eq23") is False
-    from lc_monitor.harmonic import stick_slip_cycle
+    from lc_monitor.stickslip import stick_slip_cycle
 
     expected = stick_slip_cycle(ref)
     assert st.predicted.state == "ok" and st.predicted.method == "stick-slip-map"

@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from lc_monitor import cli
+from lc_monitor.app import cli
 from lc_monitor.orbit import (
     ClosedLoop,
     _ReturnMap,

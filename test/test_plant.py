@@ -296,7 +296,7 @@ def test_bad_step_arguments_are_rejected():
 
 
 def test_demo_helpers_measure_breakaway_and_loop_area():
-    from lc_monitor.commands.demo import breakaway_ramp, hysteresis_loop
+    from lc_monitor.app.commands.demo import breakaway_ramp, hysteresis_loop
 
     r = breakaway_ramp(make_model("stribeck", F_s=1.5, F_c=1.0), 0.01, preslide=0.0)
     # exact stick: the mass leaves x = 0 on the first period with u > F_s

@@ -105,7 +105,7 @@ def test_bad_box(box):
 
 
 def test_cli_exit_2_with_one_line(tmp_path, capsys):
-    from lc_monitor.cli import main
+    from lc_monitor.app.cli import main
 
     assert main(["predict", "--scenario", "no-such-scenario"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -126,7 +126,7 @@ def test_cli_exit_2_with_one_line(tmp_path, capsys):
 
 
 def test_cli_json_and_plot(tmp_path, capsys):
-    from lc_monitor.cli import main
+    from lc_monitor.app.cli import main
 
     png = tmp_path / "n.png"
     assert main(["predict", "--scenario", "textbook-saturation", "--json", "--plot",

@@ -1,4 +1,4 @@
-"""The recorder core (lc_monitor.recorder): round trip, metadata.yaml, SIGKILL recovery."""
+"""The recorder core (lc_monitor.recording.writer): round trip, metadata.yaml, SIGKILL recovery."""
 
 from __future__ import annotations
 
@@ -21,8 +21,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 
-from lc_monitor.bag import BagError, open_bag
-from lc_monitor.recorder import (
+from lc_monitor.recording.reader import BagError, open_bag
+from lc_monitor.recording.writer import (
     DEFAULT_QOS,
     BagRecorder,
     message_definition,
@@ -189,7 +189,7 @@ def test_refuses_non_empty_folder_and_bad_topics(tmp_path: Path) -> None:
 CHILD = textwrap.dedent(
     """
     import sys, time
-    from lc_monitor.recorder import BagRecorder
+    from lc_monitor.recording.writer import BagRecorder
     folder, n, mode = sys.argv[1], int(sys.argv[2]), sys.argv[3]
     rec = BagRecorder(folder, chunk_size=4096, max_chunk_age=float("inf"))
     cid = rec.add_topic("/x", "std_msgs/msg/Float64")
@@ -253,7 +253,7 @@ def test_sigkill_keeps_every_finished_chunk(tmp_path: Path, mode: str) -> None:
 
 
 def test_reception_sim_clock_equals_brute_force() -> None:
-    from lc_monitor.recorder import ReceptionSimClock
+    from lc_monitor.recording.writer import ReceptionSimClock
 
     rng = np.random.default_rng(11)
     recv = np.cumsum(rng.integers(0, 1000, size=3000))
@@ -272,7 +272,7 @@ def test_reception_sim_clock_equals_brute_force() -> None:
 
 
 def test_sim_time_log_is_the_clock_at_reception_not_at_processing(tmp_path: Path) -> None:
-    from lc_monitor.recorder import ReceptionSimClock
+    from lc_monitor.recording.writer import ReceptionSimClock
 
     sim_clock = ReceptionSimClock()
     with BagRecorder(tmp_path / "s") as rec:

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from lc_monitor import cli
-from lc_monitor.report import build_report, eq23_as_printed
+from lc_monitor.app import cli
+from lc_monitor.app.report import build_report, eq23_as_printed
 from lc_monitor.scenario import load_scenario
 
 VOID = {"meta", "img", "br", "hr", "link", "input"}

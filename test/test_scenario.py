@@ -125,7 +125,7 @@ def test_apply_overrides_leaves_its_input_alone() -> None:
 )
 def test_cli_exits_2_with_one_line(argv: list[str]) -> None:
     proc = subprocess.run(
-        [sys.executable, "-m", "lc_monitor.cli", *argv],
+        [sys.executable, "-m", "lc_monitor.app.cli", *argv],
         capture_output=True, text=True, timeout=120,
     )
     assert proc.returncode == 2

@@ -22,9 +22,9 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "monitor = lc_monitor.node:main",
-            "recorder = lc_monitor.recorder_node:main",
-            "lcsim = lc_monitor.cli:main",
+            "monitor = lc_monitor.monitor.node:main",
+            "recorder = lc_monitor.recording.node:main",
+            "lcsim = lc_monitor.app.cli:main",
         ],
     },
 )

@@ -1,6 +1,6 @@
 """Isolation fixtures for tests that start real DDS nodes.
 
-Each test gets its own ``ROS_DOMAIN_ID`` (a :class:`lc_monitor.launcher.DomainLease`, the same
+Each test gets its own ``ROS_DOMAIN_ID`` (a :class:`lc_monitor.app.launcher.DomainLease`, the same
 flock-ed lock files ``lcsim run`` uses, so tests and runs on this host never share a domain), a
 :class:`ProcessGroup` whose processes are stopped (SIGINT to each group, escalation, reaping) even
 when the test fails, and an rclpy context of its own for the test's observer nodes.
@@ -19,7 +19,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from lc_monitor.launcher import DomainLease, ProcessGroup, params_file
+from lc_monitor.app.launcher import DomainLease, ProcessGroup, params_file
 
 
 class DdsEnv:

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 
-from lc_monitor.launcher import package_prefix, resolve_executable
+from lc_monitor.app.launcher import package_prefix, resolve_executable
 
 ROOT = Path(__file__).resolve().parents[2]
 

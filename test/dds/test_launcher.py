@@ -11,7 +11,7 @@ import time
 import pytest
 import yaml
 
-from lc_monitor.launcher import DomainLease, ProcessGroup, node_sections, params_file
+from lc_monitor.app.launcher import DomainLease, ProcessGroup, node_sections, params_file
 from lc_monitor.scenario import load_scenario
 
 
@@ -35,7 +35,7 @@ def test_leases_are_exclusive_and_released(lock_dir):
 
 
 def test_lease_held_by_another_process_is_respected(lock_dir):
-    code = ("import sys, time; from lc_monitor.launcher import DomainLease; "
+    code = ("import sys, time; from lc_monitor.app.launcher import DomainLease; "
             "l = DomainLease(7); print('held', flush=True); time.sleep(30)")
     p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
                          env=dict(os.environ), start_new_session=True)
@@ -105,7 +105,7 @@ def test_params_file_round_trips_node_sections(tmp_path):
 
 def test_lcsim_run_user_errors_exit_2_with_one_line():
     for argv in (["--scenario", "no-such-scenario"], ["--scenario", "paper", "--set", "pid.p=-1"]):
-        p = subprocess.run([sys.executable, "-m", "lc_monitor.cli", "run", *argv],
+        p = subprocess.run([sys.executable, "-m", "lc_monitor.app.cli", "run", *argv],
                            capture_output=True, text=True, timeout=60)
         assert p.returncode == 2, p.stderr
         assert len(p.stderr.strip().splitlines()) == 1 and "lcsim run: error:" in p.stderr

@@ -9,7 +9,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
-from lc_monitor.launcher import node_sections
+from lc_monitor.app.launcher import node_sections
 from lc_monitor.scenario import load_scenario
 
 pytestmark = pytest.mark.dds

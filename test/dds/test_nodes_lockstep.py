@@ -9,7 +9,7 @@ import pytest
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
-from lc_monitor.launcher import STATE_QOS_DEPTH, node_sections
+from lc_monitor.app.launcher import STATE_QOS_DEPTH, node_sections
 from lc_monitor.scenario import load_scenario
 from lc_monitor.simulate import simulate
 

@@ -12,7 +12,7 @@ from sensor_msgs.msg import JointState
 
 from friction_plant.models import make_model
 from friction_plant.plant import Plant, PlantParams
-from lc_monitor.launcher import STATE_QOS_DEPTH, node_sections
+from lc_monitor.app.launcher import STATE_QOS_DEPTH, node_sections
 from lc_monitor.scenario import load_scenario
 
 pytestmark = pytest.mark.dds

@@ -26,8 +26,8 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from lc_monitor.bag import open_bag
-from lc_monitor.recorder import BagRecorder, qos_profile
+from lc_monitor.recording.reader import open_bag
+from lc_monitor.recording.writer import BagRecorder, qos_profile
 
 pytestmark = pytest.mark.dds
 
@@ -39,7 +39,7 @@ SCENARIO = "# lcsim scenario 'dds-test'\nplant:\n  ros__parameters:\n    mass: 1
 def domain_id() -> Iterator[int]:
     """A ROS_DOMAIN_ID no other run on this host holds (same lock files as the launcher)."""
     try:
-        from lc_monitor.launcher import DomainLease
+        from lc_monitor.app.launcher import DomainLease
     except ImportError:
         DomainLease = None
     if DomainLease is not None:
@@ -104,7 +104,7 @@ def recorder_exe() -> list[str]:
 
 def lcsim_exe() -> list[str]:
     exe = shutil.which("lcsim")
-    return [exe] if exe else [sys.executable, "-m", "lc_monitor.cli"]
+    return [exe] if exe else [sys.executable, "-m", "lc_monitor.app.cli"]
 
 
 def source_bag(folder: Path, n: int = 400) -> Path:
@@ -202,7 +202,7 @@ def test_recorder_records_a_live_publisher_in_sim_time(tmp_path: Path) -> None:
 def test_lcsim_run_record_then_analyze_equals_online(tmp_path: Path) -> None:
     """A real run (plant, PID, monitor, recorder over DDS): the offline analysis of its bag
     gives exactly the statuses the monitor published."""
-    from lc_monitor.analyze import analyze_bag
+    from lc_monitor.monitor.offline import analyze_bag
 
     bag = tmp_path / "bags" / "run1"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}

@@ -28,7 +28,7 @@ RUNS = {"canudas1995": 75.0, "coulomb-pid": 40.0}
 def test_two_concurrent_runs_isolated_and_monitor_verdicts(tmp_path):
     procs = {}
     for name, duration in RUNS.items():
-        cmd = [sys.executable, "-m", "lc_monitor.cli", "run", "--scenario", name,
+        cmd = [sys.executable, "-m", "lc_monitor.app.cli", "run", "--scenario", name,
                "--duration", str(duration), "--json", "--no-reference",
                "--prediction-wait", "0", "--log-dir", str(tmp_path / name)]
         procs[name] = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -84,7 +84,7 @@ def _processes_mentioning(text: str) -> list[int]:
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_run_stopped_by_signal_leaves_no_processes(tmp_path, sig):
     log_dir = tmp_path / "run"
-    cmd = [sys.executable, "-m", "lc_monitor.cli", "run", "--scenario", "paper",
+    cmd = [sys.executable, "-m", "lc_monitor.app.cli", "run", "--scenario", "paper",
            "--duration", "1000", "--no-reference", "--log-dir", str(log_dir)]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          start_new_session=True)

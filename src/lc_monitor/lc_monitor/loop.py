@@ -40,7 +40,7 @@ import control as ct
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from lc_monitor.describing import Input, _check_input
+from lc_monitor.describing import Input, check_input
 
 
 @dataclass(frozen=True)
@@ -180,7 +180,7 @@ def pid_loop(mass: float, p: float, i: float, d: float, *, input: Input = "posit
     >>> [float(c) for c in g.den]
     [1.0, 6.0, 3.0, 4.0]
     """
-    _check_input(input)
+    check_input(input)
     if not (math.isfinite(mass) and mass > 0):
         raise ValueError(f"mass must be finite and > 0, got mass={mass!r}")
     for name, val in (("p", p), ("i", i), ("d", d), ("derivative_filter", derivative_filter)):
@@ -227,7 +227,7 @@ def sampled_pid_loop(mass: float, p: float, i: float, d: float, control_period: 
     ValueError
         On invalid parameters.
     """
-    _check_input(input)
+    check_input(input)
     pid_loop(mass, p, i, d, input=input, derivative_filter=derivative_filter)  # validates
     T = float(control_period)
     if not (math.isfinite(T) and T > 0):
@@ -309,7 +309,7 @@ def scenario_loops(scenario: Any, *, inputs: tuple[str, ...] = ("position", "vel
         On an unknown input or invalid scenario values.
     """
     for inp in inputs:
-        _check_input(inp)
+        check_input(inp)
     if getattr(scenario, "linear_plant", None) is not None:
         num, den = scenario.linear_plant
         return {"position": linear_plant_loop(num, den)}

@@ -43,7 +43,7 @@ of them lie inside the unit circle.
 
 Cost (measured, bench/orbit.py)
 -------------------------------
-Newton starts from the stick-slip map's prediction (:mod:`lc_monitor.harmonic`), so no start-up
+Newton starts from the stick-slip map's prediction (:mod:`lc_monitor.stickslip`), so no start-up
 simulation is needed for LuGre and paper models; at ``tol = 1e-6`` a converged orbit then costs
 about 6 (LuGre) to 10 (paper) integrated periods, three of them for the Jacobian that gives the
 multipliers (its columns run on threads, the first one alongside each plain iteration, so on 2
@@ -624,7 +624,7 @@ def _start(loop: ClosedLoop, max_time: float) -> tuple[LoopState, float, float, 
 def _seed_from_map(loop: ClosedLoop) -> tuple[LoopState, float, float] | None:
     """A section state from the stick-slip map's cycle (LuGre and paper models): the state of
     the map's upward slip where it crosses the mid-level, with the friction in steady sliding."""
-    from lc_monitor.harmonic import _Map, stick_slip_cycle
+    from lc_monitor.stickslip import StickSlipMap, stick_slip_cycle
 
     sc = loop.scenario
     if loop.kind not in (kernels.LUGRE, kernels.PAPER):
@@ -638,18 +638,18 @@ def _seed_from_map(loop: ClosedLoop) -> tuple[LoopState, float, float] | None:
     r = sc.setpoint
     y0, y1 = ss.stick_positions[0] - r, ss.stick_positions[1] - r
     yc = 0.5 * (y0 + y1)
-    mp = _Map(sc, ss.F_s, ss.F_c)
+    mp = StickSlipMap(sc, ss.F_s, ss.F_c)
     integ0 = ss.F_s + sc.gains.p * y0 - sc.external_force
     xi0 = np.array([y0, 0.0, integ0])
     _, _, t_slip = mp.slip(y0, integ0, 1.0)
     try:
         from scipy.optimize import brentq
 
-        tc = brentq(lambda t: float(mp._state(1.0, xi0, np.array([t]))[0, 0]) - yc,
+        tc = brentq(lambda t: float(mp.trajectory(1.0, xi0, np.array([t]))[0, 0]) - yc,
                     1e-12, t_slip)
     except ValueError:
         return None
-    yv = mp._state(1.0, xi0, np.array([tc]))[:, 0]
+    yv = mp.trajectory(1.0, xi0, np.array([tc]))[:, 0]
     v = float(yv[1])
     if not v > 0:
         return None
@@ -706,7 +706,7 @@ def find_orbit(
     waveform_points : int
         Samples of x over one period kept for plotting (0: none, saves one period).
     seed : {"map", "simulation"}
-        Start Newton from the stick-slip map's prediction (:mod:`lc_monitor.harmonic`; LuGre and
+        Start Newton from the stick-slip map's prediction (:mod:`lc_monitor.stickslip`; LuGre and
         paper models, no start-up simulation) and fall back to a short simulation when that
         fails, or always start from the simulation.
 

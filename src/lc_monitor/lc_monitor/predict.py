@@ -38,7 +38,7 @@ from scipy.interpolate import CubicSpline, RectBivariateSpline
 from lc_monitor.describing import (
     Element,
     Input,
-    _check_input,
+    check_input,
     make_element,
     numerical_df,
 )
@@ -82,7 +82,7 @@ class DFSource:
         """``(|c3|/|c1|, |c5|/|c1|)`` of the element at ``(A, w)``, ``None`` if unknown."""
         if self.model is None:
             return None
-        r = numerical_df(self.model, A, omega, input=_check_input(self.input), rtol=1e-6)
+        r = numerical_df(self.model, A, omega, input=check_input(self.input), rtol=1e-6)
         h = r.harmonic_ratio
         return float(h[0]), float(h[1])
 
@@ -99,7 +99,7 @@ class AnalyticSource(DFSource):
     def __init__(self, element: Element, input: str = "position") -> None:
         self.element = element
         self.model = element
-        inp = _check_input(input)
+        inp = check_input(input)
         self.input = inp
         self.rate_independent = element.rate_independent
         self.label = f"{element.name} {dict(element.params)}"
@@ -116,7 +116,7 @@ class FunctionSource(DFSource):
 
     def __init__(self, fn: Callable[[Any, Any], Any], *, method: str, input: str = "position",
                  rate_independent: bool = True, label: str = "", model: Any = None) -> None:
-        self.fn, self.method, self.input = fn, method, _check_input(input)
+        self.fn, self.method, self.input = fn, method, check_input(input)
         self.rate_independent, self.label, self.model = rate_independent, label, model
 
     def N(self, A, omega):
@@ -137,7 +137,7 @@ class TableSource(DFSource):
     def __init__(self, model: Any, input: str, amplitudes: NDArray[np.float64],
                  omegas: NDArray[np.float64] | None, *, rtol: float = 1e-7) -> None:
         self.model = model
-        self.input = _check_input(input)
+        self.input = check_input(input)
         self.rate_independent = bool(getattr(model, "rate_independent", False))
         self.label = f"{getattr(model, 'name', type(model).__name__)} (numerical DF)"
         self.rtol = rtol
@@ -209,7 +209,7 @@ class TableSource(DFSource):
         pts_w = np.array([omega, omega, omega, omega * (1 + rel), omega * (1 - rel)])
         if self.rate_independent and self.input == "position":
             pts_A, pts_w = pts_A[:3], np.ones(3)
-        r = numerical_df(self.model, pts_A, pts_w, input=_check_input(self.input),
+        r = numerical_df(self.model, pts_A, pts_w, input=check_input(self.input),
                          rtol=min(self.rtol, 1e-8))
         n = r.N
         dA = (n[1] - n[2]) / (2 * rel * A)
@@ -596,7 +596,7 @@ def scenario_sources(scenario: Any, inputs: Sequence[str], box: dict[str, tuple[
     for inp in inputs:
         out.append(table_source(model, inp, box))
     if paper_eq23 and getattr(model, "name", "") == "paper" and "position" in inputs:
-        from lc_monitor import paper_df
+        from lc_monitor import paper_audit as paper_df
 
         p = dict(model.params)
         out.append(FunctionSource(
@@ -647,7 +647,7 @@ def predict_scenario(scenario: Any, *, inputs: Sequence[str] = ("position", "vel
     """
     t0 = time.perf_counter()
     for inp in inputs:
-        _check_input(inp)
+        check_input(inp)
     if not inputs:
         raise ValueError("inputs must name at least one of 'position', 'velocity', got inputs=()")
     bx = _check_box(box or getattr(scenario, "box", None) or DEFAULT_BOX)

@@ -1,0 +1,146 @@
+"""The HTML report of an offline bag analysis (``lcsim analyze --report DIR``).
+
+matplotlib is imported inside :func:`write_report` only.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lc_monitor.app.report import plot_nyquist
+from lc_monitor.monitor.offline import AnalysisResult
+from lc_monitor.params import flatten_params
+
+__all__ = ["write_report"]
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return "-" if not math.isfinite(v) else f"{v:.6g}"
+    return html.escape(str(v))
+
+
+def write_report(result: AnalysisResult, directory: str | Path) -> Path:
+    """Write ``index.html`` and its PNGs into ``directory``; return the HTML path.
+
+    Figures: time series, phase portrait, spectrum (measured and predicted frequency marked),
+    the F–x loop when friction was recorded, and Nyquist with −1/N when a prediction with a
+    loop model exists.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    figs: list[tuple[str, str]] = []
+    t, x = result.t, result.x
+    off = result.offline
+
+    def save(fig: Any, name: str, caption: str) -> None:
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        figs.append((name, caption))
+
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    ax.plot(t, x, lw=0.8)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(f"{result.joint} position")
+    ax.grid(True, alpha=0.3)
+    save(fig, "timeseries.png", "Position of the joint over time")
+
+    v = result.v if result.v is not None else np.gradient(x, t) if len(t) > 2 else None
+    if v is not None:
+        fig, ax = plt.subplots(figsize=(5, 4.5))
+        ax.plot(x, v, lw=0.5)
+        ax.set_xlabel("x")
+        ax.set_ylabel("v" if result.v is not None else "dx/dt (numerical)")
+        ax.grid(True, alpha=0.3)
+        save(fig, "phase.png", "Phase portrait")
+
+    if result.friction is not None:
+        fig, ax = plt.subplots(figsize=(5, 4.5))
+        ax.plot(x, result.friction, lw=0.5)
+        ax.set_xlabel("x")
+        ax.set_ylabel("friction force [N]")
+        ax.grid(True, alpha=0.3)
+        save(fig, "friction_loop.png", "Friction force versus position (F–x loop)")
+
+    if len(t) > 16:
+        half = len(t) // 2  # the second half: the steady state, not the transient
+        seg = x[half:] - np.mean(x[half:])
+        dt = float(np.median(np.diff(t[half:])))
+        spec = np.abs(np.fft.rfft(seg * np.hanning(len(seg))))
+        w = 2 * np.pi * np.fft.rfftfreq(len(seg), dt)
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        ax.semilogy(w[1:], spec[1:] + 1e-300, lw=0.8)
+        for key, style, label in (("omega", "--", "measured ω"),
+                                  ("predicted_omega", ":", "predicted ω")):
+            val = _find(off, key)
+            if isinstance(val, int | float) and math.isfinite(val):
+                ax.axvline(val, ls=style, color="k", label=label)
+        ax.set_xlabel("ω [rad/s]")
+        ax.set_ylabel("|X(ω)|")
+        ax.set_xlim(0, min(w[-1], 20 * (_find(off, "omega") or 1.0)) if len(w) > 1 else None)
+        ax.legend(loc="upper right") if ax.get_legend_handles_labels()[0] else None
+        ax.grid(True, alpha=0.3)
+        save(fig, "spectrum.png", "Amplitude spectrum of the second half of the run")
+
+    nyq = _nyquist(result, out)
+    if nyq:
+        figs.append(nyq)
+
+    rows = "".join(f"<tr><td>{html.escape(str(k))}</td><td>{_fmt(v)}</td>"
+                   f"<td>{_fmt((result.online or {}).get(k, ''))}</td></tr>"
+                   for k, v in flatten_params(off).items())
+    verdict = {None: "no online monitor statuses to compare",
+               True: f"offline == online ({result.compared} statuses compared)",
+               False: f"offline differs from online: {len(result.mismatches)} differences"}
+    imgs = "".join(f'<figure><img src="{n}" alt="{html.escape(c)}"><figcaption>'
+                   f"{html.escape(c)}</figcaption></figure>" for n, c in figs)
+    doc = f"""<!DOCTYPE html>
+<html><head><meta charset="utf-8"><title>lcsim analyze: {html.escape(result.bag)}</title>
+<style>body{{font-family:sans-serif;max-width:1000px;margin:auto}}td{{padding:2px 8px}}
+figure{{display:inline-block;margin:8px}}img{{max-width:100%}}</style></head><body>
+<h1>Offline analysis of {html.escape(result.bag)}</h1>
+<p>Topic {html.escape(result.topic)}, joint {html.escape(result.joint)}, {result.samples}
+samples; scenario: {html.escape(str(result.scenario_name))} ({result.scenario_source}),
+{result.parameter_changes} parameter changes; core: {html.escape(result.core)}.
+{"<b>Recovered from a truncated file.</b>" if result.truncated else ""}</p>
+<p><b>{html.escape(verdict[result.equal])}</b></p>
+<table><tr><th>value</th><th>offline</th><th>online (last)</th></tr>{rows}</table>
+{imgs}
+</body></html>
+"""
+    path = out / "index.html"
+    path.write_text(doc)
+    return path
+
+
+def _find(d: Mapping[str, Any], key: str) -> Any:
+    flat = flatten_params(d)
+    if key in flat:
+        return flat[key]
+    for k, v in flat.items():
+        if k.endswith("." + key) or k.endswith("_" + key):
+            return v
+    return None
+
+
+def _nyquist(result: AnalysisResult, out: Path) -> tuple[str, str] | None:
+    """Nyquist plot of the loop seen by the friction with −1/N(A) (the scenario report's
+    figure), when the bag or the caller gave a loop model."""
+    if result.scenario is None:
+        return None
+    omega = _find(result.offline, "predicted.omega") or _find(result.offline, "measured.omega")
+    plot_nyquist(result.scenario, out / "nyquist.png",
+                 float(omega) if isinstance(omega, int | float) and math.isfinite(omega) else None)
+    return ("nyquist.png", "Nyquist plot of G(jω) with −1/N(A) of the scenario's friction model")

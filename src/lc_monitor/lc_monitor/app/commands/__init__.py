@@ -1,0 +1,1 @@
+"""Sub-commands of ``lcsim``; see :mod:`lc_monitor.app.cli`."""

@@ -1,0 +1,89 @@
+"""``lcsim analyze BAG``: offline measurement and prediction from a recorded bag."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from lc_monitor.app.commands._common import fmt, print_json
+
+NAME = "analyze"
+HELP = ("analyse a recorded rosbag2 MCAP bag offline (same measurement and prediction as the "
+        "online monitor; compared with what it published)")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``lcsim analyze``."""
+    parser.add_argument("bag", metavar="BAG", help="bag folder (with metadata.yaml) or .mcap file")
+    parser.add_argument("--topic", default=None, metavar="T",
+                        help="sensor_msgs/msg/JointState topic (default: the only one, or "
+                             "/joint_states)")
+    parser.add_argument("--joint", default=None, metavar="NAME",
+                        help="joint name (default: the scenario's monitor.joint_name, else the "
+                             "first joint)")
+    parser.add_argument("--scenario", default=None, metavar="NAME|FILE",
+                        help="loop model to predict with when the bag stores none (or to "
+                             "replace the stored one)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="SECTION.KEY=VALUE", help="override a --scenario value")
+    parser.add_argument("--recover", action="store_true",
+                        help="read a truncated recording (killed recorder) up to its last "
+                             "complete chunk")
+    parser.add_argument("--no-predict", dest="predict", action="store_false",
+                        help="measurement only, even when a loop model is known")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--report", default=None, metavar="DIR",
+                        help="write an HTML report (index.html + PNGs) into DIR")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``lcsim analyze``; exit 1 when offline and online values differ."""
+    from lc_monitor.monitor.offline import analyze_bag, iter_offline_statuses
+
+    scenario = None
+    if args.scenario is not None:
+        from lc_monitor.scenario import load_scenario
+
+        scenario = load_scenario(args.scenario, args.overrides)
+    elif args.overrides:
+        raise ValueError("--set needs --scenario")
+    result = analyze_bag(args.bag, topic=args.topic, joint=args.joint, scenario=scenario,
+                         recover=args.recover, predict=args.predict)
+    report = None
+    if args.report:
+        from lc_monitor.app.bag_report import write_report
+
+        report = write_report(result, args.report)
+    if args.json:
+        d = result.to_dict()
+        d["report"] = None if report is None else str(report)
+        print_json(d)
+    else:
+        w = sys.stdout.write
+        dur = result.to_dict()["duration"]
+        w(f"bag: {result.bag}{'  (truncated, recovered)' if result.truncated else ''}\n")
+        w(f"topic: {result.topic}  joint: {result.joint}  samples: {result.samples}  "
+          f"duration: {fmt(dur, 's')}\n")
+        w(f"scenario: {result.scenario_name or '-'}"
+          f"{f' (from {result.scenario_source})' if result.scenario_source else ''}  "
+          f"parameter changes: {result.parameter_changes}  core: {result.core}\n")
+        w("offline:\n")
+        for line in iter_offline_statuses(result):
+            w(line + "\n")
+        if result.equal is None:
+            w(f"online monitor: {result.online_statuses} statuses in the bag, none compared\n")
+        elif result.equal:
+            w(f"online monitor: offline == online ({result.compared} statuses compared; "
+              f"online prediction pending in {result.pending_predictions}, stale in "
+              f"{result.stale_predictions})\n")
+        else:
+            w(f"online monitor: {len(result.mismatches)} differences in {result.compared} "
+              "statuses compared:\n")
+            for line in result.mismatches[:20]:
+                w(f"  {line}\n")
+        if result.unmatched:
+            w(f"online monitor: {result.unmatched} statuses not compared (more samples than "
+              "the bag holds, or no samples key)\n")
+        if report is not None:
+            w(f"report: {report}\n")
+    return 1 if result.equal is False else 0

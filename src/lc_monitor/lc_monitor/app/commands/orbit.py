@@ -1,0 +1,123 @@
+"""``lcsim orbit``: the exact periodic orbit of the closed loop by shooting, with Floquet
+multipliers, checked against a long simulation of the same (continuous) loop and compared with
+the sampled lock-step simulation."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+from lc_monitor.app.commands._common import add_scenario_arguments, fmt, positive_float, print_json
+
+NAME = "orbit"
+HELP = "find the exact periodic orbit (shooting + Floquet multipliers) of the closed loop"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``lcsim orbit``."""
+    add_scenario_arguments(parser, duration=False)
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument(
+        "--check", action="store_true",
+        help="also run a long simulation of the same continuous loop and report the deviation",
+    )
+    parser.add_argument(
+        "--sampled", action="store_true",
+        help="also run the sampled lock-step `simulate` and report how far it is from the orbit",
+    )
+    parser.add_argument(
+        "--better", action="store_true",
+        help="also predict the cycle with the better-than-DF stick-slip map and report its "
+        "error against the orbit",
+    )
+    parser.add_argument(
+        "--tol", type=positive_float, default=1e-9,
+        help="Newton target for the scaled return-map residual (default 1e-9)",
+    )
+
+
+def _check(orbit: Any, scenario: Any) -> dict[str, Any]:
+    from lc_monitor.orbit import simulate_continuous
+
+    run = simulate_continuous(scenario, scenario.duration, orbit.section_level)
+    if run.periods.size < 1:
+        return {"cycles": 0, "reason": "the long simulation completed no cycle"}
+    return {
+        "duration": scenario.duration,
+        "cycles": run.crossings - 1,
+        "period": float(run.periods[-1]),
+        "amplitude": float(run.amplitudes[-1]),
+        "period_rel_diff": float(run.periods[-1] / orbit.period - 1.0),
+        "amplitude_rel_diff": float(run.amplitudes[-1] / orbit.amplitude - 1.0),
+        "wall_time": run.wall_time,
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``lcsim orbit``."""
+    from lc_monitor.orbit import compare_sampled, find_orbit
+    from lc_monitor.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario, args.overrides)
+    orbit = find_orbit(scenario, tol=args.tol, waveform_points=0)
+    out = orbit.to_dict()
+    if orbit.found and args.check:
+        out["long_simulation"] = _check(orbit, scenario)
+    if orbit.found and args.sampled:
+        out["sampled_simulation"] = compare_sampled(orbit, scenario)
+    if args.better:
+        from lc_monitor.stickslip import stick_slip_cycle
+
+        ss = stick_slip_cycle(scenario)
+        hd = ss.to_dict()
+        if orbit.found and ss.found:
+            hd["amplitude_rel_error"] = ss.amplitude / orbit.amplitude - 1.0
+            hd["period_rel_error"] = ss.period / orbit.period - 1.0
+        out["stick_slip_map"] = hd
+    if args.json:
+        print_json(out)
+        return 0
+    w = sys.stdout.write
+    w(f"scenario {scenario.name}: {scenario.friction_model} friction, m = {scenario.mass} kg, "
+      f"PID p={scenario.gains.p} i={scenario.gains.i} d={scenario.gains.d}\n")
+    w("formulation: continuous-time closed loop (PID integrated with the plant, substep "
+      f"{fmt(orbit.substep, 's')}), Poincare section x = mid-level, upward\n")
+    if not orbit.found:
+        w(f"periodic orbit: none ({orbit.reason})\n")
+        w(f"wall time {orbit.wall_time:.2f} s\n")
+        return 0
+    w(f"periodic orbit: period {fmt(orbit.period, 's', 9)}, omega {fmt(orbit.omega, 'rad/s', 7)}\n")
+    w(f"  amplitude (half peak-to-peak) {fmt(orbit.amplitude, 'm', 8)}, peak-to-peak "
+      f"{fmt(orbit.peak_to_peak, 'm', 8)}, mean {fmt(orbit.mean, 'm', 10)}\n")
+    mults = ", ".join(f"{abs(m):.3g}" for m in orbit.multipliers)
+    verdict = "stable" if orbit.stable else "UNSTABLE"
+    w(f"  Floquet multipliers |mu|: {mults} -> {verdict}\n")
+    start = ("seeded by the stick-slip map" if orbit.start_method == "stick-slip map"
+             else f"after a {orbit.start_time:.4g} s start-up simulation")
+    w(f"  Newton iterations {orbit.iterations}, residual {orbit.residual:.2g}, "
+      f"{orbit.evaluations} periods integrated, {start}, wall time {orbit.wall_time:.2f} s\n")
+    if "long_simulation" in out:
+        ls = out["long_simulation"]
+        if ls.get("cycles", 0):
+            w(f"long simulation of the same loop ({ls['duration']:.4g} s, {ls['cycles']} cycles, "
+              f"{ls['wall_time']:.2f} s wall): period {ls['period_rel_diff']:+.2e}, amplitude "
+              f"{ls['amplitude_rel_diff']:+.2e} relative to the orbit\n")
+    if "sampled_simulation" in out:
+        ss = out["sampled_simulation"]
+        if "period_rel_diff" in ss:
+            w(f"sampled lock-step simulate (T = {ss['control_period']:g} s ZOH): amplitude "
+              f"{fmt(ss['amplitude'], 'm')} ({ss['amplitude_rel_diff']:+.2%}), period "
+              f"{fmt(ss['period'], 's')} ({ss['period_rel_diff']:+.2%}) vs the orbit\n")
+        else:
+            w("sampled lock-step simulate: no sustained cycle detected\n")
+    if "stick_slip_map" in out:
+        hd = out["stick_slip_map"]
+        if hd.get("found"):
+            w(f"stick-slip map (better than the DF): amplitude {fmt(hd['amplitude'], 'm')} "
+              f"({hd.get('amplitude_rel_error', float('nan')):+.2%}), period "
+              f"{fmt(hd['period'], 's')} ({hd.get('period_rel_error', float('nan')):+.2%})"
+              " vs the orbit\n")
+        else:
+            w(f"stick-slip map: no cycle ({hd.get('reason', '')})\n")
+    return 0

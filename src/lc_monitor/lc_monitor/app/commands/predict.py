@@ -1,0 +1,54 @@
+"""``lcsim predict``: describing-function limit-cycle prediction (all roots, stability, filter)."""
+
+from __future__ import annotations
+
+import argparse
+
+from lc_monitor.app.commands._common import add_scenario_arguments, json_safe, print_json
+
+NAME = "predict"
+HELP = "predict limit cycles by describing functions: G(jw) N(A, w) = -1 (all roots, Loeb)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``lcsim predict``."""
+    add_scenario_arguments(parser, duration=False)
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--plot", metavar="FILE",
+                        help="write the Nyquist plot of G with the -1/N loci (PNG or SVG)")
+    parser.add_argument("--input", choices=("position", "velocity", "both"), default="both",
+                        help="friction input variable(s) to analyse (default both)")
+    parser.add_argument("--sampled", action="store_true",
+                        help="use the sampled controller (ZOH, discrete PID at control_period)")
+    parser.add_argument("--no-eq23", dest="eq23", action="store_false",
+                        help="paper model: do not also solve with the paper's printed eq. 23")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``lcsim predict``."""
+    from lc_monitor.predict import plot_prediction, predict_scenario
+    from lc_monitor.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario, args.overrides)
+    inputs = ("position", "velocity") if args.input == "both" else (args.input,)
+    result = predict_scenario(scenario, inputs=inputs, sampled=args.sampled,
+                              paper_eq23=args.eq23)
+    if args.plot:
+        plot_prediction(result, args.plot)
+    if args.json:
+        print_json(json_safe(result.to_dict()))
+        return 0
+    print(f"scenario {result.scenario}: box A in [{result.box['amplitude'][0]:g}, "
+          f"{result.box['amplitude'][1]:g}] m, w in [{result.box['omega'][0]:g}, "
+          f"{result.box['omega'][1]:g}] rad/s ({result.elapsed:.2f} s)")
+    for e in result.estimates:
+        amp = (f"A = {e.amplitude:.6g} m" if e.input == "position" else
+               f"A_v = {e.amplitude:.6g} m/s (A_x = {e.position_amplitude:.6g} m)")
+        print(f"  {e.method:16s} {e.input:8s} {amp}, w = {e.omega:.6g} rad/s, "
+              f"T = {e.period:.5g} s, {'stable' if e.stable else 'UNSTABLE'}, "
+              f"{'reliable' if e.reliable else 'unreliable'} (distortion {e.distortion:.3g})")
+    for n in result.no_intersection:
+        print(f"  {n.method:16s} {n.input:8s} no intersection: {n.reason}")
+    if args.plot:
+        print(f"  plot: {args.plot}")
+    return 0

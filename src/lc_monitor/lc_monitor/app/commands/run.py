@@ -1,0 +1,318 @@
+"""``lcsim run``: the three nodes over DDS (plus the recorder), then a summary beside the
+in-process reference.
+
+The nodes run as separate OS processes resolved like ``ros2 run`` (ament index prefix +
+``lib/<pkg>/<exe>``), each in its own session, on a ``ROS_DOMAIN_ID`` no concurrent run on this
+host holds (flock-ed lease), configured by one generated ``--params-file``. The run ends when the
+monitor has consumed the last sample (lock-step: the plant stops at ``duration``), on Ctrl-C or
+SIGTERM; then every process group gets SIGINT (escalating to SIGTERM/SIGKILL) and is reaped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import signal
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from lc_monitor.app.commands._common import add_scenario_arguments, fmt, print_json
+
+NAME = "run"
+HELP = "run plant, PID and monitor as ROS 2 nodes over DDS and compare with the in-process loop"
+
+START_TIMEOUT = 60.0  # s of wall time for the nodes to come up and the first sample to flow
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``lcsim run``."""
+    add_scenario_arguments(parser)
+    parser.add_argument("--realtime", action="store_true",
+                        help="wall-clock plant instead of lock-step (runs for DURATION s of wall)")
+    parser.add_argument("--record", metavar="DIR",
+                        help="record all topics into the rosbag2 MCAP bag folder DIR")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--domain-id", type=int, default=None, metavar="ID",
+                        help="ROS_DOMAIN_ID to use (default: a free one, leased for the run)")
+    parser.add_argument("--prediction-wait", type=float, default=5.0, metavar="S",
+                        help="after the end, wait up to S s for a prediction still being "
+                        "computed (default 5)")
+    parser.add_argument("--no-reference", action="store_true",
+                        help="skip the in-process reference simulation")
+    parser.add_argument("--log-dir", metavar="DIR",
+                        help="node logs and the params file (default: log/runs/<scenario>-...)")
+
+
+class _Stop(Exception):
+    """SIGTERM received."""
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise _Stop()
+
+
+def _run_dir(args: argparse.Namespace, scenario: str) -> Path:
+    if args.log_dir:
+        return Path(args.log_dir)
+    root = os.environ.get("LCSIM_ROOT")
+    base = Path(root) / "log" / "runs" if root else Path(tempfile.gettempdir()) / "lcsim-runs"
+    return base / f"{scenario}-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
+
+
+class _Watcher:
+    """The CLI's own node: reads the monitor's /diagnostics (no hot topics: no load added)."""
+
+    def __init__(self, domain_id: int) -> None:
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rclpy.signals import SignalHandlerOptions
+
+        self._rclpy = rclpy
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = Node("lcsim_run", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.values: dict[str, str] = {}
+        self.level = 0
+        self.message = ""
+        self.count = 0
+        self.first_wall: float | None = None
+        self.first_samples = 0
+        self.last_wall = 0.0
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 100)
+
+    def _on_diag(self, msg: Any) -> None:
+        for st in msg.status:
+            if not st.name.startswith("lc_monitor"):
+                continue
+            self.values = {kv.key: kv.value for kv in st.values}
+            self.level = int.from_bytes(st.level, "little") if isinstance(st.level, bytes) \
+                else int(st.level)
+            self.message = st.message
+            self.count += 1
+            now = time.monotonic()
+            if self.first_wall is None and self.samples > 0:
+                self.first_wall, self.first_samples = now, self.samples
+            self.last_wall = now
+
+    @property
+    def samples(self) -> int:
+        try:
+            return int(self.values.get("samples", "0"))
+        except ValueError:
+            return 0
+
+    @property
+    def last_stamp_ns(self) -> int | None:
+        v = self.values.get("last_stamp_ns", "")
+        return int(v) if v else None
+
+    def rate(self) -> float:
+        """Samples per wall second seen through the monitor's statuses."""
+        if self.first_wall is None or self.last_wall <= self.first_wall:
+            return math.nan
+        return (self.samples - self.first_samples) / (self.last_wall - self.first_wall)
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while True:
+            left = end - time.monotonic()
+            if left <= 0:
+                break
+            self.executor.spin_once(timeout_sec=min(left, 0.05))
+
+    def close(self) -> None:
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+        self.executor.shutdown()
+        self._rclpy.try_shutdown(context=self.context)
+
+
+def _num(values: dict[str, str], key: str) -> float:
+    try:
+        return float(values.get(key, "nan"))
+    except ValueError:
+        return math.nan
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``lcsim run``."""
+    from lc_monitor.app.errors import CliError
+    from lc_monitor.app.launcher import (
+        DomainLease,
+        ProcessGroup,
+        has_executable,
+        node_sections,
+        params_file,
+    )
+    from lc_monitor.scenario import load_scenario
+    from lc_monitor.simulate import n_samples
+
+    scenario = load_scenario(args.scenario, args.overrides)
+    duration = float(args.duration if args.duration is not None else scenario.duration)
+    if not math.isfinite(args.prediction_wait) or args.prediction_wait < 0:
+        raise ValueError(f"--prediction-wait must be >= 0, got {args.prediction_wait}")
+    n = n_samples(duration, scenario.control_period)
+    final_ns = (n - 1) * scenario.control_period_ns
+    record = args.record is not None
+    if record and not has_executable("lc_monitor", "recorder"):
+        raise CliError("--record needs the lc_monitor recorder executable (run `make build`)")
+    for pkg, exe in (("friction_plant", "plant"), ("pid_controller", "pid"),
+                     ("lc_monitor", "monitor")):
+        if not has_executable(pkg, exe):
+            raise CliError(f"executable {pkg}/{exe} not found in the ament index (`make build`)")
+
+    try:
+        lease = DomainLease(args.domain_id)
+    except RuntimeError as err:
+        raise CliError(str(err)) from None
+    run_dir = _run_dir(args, scenario.name)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    extra: dict[str, dict[str, Any]] = {}
+    if record:
+        extra["recorder"] = {"output": str(Path(args.record).resolve()), "topics": [""],
+                             "scenario_yaml": scenario.to_yaml(),
+                             "use_sim_time": not args.realtime}
+    sections = node_sections(scenario.sections, duration=duration, realtime=args.realtime,
+                             subscribers=3 if record else 2, extra=extra)
+    pfile = params_file(sections, run_dir / "params.yaml")
+    tty = sys.stderr.isatty()
+    group = ProcessGroup(lease.domain_id, log_dir=run_dir,
+                         env={"ROS_LOG_DIR": str(run_dir / "ros")})
+    watcher: _Watcher | None = None
+    old_term = signal.signal(signal.SIGTERM, _on_sigterm)
+    interrupted = False
+    wall0 = time.monotonic()
+    codes: dict[str, int | None] = {}
+    try:
+        watcher = _Watcher(lease.domain_id)
+        ros = ["--params-file", str(pfile)]
+        if record:
+            group.start_node("recorder", "lc_monitor", "recorder", ros)
+        group.start_node("monitor", "lc_monitor", "monitor", ros)
+        group.start_node("pid", "pid_controller", "pid", ros)
+        group.start_node("plant", "friction_plant", "plant", ros)
+        budget = START_TIMEOUT + (duration * 1.5 if args.realtime else duration * 2.0)
+        deadline = time.monotonic() + budget
+        last_progress = 0.0
+        while True:
+            watcher.spin(0.1)
+            dead = [p.name for p in group if not p.alive()]
+            if dead:
+                raise CliError(f"node(s) {', '.join(dead)} exited early; logs in {run_dir}")
+            stamp = watcher.last_stamp_ns
+            # lock-step stamps start at 0; real-time ones at the wall clock: count samples there
+            if args.realtime:
+                if watcher.samples >= n:
+                    break
+            elif stamp is not None and stamp >= final_ns:
+                break
+            if time.monotonic() > deadline:
+                raise CliError(f"run did not finish within {budget:.0f} s wall "
+                               f"(monitor at {(stamp or 0) * 1e-9:.2f} s); logs in {run_dir}")
+            if tty and time.monotonic() - last_progress > 0.25:
+                last_progress = time.monotonic()
+                t = watcher.samples * scenario.control_period if args.realtime \
+                    else (stamp or 0) * 1e-9
+                cyc = "CYCLE" if watcher.values.get("detected") == "true" else "no cycle"
+                rate = watcher.rate()
+                rtxt = f"{rate:7.0f} steps/s" if math.isfinite(rate) else "starting"
+                sys.stderr.write(f"\r  lcsim run: t = {t:8.2f} / {duration:.2f} s  {cyc:<9}"
+                                 f" {rtxt:<16}")
+                sys.stderr.flush()
+        wait_end = time.monotonic() + args.prediction_wait
+        while watcher.values.get("predicted_state") == "pending" and time.monotonic() < wait_end:
+            watcher.spin(0.1)
+        if tty:
+            sys.stderr.write("\n")
+    except (KeyboardInterrupt, _Stop):
+        interrupted = True
+    finally:
+        signal.signal(signal.SIGTERM, old_term)
+        codes = group.stop(grace=5.0)
+        online = dict(watcher.values) if watcher is not None else {}
+        rate = watcher.rate() if watcher is not None else math.nan
+        message = watcher.message if watcher is not None else ""
+        if watcher is not None:
+            watcher.close()
+        lease.release()
+    wall = time.monotonic() - wall0
+    if interrupted:
+        print(f"lcsim run: interrupted; all nodes stopped (logs in {run_dir})", file=sys.stderr)
+        return 130
+
+    reference: dict[str, Any] | None = None
+    if not args.no_reference:
+        from lc_monitor.measure import measure_limit_cycle
+        from lc_monitor.simulate import simulate
+
+        ref = simulate(scenario, duration)
+        reference = measure_limit_cycle(ref.t, ref.x).to_dict()
+        reference["samples"] = len(ref.t)
+        reference["final_x"] = float(ref.x[-1])
+    out = {
+        "scenario": scenario.name,
+        "duration": duration,
+        "mode": "realtime" if args.realtime else "lockstep",
+        "domain_id": lease.domain_id,
+        "wall_time": wall,
+        "steps_per_second": rate,
+        "samples": int(online.get("samples", "0") or 0),
+        "online": {"message": message, **online},
+        "reference": reference,
+        "record": str(Path(args.record).resolve()) if record else None,
+        "log_dir": str(run_dir),
+        "exit_codes": codes,
+    }
+    if args.json:
+        print_json(out)
+        return 0
+    _print_summary(out, online, reference)
+    return 0
+
+
+def _print_summary(out: dict[str, Any], online: dict[str, str],
+                   reference: dict[str, Any] | None) -> None:
+    w = sys.stdout.write
+    w(f"lcsim run {out['scenario']}: {out['duration']:.2f} s sim ({out['mode']}) in "
+      f"{out['wall_time']:.1f} s wall, ~{out['steps_per_second']:.0f} steps/s, "
+      f"{out['samples']} samples, ROS_DOMAIN_ID {out['domain_id']}\n")
+    w(f"  monitor: {out['online'].get('message', '')}\n")
+    rows = [("", "online (monitor)", "predicted (monitor)", "in-process reference")]
+    ref = reference or {}
+    rows.append(("cycle", online.get("detected", "?"),
+                 online.get("predicted_state", "?"),
+                 str(ref.get("detected", "-")).lower() if reference else "-"))
+    rows.append(("amplitude [m]", fmt(_num(online, "measured_amplitude")),
+                 fmt(_num(online, "predicted_amplitude")), fmt(ref.get("amplitude"))))
+    rows.append(("period [s]", fmt(_num(online, "measured_period")),
+                 fmt(_num(online, "predicted_period")), fmt(ref.get("period"))))
+    rows.append(("omega [rad/s]", fmt(_num(online, "measured_omega")),
+                 fmt(_num(online, "predicted_omega")), fmt(ref.get("omega"))))
+    rows.append(("stability / method", "", f"{online.get('predicted_stability', '')} "
+                 f"{online.get('predicted_method', '')}".strip(), ""))
+    widths = [max(len(str(r[i])) for r in rows) for i in range(4)]
+    for r in rows:
+        w("  " + "  ".join(str(c).ljust(widths[i]) for i, c in enumerate(r)).rstrip() + "\n")
+    state = online.get("predicted_state")
+    if state == "pending":
+        w("  prediction: still computing when the run ended (the first DF table of a friction "
+          "model can take minutes); `lcsim predict` gives it offline\n")
+    elif state in ("none", "error"):
+        w(f"  prediction: {state}: {online.get('predicted_reason', '')}\n")
+    elif online.get("predicted_reason"):
+        w(f"  prediction by {online['predicted_method']}; {online['predicted_reason']}\n")
+    if reference and not reference.get("detected") and reference.get("reason"):
+        w(f"  reference: {reference['reason']}\n")
+    if out["record"]:
+        w(f"  recorded to {out['record']}\n")
+    w(f"  logs: {out['log_dir']}\n")

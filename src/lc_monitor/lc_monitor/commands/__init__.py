@@ -1,1 +1,0 @@
-"""Sub-commands of ``lcsim``; see :mod:`lc_monitor.cli`."""

@@ -1,0 +1,23 @@
+"""The limit-cycle monitor: one core (no rclpy) fed online by the node and offline from bags.
+
+* :mod:`~lc_monitor.monitor.core`: :class:`MonitorCore` (detector + current prediction), the
+  status and its diagnostic key/values;
+* :mod:`~lc_monitor.monitor.node`: the ``monitor`` ROS node (plumbing only);
+* :mod:`~lc_monitor.monitor.offline`: :func:`analyze_bag`, the same core run over a recording.
+"""
+
+from __future__ import annotations
+
+from lc_monitor._lazy import lazy_exports
+
+_EXPORTS = {
+    "MonitorCore": "lc_monitor.monitor.core",
+    "MonitorStatus": "lc_monitor.monitor.core",
+    "Prediction": "lc_monitor.monitor.core",
+    "predict_sections": "lc_monitor.monitor.core",
+    "status_key_values": "lc_monitor.monitor.core",
+    "AnalysisResult": "lc_monitor.monitor.offline",
+    "analyze_bag": "lc_monitor.monitor.offline",
+}
+__all__ = sorted(_EXPORTS)
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

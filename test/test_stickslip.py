@@ -1,0 +1,118 @@
+"""The better-than-DF method (lc_monitor.stickslip, stick-slip event map) against the exact
+orbits of lc_monitor.orbit: exact in the limit it is derived for (stiction + Coulomb friction),
+closer than the describing function (which has no solution) for the hunting scenarios, and
+agreeing on "no cycle" for Coulomb friction."""
+
+from __future__ import annotations
+
+import functools
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from friction_plant.models import make_model
+from lc_monitor.orbit import find_orbit
+from lc_monitor.scenario import config_dir, load_scenario
+from lc_monitor.stickslip import (
+    df_check,
+    loop_gx,
+    position_df,
+    stick_slip_cycle,
+    stick_slip_levels,
+)
+
+
+def _stribeck_scenario(tmp: Path, v_s: float) -> Path:
+    # canudas1995's loop with a static Stribeck friction (same F_s, F_c) and a tiny v_s: as
+    # v_s -> 0 it becomes exactly the stiction + Coulomb friction the map is derived for
+    text = (config_dir() / "canudas1995.yaml").read_text()
+    lines = [ln for ln in text.splitlines() if "sigma" not in ln.split(":")[0]]
+    text = "\n".join(lines).replace("model: lugre", "model: stribeck")
+    text = text.replace("v_s: 0.001", f"v_s: {v_s}")
+    path = tmp / f"stribeck-{v_s}.yaml"
+    path.write_text(text)
+    return path
+
+
+@functools.cache
+def _orbit(name: str):
+    return find_orbit(load_scenario(name))
+
+
+def test_map_is_exact_for_stiction_plus_coulomb(tmp_path: Path) -> None:
+    errs = []
+    for v_s in (1e-4, 1e-5):
+        sc = load_scenario(str(_stribeck_scenario(tmp_path, v_s)))
+        ss = stick_slip_cycle(sc)
+        orb = find_orbit(sc)
+        assert ss.found and orb.found
+        errs.append(max(abs(ss.amplitude / orb.amplitude - 1), abs(ss.period / orb.period - 1)))
+        assert ss.stable is True and orb.stable is True
+    # the exact orbit of the static Stribeck loop converges to the map as the dip sharpens
+    assert errs[1] < 2e-3
+    assert errs[1] < 0.5 * errs[0]
+
+
+@pytest.mark.parametrize("name,limit", [("paper-lugre", 0.10), ("canudas1995", 0.10),
+                                        ("paper", 0.25)])
+def test_better_than_df_against_orbit(name: str, limit: float) -> None:
+    sc = load_scenario(name)
+    orb = _orbit(name)
+    ss = stick_slip_cycle(sc)
+    assert orb.found and ss.found
+    err = max(abs(ss.amplitude / orb.amplitude - 1), abs(ss.period / orb.period - 1))
+    assert err < limit
+    # the single-sinusoid DF of the same friction has no solution at all for this loop
+    chk = df_check(sc)
+    assert not chk.has_solution
+    assert chk.passive and not chk.g_enters_second_quadrant
+    assert chk.min_residual > 0.05
+
+
+def test_position_df_matches_coulomb_analytic() -> None:
+    # F = F_c sgn(v) under x = A sin wt: N = j 4 F_c / (pi A) exactly
+    model = make_model("coulomb", F_c=0.7)
+    A = np.array([1e-3, 0.01, 0.3])
+    N = position_df(model, A, 2.0, samples=4096)
+    exact = 4 * 0.7 / (np.pi * A)
+    assert np.allclose(N.imag, exact, rtol=1e-6)
+    assert np.all(np.abs(N.real) < 1e-6 * exact)
+
+
+def test_gx_matches_transfer_function() -> None:
+    # G_x = s / (m s^3 + d s^2 + p s + i) evaluated at s = jw
+    sc = load_scenario("paper")
+    w = np.array([0.1, 1.0, 7.0])
+    s = 1j * w
+    g = sc.gains
+    assert np.allclose(loop_gx(sc, w), s / (sc.mass * s**3 + g.d * s**2 + g.p * s + g.i))
+
+
+def test_coulomb_no_cycle_agrees_with_orbit() -> None:
+    sc = load_scenario("coulomb-pid")
+    ss = stick_slip_cycle(sc)
+    assert not ss.found and "settles" in ss.reason
+    assert stick_slip_levels(sc)[0] == stick_slip_levels(sc)[1]
+    assert not _orbit("coulomb-pid").found
+
+
+def test_symmetry_and_mean() -> None:
+    # f_ext = 0: the cycle is odd-symmetric about the setpoint (stuck at r -/+ a)
+    sc = load_scenario("canudas1995")
+    ss = stick_slip_cycle(sc)
+    lo, hi = ss.stick_positions
+    assert lo + hi == pytest.approx(2 * sc.setpoint, abs=1e-9)
+    assert ss.amplitude == pytest.approx(0.5 * (hi - lo))
+    assert ss.omega == pytest.approx(2 * math.pi / ss.period)
+    assert ss.period == pytest.approx(ss.stick_time + ss.slip_time)
+
+
+def test_bad_input() -> None:
+    with pytest.raises(ValueError, match="scan"):
+        stick_slip_cycle(load_scenario("paper"), scan=3)
+    with pytest.raises(ValueError, match="i=0"):
+        stick_slip_cycle(load_scenario("paper", ["pid.i=0"]))
+    with pytest.raises(ValueError, match="textbook"):
+        stick_slip_cycle(load_scenario("textbook-saturation"))
