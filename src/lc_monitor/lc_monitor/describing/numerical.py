@@ -55,7 +55,8 @@ pre-slide branch is an explicit function of ``x``, the saturation point follows 
 force, and the gross-sliding lag is linear, so the half cycle is quadrature of known functions
 plus a fixed point in the reversal force. It agrees with
 :func:`lc_monitor.paper_audit.event_driven` to 1e-12, where the stepping engine, whose
-held-velocity lag steps see ``w tau`` only through the step rules, drifts to 1e-4 at ``w tau = 0.4``.
+held-velocity lag steps see ``w tau`` only through the step rules, drifts to
+1e-4 at ``w tau = 0.4``.
 """
 
 from __future__ import annotations
