@@ -48,12 +48,14 @@ __all__ = [
     "LuGreFriction",
     "PaperFriction",
     "StribeckFriction",
+    "check_finite",
     "make_model",
     "warm_up",
 ]
 
 
-def _check_finite(name: str, value: float) -> float:
+def check_finite(name: str, value: float) -> float:
+    """``value`` as a finite float; ValueError naming ``name`` and the value otherwise."""
     if isinstance(value, bool):
         raise ValueError(f"{name} must be a number, got {name}={value!r}")
     try:
@@ -134,10 +136,10 @@ class FrictionModel:
             )
         full: dict[str, float] = {}
         for key, default in self.DEFAULTS.items():
-            full[key] = _check_finite(key, params.get(key, default))
+            full[key] = check_finite(key, params.get(key, default))
         for key in self._extra_names(params):
             if key in params:
-                full[key] = _check_finite(key, params[key])
+                full[key] = check_finite(key, params[key])
         self._validate(full)
         full = self._complete(full)
         object.__setattr__(self, "params", MappingProxyType(full))
@@ -227,7 +229,7 @@ class FrictionModel:
         """
         if batch is not None and (int(batch) != batch or batch < 0):
             raise ValueError(f"batch must be a non-negative integer, got batch={batch!r}")
-        x0 = _check_finite("x0", x0)
+        x0 = check_finite("x0", x0)
         rows = 1 if batch is None else int(batch)
         s = np.zeros((rows, self.n_state))
         for r in range(rows):

@@ -30,7 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from friction_plant import kernels
 from friction_plant.models import FrictionModel
-from friction_plant.models import _check_finite as _finite
+from friction_plant.models import check_finite as _finite
 
 __all__ = ["DEFAULT_SUBSTEP", "Plant", "PlantParams", "PlantState"]
 

@@ -6,4 +6,6 @@ A benchmark is a callable returning a dict of measured numbers; by convention it
 
 from __future__ import annotations
 
+__all__ = ["AREAS"]
+
 AREAS: tuple[str, ...] = ("plant", "measure", "df", "orbit", "ros", "record")
