@@ -75,15 +75,19 @@ from typing import Any
 
 import numpy as np
 from numba import njit
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from friction_plant import kernels
 from lc_monitor.scenario import Scenario
 
 __all__ = [
+    "REFERENCE_MODELS",
     "ClosedLoop",
     "ContinuousRun",
+    "OrbitCheck",
     "OrbitResult",
+    "ReferenceLoop",
+    "check_orbit",
     "compare_sampled",
     "find_orbit",
     "simulate_continuous",
@@ -536,6 +540,10 @@ class OrbitResult:
     """``"stick-slip map"`` or ``"simulation"``: where Newton started."""
     waveform_t: NDArray[np.float64] = field(default_factory=lambda: np.empty(0), repr=False)
     waveform_x: NDArray[np.float64] = field(default_factory=lambda: np.empty(0), repr=False)
+    jacobian: NDArray[np.float64] = field(default_factory=lambda: np.empty((0, 0)), repr=False)
+    """Return-map Jacobian ``dP/dq`` at the orbit (unknowns in :attr:`section_state` order)."""
+    tol: float = math.nan
+    """The Newton target the orbit was solved to."""
 
     @property
     def max_multiplier(self) -> float:
@@ -811,6 +819,8 @@ def find_orbit(
         start_method=start_method,
         waveform_t=wt,
         waveform_x=wx,
+        jacobian=np.asarray(J, dtype=np.float64) if J is not None else np.empty((0, 0)),
+        tol=float(tol),
     )
 
 
@@ -1035,3 +1045,420 @@ def compare_sampled(orbit: OrbitResult, scenario: Scenario) -> dict[str, Any]:
         out["amplitude_rel_diff"] = lc.amplitude / orbit.amplitude - 1.0
         out["period_rel_diff"] = lc.period / orbit.period - 1.0
     return out
+
+
+# --------------------------------------------------------------- independent check of an orbit
+REFERENCE_MODELS = ("lugre", "dahl")
+"""Friction models whose closed loop :class:`ReferenceLoop` writes as an ODE for ``solve_ivp``."""
+
+_NO_REFERENCE = {
+    "coulomb": "set-valued at v = 0 (sticking is a constraint, not an ODE)",
+    "stribeck": "set-valued at v = 0 (sticking is a constraint, not an ODE)",
+    "karnopp": "set-valued stick band (sticking is a constraint, not an ODE)",
+    "paper": "non-local reversal memory and regime switches (no smooth right-hand side)",
+    "gms": "element stick/slip switching makes the right-hand side discontinuous in the state "
+    "(Filippov sliding on each element's slip limit)",
+}
+
+
+class ReferenceLoop:
+    """The continuous closed loop as a smooth ODE, integrated by :func:`scipy.integrate.solve_ivp`.
+
+    Written from the model equations in Python, independently of the compiled kernels (no call to
+    :mod:`friction_plant.kernels`), so that it can check :func:`find_orbit`'s fixed-substep
+    integrator. State ``y = (x, v, I[, D], w)``::
+
+        x' = v,   m v' = u + f_ext - F,   I' = i e (+ anti-windup),   (Tf D' = -v - D),
+        u = clip(p e + I + d (D if Tf > 0 else -v)),   e = r - x,
+
+    and the friction state ``w``: LuGre ``z`` with ``z' = v - sigma0 |v| z / g(v)``,
+    ``F = sigma0 z + sigma1 z' + sigma2 v``, ``g(v) = F_c + (F_s - F_c) exp(-(|v|/v_s)^delta)``;
+    Dahl ``F`` with ``F' = sigma0 v |1 - F sgn(v)/F_c|^a sgn(1 - F sgn(v)/F_c)``
+    (``a`` = ``exponent``). Both right-hand sides are Lipschitz (a kink at ``v = 0``), which the
+    implicit Radau method with tight tolerances resolves.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A mass/PID scenario with a friction model in :data:`REFERENCE_MODELS`.
+    method : str
+        ``solve_ivp`` method (default ``"Radau"``).
+    rtol : float
+        Relative tolerance (default 1e-10); the absolute tolerances are ``rtol`` times the scales
+        given to :meth:`return_map` / :meth:`integrate`.
+
+    Raises
+    ------
+    ValueError
+        If the scenario's friction model has no smooth right-hand side (static maps, the paper
+        model, GMS) or ``rtol`` is not positive.
+    """
+
+    def __init__(self, scenario: Scenario, *, method: str = "Radau", rtol: float = 1e-10) -> None:
+        model = scenario.friction_model
+        if model not in REFERENCE_MODELS:
+            why = _NO_REFERENCE.get(model, "not written as an ODE")
+            raise ValueError(f"friction model {model!r} has no smooth reference ODE: {why}")
+        if not (rtol > 0.0):
+            raise ValueError(f"rtol must be > 0, got rtol={rtol!r}")
+        self.scenario = scenario
+        self.model = model
+        self.method = method
+        self.rtol = float(rtol)
+        self.fp = dict(scenario.make_friction().params)
+        gains = scenario.gains
+        self.filtered = gains.derivative_filter_time_constant > 0.0
+        self.names: tuple[str, ...] = ("x", "v", "I", *(("D",) if self.filtered else ()),
+                                       "z" if model == "lugre" else "F")
+
+    @property
+    def description(self) -> str:
+        """``"solve_ivp <method> rtol=<rtol>"``."""
+        return f"solve_ivp {self.method} rtol={self.rtol:g}"
+
+    def friction(self, v: float, w: float) -> tuple[float, float]:
+        """Friction force and the rate of the friction state ``w`` at velocity ``v``."""
+        fp = self.fp
+        if self.model == "lugre":
+            gv = fp["F_c"] + (fp["F_s"] - fp["F_c"]) * math.exp(-((abs(v) / fp["v_s"])
+                                                                  ** fp["delta"]))
+            zd = v - fp["sigma0"] * abs(v) * w / gv
+            return fp["sigma0"] * w + fp["sigma1"] * zd + fp["sigma2"] * v, zd
+        sv = math.copysign(1.0, v) if v != 0.0 else 0.0
+        s = 1.0 - w * sv / fp["F_c"]
+        rate = fp["sigma0"] * v * math.copysign(abs(s) ** fp["exponent"], s)
+        return w, rate
+
+    def rhs(self, t: float, y: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Right-hand side ``y'`` of the closed loop (autonomous; ``t`` unused)."""
+        sc = self.scenario
+        gains = sc.gains
+        x, v, integ = float(y[0]), float(y[1]), float(y[2])
+        dfilt = float(y[3]) if self.filtered else 0.0
+        e = sc.setpoint - x
+        vc = gains.p * e + integ + gains.d * (dfilt if self.filtered else -v)
+        u = min(max(vc, gains.u_clamp_min), gains.u_clamp_max)
+        if gains.antiwindup_strategy == "back_calculation" and gains.i != 0.0:
+            di = gains.i * e + (u - vc) / gains.effective_tracking_time_constant
+        elif gains.antiwindup_strategy == "conditional_integration" and u != vc and e * vc > 0.0:
+            di = 0.0
+        else:
+            di = gains.i * e
+        force, wd = self.friction(v, float(y[-1]))
+        out = [v, (u + sc.external_force - force) / sc.mass, di]
+        if self.filtered:
+            out.append((-v - dfilt) / gains.derivative_filter_time_constant)
+        out.append(wd)
+        return np.array(out)
+
+    def integrate(self, y0: ArrayLike, duration: float, scales: ArrayLike) -> Any:
+        """``solve_ivp`` of the loop from ``y0`` over ``duration`` (dense output on).
+
+        Parameters
+        ----------
+        y0 : array_like
+            Initial state in :attr:`names` order.
+        duration : float
+            Simulated time, s.
+        scales : array_like
+            Magnitude of each state component (absolute tolerance ``rtol * scales``).
+
+        Returns
+        -------
+        scipy.integrate.OdeResult
+        """
+        from scipy.integrate import solve_ivp
+
+        return solve_ivp(self.rhs, (0.0, float(duration)), np.asarray(y0, dtype=np.float64),
+                         method=self.method, rtol=self.rtol,
+                         atol=self.rtol * np.asarray(scales, dtype=np.float64),
+                         dense_output=True)
+
+    def return_map(
+        self, q: ArrayLike, level: float, t_guess: float, scales: ArrayLike
+    ) -> dict[str, Any]:
+        """One period from the section ``x = level`` with the other components ``q``.
+
+        Integrates to the next upward crossing of ``level`` after ``0.3 t_guess`` (located by a
+        terminal event); the extrema of ``x`` are taken at the events ``v = 0``.
+
+        Returns
+        -------
+        dict
+            ``q`` (the state at the return, without ``x``), ``period``, ``xmax``, ``xmin``.
+
+        Raises
+        ------
+        RuntimeError
+            If the solver fails or no return happens within ``3 t_guess``.
+        """
+        from scipy.integrate import solve_ivp
+
+        y0 = np.concatenate(([level], np.asarray(q, dtype=np.float64)))
+        atol = self.rtol * np.asarray(scales, dtype=np.float64)
+
+        def turn(t: float, y: NDArray[np.float64]) -> float:
+            return float(y[1])
+
+        def cross(t: float, y: NDArray[np.float64]) -> float:
+            return float(y[0]) - level
+
+        cross.terminal = True  # type: ignore[attr-defined]
+        cross.direction = 1.0  # type: ignore[attr-defined]
+        opts: dict[str, Any] = {"method": self.method, "rtol": self.rtol, "atol": atol}
+        t_min = 0.3 * t_guess
+        a = solve_ivp(self.rhs, (0.0, t_min), y0, events=[turn], **opts)
+        if a.status < 0:
+            raise RuntimeError(f"solve_ivp failed: {a.message}")
+        b = solve_ivp(self.rhs, (t_min, 3.0 * t_guess), a.y[:, -1], events=[cross, turn], **opts)
+        if b.status != 1:
+            raise RuntimeError(b.message if b.status < 0 else
+                               f"no return to the section x = {level:.6g} m within "
+                               f"{3.0 * t_guess:.3g} s")
+        xs = np.concatenate(([level], a.y_events[0][:, 0], b.y_events[1][:, 0]))
+        y1 = b.y_events[0][0]
+        return {"q": np.asarray(y1[1:], dtype=np.float64), "period": float(b.t_events[0][0]),
+                "xmax": float(xs.max()), "xmin": float(xs.min())}
+
+
+@dataclass(frozen=True)
+class OrbitCheck:
+    """An orbit of :func:`find_orbit` checked by two methods that do not share its error.
+
+    ``reference``: the periodic orbit of the independent ODE (:class:`ReferenceLoop`, solved by
+    ``solve_ivp``) found by chord-Newton from the orbit's section state; ``period_error`` and
+    ``amplitude_error`` are orbit minus reference. ``discretisation_error_*``: the substep's
+    error of the orbit estimated by Richardson extrapolation from orbits at ``h, h/2, h/4`` (a
+    bound with the safety factor of Roache's grid convergence index); available for every model.
+    All errors are absolute, SI (s, m).
+    """
+
+    scenario: str
+    friction_model: str
+    substep: float
+    residual: float
+    """The orbit's Newton residual (scaled), for comparison."""
+    period: float
+    amplitude: float
+    substeps: tuple[float, ...]
+    periods: tuple[float, ...]
+    """Orbit periods at :attr:`substeps` (the first is the checked orbit's)."""
+    amplitudes: tuple[float, ...]
+    order_period: float
+    """Observed convergence order of the period, ``log2(|T_h - T_h/2| / |T_h/2 - T_h/4|)``."""
+    order_amplitude: float
+    asymptotic: bool
+    """Both quantities converge monotonically with an order in [0.5, 4] (else the bound is the
+    rough one, 3x the largest difference)."""
+    discretisation_error_period: float
+    discretisation_error_amplitude: float
+    reference: str | None
+    """``"solve_ivp Radau rtol=1e-10"``, or None when the model has no smooth ODE."""
+    reference_reason: str = ""
+    reference_period: float = math.nan
+    reference_amplitude: float = math.nan
+    reference_section_state: dict[str, float] = field(default_factory=dict)
+    reference_residual: float = math.nan
+    """Scaled residual ``|P(q) - q| / scale`` of the reference orbit's last Newton iterate."""
+    reference_iterations: int = 0
+    period_error: float = math.nan
+    amplitude_error: float = math.nan
+    section_state_error: dict[str, float] = field(default_factory=dict)
+    bound_covers_reference: bool | None = None
+    richardson_wall_time: float = math.nan
+    reference_wall_time: float = math.nan
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary."""
+        return {
+            "compared": "orbit (fixed-substep compiled integrator) vs the periodic orbit of an "
+            "independent solve_ivp ODE of the same loop; discretisation error by substep halving "
+            "(Richardson, h, h/2, h/4)",
+            "scenario": self.scenario,
+            "friction_model": self.friction_model,
+            "substep": self.substep,
+            "residual": self.residual,
+            "period": self.period,
+            "amplitude": self.amplitude,
+            "richardson": {
+                "substeps": list(self.substeps),
+                "periods": list(self.periods),
+                "amplitudes": list(self.amplitudes),
+                "order_period": self.order_period,
+                "order_amplitude": self.order_amplitude,
+                "asymptotic": self.asymptotic,
+                "discretisation_error_period": self.discretisation_error_period,
+                "discretisation_error_amplitude": self.discretisation_error_amplitude,
+                "wall_time": self.richardson_wall_time,
+            },
+            "reference": {
+                "method": self.reference,
+                "reason": self.reference_reason,
+                "period": self.reference_period,
+                "amplitude": self.reference_amplitude,
+                "section_state": self.reference_section_state,
+                "residual": self.reference_residual,
+                "iterations": self.reference_iterations,
+                "period_error": self.period_error,
+                "amplitude_error": self.amplitude_error,
+                "section_state_error": self.section_state_error,
+                "bound_covers_reference": self.bound_covers_reference,
+                "wall_time": self.reference_wall_time,
+            },
+        }
+
+
+_GCI_SAFETY = 1.25  # Roache's factor for an observed order from three substeps
+_GCI_ROUGH = 3.0  # ... and for data outside the asymptotic range
+
+
+def _richardson(values: list[float]) -> tuple[float, float, bool]:
+    """Error bound of ``values[0]`` from values at ``h, h/2, h/4``: (bound, order, asymptotic).
+
+    ``bound = 1.25 |d1| 2^p / (2^p - 1)`` with ``d1 = q_h - q_h/2`` and the observed order ``p``
+    (capped at the integrator's formal order 2, so never smaller than the p = 2 estimate); when the
+    convergence is not monotone with 0.5 <= p <= 4, ``3 max(|d1|, |d2|)``.
+    """
+    d1 = values[0] - values[1]
+    d2 = values[1] - values[2]
+    if d1 == 0.0 and d2 == 0.0:
+        return 0.0, math.nan, True
+    order = math.log2(abs(d1) / abs(d2)) if d1 != 0.0 and d2 != 0.0 else math.nan
+    if d1 * d2 > 0.0 and 0.5 <= order <= 4.0:
+        p = min(order, 2.0)
+        return _GCI_SAFETY * abs(d1) * 2.0**p / (2.0**p - 1.0), order, True
+    return _GCI_ROUGH * max(abs(d1), abs(d2)), order, False
+
+
+def _section_scales(result: OrbitResult, scenario: Scenario) -> NDArray[np.float64]:
+    """Scales of the section unknowns, as :func:`find_orbit`'s Newton uses them."""
+    loop = ClosedLoop(scenario, result.substep)
+    st = loop.initial_state()
+    ss = result.section_state
+    st.y[kernels.Y_V] = ss["v"]
+    st.c[_C_I] = ss["I"]
+    if "D" in ss:
+        st.c[_C_D] = ss["D"]
+    lay = _layout(loop, st)
+    if lay.names != tuple(ss):
+        raise ValueError(f"section unknowns {tuple(ss)} do not match the loop's {lay.names}")
+    return lay.scales
+
+
+def _reference_orbit(
+    result: OrbitResult, scenario: Scenario, rtol: float, tol: float, max_iterations: int
+) -> dict[str, Any]:
+    """Periodic orbit of :class:`ReferenceLoop` by chord-Newton from the orbit's section state.
+
+    The chord is ``J - 1`` with ``J`` the compiled return map's Jacobian (it differs from the
+    ODE's by O(h^2), so the iteration contracts by that much per step: two or three periods)."""
+    ref = ReferenceLoop(scenario, rtol=rtol)
+    scales = _section_scales(result, scenario)
+    full_scales = np.concatenate(([max(result.amplitude, 1e-9)], scales))
+    q = np.array(list(result.section_state.values()), dtype=np.float64)
+    A = result.jacobian - np.eye(q.size)
+    best: dict[str, Any] = {}
+    for it in range(1, max_iterations + 1):
+        r = ref.return_map(q, result.section_level, result.period, full_scales)
+        resid = float(np.max(np.abs(r["q"] - q) / scales))
+        if not best or resid < best["residual"]:
+            best = {**r, "q0": q, "residual": resid, "iterations": it}
+        if resid <= tol:
+            break
+        q = q - np.linalg.solve(A, r["q"] - q)
+    best["description"] = ref.description
+    best["names"] = tuple(result.section_state)
+    return best
+
+
+def check_orbit(
+    result: OrbitResult,
+    scenario: Scenario,
+    *,
+    rtol: float = 1e-10,
+    reference_tol: float = 1e-9,
+    max_iterations: int = 5,
+) -> OrbitCheck:
+    """Check an orbit against truths that do not share its fixed-substep integrator.
+
+    Two independent estimates of the orbit's error:
+
+    * **reference** (LuGre, Dahl): the periodic orbit of :class:`ReferenceLoop` (the same loop
+      written as an ODE from the model equations, integrated by ``solve_ivp`` Radau with
+      ``rtol``), found by chord-Newton started on the orbit's section state with the orbit's
+      Jacobian, until its scaled residual is below ``reference_tol``. Comparing fixed points, not
+      one period from the orbit's state: the return time depends on the section state to first
+      order, so a single period from the orbit's (slightly wrong) state reproduces the orbit's
+      period error only in part (canudas1995 with ``i = 12``: 2.5e-6 s of the true 1.58e-5 s).
+    * **Richardson**: orbits at ``h/2`` and ``h/4`` (``h`` the orbit's substep) give the observed
+      order and an error bound of the ``h`` result (see :func:`_richardson`); every model.
+
+    Parameters
+    ----------
+    result : OrbitResult
+        A found orbit of ``scenario`` (with its Jacobian, as :func:`find_orbit` returns it).
+    scenario : Scenario
+        The scenario it was found for.
+    rtol : float
+        ``solve_ivp`` relative tolerance of the reference (default 1e-10).
+    reference_tol : float
+        Newton target of the reference orbit (scaled residual, default 1e-9).
+    max_iterations : int
+        Reference periods integrated at most (default 5).
+
+    Returns
+    -------
+    OrbitCheck
+
+    Raises
+    ------
+    ValueError
+        If ``result`` is not a found orbit with its Jacobian, or an orbit at ``h/2`` or ``h/4``
+        is not found.
+    """
+    if not result.found or result.jacobian.size == 0:
+        raise ValueError("check_orbit needs a found orbit with its Jacobian (from find_orbit)")
+    tol = result.tol if math.isfinite(result.tol) else 1e-9
+    t0 = time.perf_counter()
+    periods, amps = [result.period], [result.amplitude]
+    substeps = (result.substep, 0.5 * result.substep, 0.25 * result.substep)
+    for h in substeps[1:]:
+        o = find_orbit(scenario, substep=h, tol=tol, waveform_points=0)
+        if not o.found:
+            raise ValueError(f"no orbit at substep {h:g} s for the Richardson estimate: {o.reason}")
+        periods.append(o.period)
+        amps.append(o.amplitude)
+    bT, pT, okT = _richardson(periods)
+    bA, pA, okA = _richardson(amps)
+    t1 = time.perf_counter()
+    common: dict[str, Any] = {
+        "scenario": result.scenario, "friction_model": scenario.friction_model,
+        "substep": result.substep, "residual": result.residual, "period": result.period,
+        "amplitude": result.amplitude, "substeps": substeps, "periods": tuple(periods),
+        "amplitudes": tuple(amps), "order_period": pT, "order_amplitude": pA,
+        "asymptotic": okT and okA, "discretisation_error_period": bT,
+        "discretisation_error_amplitude": bA, "richardson_wall_time": t1 - t0,
+    }
+    if scenario.friction_model not in REFERENCE_MODELS:
+        why = _NO_REFERENCE.get(scenario.friction_model, "not written as an ODE")
+        return OrbitCheck(**common, reference=None, reference_reason=f"no smooth ODE: {why}")
+    ref = _reference_orbit(result, scenario, rtol, reference_tol, int(max_iterations))
+    amp = 0.5 * (ref["xmax"] - ref["xmin"])
+    dT = result.period - ref["period"]
+    dA = result.amplitude - amp
+    names = ref["names"]
+    return OrbitCheck(
+        **common,
+        reference=ref["description"],
+        reference_period=ref["period"],
+        reference_amplitude=amp,
+        reference_section_state=dict(zip(names, (float(v) for v in ref["q0"]), strict=True)),
+        reference_residual=ref["residual"],
+        reference_iterations=ref["iterations"],
+        period_error=dT,
+        amplitude_error=dA,
+        section_state_error={n: result.section_state[n] - float(v)
+                             for n, v in zip(names, ref["q0"], strict=True)},
+        bound_covers_reference=bool(abs(dT) <= bT and abs(dA) <= bA),
+        reference_wall_time=time.perf_counter() - t1,
+    )
