@@ -1,6 +1,8 @@
 """``lcsim orbit``: the exact periodic orbit of the closed loop by shooting, with Floquet
-multipliers, checked against a long simulation of the same (continuous) loop and compared with
-the sampled lock-step simulation."""
+multipliers; ``--check`` measures its error against truths that do not share its integrator (an
+independent ``solve_ivp`` orbit of the loop's ODE where the friction model has one, and substep
+halving for every model) and runs a long simulation of the same loop; ``--sampled`` compares it
+with the sampled lock-step simulation."""
 
 from __future__ import annotations
 
@@ -20,7 +22,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument(
         "--check", action="store_true",
-        help="also run a long simulation of the same continuous loop and report the deviation",
+        help="also measure the orbit's error: against the periodic orbit of an independent "
+        "solve_ivp ODE of the loop (LuGre, Dahl) and by substep halving (Richardson, every "
+        "model); and run a long simulation of the same loop from the initial state",
     )
     parser.add_argument(
         "--sampled", action="store_true",
@@ -37,7 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _check(orbit: Any, scenario: Any) -> dict[str, Any]:
+def _long_simulation(orbit: Any, scenario: Any) -> dict[str, Any]:
     from lc_monitor.orbit import simulate_continuous
 
     run = simulate_continuous(scenario, scenario.duration, orbit.section_level)
@@ -63,7 +67,10 @@ def run(args: argparse.Namespace) -> int:
     orbit = find_orbit(scenario, tol=args.tol, waveform_points=0)
     out = orbit.to_dict()
     if orbit.found and args.check:
-        out["long_simulation"] = _check(orbit, scenario)
+        from lc_monitor.orbit import check_orbit
+
+        out["check"] = check_orbit(orbit, scenario).to_dict()
+        out["long_simulation"] = _long_simulation(orbit, scenario)
     if orbit.found and args.sampled:
         out["sampled_simulation"] = compare_sampled(orbit, scenario)
     if args.better:
@@ -97,12 +104,16 @@ def run(args: argparse.Namespace) -> int:
              else f"after a {orbit.start_time:.4g} s start-up simulation")
     w(f"  Newton iterations {orbit.iterations}, residual {orbit.residual:.2g}, "
       f"{orbit.evaluations} periods integrated, {start}, wall time {orbit.wall_time:.2f} s\n")
+    if "check" in out:
+        _write_check(w, out["check"], orbit)
     if "long_simulation" in out:
         ls = out["long_simulation"]
         if ls.get("cycles", 0):
-            w(f"long simulation of the same loop ({ls['duration']:.4g} s, {ls['cycles']} cycles, "
-              f"{ls['wall_time']:.2f} s wall): period {ls['period_rel_diff']:+.2e}, amplitude "
-              f"{ls['amplitude_rel_diff']:+.2e} relative to the orbit\n")
+            w(f"long simulation of the same loop, same integrator ({ls['duration']:.4g} s from the "
+              f"initial state, {ls['cycles']} cycles, {ls['wall_time']:.2f} s wall): period "
+              f"{ls['period_rel_diff']:+.2e}, amplitude {ls['amplitude_rel_diff']:+.2e} relative "
+              "to the orbit (shows the orbit is the cycle the loop settles on; shares the "
+              "substep's error, so it cannot measure it)\n")
     if "sampled_simulation" in out:
         ss = out["sampled_simulation"]
         if "period_rel_diff" in ss:
@@ -121,3 +132,42 @@ def run(args: argparse.Namespace) -> int:
         else:
             w(f"stick-slip map: no cycle ({hd.get('reason', '')})\n")
     return 0
+
+
+def _write_check(w: Any, ck: dict[str, Any], orbit: Any) -> None:
+    rich = ck["richardson"]
+    ref = ck["reference"]
+    T, A = orbit.period, orbit.amplitude
+    if ref["method"] is not None:
+        w(f"check 1, independent reference: the periodic orbit of the same loop written as an ODE "
+          f"from the {ck['friction_model']} equations (Python, not the compiled kernels), "
+          f"{ref['method']}, Newton from the orbit's section state ({ref['iterations']} periods, "
+          f"residual {ref['residual']:.2g}, {ref['wall_time']:.2f} s wall)\n")
+        w(f"  reference period {fmt(ref['period'], 's', 10)}, amplitude "
+          f"{fmt(ref['amplitude'], 'm', 9)}\n")
+        dT, dA = ref["period_error"], ref["amplitude_error"]
+        w(f"  orbit - reference: period {dT:+.3e} s ({dT / T:+.2e} rel), amplitude {dA:+.3e} m "
+          f"({dA / A:+.2e} rel)\n")
+    else:
+        w(f"check 1, independent reference: none ({ref['reason']})\n")
+    shape = ("asymptotic, bound 1.25 x the Richardson estimate" if rich["asymptotic"]
+             else "NOT in the asymptotic range, rough bound 3 x the largest difference")
+    subs = ", ".join(f"{h:g}" for h in rich["substeps"])
+    w(f"check 2, substep halving: orbits at substeps {subs} s, observed order "
+      f"{rich['order_period']:.3g} (period) / {rich['order_amplitude']:.3g} (amplitude), {shape} "
+      f"({rich['wall_time']:.2f} s wall)\n")
+    w(f"  discretisation error of the orbit <= period {rich['discretisation_error_period']:.3e} s "
+      f"({rich['discretisation_error_period'] / T:.2e} rel), amplitude "
+      f"{rich['discretisation_error_amplitude']:.3e} m "
+      f"({rich['discretisation_error_amplitude'] / A:.2e} rel); Newton residual "
+      f"{ck['residual']:.2g}\n")
+    if ref["method"] is not None:
+        covers = "yes" if ref["bound_covers_reference"] else "NO"
+        rT = _ratio(rich["discretisation_error_period"], ref["period_error"])
+        rA = _ratio(rich["discretisation_error_amplitude"], ref["amplitude_error"])
+        w(f"  does the substep-halving bound cover the error against the reference? {covers} "
+          f"(bound / error: period {rT}, amplitude {rA})\n")
+
+
+def _ratio(bound: float, err: float) -> str:
+    return f"{bound / abs(err):.3g}" if err != 0.0 else "inf"
