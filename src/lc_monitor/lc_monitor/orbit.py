@@ -1055,7 +1055,7 @@ _NO_REFERENCE = {
     "coulomb": "set-valued at v = 0 (sticking is a constraint, not an ODE)",
     "stribeck": "set-valued at v = 0 (sticking is a constraint, not an ODE)",
     "karnopp": "set-valued stick band (sticking is a constraint, not an ODE)",
-    "paper": "non-local reversal memory and regime switches (no smooth right-hand side)",
+    "paper": "non-local reversal memory and regime switches",
     "gms": "element stick/slip switching makes the right-hand side discontinuous in the state "
     "(Filippov sliding on each element's slip limit)",
 }
@@ -1247,9 +1247,10 @@ class OrbitCheck:
     order_period: float
     """Observed convergence order of the period, ``log2(|T_h - T_h/2| / |T_h/2 - T_h/4|)``."""
     order_amplitude: float
-    asymptotic: bool
-    """Both quantities converge monotonically with an order in [0.5, 4] (else the bound is the
-    rough one, 3x the largest difference)."""
+    asymptotic_period: bool
+    """The periods converge monotonically with an order in [0.5, 4] (else the bound is the rough
+    one, 3x the largest difference)."""
+    asymptotic_amplitude: bool
     discretisation_error_period: float
     discretisation_error_amplitude: float
     reference: str | None
@@ -1286,7 +1287,8 @@ class OrbitCheck:
                 "amplitudes": list(self.amplitudes),
                 "order_period": self.order_period,
                 "order_amplitude": self.order_amplitude,
-                "asymptotic": self.asymptotic,
+                "asymptotic_period": self.asymptotic_period,
+                "asymptotic_amplitude": self.asymptotic_amplitude,
                 "discretisation_error_period": self.discretisation_error_period,
                 "discretisation_error_amplitude": self.discretisation_error_amplitude,
                 "wall_time": self.richardson_wall_time,
@@ -1436,12 +1438,14 @@ def check_orbit(
         "substep": result.substep, "residual": result.residual, "period": result.period,
         "amplitude": result.amplitude, "substeps": substeps, "periods": tuple(periods),
         "amplitudes": tuple(amps), "order_period": pT, "order_amplitude": pA,
-        "asymptotic": okT and okA, "discretisation_error_period": bT,
+        "asymptotic_period": okT, "asymptotic_amplitude": okA, "discretisation_error_period": bT,
         "discretisation_error_amplitude": bA, "richardson_wall_time": t1 - t0,
     }
     if scenario.friction_model not in REFERENCE_MODELS:
         why = _NO_REFERENCE.get(scenario.friction_model, "not written as an ODE")
-        return OrbitCheck(**common, reference=None, reference_reason=f"no smooth ODE: {why}")
+        return OrbitCheck(**common, reference=None,
+                          reference_reason=f"the {scenario.friction_model} model has no smooth "
+                          f"ODE: {why}")
     ref = _reference_orbit(result, scenario, rtol, reference_tol, int(max_iterations))
     amp = 0.5 * (ref["xmax"] - ref["xmin"])
     dT = result.period - ref["period"]

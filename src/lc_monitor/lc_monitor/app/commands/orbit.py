@@ -150,12 +150,15 @@ def _write_check(w: Any, ck: dict[str, Any], orbit: Any) -> None:
           f"({dA / A:+.2e} rel)\n")
     else:
         w(f"check 1, independent reference: none ({ref['reason']})\n")
-    shape = ("asymptotic, bound 1.25 x the Richardson estimate" if rich["asymptotic"]
-             else "NOT in the asymptotic range, rough bound 3 x the largest difference")
+    def how(key: str) -> str:
+        return ("1.25 x Richardson" if rich[f"asymptotic_{key}"]
+                else "NOT asymptotic (not monotone, or order outside 0.5..4): 3 x the largest "
+                "difference")
+
     subs = ", ".join(f"{h:g}" for h in rich["substeps"])
     w(f"check 2, substep halving: orbits at substeps {subs} s, observed order "
-      f"{rich['order_period']:.3g} (period) / {rich['order_amplitude']:.3g} (amplitude), {shape} "
-      f"({rich['wall_time']:.2f} s wall)\n")
+      f"{rich['order_period']:.3g} (period; {how('period')}) / {rich['order_amplitude']:.3g} "
+      f"(amplitude; {how('amplitude')}), {rich['wall_time']:.2f} s wall\n")
     w(f"  discretisation error of the orbit <= period {rich['discretisation_error_period']:.3e} s "
       f"({rich['discretisation_error_period'] / T:.2e} rel), amplitude "
       f"{rich['discretisation_error_amplitude']:.3e} m "
