@@ -56,11 +56,23 @@ simulation 320 s of simulated time to 1e-6, the orbit 95 s (3.7x in wall time). 
 adds in every case is the multipliers, a residual-certified period/amplitude, and orbits a
 simulation cannot reach (unstable ones).
 
+Independent check
+-----------------
+The checks above share the fixed-substep integrator, so they cannot see its error (they agree
+to 3e-10 where the orbit is off by 2e-6 relative). :func:`check_orbit` measures it two ways: the
+periodic orbit of :class:`ReferenceLoop`, the loop's ODE written from the model equations in
+Python and solved by ``solve_ivp`` Radau (LuGre and Dahl; the static maps, the paper model and
+GMS have no smooth right-hand side), and a Richardson bound from orbits at ``h, h/2, h/4``
+(every model). Measured: canudas1995 with ``i = 12``: orbit - reference period -1.578e-5 s,
+bound 1.974e-5 s; amplitude +2.55e-7 m, bound 3.19e-7 m (bound / error 1.25 each, Roache's
+safety factor; the bare Richardson estimate is within 0.1 % of the true error).
+
 Example
 -------
 >>> from lc_monitor.scenario import load_scenario
->>> orb = find_orbit(load_scenario("paper-lugre"))      # doctest: +SKIP
->>> orb.period, orb.amplitude, orb.stable               # doctest: +SKIP
+>>> orb = find_orbit(load_scenario("paper-lugre"), waveform_points=0)
+>>> round(orb.period, 4), round(orb.amplitude, 5), orb.stable
+(20.807, 0.05068, True)
 """
 
 from __future__ import annotations
