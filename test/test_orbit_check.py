@@ -9,6 +9,7 @@ of the Dahl loop."""
 from __future__ import annotations
 
 import functools
+import json
 
 import numpy as np
 import pytest
@@ -131,3 +132,16 @@ def test_cli_check_reports_both_checks(capsys) -> None:
     assert "not the compiled kernels" in out
     assert "substep halving" in out and "cover the error against the reference? yes" in out
     assert "same integrator" in out
+
+
+def test_cli_check_json(capsys) -> None:
+    assert cli.main(["orbit", "--scenario", "canudas1995", "--check", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    ck = out["check"]
+    assert ck["reference"]["method"].startswith("solve_ivp Radau")
+    assert "independent solve_ivp" in ck["compared"]
+    err = abs(ck["reference"]["period_error"])
+    assert err <= ck["richardson"]["discretisation_error_period"] < 2.0 * err
+    assert ck["reference"]["bound_covers_reference"] is True
+    # the same-integrator long simulation is still reported, and sees far less than the error
+    assert abs(out["long_simulation"]["period_rel_diff"]) * out["period"] < 0.1 * err
