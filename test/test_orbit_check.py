@@ -45,7 +45,7 @@ def test_richardson_bound_covers_the_true_error(key: str) -> None:
     orb, ck = _checked(key)
     assert ck.reference is not None and ck.reference.startswith("solve_ivp Radau")
     # the reference orbit is converged (its own Newton residual) and differs from the orbit
-    assert ck.reference_residual < 1e-9
+    assert ck.reference_residual < 1e-9 and ck.reference_converged is True
     assert ck.period_error != 0.0 and ck.amplitude_error != 0.0
     assert ck.asymptotic_period and ck.asymptotic_amplitude
     for bound, err in ((ck.discretisation_error_period, ck.period_error),

@@ -58,8 +58,9 @@ simulation cannot reach (unstable ones).
 
 Independent check
 -----------------
-The checks above share the fixed-substep integrator, so they cannot see its error (they agree
-to 3e-10 where the orbit is off by 2e-6 relative). :func:`check_orbit` measures it two ways: the
+The long simulation above shares the fixed-substep integrator, so it cannot see its error
+(canudas1995: it agrees with the orbit to 4e-11 in period and 9e-10 in amplitude, relative, while
+the orbit is off by 7.3e-7 and 1.0e-6). :func:`check_orbit` measures it two ways: the
 periodic orbit of :class:`ReferenceLoop`, the loop's ODE written from the model equations in
 Python and solved by ``solve_ivp`` Radau (LuGre and Dahl; the static maps, the paper model and
 GMS have no smooth right-hand side), and a Richardson bound from orbits at ``h, h/2, h/4``
@@ -1086,8 +1087,8 @@ class ReferenceLoop:
     and the friction state ``w``: LuGre ``z`` with ``z' = v - sigma0 |v| z / g(v)``,
     ``F = sigma0 z + sigma1 z' + sigma2 v``, ``g(v) = F_c + (F_s - F_c) exp(-(|v|/v_s)^delta)``;
     Dahl ``F`` with ``F' = sigma0 v |1 - F sgn(v)/F_c|^a sgn(1 - F sgn(v)/F_c)``
-    (``a`` = ``exponent``). Both right-hand sides are Lipschitz (a kink at ``v = 0``), which the
-    implicit Radau method with tight tolerances resolves.
+    (``a`` = ``exponent``). Both right-hand sides are Lipschitz (Dahl for ``exponent >= 1``) with
+    a kink at ``v = 0``, which the implicit Radau method with tight tolerances resolves.
 
     Parameters
     ----------
@@ -1274,6 +1275,8 @@ class OrbitCheck:
     reference_residual: float = math.nan
     """Scaled residual ``|P(q) - q| / scale`` of the reference orbit's last Newton iterate."""
     reference_iterations: int = 0
+    reference_converged: bool | None = None
+    """The reference's residual reached ``reference_tol`` (None without a reference)."""
     period_error: float = math.nan
     amplitude_error: float = math.nan
     section_state_error: dict[str, float] = field(default_factory=dict)
@@ -1313,6 +1316,7 @@ class OrbitCheck:
                 "section_state": self.reference_section_state,
                 "residual": self.reference_residual,
                 "iterations": self.reference_iterations,
+                "converged": self.reference_converged,
                 "period_error": self.period_error,
                 "amplitude_error": self.amplitude_error,
                 "section_state_error": self.section_state_error,
@@ -1430,9 +1434,10 @@ def check_orbit(
         If ``result`` is not a found orbit with its Jacobian, or an orbit at ``h/2`` or ``h/4``
         is not found.
     """
-    if not result.found or result.jacobian.size == 0:
-        raise ValueError("check_orbit needs a found orbit with its Jacobian (from find_orbit)")
-    tol = result.tol if math.isfinite(result.tol) else 1e-9
+    if not result.found or result.jacobian.size == 0 or not math.isfinite(result.tol):
+        raise ValueError("check_orbit needs a found orbit with its Jacobian and tol "
+                         "(as find_orbit returns it)")
+    tol = result.tol
     t0 = time.perf_counter()
     periods, amps = [result.period], [result.amplitude]
     substeps = (result.substep, 0.5 * result.substep, 0.25 * result.substep)
@@ -1471,6 +1476,7 @@ def check_orbit(
         reference_section_state=dict(zip(names, (float(v) for v in ref["q0"]), strict=True)),
         reference_residual=ref["residual"],
         reference_iterations=ref["iterations"],
+        reference_converged=bool(ref["residual"] <= reference_tol),
         period_error=dT,
         amplitude_error=dA,
         section_state_error={n: result.section_state[n] - float(v)

@@ -142,7 +142,8 @@ def _write_check(w: Any, ck: dict[str, Any], orbit: Any) -> None:
         w(f"check 1, independent reference: the periodic orbit of the same loop written as an ODE "
           f"from the {ck['friction_model']} equations (Python, not the compiled kernels), "
           f"{ref['method']}, Newton from the orbit's section state ({ref['iterations']} periods, "
-          f"residual {ref['residual']:.2g}, {ref['wall_time']:.2f} s wall)\n")
+          f"residual {ref['residual']:.2g}{'' if ref['converged'] else ' NOT CONVERGED'}, "
+          f"{ref['wall_time']:.2f} s wall)\n")
         w(f"  reference period {fmt(ref['period'], 's', 10)}, amplitude "
           f"{fmt(ref['amplitude'], 'm', 9)}\n")
         dT, dA = ref["period_error"], ref["amplitude_error"]
