@@ -24,7 +24,8 @@ from lc_monitor.orbit import (
 )
 from lc_monitor.scenario import load_scenario
 
-# held out: neither case was used to design the bound (its safety factor is Roache's 1.25)
+# held-out cases: the bound's safety factor is Roache's standard 1.25, not fitted to them
+# (paper-lugre with i = 6 was first run after the code was written)
 HELD_OUT = {
     "canudas-i12": ("canudas1995", ("pid.i=12",)),
     "paper-lugre-i6": ("paper-lugre", ("pid.i=6",)),
