@@ -161,7 +161,7 @@ def test_numerical_df_with_lag_matches_event_driven_solution(A, method):
 def test_lag_split_is_exact_for_quadratic_forcing():
     import math
 
-    from lc_monitor.describing.numerical import _lag_split
+    from lc_monitor.describing.stepping import _lag_split
 
     tau, F0 = 0.002, 0.7
 

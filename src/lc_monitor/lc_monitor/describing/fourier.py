@@ -1,15 +1,19 @@
 """Odd harmonics 1, 3, 5 of a sampled waveform, accumulated node by node (compiled).
 
-Shared by the stepping engine (:mod:`lc_monitor.describing.numerical`) and the paper-model route
-(:mod:`lc_monitor.describing.paper`): both add ``c * e^{-jn psi}`` for n = 1, 3, 5 at each
-quadrature node.
+Shared by the routes of :func:`lc_monitor.describing.numerical_df` (the stepping engine
+:mod:`~lc_monitor.describing.stepping`, the LuGre route :mod:`~lc_monitor.describing.lugre`, the
+paper-model route :mod:`~lc_monitor.describing.paper`): each adds ``c * e^{-jn psi}`` for
+n = 1, 3, 5 (:data:`HARMONICS`) at each quadrature node.
 """
 
 from __future__ import annotations
 
 from numba import njit
 
-__all__ = ["harmonics"]
+__all__ = ["HARMONICS", "harmonics"]
+
+HARMONICS: tuple[int, ...] = (1, 3, 5)
+"""The harmonics every route computes (:attr:`~lc_monitor.describing.DFResult.harmonics`)."""
 
 
 @njit(cache=True, inline="always")

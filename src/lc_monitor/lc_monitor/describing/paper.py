@@ -1,7 +1,8 @@
 """The paper model's describing function in gross sliding, by events and quadrature (no stepping).
 
-Used by :func:`lc_monitor.describing.numerical_df` (``method="auto"``) for the ``paper`` model
-at amplitudes that saturate; the stepping engine (``method="step"``) is the second method.
+Route ``"paper"`` of :func:`lc_monitor.describing.numerical_df` (``method="auto"``) for the
+``paper`` model at amplitudes that saturate; the stepping engine (``method="step"``) is the second
+method.
 
 Over the half period ``psi in [pi/2, 3pi/2]`` (``x = X sin psi`` falls from ``X`` to ``-X``,
 ``v = X w cos psi``) the steady response is, with ``F_r`` the force at the top reversal:
