@@ -12,16 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from friction_plant.models import make_model
+from lc_monitor.loop import scenario_loops
 from lc_monitor.orbit import find_orbit
+from lc_monitor.predict import predict_scenario
 from lc_monitor.scenario import config_dir, load_scenario
-from lc_monitor.stickslip import (
-    df_check,
-    loop_gx,
-    position_df,
-    stick_slip_cycle,
-    stick_slip_levels,
-)
+from lc_monitor.stickslip import stick_slip_cycle, stick_slip_levels
 
 
 def _stribeck_scenario(tmp: Path, v_s: float) -> Path:
@@ -64,30 +59,26 @@ def test_better_than_df_against_orbit(name: str, limit: float) -> None:
     assert orb.found and ss.found
     err = max(abs(ss.amplitude / orb.amplitude - 1), abs(ss.period / orb.period - 1))
     assert err < limit
-    # the single-sinusoid DF of the same friction has no solution at all for this loop
-    chk = df_check(sc)
-    assert not chk.has_solution
-    assert chk.passive and not chk.g_enters_second_quadrant
-    assert chk.min_residual > 0.05
-
-
-def test_position_df_matches_coulomb_analytic() -> None:
-    # F = F_c sgn(v) under x = A sin wt: N = j 4 F_c / (pi A) exactly
-    model = make_model("coulomb", F_c=0.7)
-    A = np.array([1e-3, 0.01, 0.3])
-    N = position_df(model, A, 2.0, samples=4096)
-    exact = 4 * 0.7 / (np.pi * A)
-    assert np.allclose(N.imag, exact, rtol=1e-6)
-    assert np.all(np.abs(N.real) < 1e-6 * exact)
+    # the single-sinusoid DF of the same friction (the one predict uses) has no solution at all
+    # for this loop, for either input, and stays well away from one
+    pred = predict_scenario(sc, paper_eq23=False)
+    assert not pred.estimates
+    assert {m.input for m in pred.no_intersection} == {"position", "velocity"}
+    assert min(m.closest_residual for m in pred.no_intersection) > 0.05
 
 
 def test_gx_matches_transfer_function() -> None:
-    # G_x = s / (m s^3 + d s^2 + p s + i) evaluated at s = jw
+    # the G_x the module docstring reasons with: s / (m s^3 + d s^2 + p s + i) at s = jw, and its
+    # real and imaginary parts as stated there
     sc = load_scenario("paper")
     w = np.array([0.1, 1.0, 7.0])
     s = 1j * w
     g = sc.gains
-    assert np.allclose(loop_gx(sc, w), s / (sc.mass * s**3 + g.d * s**2 + g.p * s + g.i))
+    gx = scenario_loops(sc, inputs=("position",))["position"](w)
+    assert np.allclose(gx, s / (sc.mass * s**3 + g.d * s**2 + g.p * s + g.i))
+    D2 = (g.i - g.d * w**2) ** 2 + (g.p * w - sc.mass * w**3) ** 2
+    assert np.allclose(gx.real, w**2 * (g.p - sc.mass * w**2) / D2)
+    assert np.allclose(gx.imag, w * (g.i - g.d * w**2) / D2)
 
 
 def test_coulomb_no_cycle_agrees_with_orbit() -> None:

@@ -2,13 +2,21 @@
 
 Why the describing function fails here
 --------------------------------------
-Seen from the friction element, the mass + PID loop is ``G_x(jw) = X/(-F) = jw / ((i - d w^2) +
-j (p w - m w^3))``. A passive friction element has a position-input describing function
-``N = (b1 + j a1)/A`` with ``a1 >= 0`` (its force-displacement loop encloses non-negative area),
-so ``-1/N`` lies in the closed third quadrant, which ``G_x(jw)`` never enters for these gains:
-the single-sinusoid DF finds no solution although the loop hunts. Hunting is stick-slip: the mass
-is stuck while the integral term ramps the command up to the breakaway force, then slips, fast,
-past the setpoint and sticks again; the position is a staircase, not a sinusoid.
+Seen from the friction element, the mass + PID loop is (:func:`lc_monitor.loop.pid_loop`)
+``G_x(jw) = X/(-F) = jw / ((i - d w^2) + j (p w - m w^3))``, so with ``D`` that denominator
+``Re G_x = w^2 (p - m w^2)/|D|^2`` and ``Im G_x = w (i - d w^2)/|D|^2``. A passive friction
+element driven in position has ``Im N >= 0`` (``a1 >= 0``: its force-displacement loop encloses
+non-negative area), so ``-1/N`` lies in the closed upper half-plane: in the second quadrant where
+``Re N > 0``, in the first where ``Re N < 0`` (LuGre has such points). ``G_x(jw)`` is in the closed
+upper half-plane only for ``w <= sqrt(i/d)``, so ``1 + G_x N = 0`` needs ``w <= sqrt(i/d)``; and
+where moreover ``w < sqrt(p/m)`` (all of ``w <= sqrt(i/d)`` when ``p/m > i/d``, as in the shipped
+hunting scenarios), ``Re G_x > 0``, so it needs ``Re N < 0`` too, a negative in-phase stiffness
+at those low frequencies. The sign argument alone does not exclude a solution: the paper model
+and LuGre do have ``Re N < 0`` at a few large amplitudes there, but ``|1 + G_x N|`` stays large
+at those points, and :func:`lc_monitor.predict.predict_scenario` finds no solution of the
+single-sinusoid DF although the loop hunts (both are tested). Hunting is stick-slip: the mass is
+stuck while the integral term ramps the command up to the breakaway force, then slips, fast, past
+the setpoint and sticks again; the position is a staircase, not a sinusoid.
 
 Why not multi-harmonic balance
 ------------------------------
@@ -42,8 +50,9 @@ the derivative filter are not modelled (the method says so when they are set).
 Example
 -------
 >>> from lc_monitor.scenario import load_scenario
->>> ss = stick_slip_cycle(load_scenario("canudas1995"))   # doctest: +SKIP
->>> ss.amplitude, ss.omega                                 # doctest: +SKIP
+>>> ss = stick_slip_cycle(load_scenario("paper"))
+>>> ss.found, round(ss.amplitude, 4), round(ss.omega, 3)
+(True, 0.0538, 0.32)
 """
 
 from __future__ import annotations
@@ -54,22 +63,15 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 from scipy.linalg import expm
 from scipy.optimize import brentq
 
-from friction_plant import kernels
 from lc_monitor.scenario import Scenario
 
 __all__ = [
-    "DFCheck",
     "StickSlipMap",
     "StickSlipResult",
-    "df_check",
-    "loop_gx",
-    "position_df",
-    "refine_df_roots",
     "stick_slip_cycle",
     "stick_slip_levels",
 ]
@@ -332,172 +334,3 @@ def stick_slip_cycle(scenario: Scenario, *, scan: int = 60) -> StickSlipResult:
         wall_time=time.perf_counter() - t0,
         **common,
     )
-
-
-# ------------------------------------------------------------------ the single-sinusoid DF check
-def loop_gx(scenario: Scenario, omega: Any) -> NDArray[np.complex128]:
-    """``G_x(jw) = X/(-F) = jw / ((i - d w^2) + j (p w - m w^3))`` of the mass + PID loop."""
-    w = np.asarray(omega, dtype=np.float64)
-    g = scenario.gains
-    return 1j * w / ((g.i - g.d * w**2) + 1j * (g.p * w - scenario.mass * w**3))
-
-
-@njit(cache=True)
-def _drive_sine(kind, p, S, A, W, samples, periods, b1, a1):
-    """Drive row ``b`` of ``S`` with ``x = A_b sin(W_b t)`` through the model's compiled kernel
-    (chord velocity per step); accumulate the fundamental of the last period (O(1) memory)."""
-    for b in range(A.shape[0]):
-        dt = 2.0 * math.pi / W[b] / samples
-        sb = S[b]
-        acc_s = 0.0
-        acc_c = 0.0
-        for per in range(periods):
-            for n in range(samples):
-                th0 = 2.0 * math.pi * n / samples
-                th1 = 2.0 * math.pi * (n + 1) / samples
-                x1 = A[b] * math.sin(th1)
-                v = (x1 - A[b] * math.sin(th0)) / dt
-                f = kernels.friction_step(kind, p, sb, x1, v, dt)
-                if per == periods - 1:
-                    mid = 0.5 * (th0 + th1)
-                    acc_s += f * math.sin(mid)
-                    acc_c += f * math.cos(mid)
-        b1[b] = 2.0 * acc_s / samples
-        a1[b] = 2.0 * acc_c / samples
-
-
-def position_df(
-    model: Any, amplitude: Any, omega: Any, *, periods: int = 3, samples: int = 2048
-) -> NDArray[np.complex128]:
-    """Position-input DF ``N = (b1 + j a1)/A`` of a friction model (``x = A sin wt``).
-
-    A light compiled driver for scans and plots (the reference implementation with error
-    control is :func:`lc_monitor.describing.numerical_df`): every (A, w) pair is one row of a
-    batch stepped through the model's kernel with ``samples`` steps per period (chord velocity),
-    ``periods`` periods from the virgin state; the fundamental is taken over the last one
-    (midpoint rule on the step means).
-
-    Parameters
-    ----------
-    model : FrictionModel
-    amplitude, omega : array_like
-        Broadcast against each other; ``> 0``.
-
-    Returns
-    -------
-    ndarray of complex
-        ``N`` with the broadcast shape.
-
-    Raises
-    ------
-    ValueError
-        If an amplitude or frequency is not positive.
-    """
-    A, W = np.broadcast_arrays(np.asarray(amplitude, dtype=np.float64),
-                               np.asarray(omega, dtype=np.float64))
-    if np.any(~(A > 0)):
-        raise ValueError(f"amplitude must be > 0, got amplitude={amplitude!r}")
-    if np.any(~(W > 0)):
-        raise ValueError(f"omega must be > 0, got omega={omega!r}")
-    a, w = np.ascontiguousarray(A.ravel()), np.ascontiguousarray(W.ravel())
-    S = np.ascontiguousarray(model.initial_state(batch=a.size))
-    b1 = np.empty(a.size)
-    a1 = np.empty(a.size)
-    _drive_sine(model.kind, model.kernel_params, S, a, w, int(samples), int(periods), b1, a1)
-    return ((b1 + 1j * a1) / a).reshape(A.shape)
-
-
-def refine_df_roots(
-    phi: Any, A: NDArray[np.float64], W: NDArray[np.float64], values: NDArray[np.complex128],
-    *, max_candidates: int = 12,
-) -> list[tuple[float, float, float]]:
-    """Verified roots of ``phi(A, w) = 1 + G N`` from a grid scan.
-
-    ``values[iw, iA]`` is ``phi`` on the grid; cells where both ``Re`` and ``Im`` change sign are
-    candidates (a sign change alone can be a jump of ``N``, not a root), each polished by a
-    least-squares solve in ``(ln A, ln w)`` and kept only if ``|phi| < 1e-8`` inside the grid.
-    Returns ``[(A, w, |phi|), ...]``.
-    """
-    from scipy.optimize import least_squares
-
-    def changes(f: NDArray[np.float64]) -> NDArray[np.bool_]:
-        c = np.sign(f)
-        return np.ptp(np.stack([c[:-1, :-1], c[1:, :-1], c[:-1, 1:], c[1:, 1:]]), axis=0) > 0
-
-    cand = np.argwhere(changes(values.real) & changes(values.imag))[:max_candidates]
-    roots: list[tuple[float, float, float]] = []
-    lo = np.log([A[0], W[0]])
-    hi = np.log([A[-1], W[-1]])
-    for iw, ia in cand:
-        u0 = np.log([math.sqrt(A[ia] * A[ia + 1]), math.sqrt(W[iw] * W[iw + 1])])
-
-        def f(u: NDArray[np.float64]) -> NDArray[np.float64]:
-            z = complex(phi(math.exp(u[0]), math.exp(u[1])))
-            return np.array([z.real, z.imag])
-
-        try:
-            sol = least_squares(f, u0, bounds=(lo, hi), xtol=1e-14, ftol=1e-14, gtol=1e-14)
-        except ValueError:
-            continue
-        res = float(np.hypot(*sol.fun))
-        if res < 1e-8:
-            a, w = float(np.exp(sol.x[0])), float(np.exp(sol.x[1]))
-            if not any(abs(a / r[0] - 1) < 1e-6 and abs(w / r[1] - 1) < 1e-6 for r in roots):
-                roots.append((a, w, res))
-    return roots
-
-
-@dataclass(frozen=True)
-class DFCheck:
-    """Does the position-input DF of the scenario's friction predict a cycle?"""
-
-    has_solution: bool
-    roots: tuple[tuple[float, float, float], ...]
-    """Verified solutions ``(A, w, |1 + G N|)``."""
-    min_residual: float
-    """Smallest ``|1 + G_x(jw) N(A, w)|`` on the grid."""
-    at_amplitude: float
-    at_omega: float
-    passive: bool
-    """``a1 >= 0`` everywhere on the grid (the F-x loops enclose non-negative area)."""
-    g_enters_second_quadrant: bool
-    reason: str
-
-
-def df_check(
-    scenario: Scenario,
-    *,
-    amplitudes: Any = None,
-    omegas: Any = None,
-) -> DFCheck:
-    """Scan ``1 + G_x(jw) N(A, w)`` for the scenario's friction on an (A, w) grid.
-
-    A solution is reported where both ``Re`` and ``Im`` of ``1 + G N`` change sign inside a grid
-    cell. With a passive element (``a1 >= 0``, ``b1 >= 0``) ``-1/N`` lies in the second
-    quadrant, which ``G_x`` enters only if ``p/m < i/d``: then no solution exists at all.
-    """
-    model = scenario.make_friction()
-    A = np.geomspace(1e-5, 0.5, 36) if amplitudes is None else np.asarray(amplitudes, float)
-    W = np.geomspace(0.05, 20.0, 24) if omegas is None else np.asarray(omegas, float)
-    N = position_df(model, A[None, :], W[:, None])  # (nw, nA)
-    G = loop_gx(scenario, W)[:, None]
-    phi = 1.0 + G * N
-    k = np.unravel_index(int(np.argmin(np.abs(phi))), phi.shape)
-
-    def phi_at(a: float, w: float) -> complex:
-        return complex(1.0 + loop_gx(scenario, w) * position_df(model, a, w))
-
-    roots = refine_df_roots(phi_at, A, W, phi)
-    has = bool(roots)
-    passive = bool(np.all(N.imag >= -1e-9 * np.abs(N)))
-    gq = loop_gx(scenario, np.geomspace(1e-3, 1e3, 4000))
-    second = bool(np.any((gq.real < 0) & (gq.imag > 0)))
-    if has:
-        reason = f"DF solution(s) at (A, w) = {[(r[0], r[1]) for r in roots]}"
-    elif passive and not second:
-        reason = ("no intersection: the friction is passive (a1 >= 0), so -1/N lies in the "
-                  "second quadrant, and G_x(jw) never enters it (p/m > i/d)")
-    else:
-        reason = "no intersection on the scanned grid"
-    return DFCheck(has, tuple(roots), float(np.abs(phi[k])), float(A[k[1]]), float(W[k[0]]),
-                   passive, second, reason)

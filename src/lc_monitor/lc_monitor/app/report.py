@@ -2,17 +2,17 @@
 the paper's numbers beside ours: eq. 23 as printed, the correct DF, the exact orbit, the
 better-than-DF stick-slip map and the simulation).
 
+Every number comes from the module that computes it for the rest of lcsim: the describing
+functions and their roots from :func:`lc_monitor.predict.predict_scenario` (the DF table the
+monitor and the bench use, and eq. 23 from :func:`lc_monitor.paper_audit.eq23_printed`), ``G_x``
+from :mod:`lc_monitor.loop`, the paper's numbers from :data:`lc_monitor.paper_audit.PAPER_NUMBERS`.
+Every sentence of the explanation is built from those results (:func:`explain`): a method that
+finds no cycle is reported as such, and differences are the computed ones.
+
 Amplitude convention everywhere: ``amplitude`` is half peak-to-peak of the position; the full
 peak-to-peak is given beside it. The figures are PNG files next to ``index.html``; matplotlib is
 imported lazily. Sections that do not apply to a scenario (the paper model's hysteresis figures
 and eq. 23 for other friction models, orbit rows when the loop settles) are replaced by a note.
-
-Example
--------
->>> from lc_monitor.scenario import load_scenario
->>> rep = build_report(load_scenario("paper"), "report-paper")   # doctest: +SKIP
->>> rep.index                                                    # doctest: +SKIP
-PosixPath('report-paper/index.html')
 """
 
 from __future__ import annotations
@@ -27,43 +27,20 @@ from typing import Any
 import numpy as np
 
 from friction_plant import kernels
-from lc_monitor.orbit import AMPLITUDE_CONVENTION, find_orbit, simulate_continuous
-from lc_monitor.scenario import Scenario
-from lc_monitor.stickslip import (
-    df_check,
-    loop_gx,
-    position_df,
-    refine_df_roots,
-    stick_slip_cycle,
+from lc_monitor.loop import LoopModel, scenario_loops
+from lc_monitor.orbit import AMPLITUDE_CONVENTION, OrbitResult, find_orbit, simulate_continuous
+from lc_monitor.paper_audit import PAPER_NUMBERS, eq23_printed
+from lc_monitor.predict import (
+    DEFAULT_BOX,
+    DFSource,
+    PredictionResult,
+    predict_scenario,
+    table_source,
 )
+from lc_monitor.scenario import Scenario
+from lc_monitor.stickslip import StickSlipResult, stick_slip_cycle
 
-__all__ = ["PAPER_NUMBERS", "Report", "build_report", "eq23_as_printed"]
-
-#: The paper's published numbers (section III/IV): DF prediction and PID simulation.
-PAPER_NUMBERS = {
-    "df": {"amplitude": 0.0787, "omega": 2.35},
-    "simulation": {"amplitude": 0.0930, "omega": 0.3927},
-}
-
-
-def eq23_as_printed(A: Any, F_s: float, Z_b: float) -> np.ndarray:
-    """The paper's eq. 23 exactly as printed (valid for ``A > Z_b``; NaN elsewhere).
-
-    Uses :func:`lc_monitor.paper_audit.eq23_printed` when it is available.
-    """
-    A = np.asarray(A, dtype=np.float64)
-    try:
-        from lc_monitor.paper_audit import eq23_printed
-
-        with np.errstate(all="ignore"):
-            return np.asarray(eq23_printed(A, F_s=F_s, Z_b=Z_b, out_of_range="nan"))
-    except (ImportError, TypeError, ValueError):
-        pass
-    with np.errstate(all="ignore"):
-        r = np.sqrt(np.clip(1.0 - Z_b**2 / A**2, 0.0, None))
-        X = r - math.sqrt(32.0) * Z_b * np.sin(A * math.pi * r / (4.0 * Z_b)) / (A * math.pi)
-        N = 4 * F_s * Z_b / (A**2 * math.pi) + 1j * 4 * F_s / (A**2 * math.pi) * X
-    return np.where(A > Z_b, N, np.nan + 0j)
+__all__ = ["PassivityCheck", "Report", "build_report", "explain", "passivity", "plot_nyquist"]
 
 
 @dataclass
@@ -74,6 +51,8 @@ class Report:
     figures: list[Path]
     rows: list[dict[str, Any]]
     notes: list[str]
+    paragraphs: list[str] = field(default_factory=list)
+    """The explanation's paragraphs, as printed (from :func:`explain`)."""
     data: dict[str, Any] = field(default_factory=dict)
     wall_time: float = math.nan
 
@@ -105,65 +84,70 @@ def _hysteresis(sc: Scenario, A: float, omega: float = 1.0, periods: int = 3, n:
     return t, x, F
 
 
-def _polish_minima(phi_at: Any, A: np.ndarray, W: np.ndarray, mag: np.ndarray,
-                   Z_b: float, starts: int = 8) -> list[tuple[float, float, float]]:
-    """Least-squares polish from the ``starts`` smallest grid values of ``|1 + G N|`` and from a
-    coarse 6 x 6 log-grid of starts over the box (the residual has narrow valleys).
+def _box(sc: Scenario) -> dict[str, tuple[float, float]]:
+    return dict(sc.box or DEFAULT_BOX)
 
-    Returns ``[(A, w, |1 + G N|), ...]`` like :func:`lc_monitor.stickslip.refine_df_roots`.
+
+def _gx(sc: Scenario) -> LoopModel:
+    return scenario_loops(sc, inputs=("position",))["position"]
+
+
+@dataclass(frozen=True)
+class PassivityCheck:
+    """Where on the (A, w) grid a solution of ``1 + G_x N = 0`` is possible at all, by signs.
+
+    ``G_x(jw)`` is in the closed upper half-plane only for ``w <= omega_upper = sqrt(i/d)``
+    (``Im G_x = w (i - d w^2)/|D|^2``) and has ``Re G_x > 0`` only for ``w < sqrt(p/m)``; a
+    passive position-input DF has ``Im N >= 0``, so ``-1/N`` is in the closed upper half-plane
+    (second quadrant for ``Re N > 0``, first for ``Re N < 0``).
     """
-    from scipy.optimize import least_squares
 
-    def resid(p: np.ndarray) -> list[float]:
-        a, w = np.exp(p)
-        if a <= Z_b:
-            return [1e3, 1e3]
-        r = complex(np.asarray(phi_at(float(a), float(w))).ravel()[0])
-        return [r.real, r.imag] if np.isfinite(r) else [1e3, 1e3]
+    points: int
+    """Grid points (A, w) of the DF table evaluated."""
+    passive_points: int
+    """Points with ``Im N >= -tol |N|``."""
+    min_imag_ratio: float
+    """Smallest ``Im N/|N|`` on the grid."""
+    negative_real_points: int
+    """Points with ``Re N < -tol |N|`` (``-1/N`` in the first quadrant)."""
+    imaginary_points: int
+    """Points with ``|Re N| <= tol |N|`` (``-1/N`` on the imaginary axis, e.g. Coulomb)."""
+    tol: float
+    """Relative tolerance of the sign tests (above the DF table's error)."""
+    omega_upper: float
+    """``sqrt(i/d)`` [rad/s] (inf for d = 0)."""
+    omega_real: float
+    """``sqrt(p/m)`` [rad/s]."""
+    sign_allowed_points: int
+    """Points where the signs of ``G_x`` and ``-1/N`` agree in both parts (a crossing is
+    possible there by signs)."""
+    min_residual_sign_allowed: float
+    """Smallest ``|1 + G_x N|`` over those points (nan if none)."""
 
-    found: list[tuple[float, float, float]] = []
-    flat = np.argsort(np.nan_to_num(mag, nan=np.inf), axis=None)[:starts]
-    points = [(A[ia], W[iw]) for iw, ia in (np.unravel_index(int(i), mag.shape) for i in flat)]
-    points += [(a, w) for a in np.geomspace(A[0], A[-1], 6) for w in np.geomspace(W[0], W[-1], 6)]
-    for a0, w0 in points:
-        sol = least_squares(resid, np.log([a0, w0]), xtol=1e-14, ftol=1e-14, gtol=1e-14)
-        a, w = (float(v) for v in np.exp(sol.x))
-        res = max(abs(v) for v in resid(sol.x))
-        if res < 1e-9 and not any(
-            abs(a / fa - 1) < 1e-6 and abs(w / fw - 1) < 1e-6 for fa, fw, _ in found
-        ):
-            found.append((a, w, res))
-    return found
 
-
-def _eq23_intersections(sc: Scenario, F_s: float, Z_b: float) -> dict[str, Any]:
-    A = np.geomspace(1.001 * Z_b, 1.0, 400)
-    W = np.geomspace(0.01, 50.0, 400)
-    N = eq23_as_printed(A, F_s, Z_b)
-    G = loop_gx(sc, W)[:, None]
-    phi = 1.0 + G * N[None, :]
-    mag = np.abs(phi)
-    k = np.unravel_index(int(np.nanargmin(mag)), mag.shape)
-
-    def phi_at(a: float, w: float) -> complex:
-        return complex(1.0 + loop_gx(sc, w) * eq23_as_printed(a, F_s, Z_b))
-
-    roots = refine_df_roots(phi_at, A, W, np.nan_to_num(phi, nan=1.0))
-    if not roots:
-        # The sign-change scan can step over a root where the printed formula turns sharply
-        # (near A = 2 Z_b); polish the grid's best points by least squares before saying "none".
-        roots = _polish_minima(phi_at, A, W, mag, Z_b)
-    has = bool(roots)
-    A_p, w_p = PAPER_NUMBERS["df"]["amplitude"], PAPER_NUMBERS["df"]["omega"]
-    at_paper = complex(1.0 + loop_gx(sc, w_p) * eq23_as_printed(A_p, F_s, Z_b))
-    return {
-        "has_solution": has,
-        "min_residual": float(mag[k]),
-        "at": (roots[0][0], roots[0][1]) if roots else (float(A[k[1]]), float(W[k[0]])),
-        "roots": roots,
-        "residual_at_paper_point": abs(at_paper),
-        "N_at_paper_A": complex(eq23_as_printed(A_p, F_s, Z_b)),
-    }
+def passivity(sc: Scenario, source: DFSource, *, n: int = 40, tol: float = 1e-5
+              ) -> PassivityCheck:
+    """Evaluate the sign conditions of :class:`PassivityCheck` for the scenario's position DF
+    ``source`` on an ``n x n`` log grid of the scenario's box (signs relative to ``tol |N|``)."""
+    box = _box(sc)
+    A = np.geomspace(*box["amplitude"], n)[None, :]
+    W = np.geomspace(*box["omega"], n)[:, None]
+    N = source.N(np.broadcast_to(A, (n, n)), np.broadcast_to(W, (n, n)))
+    g = _gx(sc)(W[:, 0])[:, None]
+    inv = -1.0 / N
+    same = (np.sign(inv.real) == np.sign(g.real)) & (np.sign(inv.imag) == np.sign(g.imag))
+    phi = np.abs(1.0 + g * N)
+    gains = sc.gains
+    return PassivityCheck(
+        points=int(N.size), passive_points=int(np.sum(N.imag >= -tol * np.abs(N))),
+        min_imag_ratio=float(np.min(N.imag / np.abs(N))),
+        negative_real_points=int(np.sum(N.real < -tol * np.abs(N))),
+        imaginary_points=int(np.sum(np.abs(N.real) <= tol * np.abs(N))), tol=tol,
+        omega_upper=math.sqrt(gains.i / gains.d) if gains.d > 0 else math.inf,
+        omega_real=math.sqrt(gains.p / sc.mass),
+        sign_allowed_points=int(np.sum(same)),
+        min_residual_sign_allowed=float(np.min(phi[same])) if np.any(same) else math.nan,
+    )
 
 
 # ----------------------------------------------------------------------------------- figures
@@ -195,43 +179,63 @@ def _fig_hysteresis(sc: Scenario, path: Path, scale: float, label: str) -> None:
 
 
 def plot_nyquist(sc: Scenario, path: Path, orbit_omega: float | None) -> None:
+    """Nyquist plot of the scenario's ``G_x`` with the ``-1/N`` locus of its friction.
+
+    The locus is the tabulated numerical DF that :func:`lc_monitor.predict.predict_scenario`
+    solves with (:func:`lc_monitor.predict.table_source`, at ``w = orbit_omega`` or 1 rad/s); for
+    the paper model also eq. 23 as printed (:func:`lc_monitor.paper_audit.eq23_printed`) and the
+    paper's published point.
+
+    Parameters
+    ----------
+    sc
+        A mass + PID + friction scenario.
+    path
+        Where to write the PNG.
+    orbit_omega
+        Frequency of the DF locus [rad/s] (the orbit's, when known).
+    """
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(13, 6.2), constrained_layout=True)
+    G = _gx(sc)
     w = np.geomspace(0.02, 50.0, 1500)
-    g = loop_gx(sc, w)
+    g = G(w)
     model = sc.make_friction()
-    A = np.geomspace(1e-5, 0.5, 60)
+    box = _box(sc)
+    src = table_source(model, "position", box)
+    A = np.geomspace(*box["amplitude"], 60)
     wd = orbit_omega if orbit_omega else 1.0
-    loc = -1.0 / position_df(model, A, wd)
+    loc = -1.0 / src.N(A, np.full_like(A, wd))
     ext = 1.3 * float(np.max(np.abs(g)))
+    pn = PAPER_NUMBERS
     for ax, lim, marks in ((axes[0], ext, True), (axes[1], 0.1 * ext, False)):
-        ax.plot(g.real, g.imag, "k-", lw=1.5, label="G_x(jw) = X/(-F) of mass + PID")
-        for wm in (0.1, 0.3, 1.0, 2.35, 5.0):
-            gm = complex(loop_gx(sc, wm))
+        ax.plot(g.real, g.imag, "k-", lw=1.5, label=f"{G.label} = X/(-F)")
+        for wm in (0.1, 0.3, 1.0, pn["predicted_omega"], 5.0):
+            gm = complex(G(wm))
             ax.plot(gm.real, gm.imag, "k.", ms=5)
             if marks or abs(gm) < lim:
                 ax.annotate(f"w={wm:g}", (gm.real, gm.imag), fontsize=7)
         ax.plot(loc.real, loc.imag, "b--", lw=1.2,
-                label=f"-1/N, correct DF of the {sc.friction_model} model (w = {wd:.3g})")
+                label=f"-1/N, numerical DF of the {sc.friction_model} model (w = {wd:.3g}), "
+                      "as lcsim predict")
         for k in range(0, A.size, 8):
             if abs(loc[k]) < lim:
                 ax.annotate(f"A={A[k]:.0e}", (loc.real[k], loc.imag[k]), fontsize=6, color="b")
         if model.kind == kernels.PAPER:
             Zb, Fs = float(model.params["Z_b"]), float(model.params["F_s"])
-            Ap = np.geomspace(1.001 * Zb, 0.5, 300)
-            lp = -1.0 / eq23_as_printed(Ap, Fs, Zb)
+            Ap = np.geomspace(1.001 * Zb, box["amplitude"][1], 300)
+            lp = -1.0 / eq23_printed(Ap, F_s=Fs, Z_b=Zb)
             ax.plot(lp.real, lp.imag, "r:", lw=1.5, label="-1/N, eq. 23 as printed")
-            pa = PAPER_NUMBERS["df"]
-            zp = complex(-1.0 / eq23_as_printed(pa["amplitude"], Fs, Zb))
+            zp = complex(-1.0 / eq23_printed(pn["predicted_amplitude"], F_s=Fs, Z_b=Zb))
             ax.plot(zp.real, zp.imag, "r^", ms=7, label=f"eq. 23 at the paper's A = "
-                    f"{pa['amplitude']}")
-            gp = complex(loop_gx(sc, pa["omega"]))
+                    f"{pn['predicted_amplitude']}")
+            gp = complex(G(pn["predicted_omega"]))
             ax.plot(gp.real, gp.imag, "ks", ms=6, mfc="none",
-                    label=f"G_x at the paper's w = {pa['omega']} rad/s")
+                    label=f"G_x at the paper's w = {pn['predicted_omega']} rad/s")
         ax.set_xlim(-lim, lim)
         ax.set_ylim(-lim, lim)
         ax.axhline(0, color="0.6", lw=0.6)
@@ -240,7 +244,7 @@ def plot_nyquist(sc: Scenario, path: Path, orbit_omega: float | None) -> None:
         ax.set_ylabel("Im")
         ax.grid(alpha=0.3)
     axes[0].set_title("Nyquist plot of G_x and the -1/N loci (the paper's fig. 4, redone)")
-    axes[1].set_title("zoom: -1/N stays in the 2nd quadrant; G_x never enters it")
+    axes[1].set_title("zoom on the origin (10x)")
     axes[0].legend(fontsize=7, loc="lower left")
     fig.savefig(path, dpi=100)
     plt.close(fig)
@@ -346,6 +350,199 @@ def _html(sc: Scenario, rows: list[dict[str, Any]], figs: list[tuple[str, str]],
     return "\n".join(h)
 
 
+# ------------------------------------------------------------------------------ explanation
+def _pct(a: float, b: float, digits: int = 1) -> str:
+    return f"{a / b - 1:+.{digits}%}"
+
+
+def _cx(z: complex) -> str:
+    return f"{z.real:.3g} {'+' if z.imag >= 0 else '-'} {abs(z.imag):.3g}j"
+
+
+def explain(sc: Scenario, pred: PredictionResult, orbit: OrbitResult, ss: StickSlipResult,
+            lc: Any, pc: PassivityCheck, *, continuous: tuple[float, float] | None = None
+            ) -> list[str]:
+    """The report's explanation, one paragraph per topic, every sentence built from the results.
+
+    Parameters
+    ----------
+    sc
+        The scenario.
+    pred
+        :func:`lc_monitor.predict.predict_scenario` of it (with eq. 23 for the paper model).
+    orbit, ss, lc
+        The exact orbit, the stick-slip map's result and the sampled simulation's measured cycle
+        (:func:`lc_monitor.measure.measure_limit_cycle`).
+    pc
+        :func:`passivity` of the position DF.
+    continuous
+        ``(amplitude, omega)`` of a long simulation of the continuous loop, if run.
+
+    Returns
+    -------
+    list of str
+    """
+    is_paper = sc.make_friction().kind == kernels.PAPER
+    pn = PAPER_NUMBERS
+    G = _gx(sc)
+    paras: list[str] = []
+
+    text = ("Amplitude convention: every amplitude in the table is half peak-to-peak of x (for "
+            "the DFs, the A of x = A sin(wt)); the full swing is in the peak-to-peak column.")
+    if is_paper and lc.detected:
+        sim = pn["simulated_amplitude"]
+        d_half, d_full = sim / lc.amplitude - 1, sim / lc.peak_to_peak - 1
+        closer = "half" if abs(d_half) < abs(d_full) else "full"
+        text += (f" The paper sets its simulated {sim:g} m beside its DF amplitude as the same "
+                 f"quantity; our sampled simulation of its loop gives {lc.amplitude:.4g} m half "
+                 f"and {lc.peak_to_peak:.4g} m full peak-to-peak, so {sim:g} is {d_half:+.1%} "
+                 f"off the half and {d_full:+.1%} off the full reading: closer to the {closer} "
+                 "peak-to-peak reading.")
+    paras.append(text)
+
+    if is_paper:
+        p = dict(sc.friction_params)
+        A_p, w_p = pn["predicted_amplitude"], pn["predicted_omega"]
+        N_p = complex(eq23_printed(A_p, F_s=p["F_s"], Z_b=p["Z_b"]))
+        paras.append(
+            "Eqs. 19, 21 and 23 fail a dimensional check: a Fourier coefficient a1 of a force "
+            "must be in N, but eq. 19 is (4 F_s/(A pi)) times a dimensionless bracket, i.e. N/m; "
+            "so the imaginary part of eq. 23, a1/A, has N/m^2 while its real part b1/A = "
+            "4 F_s Z_b/(pi A^2) has N/m. Besides, the in-phase and quadrature roles look "
+            "swapped: 4 F_s Z_b/(pi A) (eq. 21) has the size of the dissipative (quadrature) term "
+            "of a loop of width ~Z_b and height 2 F_s, while the in-phase term of a saturating "
+            f"element tends to 4 F_s/pi. At the paper's A = {A_p:g} m eq. 23 gives "
+            f"N = {_cx(N_p)} (N/m by its real part)."
+        )
+        r_p = abs(1.0 + complex(G(w_p)) * N_p)
+        roots = [e for e in pred.estimates if e.method == "df-paper-eq23"]
+        if roots:
+            text = (f"Eq. 23 as printed, solved against this loop by lcsim predict, has "
+                    f"{len(roots)} root(s): "
+                    + "; ".join(f"A = {e.amplitude:.4g} m, w = {e.omega:.4g} rad/s"
+                                for e in roots) + ".")
+        else:
+            miss = [m for m in pred.no_intersection if m.method == "df-paper-eq23"]
+            text = ("Eq. 23 as printed, solved against this loop by lcsim predict, has no root in "
+                    "the box" + (f" (closest |1 + G_x N| = {miss[0].closest_residual:.3g})"
+                                 if miss else "") + ".")
+        text += (f" At the paper's point (A = {A_p:g} m, w = {w_p:g} rad/s) |1 + G_x N| = "
+                 f"{r_p:.3g}" + (", so that point is not a root of eq. 23 in this loop."
+                                 if r_p > 1e-3 else ", a root."))
+        paras.append(text)
+
+    n, neg, im = pc.points, pc.negative_real_points, pc.imaginary_points
+    if pc.passive_points == n:
+        text = (f"Passivity: the correct DF (the table lcsim predict solves) has Im N >= 0 at all "
+                f"{n} points of an (A, w) grid of the box (smallest Im N/|N| = "
+                f"{pc.min_imag_ratio:.3g}), as a passive position-input element must, so -1/N "
+                "lies in the closed upper half-plane: in the second quadrant where Re N > 0 "
+                f"({n - neg - im} points), in the first where Re N < 0 ({neg} points), on the "
+                f"imaginary axis where |Re N| <= {pc.tol:g} |N| ({im} points).")
+    else:
+        text = (f"Passivity: the correct DF has Im N < 0 at {n - pc.passive_points} of {n} grid "
+                f"points (smallest Im N/|N| = {pc.min_imag_ratio:.3g}): the element supplies "
+                "energy there.")
+    wu, wr = pc.omega_upper, pc.omega_real
+    text += (" G_x(jw) = jw/((i - d w^2) + j(p w - m w^3)) is in the closed upper half-plane only "
+             f"for w <= sqrt(i/d) = {wu:.3g} rad/s and has Re G_x > 0 only for w < sqrt(p/m) = "
+             f"{wr:.3g} rad/s")
+    if wu <= wr:
+        text += (", so wherever it could meet -1/N it is in the first quadrant, and a crossing "
+                 f"needs Re N < 0 at some w <= {wu:.3g} rad/s.")
+    else:
+        text += f", so it is in the second quadrant for w in ({wr:.3g}, {wu:.3g}) rad/s."
+    text += f" The signs of G_x and -1/N agree at {pc.sign_allowed_points} of the {n} grid points"
+    if pc.sign_allowed_points:
+        text += f", and there |1 + G_x N| >= {pc.min_residual_sign_allowed:.3g}."
+    else:
+        text += ", so no crossing is possible on the grid."
+    if is_paper:
+        w_p = pn["predicted_omega"]
+        g_p = complex(G(w_p))
+        n_req = -1.0 / g_p
+        text += (f" At the paper's w = {w_p:g} rad/s, G_x = {_cx(g_p)}, so the loop would need "
+                 f"N = -1/G_x = {_cx(n_req)} N/m")
+        if n_req.imag < 0:
+            text += (", whose negative imaginary part means an element that supplies energy: no "
+                     "passive friction gives it.")
+        elif n_req.real < 0:
+            text += ", a negative in-phase stiffness."
+        else:
+            text += ", which a passive element with a positive in-phase stiffness could have."
+    paras.append(text)
+
+    df = [e for e in pred.estimates if e.method == "df-numerical"]
+    parts = []
+    if df:
+        parts.append("The correct DF (lcsim predict) finds a cycle at " + "; ".join(
+            f"A = {e.position_amplitude:.4g} m, w = {e.omega:.4g} rad/s ({e.input} input"
+            + (f", amplitude {_pct(e.position_amplitude, orbit.amplitude)} and period "
+               f"{_pct(e.period, orbit.period)} from the exact orbit" if orbit.found else "")
+            + ")" for e in df) + ".")
+    else:
+        miss = [m for m in pred.no_intersection if m.method == "df-numerical"]
+        parts.append("The correct DF (lcsim predict, "
+                     + " and ".join(sorted({m.input for m in miss})) + " input) finds no cycle"
+                     + (f": {miss[0].reason}." if miss else "."))
+    if orbit.found:
+        parts.append(
+            "The exact periodic orbit (shooting on the continuous closed loop with the plant's "
+            f"friction kernels) finds a cycle of amplitude {orbit.amplitude:.4g} m and period "
+            f"{orbit.period:.4g} s ({'stable' if orbit.stable else 'unstable'}, Floquet max "
+            f"|mu| = {orbit.max_multiplier:.3g}).")
+    else:
+        parts.append(f"The exact periodic orbit finds no cycle: {orbit.reason}.")
+    if ss.found:
+        text = ("The stick-slip event map (static F_s/F_c friction, exact linear slip phases) "
+                f"finds a cycle of amplitude {ss.amplitude:.4g} m and period {ss.period:.4g} s")
+        if orbit.found:
+            text += (f", {_pct(ss.amplitude, orbit.amplitude)} in amplitude and "
+                     f"{_pct(ss.period, orbit.period)} in period from the exact orbit; it "
+                     "neglects pre-slide compliance, frictional lag and the Stribeck shape")
+        parts.append(text + ".")
+    else:
+        parts.append(f"The stick-slip event map finds no cycle: {ss.reason}.")
+    if orbit.found and ss.found and not df:
+        parts.append("The loop hunts although the DF finds no cycle: the cycle is stick-slip "
+                     "(stuck while the integral ramps the command up to the breakaway force, "
+                     "then a slip past the setpoint), far from the sinusoid the DF assumes, and "
+                     "the map, which has the stuck phase built in, finds it.")
+    paras.append(" ".join(parts))
+
+    T = sc.control_period
+    if lc.detected:
+        text = (f"The sampled lock-step simulation (lcsim simulate: the PID command held over "
+                f"each control period T = {T:g} s) finds a cycle of amplitude {lc.amplitude:.4g} "
+                f"m and period {lc.period:.4g} s")
+        if orbit.found:
+            text += (f", {_pct(lc.amplitude, orbit.amplitude, 2)} in amplitude and "
+                     f"{_pct(lc.period, orbit.period, 2)} in period from the continuous loop's "
+                     "orbit")
+        if orbit.found and continuous is not None:
+            text += (f"; a long simulation of the continuous loop gives amplitude "
+                     f"{continuous[0]:.4g} m ({_pct(continuous[0], orbit.amplitude, 2)}), so the "
+                     "difference is the sampling's")
+        paras.append(text + ".")
+    else:
+        paras.append("The sampled lock-step simulation finds no sustained cycle "
+                     f"({lc.reason or 'it settles'}).")
+
+    if is_paper:
+        ws, w_p = pn["simulated_omega"], pn["predicted_omega"]
+        text = (f"The paper's simulated w = {ws:g} rad/s is pi/8 to "
+                f"{abs(ws / (math.pi / 8) - 1):.1e} relative: a period of {2 * math.pi / ws:.4g} s")
+        if orbit.found:
+            text += (f", against the exact orbit's {orbit.period:.4g} s "
+                     f"({_pct(orbit.period, 2 * math.pi / ws)})")
+        text += f". Its predicted {w_p:g} rad/s (quoted as 0.35 rad/s in sec. IV)"
+        text += (f" lies above sqrt(i/d) = {wu:.3g} rad/s, where G_x is in the lower half-plane "
+                 "and no passive element meets it." if w_p > wu else
+                 f" lies below sqrt(i/d) = {wu:.3g} rad/s.")
+        paras.append(text)
+    return paras
+
+
 # ------------------------------------------------------------------------------------ build
 def build_report(scenario: Scenario, out_dir: str | Path) -> Report:
     """Compute everything and write ``out_dir/index.html`` with PNG figures beside it.
@@ -383,7 +580,6 @@ def build_report(scenario: Scenario, out_dir: str | Path) -> Report:
     model = sc.make_friction()
     is_paper = model.kind == kernels.PAPER
     notes: list[str] = []
-    paras: list[str] = []
     rows: list[dict[str, Any]] = []
     data: dict[str, Any] = {}
 
@@ -392,8 +588,11 @@ def build_report(scenario: Scenario, out_dir: str | Path) -> Report:
     data["orbit"] = orbit.to_dict()
     ss = stick_slip_cycle(sc)
     data["stick_slip"] = ss.to_dict()
-    chk = df_check(sc)
-    data["df_check"] = chk.__dict__.copy()
+    pred = predict_scenario(sc)
+    data["prediction"] = pred.to_dict()
+    src = next(s for s in pred.sources if s.method == "df-numerical" and s.input == "position")
+    pc = passivity(sc, src)
+    data["passivity"] = pc.__dict__.copy()
     sim = simulate(sc)
     lc = measure_limit_cycle(sim.t, sim.x)
     data["simulation"] = lc.to_dict()
@@ -402,40 +601,46 @@ def build_report(scenario: Scenario, out_dir: str | Path) -> Report:
         run = simulate_continuous(sc, sc.duration, orbit.section_level)
         if run.periods.size:
             cont = (float(run.amplitudes[-1]), float(2 * math.pi / run.periods[-1]))
-    eq23 = None
-    if is_paper:
-        eq23 = _eq23_intersections(sc, float(model.params["F_s"]), float(model.params["Z_b"]))
-        data["eq23"] = {k: (str(v) if isinstance(v, complex) else v) for k, v in eq23.items()}
 
     # table
     pn = PAPER_NUMBERS
     paper_note = "" if is_paper else "the paper's numbers refer to its own model (paper scenario)"
-    rows.append(_row("paper: DF prediction (as published)", pn["df"]["amplitude"],
-                     pn["df"]["omega"], paper_note or "quoted as 0.35 rad/s in sec. IV",
+    rows.append(_row("paper: DF prediction (as published)", pn["predicted_amplitude"],
+                     pn["predicted_omega"], paper_note or "quoted as 0.35 rad/s in sec. IV",
                      ptp=math.nan, stable=True))
-    rows.append(_row("paper: PID simulation (as published)", pn["simulation"]["amplitude"],
-                     pn["simulation"]["omega"], paper_note or "0.3927 = pi/8: a 16 s period",
+    rows.append(_row("paper: PID simulation (as published)", pn["simulated_amplitude"],
+                     pn["simulated_omega"],
+                     paper_note or f"{pn['simulated_omega']:g} rad/s: a "
+                     f"{2 * math.pi / pn['simulated_omega']:.4g} s period",
                      ptp=math.nan))
-    if eq23 is not None:
-        if eq23["has_solution"]:
-            rows.append(_row("ours: eq. 23 as printed, this loop", eq23["at"][0], eq23["at"][1],
-                             f"the printed formula's root(s) of 1 + G N = 0 (not the paper's "
-                             f"point: there |1 + G N| = {eq23['residual_at_paper_point']:.3g})"))
-        else:
-            rows.append(_row(
-                "ours: eq. 23 as printed, this loop", None, None,
-                f"no intersection (min |1 + G N| = {eq23['min_residual']:.3g}); at the paper's "
-                f"point |1 + G N| = {eq23['residual_at_paper_point']:.3g}, not 0",
-            ))
+    if is_paper:
+        p = dict(sc.friction_params)
+        r_p = abs(1.0 + complex(_gx(sc)(pn["predicted_omega"]))
+                  * complex(eq23_printed(pn["predicted_amplitude"], F_s=p["F_s"], Z_b=p["Z_b"])))
+        roots = [e for e in pred.estimates if e.method == "df-paper-eq23"]
+        for e in roots:
+            rows.append(_row("ours: eq. 23 as printed, this loop (lcsim predict)", e.amplitude,
+                             e.omega, f"a root of 1 + G N = 0 (at the paper's point "
+                             f"|1 + G N| = {r_p:.3g})", stable=e.stable))
+        if not roots:
+            miss = [m for m in pred.no_intersection if m.method == "df-paper-eq23"]
+            rows.append(_row("ours: eq. 23 as printed, this loop (lcsim predict)", None, None,
+                             f"no root ({miss[0].reason}); at the paper's point |1 + G N| = "
+                             f"{r_p:.3g}"))
     else:
         notes.append("eq. 23 is the paper model's DF; not applicable to the "
                      f"{sc.friction_model} model of this scenario (row omitted)")
-    if chk.has_solution:
-        rows.append(_row("ours: correct DF (numerical, position input)", chk.at_amplitude,
-                         chk.at_omega, chk.reason))
-    else:
-        rows.append(_row("ours: correct DF (numerical, position input)", None, None,
-                         f"{chk.reason} (min |1 + G N| = {chk.min_residual:.3g})"))
+    for inp in ("position", "velocity"):
+        label = f"ours: correct DF (numerical, {inp} input, lcsim predict)"
+        found = [e for e in pred.estimates if e.method == "df-numerical" and e.input == inp]
+        for e in found:
+            rows.append(_row(label, e.position_amplitude, e.omega,
+                             f"Loeb {'stable' if e.stable else 'unstable'}, "
+                             f"{'reliable' if e.reliable else 'unreliable'} (distortion "
+                             f"{e.distortion:.2g})", stable=e.stable))
+        for m in (m for m in pred.no_intersection
+                  if m.method == "df-numerical" and m.input == inp):
+            rows.append(_row(label, None, None, f"no cycle: {m.reason}"))
     if orbit.found:
         rows.append(_row("ours: exact periodic orbit (shooting, continuous loop)",
                          orbit.amplitude, orbit.omega,
@@ -446,8 +651,8 @@ def build_report(scenario: Scenario, out_dir: str | Path) -> Report:
     if ss.found:
         err = ""
         if orbit.found:
-            err = (f"error vs orbit: amplitude {ss.amplitude / orbit.amplitude - 1:+.1%}, "
-                   f"period {ss.period / orbit.period - 1:+.1%}")
+            err = (f"vs orbit: amplitude {_pct(ss.amplitude, orbit.amplitude)}, "
+                   f"period {_pct(ss.period, orbit.period)}")
         rows.append(_row("ours: better than DF (stick-slip event map)", ss.amplitude, ss.omega,
                          err, ptp=ss.peak_to_peak, stable=ss.stable))
     else:
@@ -459,8 +664,8 @@ def build_report(scenario: Scenario, out_dir: str | Path) -> Report:
     if lc.detected:
         dev = ""
         if orbit.found:
-            dev = (f"vs orbit: amplitude {lc.amplitude / orbit.amplitude - 1:+.2%}, period "
-                   f"{lc.period / orbit.period - 1:+.2%} (ZOH sampling at "
+            dev = (f"vs orbit: amplitude {_pct(lc.amplitude, orbit.amplitude, 2)}, period "
+                   f"{_pct(lc.period, orbit.period, 2)} (ZOH sampling at "
                    f"{sc.control_period:g} s)")
         rows.append(_row("ours: sampled lock-step simulation (lcsim simulate)", lc.amplitude,
                          lc.omega, dev, ptp=lc.peak_to_peak))
@@ -468,57 +673,7 @@ def build_report(scenario: Scenario, out_dir: str | Path) -> Report:
         rows.append(_row("ours: sampled lock-step simulation (lcsim simulate)", None, None,
                          f"no sustained cycle ({lc.reason or 'settles'})"))
 
-    # explanations
-    G_p = complex(loop_gx(sc, pn["df"]["omega"]))
-    N_req = -1.0 / G_p
-    paras.append(
-        "Amplitude convention of the paper: its numbers appear to be half peak-to-peak. The DF "
-        "amplitude is by construction the A of x = A sin(wt) (half peak-to-peak), and the paper "
-        "sets its simulated 0.0930 beside it as the same quantity."
-        + (f" Our simulation of the paper's loop gives {lc.amplitude:.4g} m half and "
-           f"{lc.peak_to_peak:.4g} m full peak-to-peak, so 0.0930 is closer to the half "
-           "peak-to-peak reading." if lc.detected and is_paper else "")
-    )
-    paras.append(
-        "Eqs. 19, 21 and 23 fail a dimensional check: a Fourier coefficient a1 of a force must be "
-        "in N, but eq. 19 is (4 F_s/(A pi)) times a dimensionless bracket, i.e. N/m; so the "
-        "imaginary part of eq. 23, a1/A, has N/m^2 while its real part b1/A = 4 F_s Z_b/(pi A^2) "
-        "has N/m. Besides, the in-phase and quadrature roles look swapped: 4 F_s Z_b/(pi A) (eq. "
-        "21) has the size of the dissipative (quadrature) term of a loop of width ~Z_b and "
-        "height 2 F_s, while the in-phase term of a saturating element tends to 4 F_s/pi."
-    )
-    paras.append(
-        "Passivity: any friction element that only dissipates has a1 >= 0, so -1/N lies in the "
-        "second quadrant, and G_x(jw) = jw/((i - d w^2) + j(p w - m w^3)) enters that quadrant "
-        "only if p/m < i/d, which this loop (p/m = "
-        f"{sc.gains.p / sc.mass:g}, i/d = {sc.gains.i / max(sc.gains.d, 1e-300):g}) does not "
-        "satisfy. At the paper's w = 2.35 rad/s the loop would need N = -1/G_x = "
-        f"{N_req.real:.3g} {'+' if N_req.imag >= 0 else '-'} {abs(N_req.imag):.3g}j N/m, "
-        + ("whose negative imaginary part means an element that supplies energy: no passive "
-           "friction gives it." if N_req.imag < 0 else
-           "whose negative real part is a negative stiffness no friction loop has.")
-    )
-    paras.append(
-        "Why the DF fails and what works instead: hunting is stick-slip (the mass is stuck while "
-        "the integral ramps the command up to the breakaway force, then slips past the setpoint "
-        "and sticks again), far from a sinusoid. The exact orbit (shooting on the continuous "
-        "closed loop with the same friction kernels as the plant) and the stick-slip event map "
-        "(static F_s/F_c friction, exact linear slip phases) both find the cycle; the map "
-        "neglects pre-slide compliance, frictional lag and the Stribeck shape, hence its "
-        "remaining error."
-    )
-    if orbit.found and lc.detected:
-        paras.append(
-            "The sampled lock-step simulation holds the PID command over each control period "
-            "(ZOH) and integrates the error with forward Euler, so its cycle deviates from the "
-            "continuous loop's orbit by O(T); halving T halves the deviation."
-        )
-    if is_paper:
-        paras.append(
-            "The paper's simulated w = 0.3927 rad/s is exactly pi/8, a period of 16 s, "
-            "apparently read off its fig. 5; its 2.35 rad/s (quoted as 0.35 rad/s in section "
-            "IV) cannot come from a passive friction element in this loop (above)."
-        )
+    paras = explain(sc, pred, orbit, ss, lc, pc, continuous=cont)
 
     # figures
     figs: list[tuple[str, str]] = []
@@ -540,4 +695,4 @@ def build_report(scenario: Scenario, out_dir: str | Path) -> Report:
     index = out / "index.html"
     index.write_text(_html(sc, rows, figs, paras, notes), encoding="utf-8")
     return Report(index=index, figures=[out / f for f, _ in figs], rows=rows, notes=notes,
-                  data=data, wall_time=time.perf_counter() - t0)
+                  paragraphs=paras, data=data, wall_time=time.perf_counter() - t0)
