@@ -151,15 +151,9 @@ def lugre_radau_df(params: dict[str, float], A: float, omega: float,
 
 def bench_lugre() -> dict[str, Any]:
     """LuGre with the paper-lugre parameters, w = 0.4 rad/s."""
-    params = {"sigma0": 1570.7963267948965, "sigma1": 39.63327297606011, "sigma2": 100.0,
-              "F_c": 0.6, "F_s": 1.0, "v_s": 0.01}
-    try:
-        from lc_monitor.scenario import load_scenario
+    from lc_monitor.scenario import load_scenario
 
-        sc = load_scenario("paper-lugre")
-        params = dict(sc.friction_params)
-    except Exception:  # the bench still runs with the values above
-        pass
+    params = dict(load_scenario("paper-lugre").friction_params)
     out = _compare("lugre", params)
     ref, A = out.pop("_reference"), out.pop("_amplitudes")
     idx = [0, len(A) // 2, len(A) - 1]
