@@ -234,3 +234,29 @@ def test_lugre_numerical_df_matches_radau(A):
     truth = lugre_radau_df(params, A, 0.4, rtol=1e-9)
     got = numerical_df(make_model("lugre", **params), [A], 0.4, rtol=1e-6).N[0]
     assert abs(got / truth - 1) < 1e-6
+
+
+def test_route_table_records_the_engine_of_every_point():
+    from friction_plant.models import make_model
+    from lc_monitor.describing.numerical import ROUTES, choose_route
+    from lc_monitor.paper_audit import PAPER_PARAMS
+
+    assert set(ROUTES) == {"lugre", "paper", "step", "python"}
+    lugre = make_model("lugre")
+    assert choose_route(lugre) == "lugre" and choose_route(lugre, "step") == "step"
+    assert choose_route(make_element("relay"), "step") == "python"
+    assert set(numerical_df(lugre, [1e-3, 0.1], 1.0).route.ravel()) == {"lugre"}
+    assert set(numerical_df(lugre, [1e-3, 0.1], 1.0, method="step").route.ravel()) == {"step"}
+    assert set(numerical_df(make_element("relay"), [0.5, 2.0]).route.ravel()) == {"python"}
+    # the paper route solves the amplitudes that saturate (A well above 2 Z_b) and declines the
+    # small ones to the stepping engine, which then gives exactly what method="step" gives
+    paper = make_model("paper", **PAPER_PARAMS)
+    A = np.array([2e-4, 5e-4, 0.01, 0.1])
+    auto = numerical_df(paper, A, 0.4, rtol=1e-7)
+    step = numerical_df(paper, A, 0.4, rtol=1e-7, method="step")
+    assert list(auto.route) == ["step", "step", "paper", "paper"]
+    declined = auto.route == "step"
+    assert np.array_equal(auto.N[declined], step.N[declined])
+    # the solved rows agree with the stepping engine to its accuracy, not bit for bit
+    assert np.allclose(auto.N[~declined], step.N[~declined], rtol=1e-5)
+    assert not np.array_equal(auto.N[~declined], step.N[~declined])
