@@ -9,20 +9,19 @@ depends on the route, in the manner of scipy's ``solve_ivp`` ``METHODS``: :data:
 route name to the function that runs it, :func:`choose_route` is the rule picking one per point,
 and :attr:`DFResult.route` records which route produced each number.
 
-===========  ==============================================  ====================================
-route        engine                                          used for (``method="auto"``)
-===========  ==============================================  ====================================
-``lugre``    fixed point of the affine half-period map,      LuGre
-             Radau IIA (:mod:`~lc_monitor.describing.lugre`)
-``paper``    events and adaptive Gauss-Kronrod quadrature    the paper model at amplitudes that
-             (:mod:`~lc_monitor.describing.paper`)           saturate; the other amplitudes are
-                                                             declined and go to ``step``
-``step``     compiled stepping until periodic, adaptive      every other FrictionModel; every
-             Gauss-Lobatto (:mod:`~lc_monitor.describing.    model with ``method="step"``
-             stepping`)
-``python``   the same stepping in numpy, batched over        steppables without a compiled kernel
-             (amplitude, panel) pairs                        (the textbook elements)
-===========  ==============================================  ====================================
+Routes (the keys of :data:`ROUTES`, in the order they run)
+-----------------------------------------------------------
+``"lugre"`` (:mod:`~lc_monitor.describing.lugre`)
+    LuGre with ``method="auto"``: the fixed point of the affine half-period map, Radau IIA steps.
+``"paper"`` (:mod:`~lc_monitor.describing.paper`)
+    The paper model with ``method="auto"``: events and adaptive Gauss-Kronrod quadrature, for the
+    amplitudes that saturate; it declines the others, which go to :data:`DECLINED_TO` (``step``).
+``"step"`` (:func:`~lc_monitor.describing.stepping.step_compiled`)
+    Every other FrictionModel, and every model with ``method="step"``: compiled stepping until
+    periodic, then adaptive Gauss-Lobatto over one steady period.
+``"python"`` (:func:`~lc_monitor.describing.stepping.step_python`)
+    Steppables without a compiled kernel (the textbook elements): the same stepping in numpy,
+    batched over (amplitude, panel) pairs.
 
 ``method="step"`` is the second method for the two solved routes: they agree to the tolerance
 (tested), and the paper route agrees with :func:`lc_monitor.paper_audit.event_driven` to 1e-12,

@@ -16,7 +16,7 @@ Two engines:
 
 * :func:`step_compiled` for models with a compiled kernel (every
   :class:`friction_plant.models.FrictionModel`): one numba row per (amplitude, frequency), the
-  bisection done in place along the time axis (see the comment above :func:`_nodes`);
+  bisection done in place along the time axis (see the comment above ``_MODE_CODES``);
 * :func:`step_python` for any other steppable (the textbook :class:`Element` s): every
   (amplitude, panel) pair refines on its own, stacked along the batch axis, so one call handles
   many amplitudes of one frequency at the cost of a few hundred batched steps.
