@@ -46,7 +46,7 @@ from friction_plant.kernels import friction_step
 from lc_monitor.describing.elements import Element
 from lc_monitor.describing.fourier import HARMONICS, harmonics
 
-__all__ = ["SPLIT_R", "has_kernel", "step_compiled", "step_python", "value_mode"]
+__all__ = ["SPLIT_R", "has_kernel", "step_compiled", "step_python"]
 
 
 def has_kernel(model: Any) -> bool:
@@ -406,7 +406,7 @@ def step_compiled(model: Any, X: NDArray[np.float64], W: NDArray[np.float64], rt
     X = np.ascontiguousarray(X, dtype=float)
     W = np.ascontiguousarray(W, dtype=float)
     t, wt = _lobatto(k)
-    mode = _MODE_CODES[value_mode(model)]
+    mode = _MODE_CODES[_value_mode(model)]
     lag = float(dict(model.params).get("tau", 0.0)) if model.name == "paper" else 0.0
     S = np.ascontiguousarray(model.initial_state(n), dtype=float).reshape(n, -1)
     # Only models whose whole state is continuous may be extrapolated (no flags, no stacks).
@@ -430,7 +430,7 @@ def step_compiled(model: Any, X: NDArray[np.float64], W: NDArray[np.float64], rt
     return total, mean, res, err, int(periods.max(initial=0)), int(steps.sum())
 
 
-def value_mode(model: Any) -> str:
+def _value_mode(model: Any) -> str:
     """How to read the element's output at a node: ``point`` (``step`` returns the value at the
     end of the step: our :class:`Element`), ``probe`` (``step`` returns the mean over the step, and
     a zero-length step returns the force held in the state: Coulomb/Stribeck/Karnopp, Dahl, GMS
@@ -495,7 +495,7 @@ def step_python(model: Any, X: NDArray[np.float64], omega: float, rtol: float, P
     t, wt = _lobatto(k)
     harm = np.asarray(HARMONICS, float)
     h0 = 2.0 * np.pi / P
-    mode = value_mode(model)
+    mode = _value_mode(model)
     lag = 0.0
     if getattr(model, "name", "") == "paper":
         lag = float(dict(getattr(model, "params", {})).get("tau", 0.0))
