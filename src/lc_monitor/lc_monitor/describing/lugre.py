@@ -222,7 +222,9 @@ def _lugre_rows(p, X, W, P, rtol, max_level, J, res, err, steps):
 
 
 def lugre_half_period(kp: NDArray[np.float64], X: NDArray[np.float64], W: NDArray[np.float64],
-                      P: int, rtol: float, max_level: int):
+                      P: int, rtol: float, max_level: int
+                      ) -> tuple[NDArray[np.complex128], NDArray[np.float64], NDArray[np.float64],
+                                 int]:
     """The steady LuGre DF integrals of every (X, w) row from the solved fixed point.
 
     Parameters

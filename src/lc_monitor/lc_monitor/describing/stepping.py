@@ -46,7 +46,11 @@ from friction_plant.kernels import friction_step
 from lc_monitor.describing.elements import Element
 from lc_monitor.describing.fourier import HARMONICS, harmonics
 
-__all__ = ["SPLIT_R", "has_kernel", "step_compiled", "step_python"]
+__all__ = ["SPLIT_R", "StepOut", "has_kernel", "step_compiled", "step_python"]
+
+StepOut = tuple[NDArray[np.complex128], NDArray[np.float64], NDArray[np.float64],
+                NDArray[np.float64], int, int]
+"""``(total, mean, residual, error, periods, steps)`` of the stepping engines."""
 
 
 def has_kernel(model: Any) -> bool:
@@ -391,7 +395,7 @@ def _rows(kind, p, S, X, W, lag, mode, P, t, wt, rtol, periodic_rtol, max_period
 
 def step_compiled(model: Any, X: NDArray[np.float64], W: NDArray[np.float64], rtol: float,
                   P: int, k: int, max_periods: int, min_periods: int, periodic_rtol: float,
-                  max_level: int):
+                  max_level: int) -> StepOut:
     """Step every (X, w) row of a compiled-kernel model (one numba row each, per-row frequency).
 
     Returns
@@ -482,7 +486,7 @@ class _Driver:
 
 def step_python(model: Any, X: NDArray[np.float64], omega: float, rtol: float, P: int, k: int,
                 max_periods: int, min_periods: int, periodic_rtol: float, max_level: int,
-                max_rows: int):
+                max_rows: int) -> StepOut:
     """Step the rows ``X`` of any steppable at one frequency ``omega``, all (row, panel) pairs
     stacked along the batch axis.
 
