@@ -7,16 +7,17 @@ Seen from the friction element, the mass + PID loop is (:func:`lc_monitor.loop.p
 ``Re G_x = w^2 (p - m w^2)/|D|^2`` and ``Im G_x = w (i - d w^2)/|D|^2``. A passive friction
 element driven in position has ``Im N >= 0`` (``a1 >= 0``: its force-displacement loop encloses
 non-negative area), so ``-1/N`` lies in the closed upper half-plane: in the second quadrant where
-``Re N > 0``, in the first where ``Re N < 0`` (LuGre has such points). ``G_x(jw)`` is in the closed
-upper half-plane only for ``w <= sqrt(i/d)``, so ``1 + G_x N = 0`` needs ``w <= sqrt(i/d)``; and
-where moreover ``w < sqrt(p/m)`` (all of ``w <= sqrt(i/d)`` when ``p/m > i/d``, as in the shipped
-hunting scenarios), ``Re G_x > 0``, so it needs ``Re N < 0`` too, a negative in-phase stiffness
-at those low frequencies. The sign argument alone does not exclude a solution: the paper model
-and LuGre do have ``Re N < 0`` at a few large amplitudes there, but ``|1 + G_x N|`` stays large
-at those points, and :func:`lc_monitor.predict.predict_scenario` finds no solution of the
-single-sinusoid DF although the loop hunts (both are tested). Hunting is stick-slip: the mass is
-stuck while the integral term ramps the command up to the breakaway force, then slips, fast, past
-the setpoint and sticks again; the position is a staircase, not a sinusoid.
+``Re N > 0``, in the first where ``Re N < 0`` (LuGre and the paper model have such points).
+``G_x(jw)`` is in the closed upper half-plane only for ``w <= sqrt(i/d)``, so ``1 + G_x N = 0``
+needs ``w <= sqrt(i/d)``; and where moreover ``w < sqrt(p/m)`` (all of ``w <= sqrt(i/d)`` when
+``p/m > i/d``, as in the shipped hunting scenarios), ``Re G_x > 0``, so it needs ``Re N < 0`` too,
+a negative in-phase stiffness at those low frequencies. The sign argument alone does not exclude
+a solution: the paper model and LuGre do have ``Re N < 0`` at a few (A, w) there, but
+``|1 + G_x N|`` stays large at those points, and :func:`lc_monitor.predict.predict_scenario`
+finds no solution of the single-sinusoid DF although the loop hunts (both are tested). Hunting
+is stick-slip: the mass is stuck while the integral term ramps the command up to the breakaway
+force, then slips, fast, past the setpoint and sticks again; the position is a staircase, not a
+sinusoid.
 
 Why not multi-harmonic balance
 ------------------------------
