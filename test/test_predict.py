@@ -134,3 +134,93 @@ def test_cli_json_and_plot(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["scenario"] == "textbook-saturation" and len(out["predictions"]) == 1
     assert png.stat().st_size > 1000
+
+
+def test_eq23_root_is_not_passive_and_not_valid():
+    """The printed eq. 23 has a root for the paper's loop, where its N would supply energy."""
+    from lc_monitor.paper_audit import eq23_printed
+    from lc_monitor.scenario import load_scenario
+
+    sc = load_scenario("paper")
+    r = predict_scenario(sc, inputs=("position",))
+    (e,) = [e for e in r.estimates if e.method == "df-paper-eq23"]
+    fp = sc.friction_params
+    n = complex(eq23_printed(e.amplitude, F_s=fp["F_s"], Z_b=fp["Z_b"], out_of_range="nan"))
+    assert n.imag < 0  # independent evaluation: the element generates energy per cycle
+    # ... which this loop needs above w = sqrt(i/d), where Im G_x(jw) < 0
+    assert e.omega > math.sqrt(sc.gains.i / sc.gains.d)
+    assert e.passive is False and e.valid is False
+    assert "not passive" in e.invalid_reason
+    d = e.to_dict()
+    assert d["passive"] is False and d["valid"] is False
+
+
+def test_memoryless_saturation_root_is_passive_and_valid():
+    from lc_monitor.scenario import load_scenario
+
+    (e,) = predict_scenario(load_scenario("textbook-saturation")).estimates
+    assert float(df_saturation(e.amplitude, 1.0).imag) == 0.0  # memoryless: Im N = 0
+    assert e.passive is True and e.valid is True and e.invalid_reason == ""
+
+
+def test_box_extended_when_the_closest_approach_is_on_its_edge():
+    """canudas1995: in the default box the closest approach of G_x and -1/N sits at its
+    omega_min edge; the extended box finds a closer one beyond that edge, inside the new box."""
+    from lc_monitor.loop import scenario_loops
+    from lc_monitor.predict import DEFAULT_BOX, table_source
+    from lc_monitor.scenario import load_scenario
+
+    sc = load_scenario("canudas1995")
+    G = scenario_loops(sc, inputs=("position",))["position"]
+    _, first = find_limit_cycles(G, table_source(sc.make_friction(), "position", DEFAULT_BOX),
+                                 DEFAULT_BOX)
+    assert first is not None and first.on_edge == "omega_min"
+    (miss,) = predict_scenario(sc, inputs=("position",)).no_intersection
+    assert miss.extensions >= 1 and miss.box["omega"][0] < DEFAULT_BOX["omega"][0]
+    assert miss.on_edge is None
+    assert miss.closest_omega < DEFAULT_BOX["omega"][0]  # just outside the original box
+    assert miss.closest_residual < first.closest_residual
+    # independent check of the reported closest point: |1 + G N| there is what it says
+    n = table_source(sc.make_friction(), "position", miss.box).refine(miss.closest_amplitude,
+                                                                      miss.closest_omega)[0]
+    phi = abs(1 + complex(G(miss.closest_omega)) * n)
+    assert phi == pytest.approx(miss.closest_residual, rel=1e-3)
+
+
+def test_closest_approach_still_on_the_edge_is_named(tmp_path, capsys):
+    """1/(s+1) with a relay: |1 + G N| > 1 everywhere and tends to 1 as A grows, so the closest
+    approach stays on the amplitude_max edge however far the box is extended."""
+    from lc_monitor.app.cli import main
+    from lc_monitor.predict import BOX_EXTENSION_FACTOR, MAX_BOX_EXTENSIONS
+    from lc_monitor.scenario import load_scenario
+
+    f = tmp_path / "edge.yaml"
+    f.write_text(
+        "plant:\n  ros__parameters:\n    friction: {model: coulomb, F_c: 0.0}\n"
+        "lcsim:\n  ros__parameters:\n    linear_plant: {num: [1.0], den: [1.0, 1.0]}\n"
+        "    nonlinearity: {model: relay, amplitude: 1.0}\n"
+        "    box: {amplitude: [0.1, 10.0], omega: [0.1, 10.0]}\n")
+    (miss,) = predict_scenario(load_scenario(str(f))).no_intersection
+    assert "amplitude_max" in miss.on_edge
+    assert miss.box["amplitude"][1] == pytest.approx(
+        10.0 * BOX_EXTENSION_FACTOR**MAX_BOX_EXTENSIONS)
+    assert main(["predict", "--scenario", str(f), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert "amplitude_max" in out["no_intersection"][0]["on_edge"]
+    assert main(["predict", "--scenario", str(f)]) == 0
+    line = capsys.readouterr().out.splitlines()[1]
+    assert "[ON THE " in line and "amplitude_max" in line
+
+
+def test_text_units_follow_the_loop(capsys):
+    import re
+
+    from lc_monitor.app.cli import main
+
+    assert main(["predict", "--scenario", "textbook-saturation"]) == 0
+    text = capsys.readouterr().out
+    assert "A = 3.344," in text and not re.search(r"\bm\b", text)
+    assert main(["predict", "--scenario", "paper", "--input", "position", "--no-eq23",
+                 "--set", "plant.joint_type=revolute"]) == 0
+    text = capsys.readouterr().out
+    assert re.search(r"A = [0-9.]+ rad,", text) and not re.search(r"\bm\b", text)

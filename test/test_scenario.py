@@ -133,3 +133,17 @@ def test_cli_exits_2_with_one_line(argv: list[str]) -> None:
     assert len(lines) == 1, proc.stderr
     assert "error" in lines[0]
     assert "Traceback" not in proc.stderr
+
+
+def test_joint_type_sets_the_units() -> None:
+    s = load_scenario("paper")
+    assert s.joint_type == "prismatic"
+    assert (s.units.position, s.units.velocity, s.units.force) == ("m", "m/s", "N")
+    r = load_scenario("paper", ["plant.joint_type=revolute"])
+    assert (r.units.position, r.units.velocity, r.units.force) == ("rad", "rad/s", "N·m")
+    # the same equations: only the reading of the numbers changes
+    assert r.gains == s.gains and r.mass == s.mass
+    t = load_scenario("textbook-saturation", ["plant.joint_type=revolute"])
+    assert (t.units.position, t.units.velocity, t.units.force) == ("", "", "")
+    with pytest.raises(ValueError, match=r"plant\.joint_type"):
+        load_scenario("paper", ["plant.joint_type=helical"])

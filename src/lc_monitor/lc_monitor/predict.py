@@ -19,7 +19,20 @@ Method
    back, ``r_n = filter_n h_n``; ``distortion = sqrt(r_3² + r_5²)`` and the estimate is flagged
    ``reliable`` when ``distortion < RELIABILITY_THRESHOLD`` (0.1). The numbers are in the result.
 
-"No intersection" is a result (:class:`NoIntersection`), with a one-line reason.
+5. Validity: ``passive`` says the element absorbs energy at the root: the work it takes from the
+   motion per cycle, ``pi A_x² Im N_x`` (position-input form; for velocity input
+   ``N_x = j w N_v``), is >= 0 (within :data:`PASSIVITY_RTOL` of ``|N|``). ``valid`` requires a
+   finite root with ``|1 + G N|`` <= :data:`VALID_RESIDUAL`, inside the describing function's
+   own domain (a table's tabulated range, the printed eq. 23's ``A > Z_b``), and, for a friction
+   element (a force on the mass, which cannot supply energy), ``passive``. A textbook
+   input-output element (a relay with hysteresis, backlash) may have ``Im N < 0`` and still be
+   valid: it is not a force on a mass and may be powered. ``invalid_reason`` says what failed.
+
+"No intersection" is a result (:class:`NoIntersection`), with a one-line reason. When the closest
+approach of ``G`` and ``-1/N`` lies on (or within one grid cell of) an edge of the box,
+:func:`predict_scenario` extends the box that way (x :data:`BOX_EXTENSION_FACTOR`, at most
+:data:`MAX_BOX_EXTENSIONS` times per edge) and scans again; if it is still there,
+``NoIntersection.on_edge`` names the edge: the verdict then says nothing about just beyond it.
 """
 
 from __future__ import annotations
@@ -28,7 +41,7 @@ import math
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -45,6 +58,18 @@ from lc_monitor.describing import (
 from lc_monitor.loop import LoopModel, scenario_loops
 
 RELIABILITY_THRESHOLD = 0.1
+PASSIVITY_RTOL = 1e-6
+"""``Im N_x >= -PASSIVITY_RTOL |N_x|`` counts as passive (a memoryless element's numerical DF has
+``Im N`` at round-off level, not exactly 0)."""
+VALID_RESIDUAL = 1e-6
+"""Largest ``|1 + G N|`` at a root for it to count as a solution (Newton ends near 1e-12)."""
+BOX_EXTENSION_FACTOR = 10.0
+EDGE_RTOL = 0.05
+"""A closest approach is on an edge when the edge's least ``|1 + G N|`` is within this fraction of
+it (its valley runs into the edge), or when it is within one grid cell of the edge."""
+MAX_BOX_EXTENSIONS = 2
+"""Box extensions per edge when the closest approach of a no-intersection sits on that edge."""
+EDGES = ("amplitude_min", "amplitude_max", "omega_min", "omega_max")
 DEFAULT_BOX: dict[str, tuple[float, float]] = {"amplitude": (1e-4, 1.0), "omega": (0.03, 30.0)}
 
 
@@ -89,6 +114,10 @@ class DFSource:
     def refine(self, A: float, omega: float) -> tuple[complex, complex, complex] | None:
         """Direct (non-interpolated) ``N, dN/dA, dN/dw`` at a point, or ``None``."""
         return None
+
+    def covers(self, A: float, omega: float) -> bool:
+        """Whether ``(A, w)`` (the element's input amplitude) lies in the DF's own domain."""
+        return bool(np.isfinite(complex(self.N(A, omega))))
 
 
 class AnalyticSource(DFSource):
@@ -270,7 +299,7 @@ class LimitCycleEstimate:
     """One predicted limit cycle (a solution of ``1 + G(jw) N(A, w) = 0``)."""
 
     amplitude: float
-    """Amplitude of the element's input (m for position input, m/s for velocity input)."""
+    """Amplitude of the element's input (position or velocity, in the loop's units)."""
     omega: float
     """Angular frequency [rad/s]."""
     period: float
@@ -284,7 +313,7 @@ class LimitCycleEstimate:
     input: str
     """``"position"`` or ``"velocity"``."""
     position_amplitude: float
-    """Position amplitude [m] (``amplitude / omega`` for velocity input)."""
+    """Position amplitude (``amplitude / omega`` for velocity input)."""
     loeb: float
     """Normalised Loeb value in [-1, 1]; > 0 stable."""
     N: complex
@@ -296,6 +325,12 @@ class LimitCycleEstimate:
     harmonic_3: float
     harmonic_5: float
     distortion: float
+    passive: bool
+    """The element absorbs energy at the root: ``Im N_x >= 0`` (see the module docstring)."""
+    valid: bool
+    """Finite, converged, inside the DF's domain and, for a friction element, passive."""
+    invalid_reason: str
+    """Why ``valid`` is False (empty when valid)."""
     label: str = ""
 
     def to_dict(self) -> dict[str, Any]:
@@ -320,10 +355,19 @@ class NoIntersection:
     closest_omega: float
     closest_residual: float
     label: str = ""
+    on_edge: str | None = None
+    """The box edge(s) the closest approach lies on after the extensions (``"omega_min"``,
+    ``"amplitude_max"``, ..., joined by ``+`` at a corner), ``None`` when it lies inside."""
+    box: dict[str, tuple[float, float]] = field(default_factory=dict)
+    """The box actually searched (after any extensions)."""
+    extensions: int = 0
+    """How many times the box was extended (x :data:`BOX_EXTENSION_FACTOR` per edge and step)."""
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-serialisable dict."""
-        return asdict(self)
+        d = asdict(self)
+        d["box"] = {k: list(v) for k, v in self.box.items()}
+        return d
 
 
 @dataclass(frozen=True)
@@ -420,6 +464,8 @@ def find_limit_cycles(
     n_amplitude: int = 160,
     n_omega: int = 240,
     polish: bool = True,
+    require_passive: bool = False,
+    unit: str = "",
 ) -> tuple[list[LimitCycleEstimate], NoIntersection | None]:
     """All solutions of ``1 + G(jw) N(A, w) = 0`` with ``A`` (position amplitude) and ``w`` in box.
 
@@ -437,6 +483,11 @@ def find_limit_cycles(
         Scan grid size (log-spaced).
     polish
         Re-solve with direct numerical DF evaluations when the source is a table.
+    require_passive
+        The element is a friction force on the mass: a root where it would supply energy
+        (``passive`` False) is not ``valid``.
+    unit
+        Unit of the position amplitude in the messages (``""``: dimensionless).
 
     Returns
     -------
@@ -548,17 +599,30 @@ def find_limit_cycles(
         hr = source.harmonic_ratio(A, w)
         h3, h5 = (math.nan, math.nan) if hr is None else hr
         dist = math.hypot(f3 * h3, f5 * h5) if hr is not None else math.nan
+        passive, valid, why = _validity(source, A, w, complex(n), float(abs(phi)), vel,
+                                        require_passive, unit)
         estimates.append(LimitCycleEstimate(
             amplitude=A, omega=w, period=2 * math.pi / w, stable=loeb > 0,
             reliable=bool(math.isfinite(dist) and dist < RELIABILITY_THRESHOLD),
             method=source.method, input=source.input, position_amplitude=X, loeb=loeb,
             N=complex(n), G=complex(g), residual=float(abs(phi)), filter_3=f3, filter_5=f5,
-            harmonic_3=h3, harmonic_5=h5, distortion=dist, label=source.label,
+            harmonic_3=h3, harmonic_5=h5, distortion=dist, passive=passive, valid=valid,
+            invalid_reason=why, label=source.label,
         ))
     if estimates:
         return estimates, None
     k = np.unravel_index(np.argmin(np.abs(Phi)), Phi.shape)
     ca, cw = float(np.exp(la[k[0]])), float(np.exp(lw[k[1]]))
+    # On an edge: the closest grid point is within one cell of it, or the valley of |1 + G N|
+    # reaches it (the edge's own minimum is within EDGE_RTOL of the closest approach's).
+    mag = np.abs(Phi)
+    m0 = float(mag[k])
+    edges = [name for name, idx, line in (
+        ("amplitude_min", k[0] <= 1, mag[0, :]), ("amplitude_max", k[0] >= la.size - 2, mag[-1, :]),
+        ("omega_min", k[1] <= 1, mag[:, 0]), ("omega_max", k[1] >= lw.size - 2, mag[:, -1]))
+        if idx or float(np.nanmin(line)) <= (1.0 + EDGE_RTOL) * m0]
+    on_edge = "+".join(edges) or None
+    u = f" {unit}" if unit else ""
     inv = -1.0 / Nn[np.abs(Nn) > 0]
     qn, qg = _quadrants(inv.ravel()), _quadrants(Gw)
     name = "G_x" if source.input == "position" else "G_v"
@@ -568,13 +632,34 @@ def find_limit_cycles(
     elif not _meets(qn, qg):
         where = " and ".join(sorted(_region_name(q) for q in qn))
         reason = (f"{name}(jw) never enters the {where} where -1/N lies "
-                  f"({wr}, A in [{box['amplitude'][0]:.3g}, {box['amplitude'][1]:.3g}] m)")
+                  f"({wr}, A in [{box['amplitude'][0]:.3g}, {box['amplitude'][1]:.3g}]{u})")
     else:
         reason = (f"{name}(jw) and -1/N share a quadrant but do not cross in the box; closest "
-                  f"|1+GN| = {float(np.abs(Phi[k])):.3g} at A = {ca:.4g} m, w = {cw:.4g} rad/s")
+                  f"|1+GN| = {float(np.abs(Phi[k])):.3g} at A = {ca:.4g}{u}, w = {cw:.4g} rad/s")
     return [], NoIntersection(method=source.method, input=source.input, reason=reason,
                               closest_amplitude=ca, closest_omega=cw,
-                              closest_residual=float(np.abs(Phi[k])), label=source.label)
+                              closest_residual=float(np.abs(Phi[k])), label=source.label,
+                              on_edge=on_edge, box=dict(box))
+
+
+def _validity(source: DFSource, A: float, omega: float, n: complex, residual: float, vel: bool,
+              require_passive: bool, unit: str) -> tuple[bool, bool, str]:
+    """``(passive, valid, invalid_reason)`` of a root (see the module docstring)."""
+    nx = n * 1j * omega if vel else n  # N_x = j w N_v: the same motion, phase referred to x
+    passive = bool(math.isfinite(nx.imag) and nx.imag >= -PASSIVITY_RTOL * abs(nx))
+    why: list[str] = []
+    if not (math.isfinite(A) and math.isfinite(omega) and np.isfinite(n)):
+        why.append("not finite")
+    elif residual > VALID_RESIDUAL:
+        why.append(f"|1+GN| = {residual:.3g} > {VALID_RESIDUAL:g}: not converged")
+    elif not source.covers(A, omega):
+        why.append("outside the describing function's domain")
+    if require_passive and not passive:
+        X = A / omega if vel else A
+        energy = math.pi * X * X * nx.imag
+        why.append(f"Im N_x = {nx.imag:.4g} < 0: the friction element would supply "
+                   f"{-energy:.3g} J per cycle (not passive)")
+    return passive, not why, "; ".join(why)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -604,6 +689,69 @@ def scenario_sources(scenario: Any, inputs: Sequence[str], box: dict[str, tuple[
             method="df-paper-eq23", input="position", rate_independent=True,
             label="paper eq. 23 as printed", model=model))
     return out
+
+
+def _extend(box: dict[str, tuple[float, float]], edges: Sequence[str], G: LoopModel
+            ) -> dict[str, tuple[float, float]] | None:
+    """The box grown x :data:`BOX_EXTENSION_FACTOR` past ``edges``; ``None`` if it cannot grow
+    (only the Nyquist frequency of a sampled loop bounds it from outside)."""
+    out = dict(box)
+    grown = False
+    for edge in edges:
+        key, side = edge.rsplit("_", 1)
+        lo, hi = out[key]
+        if side == "min":
+            out[key] = (lo / BOX_EXTENSION_FACTOR, hi)
+            grown = True
+        elif key == "amplitude" or hi < 0.999 * G.nyquist_omega:
+            out[key] = (lo, min(hi * BOX_EXTENSION_FACTOR, 0.999 * G.nyquist_omega))
+            grown = True
+    return out if grown else None
+
+
+def _solve_extending(G: LoopModel, source: DFSource, box: dict[str, tuple[float, float]], *,
+                     polish: bool, require_passive: bool, unit: str
+                     ) -> tuple[list[LimitCycleEstimate], NoIntersection | None, DFSource]:
+    """:func:`find_limit_cycles`, extending the box while the closest approach is on an edge.
+
+    Each extension keeps the scan's grid density per decade; a table source is re-tabulated on
+    the extended box. Returns the estimates, the final no-intersection and the source used.
+    """
+    def points(key: str, n: int) -> int:  # n points on the original box, same density
+        span = math.log(cur[key][1] / cur[key][0]) / math.log(box[key][1] / box[key][0])
+        return n if cur[key] == box[key] else max(n, math.ceil(n * span))
+
+    cur, steps = box, {e: 0 for e in EDGES}
+    total = 0
+    first_edge = ""
+    while True:
+        n_a, n_w = points("amplitude", 160), points("omega", 240)
+        est, miss = find_limit_cycles(G, source, cur, n_amplitude=n_a, n_omega=n_w,
+                                      polish=polish, require_passive=require_passive, unit=unit)
+        if miss is None or miss.on_edge is None:
+            break
+        edges = [e for e in miss.on_edge.split("+") if steps[e] < MAX_BOX_EXTENSIONS]
+        nxt = _extend(cur, edges, G) if edges else None
+        if nxt is None:
+            break
+        for e in edges:
+            steps[e] += 1
+        first_edge = first_edge or miss.on_edge
+        total += 1
+        cur = nxt
+        if isinstance(source, TableSource):
+            source = table_source(source.model, source.input, cur)
+    if miss is not None:
+        reason = miss.reason
+        if miss.on_edge is not None:
+            reason += (f"; this closest approach lies on the box's {miss.on_edge} edge"
+                       f"{f' after {total} extension(s)' if total else ''}: the scan says "
+                       "nothing about just beyond it")
+        elif total:
+            reason += (f" (the closest approach in the scenario's box lay on its {first_edge} "
+                       f"edge; box extended x{BOX_EXTENSION_FACTOR:g} {total} time(s))")
+        miss = replace(miss, reason=reason, extensions=total)
+    return est, miss, source
 
 
 def predict_scenario(scenario: Any, *, inputs: Sequence[str] = ("position", "velocity"),
@@ -655,10 +803,13 @@ def predict_scenario(scenario: Any, *, inputs: Sequence[str] = ("position", "vel
     loops = scenario_loops(scenario, inputs=("position",) if textbook else tuple(inputs),
                            sampled=sampled)
     sources = scenario_sources(scenario, tuple(loops), bx, paper_eq23=paper_eq23)
+    unit = scenario.units.position
     estimates: list[LimitCycleEstimate] = []
     misses: list[NoIntersection] = []
-    for src in sources:
-        est, miss = find_limit_cycles(loops[src.input], src, bx, polish=polish)
+    for k, src in enumerate(sources):
+        est, miss, src = _solve_extending(loops[src.input], src, bx, polish=polish,
+                                          require_passive=not textbook, unit=unit)
+        sources[k] = src
         estimates.extend(est)
         if miss is not None:
             misses.append(miss)

@@ -5,7 +5,9 @@ its own section (``--ros-args --params-file FILE``); the CLI reads all of them. 
 
 ``plant`` (friction_plant ``plant`` node)
     ``mass`` [kg], ``control_period`` [s] (one lock-step period), ``substep`` [s] (internal physics
-    step), ``external_force`` [N], ``x0`` [m], ``v0`` [m/s], ``joint_name``, and ``friction``:
+    step), ``external_force`` [N], ``x0`` [m], ``v0`` [m/s], ``joint_name``, ``joint_type``
+    (``prismatic``, the default: m, N, kg; or ``revolute``: the same equations read in rad, N·m,
+    kg·m², see :class:`Units`), and ``friction``:
     ``model`` (one of :data:`friction_plant.models.MODEL_NAMES`) plus that model's parameters
     (names as in :mod:`friction_plant.models`).
 ``pid`` (pid_controller ``pid`` node)
@@ -70,6 +72,7 @@ _KNOWN: dict[str, frozenset[str]] = {
             "x0",
             "v0",
             "joint_name",
+            "joint_type",
             "clock_mode",
             "command_timeout",
             "lockstep_timeout",
@@ -100,6 +103,32 @@ def available_scenarios() -> list[str]:
     return sorted(p.stem for p in config_dir().glob("*.yaml"))
 
 
+JOINT_TYPES: tuple[str, ...] = ("prismatic", "revolute")
+
+
+@dataclass(frozen=True)
+class Units:
+    """Unit strings of a loop's quantities, for every text output (SI; empty: dimensionless).
+
+    A prismatic joint is in m, N, kg; a revolute one in rad, N·m, kg·m² (the plant's equations
+    are the same); a textbook ``lcsim.linear_plant`` loop is dimensionless.
+    """
+
+    position: str
+    velocity: str
+    force: str
+    mass: str
+
+    @staticmethod
+    def of(joint_type: str | None) -> Units:
+        """The units of a ``joint_type`` (``None``: a dimensionless textbook loop)."""
+        if joint_type is None:
+            return Units("", "", "", "")
+        if joint_type == "revolute":
+            return Units("rad", "rad/s", "N·m", "kg·m²")
+        return Units("m", "m/s", "N", "kg")
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A fully validated closed-loop scenario.
@@ -124,6 +153,13 @@ class Scenario:
     linear_plant: tuple[tuple[float, ...], tuple[float, ...]] | None = None
     nonlinearity: tuple[str, dict[str, float]] | None = None
     box: dict[str, tuple[float, float]] | None = None
+    joint_type: str = "prismatic"
+    """``prismatic`` or ``revolute`` (``plant.joint_type``)."""
+
+    @property
+    def units(self) -> Units:
+        """Units of position, velocity, force and mass in this loop (none for a textbook one)."""
+        return Units.of(None if self.linear_plant is not None else self.joint_type)
 
     @property
     def control_period_ns(self) -> int:
@@ -362,6 +398,10 @@ def scenario_from_sections(sections: Mapping[str, Any], name: str) -> Scenario:
     if "box" in cli:
         box = {k: (float(v[0]), float(v[1])) for k, v in dict(cli["box"]).items()}
 
+    joint_type = plant.get("joint_type", "prismatic")
+    if joint_type not in JOINT_TYPES:
+        raise ValueError(f"plant.joint_type must be one of {', '.join(JOINT_TYPES)}, got "
+                         f"plant.joint_type={joint_type!r}")
     scenario = Scenario(
         name=name,
         friction_model=str(model),
@@ -381,6 +421,7 @@ def scenario_from_sections(sections: Mapping[str, Any], name: str) -> Scenario:
         linear_plant=linear_plant,
         nonlinearity=nonlinearity,
         box=box,
+        joint_type=str(joint_type),
     )
     # Build the core objects once so every invalid value is reported now, by name.
     scenario.make_plant()

@@ -38,17 +38,23 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(json_safe(result.to_dict()))
         return 0
+    u = scenario.units
+    x_u, v_u = (f" {u.position}" if u.position else ""), (f" {u.velocity}" if u.velocity else "")
     print(f"scenario {result.scenario}: box A in [{result.box['amplitude'][0]:g}, "
-          f"{result.box['amplitude'][1]:g}] m, w in [{result.box['omega'][0]:g}, "
+          f"{result.box['amplitude'][1]:g}]{x_u}, w in [{result.box['omega'][0]:g}, "
           f"{result.box['omega'][1]:g}] rad/s ({result.elapsed:.2f} s)")
     for e in result.estimates:
-        amp = (f"A = {e.amplitude:.6g} m" if e.input == "position" else
-               f"A_v = {e.amplitude:.6g} m/s (A_x = {e.position_amplitude:.6g} m)")
+        amp = (f"A = {e.amplitude:.6g}{x_u}" if e.input == "position" else
+               f"A_v = {e.amplitude:.6g}{v_u} (A_x = {e.position_amplitude:.6g}{x_u})")
+        verdict = (f"{'stable' if e.stable else 'UNSTABLE'}, "
+                   f"{'reliable' if e.reliable else 'unreliable'} (distortion {e.distortion:.3g})")
+        if not e.valid:
+            verdict = f"INVALID: {e.invalid_reason} [Loeb: {verdict}]"
         print(f"  {e.method:16s} {e.input:8s} {amp}, w = {e.omega:.6g} rad/s, "
-              f"T = {e.period:.5g} s, {'stable' if e.stable else 'UNSTABLE'}, "
-              f"{'reliable' if e.reliable else 'unreliable'} (distortion {e.distortion:.3g})")
+              f"T = {e.period:.5g} s, {verdict}")
     for n in result.no_intersection:
-        print(f"  {n.method:16s} {n.input:8s} no intersection: {n.reason}")
+        edge = f" [ON THE {n.on_edge} EDGE]" if n.on_edge else ""
+        print(f"  {n.method:16s} {n.input:8s} no intersection{edge}: {n.reason}")
     if args.plot:
         print(f"  plot: {args.plot}")
     return 0
