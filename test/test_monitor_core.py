@@ -130,23 +130,66 @@ def test_predict_sections_builds_the_scenario_the_parameters_describe(monkeypatc
     assert got.gains == ref.gains and got.mass == ref.mass
     assert got.friction_model == ref.friction_model
     assert dict(got.friction_params) == dict(ref.friction_params)
-    # The paper's eq. 23 is never asked for online; with no DF intersection the stick-slip
-    # map stands in, for the very scenario the parameters describe.
+    # The paper's eq. 23 is never asked for online; the headline is the exact orbit of the
+    # very scenario the parameters describe, with the stick-slip map beside it.
     assert seen["kwargs"].get("paper_eq23") is False
+    from lc_monitor.orbit import find_orbit
+    from lc_monitor.predict import ORBIT_MAX_ITERATIONS, ORBIT_START_TIME
     from lc_monitor.stickslip import stick_slip_cycle
 
-    expected = stick_slip_cycle(ref)
-    assert st.predicted.state == "ok" and st.predicted.method == "stick-slip-map"
-    assert st.predicted.amplitude == expected.amplitude
-    assert st.predicted.period == expected.period
-    assert st.predicted.reason.startswith("DF: ")
+    orbit = find_orbit(ref, waveform_points=0, start_time=ORBIT_START_TIME,
+                       max_iterations=ORBIT_MAX_ITERATIONS)
+    ss = stick_slip_cycle(ref)
+    p = st.predicted
+    assert orbit.found and p.state == "ok" and p.method == "exact-orbit"
+    assert (p.amplitude, p.period, p.stable) == (orbit.amplitude, orbit.period, orbit.stable)
+    assert p.floquet_max == orbit.max_multiplier
+    assert (p.stick_slip_amplitude, p.stick_slip_period) == (ss.amplitude, ss.period)
+    assert p.stick_slip_amplitude_error == pytest.approx(ss.amplitude / orbit.amplitude - 1)
+    assert p.df_state == "none"  # the fake DF result has neither roots nor a closest approach
 
 
-def test_no_cycle_anywhere_is_reported_with_both_reasons():
+def test_published_prediction_matches_the_simulated_cycle():
+    """The headline (exact orbit) agrees with the sampled lock-step simulation to the sampling
+    error; the stick-slip map, published beside it, is ~20 % off and says so."""
+    from lc_monitor.simulate import simulate
+
+    sc = load_scenario("paper")
+    flat = _flat("paper")
+    p = predict_sections({"plant": flat["plant"], "pid": flat["pid"]})
+    sim = simulate(sc, 200.0)
+    meas = measure_limit_cycle(sim.t, sim.x)
+    assert meas.detected and p.method == "exact-orbit" and p.stable
+    # ZOH + Euler integral at T = 5 ms: an O(T) deviation from the continuous loop's orbit
+    assert abs(p.amplitude / meas.amplitude - 1) < 0.01
+    assert abs(p.period / meas.period - 1) < 0.01
+    assert abs(p.stick_slip_amplitude / meas.amplitude - 1) > 0.1
+    assert p.stick_slip_amplitude_error == pytest.approx(
+        p.stick_slip_amplitude / p.amplitude - 1, rel=1e-12)
+    assert p.df_state == "none" and math.isfinite(p.closest_residual)
+
+
+def test_stick_slip_map_published_with_a_label_when_the_orbit_is_not_found(monkeypatch):
+    import lc_monitor.orbit as orbit_mod
+    from lc_monitor.orbit import OrbitResult
+    from lc_monitor.stickslip import stick_slip_cycle
+
+    monkeypatch.setattr(orbit_mod, "find_orbit",
+                        lambda sc, **kw: OrbitResult(sc.name, False, reason="Newton stalled"))
+    flat = _flat("paper")
+    p = predict_sections({"plant": flat["plant"], "pid": flat["pid"]})
+    ss = stick_slip_cycle(load_scenario("paper"))
+    assert p.state == "ok" and p.method == "stick-slip-map" and p.amplitude == ss.amplitude
+    assert p.reason == "exact orbit not found: Newton stalled"
+    assert p.orbit_reason == "Newton stalled" and math.isnan(p.stick_slip_amplitude_error)
+
+
+def test_no_cycle_anywhere_is_reported_with_every_reason():
     flat = _flat("coulomb-pid")
     p = predict_sections({"plant": flat["plant"], "pid": flat["pid"]})
     assert p.state == "none"
     assert "-1/N" in p.reason and "stick-slip map" in p.reason
+    assert "exact orbit not found" in p.reason and p.orbit_reason
 
 
 def test_predict_sections_reports_missing_sections_and_bad_values():
@@ -159,18 +202,23 @@ def test_predict_sections_reports_missing_sections_and_bad_values():
     assert p.state == "error" and "mass" in p.reason
 
 
-def test_primary_estimate_prefers_stable_reliable_and_not_the_paper_formula():
-    def est(stable, reliable, method, a):
-        return type("E", (), dict(stable=stable, reliable=reliable, method=method,
-                                  position_amplitude=a, omega=2.0, period=math.pi))()
+def test_primary_estimate_prefers_stable_reliable_valid_and_not_the_paper_formula():
+    from lc_monitor.predict import CyclePredictions
+
+    def est(stable, reliable, method, a, valid=True):
+        return type("E", (), dict(stable=stable, reliable=reliable, method=method, valid=valid,
+                                  position_amplitude=a, omega=2.0, period=math.pi,
+                                  invalid_reason="" if valid else "not passive"))()
 
     res = type("R", (), {"estimates": (est(False, True, "df-numerical", 1.0),
                                        est(True, True, "df-paper-eq23", 2.0),
+                                       est(True, True, "df-numerical", 5.0, valid=False),
                                        est(True, True, "df-analytic", 3.0),
                                        est(True, False, "df-numerical", 4.0)),
                          "no_intersection": ()})()
-    p = monitor_core._pick(res, 7)
+    p = monitor_core._pick(CyclePredictions(df=res), 7)
     assert (p.amplitude, p.method, p.count, p.revision) == (3.0, "df-analytic", 3, 7)
+    assert p.df_count == 3 and p.reason == ""  # a textbook loop: no orbit to look for
 
 
 def test_key_values_round_trip_exactly():
@@ -191,6 +239,56 @@ def test_key_values_round_trip_exactly():
     assert kv["detected"] == "true" and kv["predicted_stability"] == "stable"
     assert kv["predicted_reliability"] == "unreliable"
     assert math.isnan(float(kv["predicted_closest_residual"]))
+
+
+def test_key_values_parse_back_to_typed_values():
+    """parse_key_values inverts status_key_values: every key, typed (ints, floats, booleans,
+    None for NaN or empty), equal to the status it came from."""
+    from lc_monitor.monitor.core import KEY_TYPES, parse_key_values
+
+    ns, x = _sine(30.0, 0.03, 2.0)
+    core = MonitorCore(auto_predict=False)
+    core.on_sample(int(ns[0]), float(x[0]))
+    st = core.status()  # nothing measured yet: NaNs and an empty stability
+    typed = parse_key_values(status_key_values(st))
+    assert list(typed) == list(KEY_TYPES)
+    assert typed["samples"] == 1 and typed["detected"] is False
+    assert typed["measured_amplitude"] is None and typed["predicted_stability"] is None
+    assert typed["predicted_state"] == "pending"
+    for k, xk in zip(ns[1:], x[1:], strict=True):
+        core.on_sample(int(k), float(xk))
+    core.set_prediction(Prediction(state="ok", amplitude=0.1 / 3, omega=1.0 / 7, period=2.0,
+                                   stable=True, method="exact-orbit", count=1, revision=0,
+                                   floquet_max=0.25, stick_slip_amplitude=0.04,
+                                   stick_slip_amplitude_error=0.04 / (0.1 / 3) - 1,
+                                   df_state="none", df_stable=False))
+    st = core.status()
+    typed = parse_key_values(status_key_values(st))
+    assert typed["samples"] == len(ns) and typed["last_stamp_ns"] == int(ns[-1])
+    assert typed["detected"] is True and typed["measured_amplitude"] == st.measured.amplitude
+    assert typed["measured_cycles"] == st.measured.cycles
+    assert typed["predicted_amplitude"] == 0.1 / 3 and typed["predicted_floquet_max"] == 0.25
+    assert typed["predicted_stick_slip_amplitude_error_vs_orbit"] == 0.04 / (0.1 / 3) - 1
+    assert typed["predicted_stability"] == "stable" and typed["predicted_reliability"] is None
+    assert typed["predicted_df_stability"] == "unstable" and typed["predicted_df_count"] == 0
+    assert typed["predicted_closest_residual"] is None
+    import json
+
+    json.dumps(typed, allow_nan=False)
+    with pytest.raises(ValueError, match="no_such_key"):
+        parse_key_values({"no_such_key": "1"})
+    with pytest.raises(ValueError, match="detected"):
+        parse_key_values({"detected": "yes"})
+
+
+def test_status_message_units_follow_the_joint_type():
+    ns, x = _sine(40.0, 0.05, 2.5)
+    core = MonitorCore(auto_predict=False)
+    core.on_parameters("/plant", {"joint_type": "revolute", "mass": 1.0})
+    for k, xk in zip(ns, x, strict=True):
+        core.on_sample(int(k), float(xk))
+    msg = core.status().message
+    assert msg.startswith("limit cycle: amplitude 0.05 rad,"), msg
 
 
 def test_detector_config_from_monitor_section():

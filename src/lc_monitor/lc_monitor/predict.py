@@ -821,6 +821,103 @@ def predict_scenario(scenario: Any, *, inputs: Sequence[str] = ("position", "vel
 
 
 # ---------------------------------------------------------------------------------------------
+# All predictions of a cycle: exact orbit, stick-slip map, describing function
+# ---------------------------------------------------------------------------------------------
+
+ORBIT_METHOD = "exact-orbit"
+"""Method name of the exact periodic orbit (shooting, :func:`lc_monitor.orbit.find_orbit`)."""
+STICK_SLIP_METHOD = "stick-slip-map"
+"""Method name of the stick-slip event map (:func:`lc_monitor.stickslip.stick_slip_cycle`)."""
+ORBIT_START_TIME = 200.0
+"""Longest start-up simulation of the continuous loop, s, when the stick-slip map cannot seed
+the shooting: with at most ``ORBIT_MAX_ITERATIONS`` Newton steps (a period each, plus the
+Jacobian's columns) this bounds the orbit's cost (well under a second for the shipped
+scenarios)."""
+ORBIT_MAX_ITERATIONS = 20
+
+
+@dataclass(frozen=True)
+class CyclePredictions:
+    """Every prediction of a scenario's cycle, each labelled by its method.
+
+    ``orbit`` (the exact periodic orbit with its Floquet multipliers: the headline where the
+    model admits one) and ``stick_slip`` (the fast estimate) are ``None`` for a textbook loop,
+    which has no mass/PID loop to shoot on; ``df`` is the describing-function verdict.
+    """
+
+    df: PredictionResult
+    orbit: Any = None
+    """:class:`lc_monitor.orbit.OrbitResult` or ``None``."""
+    stick_slip: Any = None
+    """:class:`lc_monitor.stickslip.StickSlipResult` or ``None``."""
+    stick_slip_error: str = ""
+    """Why the stick-slip map could not be applied (its ``ValueError``), else empty."""
+
+    @property
+    def error_vs_orbit(self) -> dict[str, float] | None:
+        """The stick-slip map's relative error against the orbit (amplitude, period, omega),
+        ``None`` unless both found a cycle."""
+        o, ss = self.orbit, self.stick_slip
+        if o is None or ss is None or not (o.found and ss.found):
+            return None
+        return {"amplitude": float(ss.amplitude / o.amplitude - 1.0),
+                "period": float(ss.period / o.period - 1.0),
+                "omega": float(ss.omega / o.omega - 1.0)}
+
+    def to_dict(self) -> dict[str, Any]:
+        """The :meth:`PredictionResult.to_dict` keys plus ``"orbit"`` and ``"stick_slip"``
+        sections (``null`` for a textbook loop; ``stick_slip.error_vs_orbit``)."""
+        d = self.df.to_dict()
+        d["orbit"] = None
+        if self.orbit is not None:
+            d["orbit"] = {"method": ORBIT_METHOD, **self.orbit.to_dict()}
+        d["stick_slip"] = None
+        if self.stick_slip is not None:
+            d["stick_slip"] = {**self.stick_slip.to_dict(), "method": STICK_SLIP_METHOD,
+                               "error_vs_orbit": self.error_vs_orbit}
+        elif self.stick_slip_error:
+            d["stick_slip"] = {"method": STICK_SLIP_METHOD, "found": False,
+                               "reason": self.stick_slip_error, "error_vs_orbit": None}
+        return d
+
+
+def predict_cycles(scenario: Any, **df_options: Any) -> CyclePredictions:
+    """The exact orbit, the stick-slip map and the describing-function verdict of a scenario.
+
+    Parameters
+    ----------
+    scenario
+        A :class:`lc_monitor.scenario.Scenario`.
+    **df_options
+        Keyword arguments of :func:`predict_scenario`.
+
+    Returns
+    -------
+    CyclePredictions
+        For a textbook loop only the DF part is filled in.
+
+    Raises
+    ------
+    ValueError
+        From :func:`predict_scenario`.
+    """
+    df = predict_scenario(scenario, **df_options)
+    if getattr(scenario, "linear_plant", None) is not None or \
+            getattr(scenario, "nonlinearity", None) is not None:
+        return CyclePredictions(df=df)
+    from lc_monitor.orbit import find_orbit
+    from lc_monitor.stickslip import stick_slip_cycle
+
+    orbit = find_orbit(scenario, waveform_points=0, start_time=ORBIT_START_TIME,
+                       max_iterations=ORBIT_MAX_ITERATIONS)
+    try:
+        ss, why = stick_slip_cycle(scenario), ""
+    except ValueError as err:  # e.g. no integral action: the map does not apply
+        ss, why = None, str(err)
+    return CyclePredictions(df=df, orbit=orbit, stick_slip=ss, stick_slip_error=why)
+
+
+# ---------------------------------------------------------------------------------------------
 # Plot
 # ---------------------------------------------------------------------------------------------
 

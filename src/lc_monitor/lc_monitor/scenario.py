@@ -42,6 +42,7 @@ import yaml
 from friction_plant.models import FrictionModel, make_model
 from friction_plant.plant import Plant, PlantParams
 from lc_monitor.params import flatten_params, nest_params
+from lc_monitor.units import JOINT_TYPES, Units
 from pid_controller.pid import Pid, PidGains
 
 SECTIONS: tuple[str, ...] = ("plant", "pid", "monitor", "lcsim")
@@ -101,32 +102,6 @@ def config_dir() -> Path:
 def available_scenarios() -> list[str]:
     """Names of the scenarios shipped with lc_monitor."""
     return sorted(p.stem for p in config_dir().glob("*.yaml"))
-
-
-JOINT_TYPES: tuple[str, ...] = ("prismatic", "revolute")
-
-
-@dataclass(frozen=True)
-class Units:
-    """Unit strings of a loop's quantities, for every text output (SI; empty: dimensionless).
-
-    A prismatic joint is in m, N, kg; a revolute one in rad, N·m, kg·m² (the plant's equations
-    are the same); a textbook ``lcsim.linear_plant`` loop is dimensionless.
-    """
-
-    position: str
-    velocity: str
-    force: str
-    mass: str
-
-    @staticmethod
-    def of(joint_type: str | None) -> Units:
-        """The units of a ``joint_type`` (``None``: a dimensionless textbook loop)."""
-        if joint_type is None:
-            return Units("", "", "", "")
-        if joint_type == "revolute":
-            return Units("rad", "rad/s", "N·m", "kg·m²")
-        return Units("m", "m/s", "N", "kg")
 
 
 @dataclass(frozen=True)

@@ -4,9 +4,16 @@
 amortised: one :class:`~lc_monitor.measure.LimitCycleDetector` update) and node parameters
 (:meth:`MonitorCore.on_parameters`, from the parameter services at start-up and from
 ``/parameter_events``), and reports a :class:`MonitorStatus`: level OK/WARN, a one-line message,
-what was measured, what the describing-function prediction of the loop built from the parameters
-says, and ``samples`` / ``last_stamp_ns`` so an offline replay can be matched to what was
-published online. :func:`status_key_values` is the one conversion to the diagnostic key/values.
+what was measured, what the loop built from the parameters is predicted to do, and ``samples`` /
+``last_stamp_ns`` so an offline replay can be matched to what was published online.
+:func:`status_key_values` is the one conversion to the diagnostic key/values and
+:func:`parse_key_values` the one conversion back to typed values (:data:`KEY_TYPES`).
+
+The prediction (:func:`predict_sections`) publishes three methods, each labelled: the exact
+periodic orbit with its Floquet stability (:func:`lc_monitor.orbit.find_orbit`, the headline
+``predicted_*`` values whenever it is found), the stick-slip event map (the fast estimate, with
+its error against the orbit) and the describing-function verdict (roots, or no intersection with
+the closest approach of ``G`` and ``-1/N``).
 
 Predictions can be slow the first time for a friction model (its DF table is built; a gain change
 re-uses it), so the core separates asking from computing: with ``auto_predict=True`` (offline use)
@@ -32,11 +39,14 @@ from typing import Any, Literal
 
 from lc_monitor.measure import LimitCycleDetector, LimitCycleMeasurement
 from lc_monitor.params import flatten_params, nest_params
+from lc_monitor.units import Units
 
 __all__ = [
+    "KEY_TYPES",
     "MonitorCore",
     "MonitorStatus",
     "Prediction",
+    "parse_key_values",
     "predict_sections",
     "status_key_values",
 ]
@@ -59,11 +69,16 @@ _INT_DETECTOR_KEYS = frozenset({"cycles", "early_cycles"})
 
 @dataclass(frozen=True)
 class Prediction:
-    """The primary predicted limit cycle of the loop (position amplitude, SI units).
+    """The predicted limit cycle of the loop (position amplitude, the loop's units), by method.
 
-    ``state`` is ``"ok"`` (a cycle is predicted), ``"none"`` (the DF analysis finds no
-    intersection; ``reason`` says why), ``"error"`` (the parameters do not make a loop model) or
-    ``"pending"`` (not computed yet). ``count`` is the number of intersections found.
+    ``state`` is ``"ok"`` (a cycle is predicted), ``"none"`` (no method finds one; ``reason``
+    says why), ``"error"`` (the parameters do not make a loop model) or ``"pending"`` (not
+    computed yet). The headline ``amplitude``/``omega``/``period``/``stable``/``method`` is the
+    exact orbit (``method="exact-orbit"``, Floquet stability) when it is found; otherwise a
+    valid describing-function root, otherwise the stick-slip map, with ``reason`` saying that the
+    orbit was not found. ``count`` is the number of cycles the headline method found. The
+    ``stick_slip_*`` and ``df_*`` fields carry the other two methods' answers whatever the
+    headline.
     """
 
     state: Literal["ok", "none", "error", "pending"]
@@ -72,15 +87,41 @@ class Prediction:
     period: float = math.nan
     stable: bool | None = None
     reliable: bool | None = None
+    """The DF's filter-hypothesis flag when the headline is a DF root, else ``None``."""
     method: str = ""
     count: int = 0
     reason: str = ""
     revision: int = -1
     closest_amplitude: float = math.nan
-    """With ``state="none"``: where ``G`` and ``-1/N`` come closest (position amplitude, m)."""
+    """With no DF intersection: where ``G`` and ``-1/N`` come closest (position amplitude)."""
     closest_omega: float = math.nan
     closest_residual: float = math.nan
-    """``|1 + G N|`` there: how far the loop is from a cycle."""
+    """``|1 + G N|`` there: how far the loop is from a DF cycle."""
+    floquet_max: float = math.nan
+    """Largest Floquet multiplier ``|mu|`` of the orbit (stable when < 1)."""
+    orbit_reason: str = ""
+    """Why no orbit was found (empty when it was, or for a loop without one to shoot on)."""
+    stick_slip_amplitude: float = math.nan
+    stick_slip_period: float = math.nan
+    stick_slip_omega: float = math.nan
+    stick_slip_stable: bool | None = None
+    stick_slip_amplitude_error: float = math.nan
+    """``A_map / A_orbit - 1`` (NaN unless both found a cycle)."""
+    stick_slip_period_error: float = math.nan
+    """``T_map / T_orbit - 1``."""
+    stick_slip_reason: str = ""
+    df_state: str = ""
+    """``"roots"`` (valid DF intersections), ``"none"`` (no intersection) or ``""``."""
+    df_method: str = ""
+    df_amplitude: float = math.nan
+    df_omega: float = math.nan
+    df_period: float = math.nan
+    df_stable: bool | None = None
+    df_reliable: bool | None = None
+    df_count: int = 0
+    """Valid DF roots (passive, in the DF's domain; the printed eq. 23 never counts)."""
+    df_reason: str = ""
+    """The DF's no-intersection reason (closest approach), or why its roots are not valid."""
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe dictionary (NaN becomes None)."""
@@ -118,59 +159,82 @@ NODE_DETECTOR_DEFAULTS: dict[str, Any] = {
 """The monitor node's ``detector.*`` parameter defaults (here, so ``lcsim analyze`` uses the
 same ones without importing the node)."""
 
-STICK_SLIP_METHOD = "stick-slip-map"
-"""Method name of the stick-slip event map when it stands in for a DF that finds no cycle."""
+def _df_part(result: Any) -> dict[str, Any]:
+    """The ``df_*`` and ``closest_*`` fields of a :class:`Prediction` from a DF result.
 
-
-def _pick(result: Any, revision: int, scenario: Any = None) -> Prediction:
-    """Choose the primary estimate of the loop.
-
-    A describing-function intersection wins when there is one (stable and reliable first, then
-    stable, then any). When the DF finds none — the usual case for PID hunting with stiction,
-    where G_x(jw) never enters the quadrant of a passive friction's -1/N — the stick-slip event
-    map (:func:`lc_monitor.stickslip.stick_slip_cycle`) predicts the cycle instead, and the DF's
-    verdict is kept in ``reason``. The paper's eq. 23 as printed is never a prediction: it is
+    The best valid root is stable and reliable first, then stable, then any (ties keep
+    ``predict_scenario``'s order). The paper's eq. 23 as printed is never a prediction: it is
     dimensionally wrong and only appears in the audit (``lcsim predict``/``report``).
     """
-    est = [e for e in getattr(result, "estimates", ()) if "eq23" not in str(e.method)]
-    if est:
-        def rank(e: Any) -> tuple[int, int]:
-            return (0 if e.stable else 1, 0 if e.reliable else 1)
-        best = min(est, key=rank)  # min is stable: ties keep predict_scenario's order
-        return Prediction(state="ok", amplitude=float(best.position_amplitude),
-                          omega=float(best.omega), period=float(best.period),
-                          stable=bool(best.stable), reliable=bool(best.reliable),
-                          method=str(best.method), count=len(est), revision=revision)
-    misses = list(getattr(result, "no_intersection", ()))
-    near = None
+    roots = [e for e in result.estimates if e.valid and "eq23" not in str(e.method)]
+    misses = list(result.no_intersection)
+    out: dict[str, Any] = {}
+    if roots:
+        best = min(roots, key=lambda e: (0 if e.stable else 1, 0 if e.reliable else 1))
+        out.update(df_state="roots", df_method=str(best.method),
+                   df_amplitude=float(best.position_amplitude), df_omega=float(best.omega),
+                   df_period=float(best.period), df_stable=bool(best.stable),
+                   df_reliable=bool(best.reliable), df_count=len(roots))
+        return out
+    invalid = [e for e in result.estimates if not e.valid and "eq23" not in str(e.method)]
+    why = [f"{e.method} root at A = {e.position_amplitude:.4g}, w = {e.omega:.4g} rad/s is "
+           f"invalid: {e.invalid_reason}" for e in invalid]
     if misses:
         near = min(misses, key=lambda m: m.closest_residual
                    if math.isfinite(m.closest_residual) else math.inf)
-    df_reason = near.reason if near is not None else "no intersection in the search box"
-    closest_amplitude = closest_omega = closest_residual = math.nan
-    if near is not None:
-        closest_amplitude = float(near.closest_amplitude)
-        closest_omega = float(near.closest_omega)
-        closest_residual = float(near.closest_residual)
-    if scenario is not None and scenario.linear_plant is None:
-        from lc_monitor.stickslip import stick_slip_cycle
+        why.insert(0, near.reason)
+        out.update(closest_amplitude=float(near.closest_amplitude),
+                   closest_omega=float(near.closest_omega),
+                   closest_residual=float(near.closest_residual), df_method=str(near.method))
+    out.update(df_state="none", df_reason="; ".join(why) or "no intersection in the search box")
+    return out
 
-        try:
-            ss = stick_slip_cycle(scenario)
-        except ValueError:
-            ss = None
-        if ss is not None and ss.found:
-            return Prediction(state="ok", amplitude=float(ss.amplitude),
-                              omega=float(ss.omega), period=float(ss.period),
-                              stable=ss.stable, reliable=None, method=STICK_SLIP_METHOD,
-                              count=1, revision=revision,
-                              reason=f"DF: {df_reason}", closest_amplitude=closest_amplitude,
-                              closest_omega=closest_omega, closest_residual=closest_residual)
-        if ss is not None:
-            df_reason = f"{df_reason}; stick-slip map: {ss.reason}"
-    return Prediction(state="none", reason=df_reason, revision=revision,
-                      closest_amplitude=closest_amplitude, closest_omega=closest_omega,
-                      closest_residual=closest_residual)
+
+def _pick(cycles: Any, revision: int) -> Prediction:
+    """The :class:`Prediction` of a :class:`lc_monitor.predict.CyclePredictions`.
+
+    Headline: the exact orbit when found; else a valid DF root; else the stick-slip map (each
+    fallback says the orbit was not found); else ``state="none"`` with every method's reason.
+    """
+    from lc_monitor.predict import ORBIT_METHOD, STICK_SLIP_METHOD
+
+    kw: dict[str, Any] = {"revision": revision, **_df_part(cycles.df)}
+    orbit, ss = cycles.orbit, cycles.stick_slip
+    if ss is not None and ss.found:
+        kw.update(stick_slip_amplitude=float(ss.amplitude), stick_slip_period=float(ss.period),
+                  stick_slip_omega=float(ss.omega), stick_slip_stable=ss.stable)
+        err = cycles.error_vs_orbit
+        if err is not None:
+            kw.update(stick_slip_amplitude_error=err["amplitude"],
+                      stick_slip_period_error=err["period"])
+    elif ss is not None:
+        kw["stick_slip_reason"] = str(ss.reason)
+    elif cycles.stick_slip_error:
+        kw["stick_slip_reason"] = cycles.stick_slip_error
+    if orbit is not None and orbit.found:
+        return Prediction(state="ok", amplitude=float(orbit.amplitude), omega=float(orbit.omega),
+                          period=float(orbit.period), stable=orbit.stable, method=ORBIT_METHOD,
+                          count=1, floquet_max=float(orbit.max_multiplier),
+                          reason=f"Floquet max |mu| = {orbit.max_multiplier:.3g}", **kw)
+    no_orbit = ""
+    if orbit is not None:
+        kw["orbit_reason"] = str(orbit.reason)
+        no_orbit = f"exact orbit not found: {orbit.reason}"
+    if kw["df_state"] == "roots":
+        return Prediction(state="ok", amplitude=kw["df_amplitude"], omega=kw["df_omega"],
+                          period=kw["df_period"], stable=kw["df_stable"],
+                          reliable=kw["df_reliable"], method=kw["df_method"],
+                          count=kw["df_count"], reason=no_orbit, **kw)
+    if ss is not None and ss.found:
+        return Prediction(state="ok", amplitude=float(ss.amplitude), omega=float(ss.omega),
+                          period=float(ss.period), stable=ss.stable, method=STICK_SLIP_METHOD,
+                          count=1, reason=no_orbit, **kw)
+    why = [f"DF: {kw['df_reason']}"]
+    if kw.get("stick_slip_reason"):
+        why.append(f"stick-slip map: {kw['stick_slip_reason']}")
+    if no_orbit:
+        why.append(no_orbit)
+    return Prediction(state="none", reason="; ".join(why), **kw)
 
 
 def predict_sections(sections: Mapping[str, Any], name: str = "online",
@@ -191,7 +255,7 @@ def predict_sections(sections: Mapping[str, Any], name: str = "online",
     Prediction
         ``state="error"`` with the reason when the parameters make no valid scenario.
     """
-    from lc_monitor.predict import predict_scenario
+    from lc_monitor.predict import predict_cycles
     from lc_monitor.scenario import scenario_from_sections
 
     try:
@@ -204,8 +268,8 @@ def predict_sections(sections: Mapping[str, Any], name: str = "online",
         _keep_model_friction(secs["plant"]["ros__parameters"])
         scenario = scenario_from_sections(secs, name)
         # Velocity input is the same motion (N_v(A, w) = N_x(A/w, w)/(jw)): same roots, half work.
-        result = predict_scenario(scenario, inputs=("position",), paper_eq23=False)
-        return _pick(result, revision, scenario)
+        cycles = predict_cycles(scenario, inputs=("position",), paper_eq23=False)
+        return _pick(cycles, revision)
     except ValueError as err:
         return Prediction(state="error", reason=str(err).splitlines()[0], revision=revision)
 
@@ -338,6 +402,11 @@ class MonitorCore:
         return self._prediction
 
     # ---------------------------------------------------------------- output
+    @property
+    def units(self) -> Units:
+        """Units of the loop (``plant.joint_type``; prismatic until the plant says otherwise)."""
+        return Units.of(str(self._sections.get("plant", {}).get("joint_type", "prismatic")))
+
     def cycle_detected(self) -> bool:
         """Whether a sustained cycle is under way (the detector's early flag or full verdict)."""
         return bool(self._det.sustained)
@@ -357,13 +426,15 @@ class MonitorCore:
             if not math.isfinite(amp) and self._det.history:
                 last = self._det.history[-1]
                 amp, per = last.amplitude, last.period
-            msg = f"limit cycle: amplitude {amp:.4g} m, period {per:.4g} s"
+            msg = f"limit cycle: amplitude {amp:.4g}{self.units.suffix('position')}, period " \
+                f"{per:.4g} s"
             level: Literal["OK", "WARN"] = "WARN"
         else:
             msg = "no limit cycle"
             level = "OK"
         if pred.state == "ok":
-            msg += (f"; predicted {pred.amplitude:.4g} m, {pred.period:.4g} s "
+            msg += (f"; predicted {pred.amplitude:.4g}{self.units.suffix('position')}, "
+                    f"{pred.period:.4g} s "
                     f"({'stable' if pred.stable else 'unstable'}, {pred.method})")
         elif pred.state == "none":
             msg += "; none predicted"
@@ -385,11 +456,67 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
+def _stability(v: bool | None) -> str:
+    return "" if v is None else "stable" if v else "unstable"
+
+
+def _reliability(v: bool | None) -> str:
+    return "" if v is None else "reliable" if v else "unreliable"
+
+
+KEY_TYPES: dict[str, str] = {
+    "samples": "int",
+    "last_stamp_ns": "int?",
+    "detected": "bool",
+    "measured_amplitude": "float",
+    "measured_period": "float",
+    "measured_omega": "float",
+    "measured_frequency": "float",
+    "measured_mean": "float",
+    "measured_cycles": "int",
+    "predicted_state": "str",
+    "predicted_amplitude": "float",
+    "predicted_period": "float",
+    "predicted_omega": "float",
+    "predicted_frequency": "float",
+    "predicted_stability": "str?",
+    "predicted_method": "str",
+    "predicted_reliability": "str?",
+    "predicted_count": "int",
+    "predicted_reason": "str",
+    "predicted_closest_amplitude": "float",
+    "predicted_closest_omega": "float",
+    "predicted_closest_residual": "float",
+    "predicted_floquet_max": "float",
+    "predicted_orbit_reason": "str",
+    "predicted_stick_slip_amplitude": "float",
+    "predicted_stick_slip_period": "float",
+    "predicted_stick_slip_omega": "float",
+    "predicted_stick_slip_stability": "str?",
+    "predicted_stick_slip_amplitude_error_vs_orbit": "float",
+    "predicted_stick_slip_period_error_vs_orbit": "float",
+    "predicted_stick_slip_reason": "str",
+    "predicted_df_state": "str",
+    "predicted_df_method": "str",
+    "predicted_df_amplitude": "float",
+    "predicted_df_period": "float",
+    "predicted_df_omega": "float",
+    "predicted_df_stability": "str?",
+    "predicted_df_reliability": "str?",
+    "predicted_df_count": "int",
+    "predicted_df_reason": "str",
+}
+"""Every diagnostic key the monitor publishes and its type: ``int``, ``float`` (``nan`` for a
+non-finite value), ``bool`` (``true``/``false``), ``str``; a ``?`` marks one that may be empty
+(``""``: unknown). :func:`parse_key_values` turns them into JSON-ready values (``null`` for
+non-finite or empty), the schema of ``lcsim simulate``."""
+
+
 def status_key_values(status: MonitorStatus) -> dict[str, str]:
     """The diagnostic key/values of a status (what the node publishes, what analyze compares).
 
     Floats are written with ``repr`` (round-trip exact), NaN as ``nan``, booleans as
-    ``true``/``false``.
+    ``true``/``false``; the keys are those of :data:`KEY_TYPES`, in its order.
     """
     m, p = status.measured, status.predicted
     kv: dict[str, Any] = {
@@ -407,16 +534,74 @@ def status_key_values(status: MonitorStatus) -> dict[str, str]:
         "predicted_period": p.period,
         "predicted_omega": p.omega,
         "predicted_frequency": p.omega / (2 * math.pi) if math.isfinite(p.omega) else math.nan,
-        "predicted_stability": ("" if p.stable is None else "stable" if p.stable else "unstable"),
+        "predicted_stability": _stability(p.stable),
         "predicted_method": p.method,
-        "predicted_reliability": ("" if p.reliable is None
-                                  else "reliable" if p.reliable else "unreliable"),
+        "predicted_reliability": _reliability(p.reliable),
         "predicted_count": p.count,
         "predicted_reason": p.reason,
         "predicted_closest_amplitude": p.closest_amplitude,
         "predicted_closest_omega": p.closest_omega,
         "predicted_closest_residual": p.closest_residual,
+        "predicted_floquet_max": p.floquet_max,
+        "predicted_orbit_reason": p.orbit_reason,
+        "predicted_stick_slip_amplitude": p.stick_slip_amplitude,
+        "predicted_stick_slip_period": p.stick_slip_period,
+        "predicted_stick_slip_omega": p.stick_slip_omega,
+        "predicted_stick_slip_stability": _stability(p.stick_slip_stable),
+        "predicted_stick_slip_amplitude_error_vs_orbit": p.stick_slip_amplitude_error,
+        "predicted_stick_slip_period_error_vs_orbit": p.stick_slip_period_error,
+        "predicted_stick_slip_reason": p.stick_slip_reason,
+        "predicted_df_state": p.df_state,
+        "predicted_df_method": p.df_method,
+        "predicted_df_amplitude": p.df_amplitude,
+        "predicted_df_period": p.df_period,
+        "predicted_df_omega": p.df_omega,
+        "predicted_df_stability": _stability(p.df_stable),
+        "predicted_df_reliability": _reliability(p.df_reliable),
+        "predicted_df_count": p.df_count,
+        "predicted_df_reason": p.df_reason,
     }
     # (No revision numbers here: online and offline cores count parameter updates differently,
     # and lcsim analyze compares every key both sides publish.)
     return {k: _fmt(v) for k, v in kv.items()}
+
+
+def parse_key_values(values: Mapping[str, str]) -> dict[str, Any]:
+    """Typed values of the monitor's diagnostic key/values (the inverse of
+    :func:`status_key_values`, by :data:`KEY_TYPES`).
+
+    Numbers become ``int``/``float``, ``true``/``false`` booleans, and a non-finite float or an
+    empty optional value ``None`` (JSON ``null``).
+
+    Raises
+    ------
+    ValueError
+        On a key not in :data:`KEY_TYPES` or a value that does not parse as its type.
+    """
+    out: dict[str, Any] = {}
+    for key, text in values.items():
+        kind = KEY_TYPES.get(key)
+        if kind is None:
+            raise ValueError(f"unknown monitor diagnostic key {key!r} (value {text!r})")
+        try:
+            out[key] = _parse(kind, text)
+        except ValueError:
+            raise ValueError(f"monitor diagnostic {key}={text!r} is not a {kind}") from None
+    return out
+
+
+def _parse(kind: str, text: str) -> Any:
+    if kind.endswith("?"):
+        if text == "":
+            return None
+        kind = kind[:-1]
+    if kind == "int":
+        return int(text)
+    if kind == "float":
+        v = float(text)
+        return v if math.isfinite(v) else None
+    if kind == "bool":
+        if text not in ("true", "false"):
+            raise ValueError(text)
+        return text == "true"
+    return text
