@@ -224,3 +224,28 @@ def test_text_units_follow_the_loop(capsys):
                  "--set", "plant.joint_type=revolute"]) == 0
     text = capsys.readouterr().out
     assert re.search(r"A = [0-9.]+ rad,", text) and not re.search(r"\bm\b", text)
+
+
+def test_cli_json_has_orbit_and_stick_slip_sections(capsys):
+    """lcsim predict --json: the exact orbit (as lcsim orbit finds it) and the stick-slip map
+    with its error against it, beside the unchanged DF sections."""
+    from lc_monitor.app.cli import main
+
+    assert main(["predict", "--scenario", "canudas1995", "--input", "position", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert main(["orbit", "--scenario", "canudas1995", "--json"]) == 0
+    orbit = json.loads(capsys.readouterr().out)
+    assert out["orbit"]["method"] == "exact-orbit" and out["orbit"]["found"]
+    assert out["orbit"]["period"] == pytest.approx(orbit["period"], rel=1e-9)
+    assert out["orbit"]["amplitude"] == pytest.approx(orbit["amplitude"], rel=1e-9)
+    ss = out["stick_slip"]
+    assert ss["method"] == "stick-slip-map" and ss["found"]
+    assert ss["error_vs_orbit"]["amplitude"] == pytest.approx(
+        ss["amplitude"] / orbit["amplitude"] - 1, rel=1e-9)
+    assert ss["error_vs_orbit"]["period"] == pytest.approx(ss["period"] / orbit["period"] - 1,
+                                                           rel=1e-9)
+    assert out["no_intersection"][0]["extensions"] >= 1
+    assert main(["predict", "--scenario", "textbook-saturation", "--json"]) == 0
+    tb = json.loads(capsys.readouterr().out)
+    assert tb["orbit"] is None and tb["stick_slip"] is None
+    assert tb["predictions"][0]["valid"] is True

@@ -49,18 +49,20 @@ def test_two_concurrent_runs_isolated_and_monitor_verdicts(tmp_path):
         r = results[name]
         sc = load_scenario(name)
         assert r["samples"] == n_samples(duration, sc.control_period), name
-        assert int(r["online"]["last_stamp_ns"]) == round(duration / sc.control_period) * (
+        assert r["online"]["last_stamp_ns"] == round(duration / sc.control_period) * (
             sc.control_period_ns)
+        assert r["online"]["samples"] == r["samples"]  # typed like lcsim simulate's JSON
         # every node stopped by SIGINT exits cleanly (0), none needed SIGKILL
         assert all(code == 0 for code in r["exit_codes"].values()), r["exit_codes"]
     can = results["canudas1995"]["online"]
-    assert can["detected"] == "true", can
+    assert can["detected"] is True, can
     # the hunting cycle of this scenario: ~24 s period, ~6 cm amplitude (in-process reference)
-    assert 20.0 < float(can["measured_period"]) < 28.0
-    assert 0.03 < float(can["measured_amplitude"]) < 0.1
+    assert 20.0 < can["measured_period"] < 28.0
+    assert 0.03 < can["measured_amplitude"] < 0.1
     assert results["canudas1995"]["online"]["message"].startswith("limit cycle")
     coul = results["coulomb-pid"]["online"]
-    assert coul["detected"] == "false", coul
+    assert coul["detected"] is False, coul
+    assert coul["measured_amplitude"] is None  # no cycle: null, not the string "nan"
     assert results["coulomb-pid"]["online"]["message"].startswith("no limit cycle")
 
 

@@ -79,7 +79,10 @@ def run(args: argparse.Namespace) -> int:
         print_json(out)
         return 0
     w = sys.stdout.write
-    w(f"scenario {scenario.name}: {scenario.friction_model} friction, m = {scenario.mass} kg, "
+    u = scenario.units
+    x_u = u.position
+    w(f"scenario {scenario.name}: {scenario.friction_model} friction, mass "
+      f"{scenario.mass}{u.suffix('mass')}, "
       f"PID p={scenario.gains.p} i={scenario.gains.i} d={scenario.gains.d}\n")
     w("formulation: continuous-time closed loop (PID integrated with the plant, substep "
       f"{fmt(orbit.substep, 's')}), Poincare section x = mid-level, upward\n")
@@ -88,8 +91,8 @@ def run(args: argparse.Namespace) -> int:
         w(f"wall time {orbit.wall_time:.2f} s\n")
         return 0
     w(f"periodic orbit: period {fmt(orbit.period, 's', 9)}, omega {fmt(orbit.omega, 'rad/s', 7)}\n")
-    w(f"  amplitude (half peak-to-peak) {fmt(orbit.amplitude, 'm', 8)}, peak-to-peak "
-      f"{fmt(orbit.peak_to_peak, 'm', 8)}, mean {fmt(orbit.mean, 'm', 10)}\n")
+    w(f"  amplitude (half peak-to-peak) {fmt(orbit.amplitude, x_u, 8)}, peak-to-peak "
+      f"{fmt(orbit.peak_to_peak, x_u, 8)}, mean {fmt(orbit.mean, x_u, 10)}\n")
     mults = ", ".join(f"{abs(m):.3g}" for m in orbit.multipliers)
     verdict = "stable" if orbit.stable else "UNSTABLE"
     w(f"  Floquet multipliers |mu|: {mults} -> {verdict}\n")
@@ -107,14 +110,14 @@ def run(args: argparse.Namespace) -> int:
         ss = out["sampled_simulation"]
         if "period_rel_diff" in ss:
             w(f"sampled lock-step simulate (T = {ss['control_period']:g} s ZOH): amplitude "
-              f"{fmt(ss['amplitude'], 'm')} ({ss['amplitude_rel_diff']:+.2%}), period "
+              f"{fmt(ss['amplitude'], x_u)} ({ss['amplitude_rel_diff']:+.2%}), period "
               f"{fmt(ss['period'], 's')} ({ss['period_rel_diff']:+.2%}) vs the orbit\n")
         else:
             w("sampled lock-step simulate: no sustained cycle detected\n")
     if "stick_slip_map" in out:
         hd = out["stick_slip_map"]
         if hd.get("found"):
-            w(f"stick-slip map (better than the DF): amplitude {fmt(hd['amplitude'], 'm')} "
+            w(f"stick-slip map (better than the DF): amplitude {fmt(hd['amplitude'], x_u)} "
               f"({hd.get('amplitude_rel_error', float('nan')):+.2%}), period "
               f"{fmt(hd['period'], 's')} ({hd.get('period_rel_error', float('nan')):+.2%})"
               " vs the orbit\n")

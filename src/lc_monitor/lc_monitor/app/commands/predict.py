@@ -1,4 +1,7 @@
-"""``lcsim predict``: describing-function limit-cycle prediction (all roots, stability, filter)."""
+"""``lcsim predict``: the limit cycle by every method we own, each labelled: the exact orbit
+(shooting, Floquet stability; mass/PID loops), the stick-slip event map with its error against the
+orbit, and the describing function (all roots with stability, filter and validity, or no
+intersection with the closest approach)."""
 
 from __future__ import annotations
 
@@ -7,7 +10,8 @@ import argparse
 from lc_monitor.app.commands._common import add_scenario_arguments, json_safe, print_json
 
 NAME = "predict"
-HELP = "predict limit cycles by describing functions: G(jw) N(A, w) = -1 (all roots, Loeb)"
+HELP = ("predict the limit cycle: exact orbit, stick-slip map and describing functions "
+        "G(jw) N(A, w) = -1 (all roots, Loeb)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -26,23 +30,43 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``lcsim predict``."""
-    from lc_monitor.predict import plot_prediction, predict_scenario
+    from lc_monitor.predict import ORBIT_METHOD, STICK_SLIP_METHOD, plot_prediction, predict_cycles
     from lc_monitor.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, args.overrides)
     inputs = ("position", "velocity") if args.input == "both" else (args.input,)
-    result = predict_scenario(scenario, inputs=inputs, sampled=args.sampled,
-                              paper_eq23=args.eq23)
+    cycles = predict_cycles(scenario, inputs=inputs, sampled=args.sampled, paper_eq23=args.eq23)
+    result = cycles.df
     if args.plot:
         plot_prediction(result, args.plot)
     if args.json:
-        print_json(json_safe(result.to_dict()))
+        print_json(json_safe(cycles.to_dict()))
         return 0
     u = scenario.units
     x_u, v_u = (f" {u.position}" if u.position else ""), (f" {u.velocity}" if u.velocity else "")
     print(f"scenario {result.scenario}: box A in [{result.box['amplitude'][0]:g}, "
           f"{result.box['amplitude'][1]:g}]{x_u}, w in [{result.box['omega'][0]:g}, "
           f"{result.box['omega'][1]:g}] rad/s ({result.elapsed:.2f} s)")
+    orbit, ss = cycles.orbit, cycles.stick_slip
+    if orbit is not None:
+        if orbit.found:
+            print(f"  {ORBIT_METHOD:16s} {'':8s} A = {orbit.amplitude:.6g}{x_u}, "
+                  f"w = {orbit.omega:.6g} rad/s, T = {orbit.period:.5g} s, "
+                  f"{'stable' if orbit.stable else 'UNSTABLE'} (Floquet max |mu| "
+                  f"{orbit.max_multiplier:.3g}; exact periodic orbit of the continuous loop, "
+                  f"{orbit.wall_time:.2f} s)")
+        else:
+            print(f"  {ORBIT_METHOD:16s} {'':8s} none: {orbit.reason}")
+    if ss is not None and ss.found:
+        err = cycles.error_vs_orbit
+        vs = ("" if err is None else f"; error vs orbit: amplitude {err['amplitude']:+.1%}, "
+              f"period {err['period']:+.1%}")
+        print(f"  {STICK_SLIP_METHOD:16s} {'':8s} A = {ss.amplitude:.6g}{x_u}, "
+              f"w = {ss.omega:.6g} rad/s, T = {ss.period:.5g} s, "
+              f"{'stable' if ss.stable else 'UNSTABLE'} (fast estimate{vs})")
+    elif ss is not None or cycles.stick_slip_error:
+        why = ss.reason if ss is not None else cycles.stick_slip_error
+        print(f"  {STICK_SLIP_METHOD:16s} {'':8s} none: {why}")
     for e in result.estimates:
         amp = (f"A = {e.amplitude:.6g}{x_u}" if e.input == "position" else
                f"A_v = {e.amplitude:.6g}{v_u} (A_x = {e.position_amplitude:.6g}{x_u})")

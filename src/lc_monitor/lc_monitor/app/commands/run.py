@@ -137,13 +137,6 @@ class _Watcher:
         self._rclpy.try_shutdown(context=self.context)
 
 
-def _num(values: dict[str, str], key: str) -> float:
-    try:
-        return float(values.get(key, "nan"))
-    except ValueError:
-        return math.nan
-
-
 def run(args: argparse.Namespace) -> int:
     """Run ``lcsim run``."""
     from lc_monitor.app.errors import CliError
@@ -239,7 +232,7 @@ def run(args: argparse.Namespace) -> int:
     finally:
         signal.signal(signal.SIGTERM, old_term)
         codes = group.stop(grace=5.0)
-        online = dict(watcher.values) if watcher is not None else {}
+        raw = dict(watcher.values) if watcher is not None else {}
         rate = watcher.rate() if watcher is not None else math.nan
         message = watcher.message if watcher is not None else ""
         if watcher is not None:
@@ -250,6 +243,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"lcsim run: interrupted; all nodes stopped (logs in {run_dir})", file=sys.stderr)
         return 130
 
+    from lc_monitor.monitor.core import parse_key_values
+
+    online = parse_key_values(raw)  # the monitor's key/values, typed as in `lcsim simulate`
     reference: dict[str, Any] | None = None
     if not args.no_reference:
         from lc_monitor.measure import measure_limit_cycle
@@ -266,7 +262,7 @@ def run(args: argparse.Namespace) -> int:
         "domain_id": lease.domain_id,
         "wall_time": wall,
         "steps_per_second": rate,
-        "samples": int(online.get("samples", "0") or 0),
+        "samples": int(online.get("samples", 0)),
         "online": {"message": message, **online},
         "reference": reference,
         "record": str(Path(args.record).resolve()) if record else None,
@@ -276,30 +272,34 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(out)
         return 0
-    _print_summary(out, online, reference)
+    _print_summary(out, online, reference, scenario.units)
     return 0
 
 
-def _print_summary(out: dict[str, Any], online: dict[str, str],
-                   reference: dict[str, Any] | None) -> None:
+def _print_summary(out: dict[str, Any], online: dict[str, Any],
+                   reference: dict[str, Any] | None, units: Any) -> None:
     w = sys.stdout.write
     w(f"lcsim run {out['scenario']}: {out['duration']:.2f} s sim ({out['mode']}) in "
       f"{out['wall_time']:.1f} s wall, ~{out['steps_per_second']:.0f} steps/s, "
       f"{out['samples']} samples, ROS_DOMAIN_ID {out['domain_id']}\n")
     w(f"  monitor: {out['online'].get('message', '')}\n")
-    rows = [("", "online (monitor)", "predicted (monitor)", "in-process reference")]
+    method = online.get("predicted_method") or ""
+    rows = [("", "online (monitor)", f"predicted ({method or 'monitor'})",
+             "in-process reference")]
     ref = reference or {}
-    rows.append(("cycle", online.get("detected", "?"),
-                 online.get("predicted_state", "?"),
+    yes_no = {True: "true", False: "false", None: "?"}
+    rows.append(("cycle", yes_no[online.get("detected")],
+                 str(online.get("predicted_state", "?")),
                  str(ref.get("detected", "-")).lower() if reference else "-"))
-    rows.append(("amplitude [m]", fmt(_num(online, "measured_amplitude")),
-                 fmt(_num(online, "predicted_amplitude")), fmt(ref.get("amplitude"))))
-    rows.append(("period [s]", fmt(_num(online, "measured_period")),
-                 fmt(_num(online, "predicted_period")), fmt(ref.get("period"))))
-    rows.append(("omega [rad/s]", fmt(_num(online, "measured_omega")),
-                 fmt(_num(online, "predicted_omega")), fmt(ref.get("omega"))))
-    rows.append(("stability / method", "", f"{online.get('predicted_stability', '')} "
-                 f"{online.get('predicted_method', '')}".strip(), ""))
+    pos = f" [{units.position}]" if units.position else ""
+    rows.append((f"amplitude{pos}", fmt(online.get("measured_amplitude")),
+                 fmt(online.get("predicted_amplitude")), fmt(ref.get("amplitude"))))
+    rows.append(("period [s]", fmt(online.get("measured_period")),
+                 fmt(online.get("predicted_period")), fmt(ref.get("period"))))
+    rows.append(("omega [rad/s]", fmt(online.get("measured_omega")),
+                 fmt(online.get("predicted_omega")), fmt(ref.get("omega"))))
+    rows.append(("stability / method", "", f"{online.get('predicted_stability') or ''} "
+                 f"{method}".strip(), ""))
     widths = [max(len(str(r[i])) for r in rows) for i in range(4)]
     for r in rows:
         w("  " + "  ".join(str(c).ljust(widths[i]) for i, c in enumerate(r)).rstrip() + "\n")
@@ -309,8 +309,33 @@ def _print_summary(out: dict[str, Any], online: dict[str, str],
           "model can take minutes); `lcsim predict` gives it offline\n")
     elif state in ("none", "error"):
         w(f"  prediction: {state}: {online.get('predicted_reason', '')}\n")
-    elif online.get("predicted_reason"):
-        w(f"  prediction by {online['predicted_method']}; {online['predicted_reason']}\n")
+    else:
+        if online.get("predicted_reason"):
+            w(f"  prediction by {method}: {online['predicted_reason']}\n")
+        meas, pa = online.get("measured_amplitude"), online.get("predicted_amplitude")
+        mp, pp = online.get("measured_period"), online.get("predicted_period")
+        if None not in (meas, pa, mp, pp) and meas > 0 and mp > 0:
+            w(f"  {method} vs measured: amplitude {pa / meas - 1:+.2%}, period "
+              f"{pp / mp - 1:+.2%}\n")
+    u = units.suffix("position")
+    ssa = online.get("predicted_stick_slip_amplitude")
+    if ssa is not None:
+        err = online.get("predicted_stick_slip_amplitude_error_vs_orbit")
+        perr = online.get("predicted_stick_slip_period_error_vs_orbit")
+        vs = ("" if err is None or perr is None
+              else f", error vs orbit: amplitude {err:+.1%}, period {perr:+.1%}")
+        w(f"  stick-slip map (fast estimate): amplitude {fmt(ssa)}{u}, period "
+          f"{fmt(online.get('predicted_stick_slip_period'))} s{vs}\n")
+    elif online.get("predicted_stick_slip_reason"):
+        w(f"  stick-slip map: none: {online['predicted_stick_slip_reason']}\n")
+    df_state = online.get("predicted_df_state")
+    if df_state == "roots":
+        w(f"  describing function ({online.get('predicted_df_method')}): "
+          f"{online.get('predicted_df_count')} root(s), best amplitude "
+          f"{fmt(online.get('predicted_df_amplitude'))}{u}, period "
+          f"{fmt(online.get('predicted_df_period'))} s\n")
+    elif df_state == "none":
+        w(f"  describing function: no intersection: {online.get('predicted_df_reason', '')}\n")
     if reference and not reference.get("detected") and reference.get("reason"):
         w(f"  reference: {reference['reason']}\n")
     if out["record"]:

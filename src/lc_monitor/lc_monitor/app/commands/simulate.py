@@ -47,22 +47,26 @@ def run(args: argparse.Namespace) -> int:
         print_json(out)
         return 0
     w = sys.stdout.write
-    w(f"scenario {scenario.name}: {scenario.friction_model} friction, m = {scenario.mass} kg, "
+    u = scenario.units
+    x_u, v_u = u.suffix("position"), u.suffix("velocity")
+    w(f"scenario {scenario.name}: {scenario.friction_model} friction, mass "
+      f"{scenario.mass}{u.suffix('mass')}, "
       f"PID p={scenario.gains.p} i={scenario.gains.i} d={scenario.gains.d}, "
-      f"setpoint {scenario.setpoint} m\n")
+      f"setpoint {scenario.setpoint}{x_u}\n")
     w(f"simulated {out['duration']:.3f} s in {result.wall_time:.2f} s wall "
       f"({out['samples']} samples at {1 / scenario.control_period:.0f} Hz)\n")
     if lc["detected"]:
         w("sustained limit cycle: YES\n")
-        w(f"  amplitude (half peak-to-peak) {fmt(lc['amplitude'], 'm')}, "
-          f"peak-to-peak {fmt(lc['peak_to_peak'], 'm')}, mean {fmt(lc['mean'], 'm')}\n")
+        w(f"  amplitude (half peak-to-peak) {fmt(lc['amplitude'], u.position)}, "
+          f"peak-to-peak {fmt(lc['peak_to_peak'], u.position)}, "
+          f"mean {fmt(lc['mean'], u.position)}\n")
         w(f"  period {fmt(lc['period'], 's')} (± {fmt(lc.get('period_std'), 's', 2)}), "
           f"omega {fmt(lc['omega'], 'rad/s')}, cycles used {lc['cycles']}, "
           f"harmonic ratio {fmt(lc['harmonic_ratio'])}\n")
     else:
         w("sustained limit cycle: no\n")
-        w(f"  final position {final['x']:.6g} m (setpoint {scenario.setpoint} m), "
-          f"velocity {final['v']:.3g} m/s\n")
+        w(f"  final position {final['x']:.6g}{x_u} (setpoint {scenario.setpoint}{x_u}), "
+          f"velocity {final['v']:.3g}{v_u}\n")
     if args.plot:
         w(f"plot written to {args.plot}\n")
     return 0
