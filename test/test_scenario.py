@@ -147,3 +147,16 @@ def test_joint_type_sets_the_units() -> None:
     assert (t.units.position, t.units.velocity, t.units.force) == ("", "", "")
     with pytest.raises(ValueError, match=r"plant\.joint_type"):
         load_scenario("paper", ["plant.joint_type=helical"])
+
+
+def test_simulate_and_orbit_text_in_the_joints_units(capsys) -> None:
+    import re
+
+    from lc_monitor.app.cli import main
+
+    for argv in (["simulate", "--duration", "100"], ["orbit"]):
+        assert main([*argv, "--scenario", "paper", "--set", "plant.joint_type=revolute"]) == 0
+        text = capsys.readouterr().out
+        assert re.search(r"[0-9] rad\b", text) and "kg·m²" in text, text
+        # the orbit's own reasons are not printed for a found orbit; no metre anywhere
+        assert not re.search(r"[0-9] m\b", text), text

@@ -381,6 +381,8 @@ class PredictionResult:
     loops: dict[str, LoopModel] = field(repr=False, default_factory=dict)
     sources: tuple[DFSource, ...] = field(repr=False, default=())
     elapsed: float = 0.0
+    position_unit: str = ""
+    """Unit of the position amplitudes (``m``, ``rad``; ``""`` for a dimensionless loop)."""
 
     def to_dict(self) -> dict[str, Any]:
         """``{"scenario", "predictions": [...], "no_intersection": [...], "box", ...}``."""
@@ -391,6 +393,7 @@ class PredictionResult:
             "box": {k: list(v) for k, v in self.box.items()},
             "loops": {k: v.to_dict() for k, v in self.loops.items()},
             "elapsed": self.elapsed,
+            "position_unit": self.position_unit,
         }
 
 
@@ -816,7 +819,7 @@ def predict_scenario(scenario: Any, *, inputs: Sequence[str] = ("position", "vel
     return PredictionResult(
         scenario=getattr(scenario, "name", ""), estimates=tuple(estimates),
         no_intersection=tuple(misses), box=bx, loops=loops, sources=tuple(sources),
-        elapsed=time.perf_counter() - t0,
+        elapsed=time.perf_counter() - t0, position_unit=unit,
     )
 
 
@@ -987,9 +990,11 @@ def plot_prediction(result: PredictionResult, path: str | None = None, *, ax: An
         for e in pts:
             z = e.G
             a_.plot(z.real, z.imag, "s", ms=7, mfc="none", mec="red" if e.stable else "blue")
-            a_.annotate(f"{e.method}: A={e.position_amplitude:.4g} m, w={e.omega:.4g}\n"
+            unit = f" {result.position_unit}" if result.position_unit else ""
+            a_.annotate(f"{e.method}: A={e.position_amplitude:.4g}{unit}, w={e.omega:.4g}\n"
                         f"{'stable' if e.stable else 'unstable'}"
-                        f"{'' if e.reliable else ', unreliable'}",
+                        f"{'' if e.reliable else ', unreliable'}"
+                        f"{'' if e.valid else ', INVALID'}",
                         (z.real, z.imag), fontsize=8, xytext=(6, 6), textcoords="offset points")
         r = float(np.nanmax(np.concatenate(extent))) * 1.2 or 1.0
         a_.set_xlim(-r, r)
