@@ -876,7 +876,8 @@ class CyclePredictions:
             d["orbit"] = {"method": ORBIT_METHOD, **self.orbit.to_dict()}
         d["stick_slip"] = None
         if self.stick_slip is not None:
-            d["stick_slip"] = {**self.stick_slip.to_dict(), "method": STICK_SLIP_METHOD,
+            ss = self.stick_slip.to_dict()
+            d["stick_slip"] = {**ss, "method": STICK_SLIP_METHOD, "description": ss["method"],
                                "error_vs_orbit": self.error_vs_orbit}
         elif self.stick_slip_error:
             d["stick_slip"] = {"method": STICK_SLIP_METHOD, "found": False,
