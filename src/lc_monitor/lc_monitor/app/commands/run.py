@@ -280,7 +280,7 @@ def _print_summary(out: dict[str, Any], online: dict[str, Any],
                    reference: dict[str, Any] | None, units: Any) -> None:
     w = sys.stdout.write
     w(f"lcsim run {out['scenario']}: {out['duration']:.2f} s sim ({out['mode']}) in "
-      f"{out['wall_time']:.1f} s wall, ~{out['steps_per_second']:.0f} steps/s, "
+      f"{out['wall_time']:.1f} s wall, ~{fmt(out['steps_per_second'], digits=4)} steps/s, "
       f"{out['samples']} samples, ROS_DOMAIN_ID {out['domain_id']}\n")
     w(f"  monitor: {out['online'].get('message', '')}\n")
     method = online.get("predicted_method") or ""
@@ -317,7 +317,17 @@ def _print_summary(out: dict[str, Any], online: dict[str, Any],
         if None not in (meas, pa, mp, pp) and meas > 0 and mp > 0:
             w(f"  {method} vs measured: amplitude {pa / meas - 1:+.2%}, period "
               f"{pp / mp - 1:+.2%}\n")
-    u = units.suffix("position")
+    if state == "ok":
+        _print_other_methods(w, online, units.suffix("position"))
+    if reference and not reference.get("detected") and reference.get("reason"):
+        w(f"  reference: {reference['reason']}\n")
+    if out["record"]:
+        w(f"  recorded to {out['record']}\n")
+    w(f"  logs: {out['log_dir']}\n")
+
+
+def _print_other_methods(w: Any, online: dict[str, Any], u: str) -> None:
+    """The stick-slip map and DF lines beside a headline (a ``none`` reason has them already)."""
     ssa = online.get("predicted_stick_slip_amplitude")
     if ssa is not None:
         err = online.get("predicted_stick_slip_amplitude_error_vs_orbit")
@@ -336,8 +346,3 @@ def _print_summary(out: dict[str, Any], online: dict[str, Any],
           f"{fmt(online.get('predicted_df_period'))} s\n")
     elif df_state == "none":
         w(f"  describing function: no intersection: {online.get('predicted_df_reason', '')}\n")
-    if reference and not reference.get("detected") and reference.get("reason"):
-        w(f"  reference: {reference['reason']}\n")
-    if out["record"]:
-        w(f"  recorded to {out['record']}\n")
-    w(f"  logs: {out['log_dir']}\n")
