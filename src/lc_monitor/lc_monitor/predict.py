@@ -29,7 +29,9 @@ Method
    valid: it is not a force on a mass and may be powered. ``invalid_reason`` says what failed.
 
 "No intersection" is a result (:class:`NoIntersection`), with a one-line reason. When the closest
-approach of ``G`` and ``-1/N`` lies on (or within one grid cell of) an edge of the box,
+approach of ``G`` and ``-1/N`` lies on (or within one grid cell of) an edge of the box, or the
+valley of ``|1 + G N|`` runs into an edge (the edge's least value within :data:`EDGE_RTOL` of the
+closest approach's: canudas1995's lies two cells inside the ``omega_min`` edge, on such a valley),
 :func:`predict_scenario` extends the box that way (x :data:`BOX_EXTENSION_FACTOR`, at most
 :data:`MAX_BOX_EXTENSIONS` times per edge) and scans again; if it is still there,
 ``NoIntersection.on_edge`` names the edge: the verdict then says nothing about just beyond it.
