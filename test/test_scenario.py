@@ -133,3 +133,30 @@ def test_cli_exits_2_with_one_line(argv: list[str]) -> None:
     assert len(lines) == 1, proc.stderr
     assert "error" in lines[0]
     assert "Traceback" not in proc.stderr
+
+
+def test_joint_type_sets_the_units() -> None:
+    s = load_scenario("paper")
+    assert s.joint_type == "prismatic"
+    assert (s.units.position, s.units.velocity, s.units.force) == ("m", "m/s", "N")
+    r = load_scenario("paper", ["plant.joint_type=revolute"])
+    assert (r.units.position, r.units.velocity, r.units.force) == ("rad", "rad/s", "N·m")
+    # the same equations: only the reading of the numbers changes
+    assert r.gains == s.gains and r.mass == s.mass
+    t = load_scenario("textbook-saturation", ["plant.joint_type=revolute"])
+    assert (t.units.position, t.units.velocity, t.units.force) == ("", "", "")
+    with pytest.raises(ValueError, match=r"plant\.joint_type"):
+        load_scenario("paper", ["plant.joint_type=helical"])
+
+
+def test_simulate_and_orbit_text_in_the_joints_units(capsys) -> None:
+    import re
+
+    from lc_monitor.app.cli import main
+
+    for argv in (["simulate", "--duration", "100"], ["orbit"]):
+        assert main([*argv, "--scenario", "paper", "--set", "plant.joint_type=revolute"]) == 0
+        text = capsys.readouterr().out
+        assert re.search(r"[0-9] rad\b", text) and "kg·m²" in text, text
+        # the orbit's own reasons are not printed for a found orbit; no metre anywhere
+        assert not re.search(r"[0-9] m\b", text), text

@@ -5,7 +5,9 @@ its own section (``--ros-args --params-file FILE``); the CLI reads all of them. 
 
 ``plant`` (friction_plant ``plant`` node)
     ``mass`` [kg], ``control_period`` [s] (one lock-step period), ``substep`` [s] (internal physics
-    step), ``external_force`` [N], ``x0`` [m], ``v0`` [m/s], ``joint_name``, and ``friction``:
+    step), ``external_force`` [N], ``x0`` [m], ``v0`` [m/s], ``joint_name``, ``joint_type``
+    (``prismatic``, the default: m, N, kg; or ``revolute``: the same equations read in rad, N·m,
+    kg·m², see :class:`Units`), and ``friction``:
     ``model`` (one of :data:`friction_plant.models.MODEL_NAMES`) plus that model's parameters
     (names as in :mod:`friction_plant.models`).
 ``pid`` (pid_controller ``pid`` node)
@@ -40,6 +42,7 @@ import yaml
 from friction_plant.models import FrictionModel, make_model
 from friction_plant.plant import Plant, PlantParams
 from lc_monitor.params import flatten_params, nest_params
+from lc_monitor.units import JOINT_TYPES, Units
 from pid_controller.pid import Pid, PidGains
 
 SECTIONS: tuple[str, ...] = ("plant", "pid", "monitor", "lcsim")
@@ -70,6 +73,7 @@ _KNOWN: dict[str, frozenset[str]] = {
             "x0",
             "v0",
             "joint_name",
+            "joint_type",
             "clock_mode",
             "command_timeout",
             "lockstep_timeout",
@@ -124,6 +128,13 @@ class Scenario:
     linear_plant: tuple[tuple[float, ...], tuple[float, ...]] | None = None
     nonlinearity: tuple[str, dict[str, float]] | None = None
     box: dict[str, tuple[float, float]] | None = None
+    joint_type: str = "prismatic"
+    """``prismatic`` or ``revolute`` (``plant.joint_type``)."""
+
+    @property
+    def units(self) -> Units:
+        """Units of position, velocity, force and mass in this loop (none for a textbook one)."""
+        return Units.of(None if self.linear_plant is not None else self.joint_type)
 
     @property
     def control_period_ns(self) -> int:
@@ -362,6 +373,10 @@ def scenario_from_sections(sections: Mapping[str, Any], name: str) -> Scenario:
     if "box" in cli:
         box = {k: (float(v[0]), float(v[1])) for k, v in dict(cli["box"]).items()}
 
+    joint_type = plant.get("joint_type", "prismatic")
+    if joint_type not in JOINT_TYPES:
+        raise ValueError(f"plant.joint_type must be one of {', '.join(JOINT_TYPES)}, got "
+                         f"plant.joint_type={joint_type!r}")
     scenario = Scenario(
         name=name,
         friction_model=str(model),
@@ -381,6 +396,7 @@ def scenario_from_sections(sections: Mapping[str, Any], name: str) -> Scenario:
         linear_plant=linear_plant,
         nonlinearity=nonlinearity,
         box=box,
+        joint_type=str(joint_type),
     )
     # Build the core objects once so every invalid value is reported now, by name.
     scenario.make_plant()
