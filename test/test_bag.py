@@ -312,34 +312,6 @@ def test_parameter_values_decode() -> None:
     assert an.parameter_value(V(type=0)) is None
 
 
-def test_fast_joint_state_decoder_equals_rclpy() -> None:
-    from rclpy.serialization import deserialize_message
-
-    from lc_monitor.recording.reader import decode_joint_state
-
-    rng = np.random.default_rng(3)
-    for k in range(300):
-        n = int(rng.integers(0, 5))
-        m = JointState()
-        m.header.stamp = Time(sec=int(rng.integers(0, 2**31 - 1)),
-                              nanosec=int(rng.integers(0, 10**9)))
-        m.header.frame_id = "f" * int(rng.integers(0, 7))
-        m.name = ["j" * int(rng.integers(1, 9)) for _ in range(n)]  # every alignment
-        m.position = [float(v) for v in rng.normal(size=n)]
-        m.velocity = [float(v) for v in rng.normal(size=n if k % 3 else 0)]
-        m.effort = [float(v) for v in rng.normal(size=n if k % 5 else 0)]
-        data = serialize_message(m)
-        ref = deserialize_message(data, JointState)
-        stamp, names, pos, vel, eff = decode_joint_state(data)
-        assert stamp == ref.header.stamp.sec * 10**9 + ref.header.stamp.nanosec
-        assert list(names) == list(ref.name)
-        assert list(pos) == list(ref.position) and list(vel) == list(ref.velocity)
-        assert list(eff) == list(ref.effort)
-    assert decode_joint_state(b"\x00\x00\x00\x00" + data[4:]) is None  # big endian: not ours
-    with pytest.raises(ValueError, match="malformed"):
-        decode_joint_state(data[:20])
-
-
 def test_replay_schedule_and_bad_input() -> None:
     from lc_monitor.recording.replay import wall_offset
 

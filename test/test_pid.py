@@ -337,3 +337,34 @@ def test_first_call_with_positive_dt_has_no_kick_and_no_integral() -> None:
     # from the second call on: integral of the held first error, backward difference
     u = pid.update(1.0, 0.35, 0.1)
     assert u == pytest.approx(2.0 * 0.65 + 5.0 * 0.75 * 0.1 - 3.0 * (0.35 - 0.25) / 0.1)
+
+
+def test_joint_pid_dt_from_integer_stamps_joint_by_name_and_reset_on_backwards_stamp() -> None:
+    from pid_controller.pid import JointPid
+
+    gains = PidGains(p=3.0, i=4.0, d=0.5)
+    jp = JointPid(Pid(gains), "j2", setpoint=1.0)
+    ref = Pid(gains)
+    ns = [0, 5_000_000, 10_000_000, 17_000_000]  # a late sample: dt from the stamps, not k
+    xs = [0.1, 0.2, 0.35, 0.4]
+    prev = None
+    for n, x in zip(ns, xs, strict=True):
+        dt = 0.0 if prev is None else (n - prev) * 1e-9
+        prev = n
+        want = ref.update(1.0, x, dt, measurement_rate=-x)
+        assert jp.update(n, ("j1", "j2"), (9.0, x), (9.0, -x)) == want
+    assert jp.notices == []
+    assert jp.update(20_000_000, ("j1",), (0.0,), (0.0,)) is None  # not our joint
+    assert jp.update(20_000_000, ("j2",), (0.0,), ()) is None       # no velocity for it
+    assert len(jp.notices) == 2
+    jp.notices.clear()
+    # the plant restarted: stamps go back; the controller restarts primed at dt = 0
+    assert jp.update(0, ("j2",), (0.3,), (0.0,)) == 0.0
+    assert jp.notices == ["joint_states stamp went backwards: controller reset"]
+    assert jp.pid.integral == 0.0
+    ref2 = Pid(gains)
+    ref2.update(1.0, 0.3, 0.0, measurement_rate=0.0)
+    # another joint and setpoint from the next sample on
+    jp.joint, jp.setpoint = "j1", 2.0
+    want = ref2.update(2.0, 0.5, 0.005, measurement_rate=0.1)
+    assert jp.update(5_000_000, ("j1", "j2"), (0.5, 0.3), (0.1, 0.0)) == want

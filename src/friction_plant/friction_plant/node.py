@@ -21,7 +21,9 @@ Clock modes (``clock_mode``)
     ``realtime``: a wall-clock timer at ``control_period``; stamps from the node's clock.
 
 Watchdog: no fresh finite command for ``command_timeout`` seconds of plant time -> effort 0 and
-a warning. Non-finite commands are ignored (throttled warning) and never integrated.
+a warning. Non-finite commands are ignored (throttled warning) and never integrated. The state
+machine of both modes and the watchdog is :class:`friction_plant.lockstep.Stepper`; the wire
+format is :mod:`friction_plant.cdr`, the hot-path spinning :mod:`friction_plant.transport`.
 Parameters are validated in the on-set callback by building the core objects; an invalid set is
 rejected with the core's reason and the node keeps running. ``end_time`` > 0 stops stepping after
 the sample at ``end_time`` (what ``lcsim run`` uses to end a run of known length).
@@ -30,11 +32,8 @@ the sample at ``end_time`` (what ``lcsim run`` uses to end a run of known length
 from __future__ import annotations
 
 import math
-import operator
-import struct
 import time
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
 from typing import Any
 
 import rclpy
@@ -53,9 +52,11 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from friction_plant.cdr import U32, parse_joint_state
+from friction_plant.cdr import CdrTemplate, JointStateDecoder
+from friction_plant.lockstep import JOINT_TYPES, NodeConfig, Notice, Stepper
 from friction_plant.models import MODEL_NAMES, FrictionModel, make_model
 from friction_plant.plant import DEFAULT_SUBSTEP, Plant, PlantParams
+from friction_plant.transport import FastPath, parameter_overrides, spin_fast
 
 # Reliable queues. A reader that lags (monitor, recorder on a loaded machine) loses samples once
 # the writer's keep-last history overflows: 100 lost ~1 % of a 200 s run under load, 1000 still
@@ -67,9 +68,7 @@ COMMAND_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST)
 CLOCK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                        history=HistoryPolicy.KEEP_LAST)
-CLOCK_MODES = ("lockstep", "realtime")
 WARN_THROTTLE = 2.0  # s between repeated warnings of one kind
-STARTUP_SETTLE = 0.3  # s of wall time after matching: both ends of each match have completed
 
 
 def _f(lo: float, hi: float) -> list[FloatingPointRange]:
@@ -81,49 +80,6 @@ def _desc(text: str, lo: float | None = None, hi: float | None = None) -> Parame
     if lo is not None:
         d.floating_point_range = _f(lo, math.inf if hi is None else hi)
     return d
-
-
-@dataclass(frozen=True)
-class NodeConfig:
-    """Node-level settings (the physics lives in :class:`PlantParams` and the friction model)."""
-
-    control_period: float
-    x0: float
-    v0: float
-    joint_name: str
-    clock_mode: str
-    command_timeout: float
-    lockstep_timeout: float
-    publish_friction: bool
-    wait_for_subscribers: int
-    end_time: float
-
-    def __post_init__(self) -> None:
-        for name in ("control_period", "x0", "v0", "command_timeout", "lockstep_timeout",
-                     "end_time"):
-            v = float(getattr(self, name))
-            if not math.isfinite(v):
-                raise ValueError(f"{name} must be finite, got {name}={v!r}")
-            object.__setattr__(self, name, v)
-        if self.control_period <= 0.0:
-            raise ValueError(
-                f"control_period must be > 0, got control_period={self.control_period}")
-        for name in ("command_timeout", "lockstep_timeout", "end_time"):
-            if getattr(self, name) < 0.0:
-                raise ValueError(f"{name} must be >= 0, got {name}={getattr(self, name)}")
-        if self.clock_mode not in CLOCK_MODES:
-            raise ValueError(f"clock_mode must be one of {CLOCK_MODES}, "
-                             f"got clock_mode={self.clock_mode!r}")
-        if not self.joint_name:
-            raise ValueError(f"joint_name must be non-empty, got joint_name={self.joint_name!r}")
-        if self.wait_for_subscribers < 0:
-            raise ValueError("wait_for_subscribers must be >= 0, "
-                             f"got wait_for_subscribers={self.wait_for_subscribers}")
-
-    @property
-    def period_ns(self) -> int:
-        """One control period in integer ns (stamps are ``k * period_ns``, as in simulate.py)."""
-        return round(self.control_period * 1e9)
 
 
 def _friction_defaults() -> dict[str, float]:
@@ -142,190 +98,6 @@ def _model_keys(model: str) -> set[str]:
         return set()
 
 
-# ---------------------------------------------------------------- pre-serialised CDR
-# rclpy converts a message object to C and back on every publish and take (~10-20 us each in
-# Python); the hot path instead publishes bytes packed with struct into a template serialised
-# by rclpy itself, and decodes the few JointState fields it needs with struct. What goes on the
-# wire is the same standard little-endian CDR any subscriber reads.
-
-_SENTINELS = {"i": 0x5A3C1E2D, "I": 0x2B4D6F01}
-
-
-class JointStateDecoder:
-    """:func:`decode_joint_state` with a fast path for a repeated layout.
-
-    A lock-step peer sends the same names and array lengths every time; after one full decode
-    the layout becomes one ``struct`` that unpacks everything at once, and the fixed fields
-    (lengths, counts, frame_id and name bytes) are compared with the learnt ones. Any other
-    message takes the full decoder (and is learnt in turn).
-    """
-
-    def __init__(self) -> None:
-        self._fast: tuple[Any, ...] | None = None
-
-    def __call__(self, data: bytes) -> tuple[int, int, tuple[str, ...], tuple[float, ...],
-                                             tuple[float, ...], tuple[float, ...]]:
-        f = self._fast
-        if f is not None and len(data) == f[0]:
-            v = f[1].unpack(data)
-            if f[2](v) == f[3]:
-                s = f[4]
-                return v[0], v[1], f[5], v[s[0]], v[s[1]], v[s[2]]
-        out = decode_joint_state(data)
-        self._learn(data, out)
-        return out
-
-    def _learn(self, data: bytes, out: tuple[Any, ...]) -> None:
-        self._fast = None
-        if len(data) < 16 or data[1] != 0x01:
-            return
-        fmt = ["<4xiI"]
-        fixed_idx: list[int] = []
-        fixed: list[Any] = []
-        pos, vi = 12, 2
-
-        def field(code: str, value: Any, size: int) -> None:
-            nonlocal pos, vi
-            fmt.append(code)
-            fixed_idx.append(vi)
-            fixed.append(value)
-            vi += 1
-            pos += size
-
-        def align(a: int) -> None:
-            nonlocal pos
-            pad = (-(pos - 4)) % a
-            if pad:
-                fmt.append(f"{pad}x")
-                pos += pad
-
-        (n,) = U32.unpack_from(data, pos)
-        field("I", n, 4)
-        field(f"{n}s", data[pos:pos + n], n)
-        align(4)
-        field("I", len(out[2]), 4)
-        for _ in out[2]:
-            align(4)
-            (n,) = U32.unpack_from(data, pos)
-            field("I", n, 4)
-            field(f"{n}s", data[pos:pos + n], n)
-        slices = []
-        for arr in out[3:6]:
-            align(4)
-            field("I", len(arr), 4)
-            if arr:
-                align(8)
-                fmt.append(f"{len(arr)}d")
-                pos += 8 * len(arr)
-            slices.append(slice(vi, vi + len(arr)))
-            vi += len(arr)
-        if pos != len(data):
-            return
-        st = struct.Struct("".join(fmt))
-        if st.size != len(data):
-            return
-        self._fast = (len(data), st, operator.itemgetter(*fixed_idx), tuple(fixed), slices,
-                      out[2])
-
-
-def _set_sec(m: Any, v: int) -> None:
-    m.header.stamp.sec = v
-
-
-def _set_nsec(m: Any, v: int) -> None:
-    m.header.stamp.nanosec = v
-
-
-def _set_pos0(m: Any, v: float) -> None:
-    m.position[0] = v
-
-
-def _set_vel0(m: Any, v: float) -> None:
-    m.velocity[0] = v
-
-
-def _set_eff0(m: Any, v: float) -> None:
-    m.effort[0] = v
-
-
-class CdrTemplate:
-    """Packer for a message whose layout is fixed except for a few scalar fields.
-
-    ``fields`` is a list of ``(struct code, setter(msg, value))`` in wire order. The offsets
-    are found by serialising ``msg`` with distinct sentinel values; :meth:`pack` returns the
-    serialised message with the given values (``len(fields)`` of them, in order).
-    """
-
-    def __init__(self, msg: Any, fields: list[tuple[str, Any]]) -> None:
-        from rclpy.serialization import deserialize_message, serialize_message
-
-        sentinels = []
-        for n, (code, setter) in enumerate(fields):
-            s = _SENTINELS[code] + n if code in _SENTINELS else 1.2345678912345e-300 * (n + 3)
-            setter(msg, s)
-            sentinels.append(s)
-        data = serialize_message(msg)
-        if len(data) < 4 or data[1] != 0x01:
-            raise RuntimeError("not little-endian CDR")
-        fmt, pos, chunks = "<", 0, []
-        for (code, _), s in zip(fields, sentinels, strict=True):
-            pat = struct.pack("<" + code, s)
-            off = data.find(pat, pos)
-            if off < 0 or data.find(pat, off + 1) >= 0:
-                raise RuntimeError(f"field {code} not found once in the serialised template")
-            chunks.append(data[pos:off])
-            fmt += f"{off - pos}s{code}"
-            pos = off + len(pat)
-        chunks.append(data[pos:])
-        fmt += f"{len(data) - pos}s"
-        self._struct = struct.Struct(fmt)
-        self._chunks = chunks
-        # Check: what we pack is read back by rclpy as the message with those values.
-        probe = [(-3 if c == "i" else 7) if c in "iI" else 0.125 * (n + 1)
-                 for n, (c, _) in enumerate(fields)]
-        for (_, setter), v in zip(fields, probe, strict=True):
-            setter(msg, v)
-        back = deserialize_message(self.pack(*probe), type(msg))
-        if repr(back) != repr(msg):  # repr: NaN fields compare equal
-            raise RuntimeError("pre-serialised template does not round-trip")
-
-    def pack(self, *values: Any) -> bytes:
-        """The serialised message with ``values`` in the fields' places."""
-        args: list[Any] = []
-        for c, v in zip(self._chunks, values, strict=False):
-            args.append(c)
-            args.append(v)
-        args.append(self._chunks[-1])
-        return self._struct.pack(*args)
-
-    @property
-    def chunks(self) -> list[bytes]:
-        """The fixed byte runs around the fields (for an unrolled ``struct`` call)."""
-        return self._chunks
-
-    @property
-    def struct(self) -> struct.Struct:
-        """The ``struct`` of chunks and fields, alternating (chunk first and last)."""
-        return self._struct
-
-
-def decode_joint_state(data: bytes) -> tuple[int, int, tuple[str, ...], tuple[float, ...],
-                                             tuple[float, ...], tuple[float, ...]]:
-    """``(sec, nanosec, names, position, velocity, effort)`` of a serialised JointState.
-
-    Little-endian CDR with struct; anything else through rclpy's own deserialisation.
-    Raises ValueError for a malformed payload.
-    """
-    out = parse_joint_state(data)
-    if out is None:
-        from rclpy.serialization import deserialize_message
-
-        m = deserialize_message(data, JointState)
-        return (m.header.stamp.sec, m.header.stamp.nanosec, tuple(m.name), tuple(m.position),
-                tuple(m.velocity), tuple(m.effort))
-    return out
-
-
 class PlantNode(Node):
     """Plant node; see the module docstring for topics, modes and parameters."""
 
@@ -340,6 +112,9 @@ class PlantNode(Node):
         d("x0", 0.0, _desc("initial position [m]"))
         d("v0", 0.0, _desc("initial velocity [m/s]"))
         d("joint_name", "joint1", _desc("joint name in joint_states and joint_commands"))
+        d("joint_type", "prismatic", _desc(
+            f"one of {', '.join(JOINT_TYPES)}: the units of position, velocity and effort "
+            "(m, m/s, N or rad, rad/s, N m; mass is then an inertia in kg m^2)"))
         d("clock_mode", "lockstep", _desc("lockstep (owns /clock) or realtime (wall timer)"))
         d("command_timeout", 0.05,
           _desc("watchdog: no fresh command for this long [s, plant time] -> effort 0", 0.0))
@@ -355,7 +130,7 @@ class PlantNode(Node):
         # (e.g. GMS with more elements), so one file configures any model.
         self._file_friction = {
             n.split(".", 1)[1]
-            for n in self._parameter_overrides
+            for n in parameter_overrides(self)
             if n.startswith("friction.") and n != "friction.model"
         }
         d("friction.model", "paper",
@@ -369,42 +144,21 @@ class PlantNode(Node):
         # Build everything once: a bad params file stops the node with the core's reason.
         cfg, params, friction = self._build(self._values())
         self._cfg = cfg
-        self._plant = Plant(params, friction, x0=cfg.x0, v0=cfg.v0)
+        self._stepper = Stepper(cfg, Plant(params, friction, x0=cfg.x0, v0=cfg.v0))
         self._friction_sig = (friction.name, dict(friction.params))
 
-        self._k = 0                      # index of the sample published last
-        self._t0_ns = 0                  # stamp of sample 0
-        self._pending_ns: int | None = None  # stamp whose command we wait for (lock-step)
-        self._wait_start = 0.0
-        self._u_applied = 0.0            # effort applied over the interval ending at sample k
-        self._u_last = 0.0               # last fresh finite command
-        self._last_fresh_t = 0.0         # plant time of the last fresh command
-        self._fresh_for_k = False
-        self._watchdog_tripped = False
-        self._started = False
-        self._finished = False
-        self.rejected_commands = 0
-        self.timeouts = 0
-        self._ready_since: float | None = None
-        self._wall_start = 0.0
-
-        name = self._cfg.joint_name
-        self._state_msg = JointState(name=[name], position=[0.0], velocity=[0.0], effort=[0.0])
-        self._friction_msg = WrenchStamped()
-        self._friction_msg.header.frame_id = name
-        self._clock_msg = ClockMsg()
-        self._state_cdr = CdrTemplate(self._state_msg, [
-            ("i", _set_sec), ("I", _set_nsec), ("d", _set_pos0), ("d", _set_vel0),
-            ("d", _set_eff0)])
-        self._clock_cdr = CdrTemplate(self._clock_msg, [
-            ("i", lambda m, v: setattr(m.clock, "sec", v)),
-            ("I", lambda m, v: setattr(m.clock, "nanosec", v))])
-        self._friction_cdr = CdrTemplate(self._friction_msg, [
-            ("i", _set_sec), ("I", _set_nsec),
-            ("d", lambda m, v: setattr(m.wrench.force, "x", v))])
-        self._cmd_names: tuple[str, ...] | None = None
+        name = cfg.joint_name
+        self._state_cdr = CdrTemplate(
+            JointState(name=[name], position=[0.0], velocity=[0.0], effort=[0.0]),
+            [("i", "header.stamp.sec"), ("I", "header.stamp.nanosec"), ("d", "position[0]"),
+             ("d", "velocity[0]"), ("d", "effort[0]")])
+        self._clock_cdr = CdrTemplate(ClockMsg(), [("i", "clock.sec"), ("I", "clock.nanosec")])
+        friction_msg = WrenchStamped()
+        friction_msg.header.frame_id = name
+        self._friction_cdr = CdrTemplate(friction_msg, [
+            ("i", "header.stamp.sec"), ("I", "header.stamp.nanosec"), ("d", "wrench.force.x")])
         self._cmd_decode = JointStateDecoder()
-        self._cmd_idx = 0
+        self._warned: dict[str, float] = {}  # last time each throttled notice was logged
         self._pub_state = self.create_publisher(JointState, "joint_states", STATE_QOS)
         self._pub_friction = self.create_publisher(WrenchStamped, "friction_force", STATE_QOS)
         self._friction_readers = 0
@@ -424,11 +178,11 @@ class PlantNode(Node):
         self.add_post_set_parameters_callback(self._post_set)
         self.get_logger().info(
             f"plant: {friction.name} friction, mass {params.mass} kg, period "
-            f"{cfg.control_period} s, {cfg.clock_mode} mode")
+            f"{cfg.control_period} s, {cfg.clock_mode} mode, {cfg.joint_type} joint")
 
     # ---------------------------------------------------------------- parameters
     def _values(self, changes: Iterable[Parameter] = ()) -> dict[str, Any]:
-        vals = {name: p.value for name, p in self._parameters.items()}
+        vals = {name: p.value for name, p in self.get_parameters_by_prefix("").items()}
         for p in changes:
             vals[p.name] = p.value
         return vals
@@ -439,7 +193,8 @@ class PlantNode(Node):
             joint_name=str(v["joint_name"]), clock_mode=str(v["clock_mode"]),
             command_timeout=v["command_timeout"], lockstep_timeout=v["lockstep_timeout"],
             publish_friction=bool(v["publish_friction"]),
-            wait_for_subscribers=int(v["wait_for_subscribers"]), end_time=v["end_time"])
+            wait_for_subscribers=int(v["wait_for_subscribers"]), end_time=v["end_time"],
+            joint_type=str(v["joint_type"]))
         params = PlantParams(mass=v["mass"], substep=v["substep"],
                              external_force=v["external_force"])
         if params.substep > cfg.control_period:
@@ -458,7 +213,8 @@ class PlantNode(Node):
     def _on_set(self, changes: list[Parameter]) -> SetParametersResult:
         try:
             cfg, _, _ = self._build(self._values(changes))
-            fixed = ("clock_mode", "control_period", "joint_name", "wait_for_subscribers")
+            fixed = ("clock_mode", "control_period", "joint_name", "joint_type",
+                     "wait_for_subscribers")
             for name in fixed:
                 if getattr(cfg, name) != getattr(self._cfg, name):
                     raise ValueError(f"{name} cannot change while running, "
@@ -470,74 +226,56 @@ class PlantNode(Node):
     def _post_set(self, changes: list[Parameter]) -> None:
         # Runs between two steps (single-threaded executor): swap the whole plant at once.
         cfg, params, friction = self._build(self._values())
-        self._cfg = cfg
+        self._cfg = self._stepper.cfg = cfg
+        old = self._stepper.plant
         sig = (friction.name, dict(friction.params))
         if sig == self._friction_sig:
-            s = self._plant.get_state_vector()
-            self._plant = Plant(params, self._plant.friction)
-            self._plant.set_state_vector(s)
+            new = Plant(params, old.friction)
+            new.set_state_vector(old.get_state_vector())
         else:
             # A new friction law starts virgin at the current position and velocity.
-            st = self._plant.state
-            self._plant = Plant(params, friction, x0=st.x, v0=st.v)
+            new = Plant(params, friction, x0=old.state.x, v0=old.state.v)
             self._friction_sig = sig
+        self._stepper.plant = new
 
-    # ---------------------------------------------------------------- time and publishing
-    def _stamp_ns(self, k: int) -> int:
-        return self._t0_ns + k * self._cfg.period_ns
-
-    def _plant_time(self) -> float:
-        return self._k * self._cfg.control_period
-
+    # ---------------------------------------------------------------- publishing
     def _publish(self) -> None:
-        sec, nsec = divmod(self._stamp_ns(self._k), 1_000_000_000)
-        st = self._plant.state
+        st = self._stepper
+        sec, nsec = divmod(st.stamp_ns(), 1_000_000_000)
+        x = st.plant.state
         # The state first: it is the critical path to the controller; the rest overlaps its work.
         c = self._state_cdr.chunks
         self._pub_state.publish(self._state_cdr.struct.pack(
-            c[0], sec, c[1], nsec, c[2], st.x, c[3], st.v, c[4], self._u_applied, c[5]))
+            c[0], sec, c[1], nsec, c[2], x.x, c[3], x.v, c[4], st.u_applied, c[5]))
         if self._pub_clock is not None:
             c = self._clock_cdr.chunks
             self._pub_clock.publish(self._clock_cdr.struct.pack(c[0], sec, c[1], nsec, c[2]))
         if self._cfg.publish_friction and self._friction_listened():
             c = self._friction_cdr.chunks
             self._pub_friction.publish(self._friction_cdr.struct.pack(
-                c[0], sec, c[1], nsec, c[2], st.friction_force, c[3]))
+                c[0], sec, c[1], nsec, c[2], x.friction_force, c[3]))
 
     def _friction_listened(self) -> bool:
         # A publish that nobody reads still costs ~10 us of the loop's critical path. Without
         # readers the count is asked every sample (~2 us), so a new reader misses nothing after
         # its match; with readers, every 64th.
-        if self._friction_readers == 0 or self._k % 64 == 0:
+        if self._friction_readers == 0 or self._stepper.k % 64 == 0:
             self._friction_readers = self._pub_friction.get_subscription_count()
         return self._friction_readers > 0
 
-    def _last_sample(self) -> bool:
-        end = self._cfg.end_time
-        return end > 0.0 and self._plant_time() >= end - 1e-9 * self._cfg.control_period
+    def _log(self, notices: list[Notice]) -> None:
+        # Throttled per text (rclpy throttles per call site, and all notices share this one).
+        log = self.get_logger()
+        now = time.monotonic()
+        for level, text, throttled in notices:
+            if throttled:
+                if now - self._warned.get(text, -math.inf) < WARN_THROTTLE:
+                    continue
+                self._warned[text] = now
+            (log.warning if level == "warning" else log.info)(text)
+        notices.clear()
 
-    def _command(self) -> float:
-        """The effort for the next step: last fresh command, or 0 when the watchdog trips."""
-        stale_for = self._plant_time() - self._last_fresh_t
-        timeout = self._cfg.command_timeout
-        if timeout > 0.0 and not self._fresh_for_k and stale_for >= timeout - 1e-12:
-            if not self._watchdog_tripped:
-                self.get_logger().warning(
-                    f"no command for {stale_for:.3f} s (command_timeout {timeout} s): effort 0")
-                self._watchdog_tripped = True
-            return 0.0
-        return self._u_last
-
-    def _advance(self) -> None:
-        """Apply the effort over one period, then publish the next sample."""
-        u = self._command()
-        self._plant.step(u, self._cfg.control_period)
-        self._u_applied = u
-        self._k += 1
-        self._fresh_for_k = False
-        self._publish()
-
-    # ---------------------------------------------------------------- commands
+    # ---------------------------------------------------------------- callbacks
     def _on_command_raw(self, data: bytes) -> None:
         try:
             sec, nsec, names, _, _, effort = self._cmd_decode(data)
@@ -545,49 +283,12 @@ class PlantNode(Node):
             self.get_logger().warning(f"joint_commands ignored: {err}",
                                       throttle_duration_sec=WARN_THROTTLE)
             return
-        self._command_in(sec * 1_000_000_000 + nsec, names, effort)
+        st = self._stepper
+        if st.command(sec * 1_000_000_000 + nsec, names, effort):
+            self._publish()
+        if st.notices:
+            self._log(st.notices)
 
-    def _on_command(self, msg: JointState) -> None:
-        ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        self._command_in(ns, tuple(msg.name), msg.effort)
-
-    def _command_in(self, ns: int, names: tuple[str, ...], effort: Any) -> None:
-        if names != self._cmd_names:  # cache the index: the name list rarely changes
-            name = self._cfg.joint_name
-            self._cmd_names = names
-            self._cmd_idx = names.index(name) if name in names else (-1 if names else 0)
-        idx = self._cmd_idx
-        if idx < 0:
-            self.get_logger().warning(f"joint_commands without joint {self._cfg.joint_name!r}: "
-                                      "ignored", throttle_duration_sec=WARN_THROTTLE)
-            return
-        if idx >= len(effort):
-            self.get_logger().warning("joint_commands without effort: ignored",
-                                      throttle_duration_sec=WARN_THROTTLE)
-            return
-        u = float(effort[idx])
-        if not math.isfinite(u):
-            self.rejected_commands += 1
-            self.get_logger().warning(f"non-finite command {u!r} ignored",
-                                      throttle_duration_sec=WARN_THROTTLE)
-            return
-        if self._cfg.clock_mode == "lockstep":
-            if self._pending_ns is None or ns != self._pending_ns:
-                return  # a late answer to a sample we already gave up on
-            self._accept(u)
-            self._step_lockstep()
-        else:
-            self._accept(u)
-
-    def _accept(self, u: float) -> None:
-        self._u_last = u
-        self._last_fresh_t = self._plant_time()
-        self._fresh_for_k = True
-        if self._watchdog_tripped:
-            self.get_logger().info("commands resumed")
-            self._watchdog_tripped = False
-
-    # ---------------------------------------------------------------- lock-step
     def _ready(self) -> bool:
         need = self._cfg.wait_for_subscribers
         if need == 0:
@@ -595,125 +296,19 @@ class PlantNode(Node):
         return (self._pub_state.get_subscription_count() >= need
                 and self._sub_cmd.get_publisher_count() >= 1)
 
-    def _step_lockstep(self) -> None:
-        if self._last_sample():
-            self._pending_ns = None
-            if not self._finished:
-                self._finished = True
-                wall = time.monotonic() - self._wall_start
-                self.get_logger().info(
-                    f"end_time {self._cfg.end_time} s reached: {self._k} steps in {wall:.3f} s "
-                    f"wall ({self._k / max(wall, 1e-9):.1f} steps/s), {self.timeouts} timeouts")
-            return
-        self._advance()
-        self._pending_ns = self._stamp_ns(self._k)
-        self._wait_start = time.monotonic()
-
-    def _start(self) -> None:
-        self._started = True
-        self._wall_start = time.monotonic()
-        self._publish()
-        self._pending_ns = self._stamp_ns(0)
-        self._wait_start = time.monotonic()
-
     def _on_lockstep_timer(self) -> None:
-        now = time.monotonic()
-        if not self._started:
-            if not self._ready():
-                self._ready_since = None
-                return
-            if self._ready_since is None:
-                self._ready_since = now
-            if now - self._ready_since >= STARTUP_SETTLE:
-                self.get_logger().info("subscribers matched: t = 0")
-                self._start()
-            return
-        if self._pending_ns is None or self._cfg.lockstep_timeout <= 0.0:
-            return
-        if now - self._wait_start >= self._cfg.lockstep_timeout:
-            self.timeouts += 1
-            self.get_logger().warning(
-                f"no command for sample t = {self._plant_time():.4f} s within "
-                f"{self._cfg.lockstep_timeout} s: holding the last command",
-                throttle_duration_sec=WARN_THROTTLE)
-            self._step_lockstep()
-
-    # ---------------------------------------------------------------- real time
-    def _on_realtime_tick(self) -> None:
-        if not self._started:
-            self._started = True
-            self._t0_ns = self.get_clock().now().nanoseconds
+        st = self._stepper
+        if st.tick(self._ready):
             self._publish()
-            return
-        if self._last_sample():
-            if not self._finished:
-                self._finished = True
-                self.get_logger().info(f"end_time {self._cfg.end_time} s reached")
-            return
-        self._advance()
+        if st.notices:
+            self._log(st.notices)
 
-
-class FastPath:
-    """Take messages of one hot subscription without the executor's per-wait overhead.
-
-    rclpy's executor rebuilds its wait set over every entity (6 parameter services, timers, ...)
-    in Python on each wait: ~0.1-0.3 ms, as long as a whole DDS round trip. A lock-step loop waits
-    once per step, so the hot subscription gets a wait set of its own; the executor still runs
-    everything else (parameter services, timers) between hot messages.
-    """
-
-    def __init__(self, node: Node, subscription: Any, callback: Any) -> None:
-        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-
-        self._ctx = node.context
-        handle = self._ctx.handle
-        assert handle is not None  # a node's context is initialised (and keeps its handle)
-        self._ctx_handle = handle
-        self._sub = subscription
-        self._cb = callback
-        self._ws = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, handle)
-
-    def poll(self, timeout: float) -> bool:
-        """Handle one message if one arrives within ``timeout`` s; return whether one did."""
-        sub = self._sub
-        with sub.handle:
-            info = sub.handle.take_message(sub.msg_type, sub.raw)
-            if info is None:
-                with self._ctx_handle:
-                    ws = self._ws
-                    ws.clear_entities()
-                    ws.add_subscription(sub.handle)
-                    ws.wait(int(timeout * 1e9))
-                info = sub.handle.take_message(sub.msg_type, sub.raw)
-        if info is None:
-            return False
-        self._cb(info[0])
-        return True
-
-
-def spin_fast(node: Node, fast: FastPath, *, turn: float = 0.02, idle: float = 0.002) -> None:
-    """Spin ``node``: the hot subscription via ``fast``, the rest via a normal executor.
-
-    The executor gets a turn every ``turn`` s of wall time while hot messages flow, and after
-    ``idle`` s without one, so parameter calls and timers are served within tens of ms. A turn
-    costs ~0.2-0.4 ms (the wait set over all of the node's entities is rebuilt in Python): in a
-    lock-step loop it sits on the critical path, so it is paced by time, not by message count.
-    """
-    from rclpy.executors import SingleThreadedExecutor
-
-    executor = SingleThreadedExecutor(context=node.context)
-    executor.add_node(node)
-    poll = fast.poll
-    clock = time.monotonic
-    try:
-        while node.context.ok():
-            end = clock() + turn
-            while poll(idle) and clock() < end:
-                pass
-            executor.spin_once(timeout_sec=0.0)
-    finally:
-        executor.remove_node(node)
-        executor.shutdown()
+    def _on_realtime_tick(self) -> None:
+        st = self._stepper
+        if st.realtime_tick(self.get_clock().now().nanoseconds):
+            self._publish()
+        if st.notices:
+            self._log(st.notices)
 
 
 def main(args: list[str] | None = None) -> None:

@@ -58,13 +58,15 @@ sample is counted in :attr:`Pid.rejected` / flagged in :attr:`Pid.last_rejected`
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ANTIWINDUP_STRATEGIES", "DERIVATIVE_MODES", "STATE_FIELDS", "Pid", "PidGains"]
+__all__ = ["ANTIWINDUP_STRATEGIES", "DERIVATIVE_MODES", "STATE_FIELDS", "JointPid", "Pid",
+           "PidGains"]
 
 ANTIWINDUP_STRATEGIES: tuple[str, ...] = ("none", "back_calculation", "conditional_integration")
 DERIVATIVE_MODES: tuple[str, ...] = ("measurement", "error")
@@ -377,3 +379,73 @@ class Pid:
         self._prev_x, self._prev_sp = x, sp
         self._u, self._v = u, v
         return u
+
+
+class JointPid:
+    """One :class:`Pid` update per stamped joint sample, as the ``pid`` node runs it.
+
+    The joint is picked by name from each sample; ``dt = (ns_k - ns_{k-1}) * 1e-9`` from the
+    integer-ns stamps (``dt_0 = 0``); the sample's velocity is the measurement rate. A stamp
+    that goes backwards resets the controller (a restarted plant) and counts as ``dt = 0``.
+
+    Parameters
+    ----------
+    pid : Pid
+        The controller (its gains may be swapped between samples).
+    joint : str
+        Joint name to control.
+    setpoint : float
+        Initial position setpoint [m]; assign :attr:`setpoint` to change it.
+
+    Attributes
+    ----------
+    notices : list of str
+        Warnings about ignored samples or resets since the caller last cleared it.
+
+    Examples
+    --------
+    >>> jp = JointPid(Pid(PidGains(p=2.0, i=0.0, d=0.0)), "j", setpoint=1.0)
+    >>> jp.update(0, ("x", "j"), (5.0, 0.25), (0.0, 0.0))   # dt_0 = 0 primes
+    0.0
+    >>> jp.update(5_000_000, ("x", "j"), (5.0, 0.25), (0.0, 0.0))  # 2 * (1 - 0.25)
+    1.5
+    >>> jp.update(10_000_000, ("x",), (5.0,), (0.0,)), jp.notices
+    (None, ["joint_states without joint 'j': ignored"])
+    """
+
+    def __init__(self, pid: Pid, joint: str, setpoint: float = 0.0) -> None:
+        self.pid = pid
+        self.setpoint = setpoint
+        self.notices: list[str] = []
+        self._joint = joint
+        self._names: tuple[str, ...] | None = None
+        self._idx = -1
+        self._prev_ns: int | None = None
+
+    @property
+    def joint(self) -> str:
+        """The joint controlled; assigning a new name takes effect with the next sample."""
+        return self._joint
+
+    @joint.setter
+    def joint(self, name: str) -> None:
+        self._joint, self._names, self._idx = name, None, -1
+
+    def update(self, ns: int, names: tuple[str, ...], position: Sequence[float],
+               velocity: Sequence[float]) -> float | None:
+        """The command for the sample stamped ``ns``, or None if it lacks our joint."""
+        if names != self._names:  # cache the index: the name list rarely changes
+            self._names = names
+            self._idx = names.index(self._joint) if self._joint in names else -1
+        i = self._idx
+        if i < 0 or i >= len(position) or i >= len(velocity):
+            self.notices.append(f"joint_states without joint {self._joint!r}: ignored")
+            return None
+        prev = self._prev_ns
+        dt = 0.0 if prev is None else (ns - prev) * 1e-9
+        if dt < 0.0:
+            self.notices.append("joint_states stamp went backwards: controller reset")
+            self.pid.reset()
+            dt = 0.0
+        self._prev_ns = ns
+        return self.pid.update(self.setpoint, position[i], dt, measurement_rate=velocity[i])

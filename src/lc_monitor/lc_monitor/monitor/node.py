@@ -45,7 +45,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from friction_plant.node import FastPath, JointStateDecoder
+from friction_plant.cdr import JointStateDecoder
+from friction_plant.transport import FastPath
 from lc_monitor.measure import LimitCycleDetector
 from lc_monitor.monitor.core import (
     NODE_DETECTOR_DEFAULTS,
@@ -343,7 +344,7 @@ def executor_turn(executor: Any, *, budget: float = 0.001, limit: int = 8) -> in
 
 def _spin_batched(node: Node, fast: FastPath, *, every: int = 100, idle: float = 0.002,
                   batch: float = BATCH_SLEEP, turn: float = EXECUTOR_TURN) -> None:
-    """Spin like :func:`friction_plant.node.spin_fast`, but drain samples in batches.
+    """Spin like :func:`friction_plant.transport.spin_fast`, but drain samples in batches.
 
     The monitor is off the loop's critical path: after draining what has arrived it sleeps
     ``batch`` s (the writer's deep history keeps every sample), so it wakes a hundred times a

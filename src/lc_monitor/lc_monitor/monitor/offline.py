@@ -30,8 +30,9 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
+from friction_plant.cdr import JointStateDecoder
 from lc_monitor.params import flatten_params
-from lc_monitor.recording.reader import Bag, BagError, decode_joint_state, open_bag
+from lc_monitor.recording.reader import Bag, BagError, open_bag
 
 __all__ = [
     "JOINT_STATE",
@@ -410,11 +411,19 @@ def analyze_bag(
     if joint is None and scenario is not None:
         joint = (scenario.sections.get("monitor", {}).get("ros__parameters", {})
                  .get("joint_name"))
+    decode_state = JointStateDecoder()
+
+    def decode_sample(data: bytes) -> Any:
+        try:
+            return decode_state(data)
+        except ValueError as err:
+            raise BagError(f"cannot decode a JointState on {name} in {bag.path}: {err}") from None
+
     if joint is None:  # the first joint of the first message, as below
         for m in bag.messages([name], file_order=True):
-            first = decode_joint_state(m.data)
-            if first is not None and first[1]:
-                joint = first[1][0]
+            first_names = decode_sample(m.data)[2]
+            if first_names:
+                joint = first_names[0]
             break
     online = _online_statuses(bag)
     # Several monitors (one per joint) may publish: keep ours when they say which is which.
@@ -474,15 +483,8 @@ def analyze_bag(
             fr_t.append(ft)
             fr_v.append(fv)
             continue
-        try:
-            fast = decode_joint_state(m.data)
-        except ValueError as err:
-            raise BagError(f"cannot decode a JointState on {name} in {bag.path}: {err}") from None
-        if fast is None:
-            g = decode(m)
-            fast = (g.header.stamp.sec * 1_000_000_000 + g.header.stamp.nanosec, tuple(g.name),
-                    tuple(g.position), tuple(g.velocity), tuple(g.effort))
-        stamp, names, position, velocity, effort = fast
+        sec, nsec, names, position, velocity, effort = decode_sample(m.data)
+        stamp = sec * 1_000_000_000 + nsec
         if names != names_seen:
             names_seen = names
             if joint is None:

@@ -28,7 +28,6 @@ from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -39,6 +38,7 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 
+from friction_plant.transport import RCLError, take_raw
 from lc_monitor.recording.writer import (
     DEFAULT_CHUNK_SIZE,
     BagRecorder,
@@ -195,13 +195,11 @@ class RecorderNode(Node):
 
         # One executor wake-up per message costs more than writing it; drain whatever else is
         # already queued on this subscription in the same callback.
-        def callback(data: bytes, info: Any, write: Any = write, holder: list = holder,
-                     cls: Any = cls) -> None:
+        def callback(data: bytes, info: Any, write: Any = write, holder: list = holder) -> None:
             write(data, info)
-            handle = holder[0].handle
+            sub = holder[0]
             for _ in range(DRAIN_MAX):
-                with handle:
-                    more = handle.take_message(cls, True)
+                more = take_raw(sub)
                 if more is None:
                     break
                 write(more[0], more[1])
@@ -211,17 +209,15 @@ class RecorderNode(Node):
         holder.append(sub)
         self._subs[name] = sub
         if is_clock:
-            self._clock_sub, self._clock_cb, self._clock_cls = sub, write, cls
+            self._clock_sub, self._clock_cb = sub, write
 
     def _drain_clock(self) -> None:
         """Write every /clock message already received, so sim-time lookups are complete."""
         sub = self._clock_sub
         if sub is None:
             return
-        handle = sub.handle
         for _ in range(DRAIN_MAX):
-            with handle:
-                more = handle.take_message(self._clock_cls, True)
+            more = take_raw(sub)
             if more is None:
                 break
             self._clock_cb(more[0], more[1])

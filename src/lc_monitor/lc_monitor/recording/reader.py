@@ -29,11 +29,10 @@ from mcap.reader import SeekingReader
 from mcap.records import Channel, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
-from friction_plant.cdr import parse_joint_state
 from lc_monitor.recording.format import MCAP_MAGIC as MAGIC
 from lc_monitor.recording.format import SCENARIO_KEY, SCENARIO_METADATA
 
-__all__ = ["Bag", "BagError", "BagMessage", "BagTopic", "decode_joint_state", "open_bag"]
+__all__ = ["Bag", "BagError", "BagMessage", "BagTopic", "open_bag"]
 
 # What a damaged file can make the mcap/zstd/lz4 readers raise.
 _READ_ERRORS: tuple[type[BaseException], ...] = (
@@ -275,26 +274,6 @@ class Bag:
                         break
                     return dec
         raise BagError(f"no ros2msg schema to decode topic {topic} in {self.path}")
-
-
-def decode_joint_state(data: bytes) -> tuple[int, tuple[str, ...], tuple[float, ...],
-                                               tuple[float, ...], tuple[float, ...]] | None:
-    """Decode a little-endian CDR ``sensor_msgs/msg/JointState`` without a schema walk.
-
-    Returns ``(stamp_ns, names, position, velocity, effort)``, or None when the payload is not
-    little-endian CDR (use the schema decoder then). About 10x faster than the generic decoder;
-    the tests hold it against rclpy's own deserialisation.
-
-    Raises
-    ------
-    ValueError
-        For a payload too short for what it declares.
-    """
-    out = parse_joint_state(data)
-    if out is None:
-        return None
-    sec, nsec, names, position, velocity, effort = out
-    return sec * 1_000_000_000 + nsec, names, position, velocity, effort
 
 
 def _one_line(err: BaseException) -> str:

@@ -41,7 +41,7 @@ def _echo(fast: bool) -> None:
     from rclpy.node import Node
     from std_msgs.msg import Float64
 
-    from friction_plant.node import FastPath, spin_fast
+    from friction_plant.transport import FastPath, spin_fast
 
     rclpy.init()
     node = Node("bench_echo")
@@ -67,7 +67,7 @@ def _ping(domain_id: int, fast: bool, n: int) -> float:
     from rclpy.node import Node
     from std_msgs.msg import Float64
 
-    from friction_plant.node import FastPath
+    from friction_plant.transport import FastPath
 
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain_id)

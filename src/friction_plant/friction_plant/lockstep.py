@@ -1,0 +1,295 @@
+"""When the plant node steps and with what effort: lock-step, real time, watchdog (no rclpy).
+
+:class:`Stepper` is the node's state machine. The node feeds it commands (stamp, joint names,
+efforts) and timer ticks; it answers whether a new sample is ready to publish, steps the
+:class:`~friction_plant.plant.Plant` itself, and queues what is worth logging in
+:attr:`Stepper.notices`. Wall time (start-up settling, the lock-step timeout) comes from an
+injectable clock, so the whole behaviour is testable without DDS.
+
+Lock-step (``clock_mode = "lockstep"``): sample ``k`` (stamp ``k * control_period``) is published,
+the command stamped with exactly that stamp advances the plant one period; any other stamp (a
+late answer to a sample already given up on, or one from the future) is ignored. With no such
+command within ``lockstep_timeout`` s of wall time the plant advances anyway, holding the last
+command. Real time: a wall timer advances the plant; any finite command is taken.
+
+Watchdog (both modes): no fresh finite command for ``command_timeout`` s of *plant* time ->
+effort 0 until a command arrives again.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from friction_plant.plant import Plant
+
+CLOCK_MODES = ("lockstep", "realtime")
+JOINT_TYPES = ("prismatic", "revolute")
+STARTUP_SETTLE = 0.3  # s of wall time after matching: both ends of each match have completed
+
+Notice = tuple[str, str, bool]
+"""``(level, text, throttled)``: level ``"info"`` or ``"warning"``; throttled: may repeat often."""
+
+
+@dataclass(frozen=True)
+class NodeConfig:
+    """Node-level settings of the plant (the physics lives in PlantParams and the friction model).
+
+    Raises
+    ------
+    ValueError
+        A non-finite or out-of-range value, an unknown ``clock_mode`` or ``joint_type``, an
+        empty ``joint_name``.
+    """
+
+    control_period: float
+    x0: float
+    v0: float
+    joint_name: str
+    clock_mode: str
+    command_timeout: float
+    lockstep_timeout: float
+    publish_friction: bool
+    wait_for_subscribers: int
+    end_time: float
+    joint_type: str = "prismatic"
+
+    def __post_init__(self) -> None:
+        for name in ("control_period", "x0", "v0", "command_timeout", "lockstep_timeout",
+                     "end_time"):
+            v = float(getattr(self, name))
+            if not math.isfinite(v):
+                raise ValueError(f"{name} must be finite, got {name}={v!r}")
+            object.__setattr__(self, name, v)
+        if self.control_period <= 0.0:
+            raise ValueError(
+                f"control_period must be > 0, got control_period={self.control_period}")
+        for name in ("command_timeout", "lockstep_timeout", "end_time"):
+            if getattr(self, name) < 0.0:
+                raise ValueError(f"{name} must be >= 0, got {name}={getattr(self, name)}")
+        if self.clock_mode not in CLOCK_MODES:
+            raise ValueError(f"clock_mode must be one of {CLOCK_MODES}, "
+                             f"got clock_mode={self.clock_mode!r}")
+        if self.joint_type not in JOINT_TYPES:
+            raise ValueError(f"joint_type must be one of {JOINT_TYPES}, "
+                             f"got joint_type={self.joint_type!r}")
+        if not self.joint_name:
+            raise ValueError(f"joint_name must be non-empty, got joint_name={self.joint_name!r}")
+        if self.wait_for_subscribers < 0:
+            raise ValueError("wait_for_subscribers must be >= 0, "
+                             f"got wait_for_subscribers={self.wait_for_subscribers}")
+
+    @property
+    def period_ns(self) -> int:
+        """One control period in integer ns (stamps are ``k * period_ns``, as in simulate.py)."""
+        return round(self.control_period * 1e9)
+
+
+class Stepper:
+    """The plant node's lock-step / real-time / watchdog state machine.
+
+    Parameters
+    ----------
+    cfg : NodeConfig
+        Read on every step: assign a new one to :attr:`cfg` to change timeouts or ``end_time``.
+    plant : Plant
+        Stepped in place; assign a new one to :attr:`plant` to swap it between two steps.
+    clock : callable
+        Wall time in seconds (monotonic), for start-up settling and the lock-step timeout.
+
+    Attributes
+    ----------
+    k : int
+        Index of the sample published last (its stamp is :meth:`stamp_ns`).
+    u_applied : float
+        Effort applied over the interval that ends at sample ``k`` (0 at the first).
+    notices : list of Notice
+        What happened that is worth logging; the caller logs and clears it.
+    timeouts, rejected_commands : int
+        Lock-step timeouts so far; non-finite commands ignored so far.
+
+    Examples
+    --------
+    >>> from friction_plant.models import make_model
+    >>> from friction_plant.plant import PlantParams
+    >>> cfg = NodeConfig(control_period=0.01, x0=0.0, v0=0.0, joint_name="j",
+    ...                  clock_mode="lockstep", command_timeout=0.0, lockstep_timeout=0.5,
+    ...                  publish_friction=False, wait_for_subscribers=0, end_time=0.0)
+    >>> t = [0.0]
+    >>> s = Stepper(cfg, Plant(PlantParams(mass=1.0), make_model("coulomb")), clock=lambda: t[0])
+    >>> s.tick(lambda: True), t.__setitem__(0, 0.3), s.tick(lambda: True)  # settle, then t = 0
+    (False, None, True)
+    >>> s.command(5_000_000, ("j",), [1.0]), s.command(0, ("j",), [1.0]), s.k, s.u_applied
+    (False, True, 1, 1.0)
+    """
+
+    def __init__(self, cfg: NodeConfig, plant: Plant, *,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.cfg = cfg
+        self.plant = plant
+        self._clock = clock
+        self.k = 0
+        self.t0_ns = 0                  # stamp of sample 0 (real time: the node's clock)
+        self.u_applied = 0.0
+        self.notices: list[Notice] = []
+        self.timeouts = 0
+        self.rejected_commands = 0
+        self.started = False
+        self.finished = False
+        self._pending_ns: int | None = None  # stamp whose command we wait for (lock-step)
+        self._wait_start = 0.0
+        self._u_last = 0.0              # last fresh finite command
+        self._last_fresh_t = 0.0        # plant time of the last fresh command
+        self._fresh_for_k = False
+        self._watchdog_tripped = False
+        self._ready_since: float | None = None
+        self._wall_start = 0.0
+        self._cmd_names: tuple[str, ...] | None = None
+        self._cmd_idx = 0
+
+    # ---------------------------------------------------------------- time
+    def stamp_ns(self) -> int:
+        """Stamp of sample :attr:`k` in integer ns."""
+        return self.t0_ns + self.k * self.cfg.period_ns
+
+    @property
+    def plant_time(self) -> float:
+        """Plant time of sample :attr:`k` [s]."""
+        return self.k * self.cfg.control_period
+
+    def _last_sample(self) -> bool:
+        end = self.cfg.end_time
+        return end > 0.0 and self.plant_time >= end - 1e-9 * self.cfg.control_period
+
+    # ---------------------------------------------------------------- commands
+    def command(self, ns: int, names: tuple[str, ...], effort: Sequence[float]) -> bool:
+        """Take a command stamped ``ns``; return True when the plant stepped (publish sample k).
+
+        The effort of joint ``cfg.joint_name`` is used (or the only entry of an unnamed
+        command). Commands without our joint or its effort, and non-finite efforts, are
+        ignored with a throttled notice; in lock-step, so is any stamp but the awaited one.
+        """
+        if names != self._cmd_names:  # cache the index: the name list rarely changes
+            name = self.cfg.joint_name
+            self._cmd_names = names
+            self._cmd_idx = names.index(name) if name in names else (-1 if names else 0)
+        idx = self._cmd_idx
+        if idx < 0:
+            self.notices.append(("warning", f"joint_commands without joint "
+                                            f"{self.cfg.joint_name!r}: ignored", True))
+            return False
+        if idx >= len(effort):
+            self.notices.append(("warning", "joint_commands without effort: ignored", True))
+            return False
+        u = float(effort[idx])
+        if not math.isfinite(u):
+            self.rejected_commands += 1
+            self.notices.append(("warning", f"non-finite command {u!r} ignored", True))
+            return False
+        if self.cfg.clock_mode != "lockstep":
+            self._accept(u)
+            return False
+        if self._pending_ns is None or ns != self._pending_ns:
+            return False  # a late answer to a sample we already gave up on (or not yet due)
+        self._accept(u)
+        return self._step_lockstep()
+
+    def _accept(self, u: float) -> None:
+        self._u_last = u
+        self._last_fresh_t = self.plant_time
+        self._fresh_for_k = True
+        if self._watchdog_tripped:
+            self.notices.append(("info", "commands resumed", False))
+            self._watchdog_tripped = False
+
+    def _effort(self) -> float:
+        """The effort for the next step: last fresh command, or 0 when the watchdog trips."""
+        stale_for = self.plant_time - self._last_fresh_t
+        timeout = self.cfg.command_timeout
+        if timeout > 0.0 and not self._fresh_for_k and stale_for >= timeout - 1e-12:
+            if not self._watchdog_tripped:
+                self.notices.append((
+                    "warning",
+                    f"no command for {stale_for:.3f} s (command_timeout {timeout} s): effort 0",
+                    False))
+                self._watchdog_tripped = True
+            return 0.0
+        return self._u_last
+
+    def _advance(self) -> None:
+        u = self._effort()
+        self.plant.step(u, self.cfg.control_period)
+        self.u_applied = u
+        self.k += 1
+        self._fresh_for_k = False
+
+    # ---------------------------------------------------------------- lock-step
+    def _step_lockstep(self) -> bool:
+        if self._last_sample():
+            self._pending_ns = None
+            if not self.finished:
+                self.finished = True
+                wall = self._clock() - self._wall_start
+                self.notices.append((
+                    "info",
+                    f"end_time {self.cfg.end_time} s reached: {self.k} steps in {wall:.3f} s "
+                    f"wall ({self.k / max(wall, 1e-9):.1f} steps/s), {self.timeouts} timeouts",
+                    False))
+            return False
+        self._advance()
+        self._pending_ns = self.stamp_ns()
+        self._wait_start = self._clock()
+        return True
+
+    def tick(self, ready: Callable[[], bool]) -> bool:
+        """Lock-step timer tick; return True when sample :attr:`k` is new (publish it).
+
+        Before ``t = 0``: once ``ready()`` (readers and writers matched) has held for
+        :data:`STARTUP_SETTLE` s, sample 0 is due. After: advance if the awaited command is
+        ``lockstep_timeout`` s late (0 = wait for ever).
+        """
+        now = self._clock()
+        if not self.started:
+            if not ready():
+                self._ready_since = None
+                return False
+            if self._ready_since is None:
+                self._ready_since = now
+            if now - self._ready_since < STARTUP_SETTLE:
+                return False
+            self.notices.append(("info", "subscribers matched: t = 0", False))
+            self.started = True
+            self._wall_start = now
+            self._pending_ns = self.stamp_ns()
+            self._wait_start = now
+            return True
+        if self._pending_ns is None or self.cfg.lockstep_timeout <= 0.0:
+            return False
+        if now - self._wait_start < self.cfg.lockstep_timeout:
+            return False
+        self.timeouts += 1
+        self.notices.append((
+            "warning", f"no command for sample t = {self.plant_time:.4f} s within "
+                       f"{self.cfg.lockstep_timeout} s: holding the last command", True))
+        return self._step_lockstep()
+
+    # ---------------------------------------------------------------- real time
+    def realtime_tick(self, now_ns: int) -> bool:
+        """Wall-timer tick in real-time mode; return True when sample :attr:`k` is new.
+
+        The first tick starts the run at stamp ``now_ns``; each later one advances a period
+        until ``end_time``.
+        """
+        if not self.started:
+            self.started = True
+            self.t0_ns = now_ns
+            return True
+        if self._last_sample():
+            if not self.finished:
+                self.finished = True
+                self.notices.append(("info", f"end_time {self.cfg.end_time} s reached", False))
+            return False
+        self._advance()
+        return True

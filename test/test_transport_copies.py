@@ -1,0 +1,61 @@
+"""pid_controller keeps copies of friction_plant's transport code (it depends on nothing of ours).
+
+``cdr.py`` is copied whole: the two files must be identical. ``pid_controller/transport.py``
+holds only the definitions the controller uses: each must be identical to friction_plant's.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+PLANT = SRC / "friction_plant" / "friction_plant"
+PID = SRC / "pid_controller" / "pid_controller"
+
+
+def _definitions(path: Path) -> dict[str, str]:
+    text = path.read_text()
+    tree = ast.parse(text)
+    out = {}
+    for node in tree.body:
+        if isinstance(node, (ast.ClassDef, ast.FunctionDef)):
+            segment = ast.get_source_segment(text, node)
+            assert segment is not None
+            out[node.name] = segment
+    return out
+
+
+def test_cdr_copies_are_identical_files() -> None:
+    assert (PID / "cdr.py").read_bytes() == (PLANT / "cdr.py").read_bytes(), (
+        "edit src/friction_plant/friction_plant/cdr.py, then copy it to pid_controller")
+
+
+def test_transport_copy_definitions_are_identical() -> None:
+    plant, pid = _definitions(PLANT / "transport.py"), _definitions(PID / "transport.py")
+    assert set(pid) == {"FastPath", "spin_fast"}
+    for name, text in pid.items():
+        assert text == plant[name], f"pid_controller/transport.py: {name} differs"
+
+
+def test_no_module_imports_a_node_module_of_ours() -> None:
+    ours = ("friction_plant", "pid_controller", "lc_monitor")
+    for path in SRC.rglob("*.py"):
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            names = ([node.module or ""] if isinstance(node, ast.ImportFrom)
+                     else [a.name for a in node.names] if isinstance(node, ast.Import) else [])
+            for name in names:
+                assert not (name.startswith(ours) and name.endswith(".node")), (
+                    f"{path}: imports {name}")
+
+
+def test_private_rclpy_api_only_in_transport_modules() -> None:
+    private = ("_parameter_overrides", "implementation_singleton", "_rclpy_pybind11",
+               "take_message", "._parameters")
+    for path in SRC.rglob("*.py"):
+        if path.name == "transport.py":
+            continue
+        text = path.read_text()
+        for word in private:
+            assert word not in text, f"{path}: uses {word} (keep it in transport.py)"
