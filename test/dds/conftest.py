@@ -69,6 +69,11 @@ class DdsEnv:
         """Spin the test's nodes for ``seconds`` of wall time."""
         self.spin_until(lambda: False, seconds)
 
+    def log_of(self, proc: Any) -> str:
+        """What a child process has written to its log so far."""
+        path = proc.log_path
+        return path.read_text(errors="replace") if path is not None and path.exists() else ""
+
     def logs(self) -> str:
         """All child logs, for assertion messages."""
         out = []

@@ -52,11 +52,12 @@ def test_lockstep_paper_lugre_equals_in_process_simulation(dds):
     # The plant skips friction_force while nobody reads it; a reader matched before t = 0
     # must still get every sample.
     fric = _collect_friction(dds)
-    dds.start("plant", "friction_plant", "plant", params)
+    plant = dds.start("plant", "friction_plant", "plant", params)
     dds.start("pid", "pid_controller", "pid", params)
-    ok = dds.spin_until(lambda: len(got) >= n, timeout=60.0)
+    # The plant logs end_time once it has published its last sample and stopped stepping.
+    ok = dds.spin_until(lambda: len(got) >= n and "end_time" in dds.log_of(plant), 120.0)
     assert ok, f"received {len(got)} of {n} samples\n{dds.logs()}"
-    dds.spin_for(0.2)
+    dds.spin_for(0.5)  # anything published before that log line has arrived by now
     assert len(got) == n, "the plant went past end_time"
     stamps = np.array([g[0] for g in got], dtype=np.int64)
     x = np.array([g[1] for g in got])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -24,13 +25,13 @@ def _stamp(msg: JointState) -> int:
 
 def _set(dds, client: AsyncParameterClient, params: list[Parameter]):
     fut = client.set_parameters(params)
-    assert dds.spin_until(fut.done, 10.0), "set_parameters timed out"
+    assert dds.spin_until(fut.done, 30.0), "set_parameters timed out"
     return fut.result().results
 
 
 def _get(dds, client: AsyncParameterClient, names: list[str]) -> list:
     fut = client.get_parameters(names)
-    assert dds.spin_until(fut.done, 10.0), "get_parameters timed out"
+    assert dds.spin_until(fut.done, 30.0), "get_parameters timed out"
     from rclpy.parameter import parameter_value_to_python
 
     return [parameter_value_to_python(v) for v in fut.result().values]
@@ -49,7 +50,7 @@ def test_invalid_parameter_sets_rejected_with_reason_node_keeps_running(dds):
     plant = AsyncParameterClient(obs, "plant")
     pid = AsyncParameterClient(obs, "pid")
     assert dds.spin_until(lambda: plant.services_are_ready() and pid.services_are_ready()
-                          and len(states) > 5, 30.0), dds.logs()
+                          and len(states) > 5, 60.0), dds.logs()
 
     bad_plant = [
         ([Parameter("mass", value=0.0)], "mass"),
@@ -69,7 +70,7 @@ def test_invalid_parameter_sets_rejected_with_reason_node_keeps_running(dds):
 
     fut = pid.set_parameters_atomically([Parameter("u_clamp_min", value=5.0),
                                          Parameter("u_clamp_max", value=1.0)])
-    assert dds.spin_until(fut.done, 10.0)
+    assert dds.spin_until(fut.done, 30.0)
     res = fut.result().result
     assert not res.successful and "u_clamp" in res.reason, res.reason
     (res,) = _set(dds, pid, [Parameter("antiwindup_strategy", value="bogus")])
@@ -77,7 +78,7 @@ def test_invalid_parameter_sets_rejected_with_reason_node_keeps_running(dds):
 
     # still alive and still publishing after all of it
     n = len(states)
-    assert dds.spin_until(lambda: len(states) > n + 5, 10.0)
+    assert dds.spin_until(lambda: len(states) > n + 5, 60.0), dds.logs()
     assert all(p.alive() for p in dds.group), dds.logs()
 
 
@@ -106,7 +107,7 @@ def test_nan_commands_never_reach_the_integrator(dds):
     obs.create_subscription(JointState, "joint_states", on_state, STATE_QOS_DEPTH)
     dds.start("plant", "friction_plant", "plant", params)
     n = 101
-    assert dds.spin_until(lambda: len(states) >= n, 60.0), f"{len(states)}\n{dds.logs()}"
+    assert dds.spin_until(lambda: len(states) >= n, 120.0), f"{len(states)}\n{dds.logs()}"
     effort = np.array([s.effort[0] for s in states[:n]])
     x = np.array([s.position[0] for s in states[:n]])
     assert np.all(np.isfinite(effort)) and np.all(np.isfinite(x))
@@ -123,6 +124,10 @@ def test_nan_commands_never_reach_the_integrator(dds):
 
 
 def test_watchdog_zeroes_effort_when_pid_dies_and_restart_resumes(dds):
+    """Every wait is for the event under test, with a deadline generous for a loaded machine
+    (a restarted node may take seconds to be discovered): the PID's commands arriving, the
+    watchdog's zero effort, and after the restart the plant's "commands resumed" and a
+    non-zero effort again."""
     sc = load_scenario("coulomb-pid")
     sections = node_sections(sc.sections, duration=None, subscribers=2)
     sections["plant"].update(command_timeout=0.05, lockstep_timeout=0.02)
@@ -130,28 +135,30 @@ def test_watchdog_zeroes_effort_when_pid_dies_and_restart_resumes(dds):
     states: list[JointState] = []
     obs = dds.node("observer")
     obs.create_subscription(JointState, "joint_states", states.append, STATE_QOS_DEPTH)
-    dds.start("plant", "friction_plant", "plant", params)
+    plant = dds.start("plant", "friction_plant", "plant", params)
     pid = dds.start("pid", "pid_controller", "pid", params)
-    assert dds.spin_until(lambda: len(states) > 200, 60.0), dds.logs()
-    assert states[-1].effort[0] != 0.0  # the PID is pushing towards the setpoint
+
+    def pushing(since: int = 0) -> bool:
+        return any(s.effort[0] != 0.0 for s in states[since:])
+
+    assert dds.spin_until(pushing, 120.0), dds.logs()  # the PID pushes towards the setpoint
     dds.group.stop_one(pid)  # SIGINT to its group, reaped
 
     def zeroed(run: int = 5) -> bool:
         return len(states) > run and all(s.effort[0] == 0.0 for s in states[-run:])
 
-    assert dds.spin_until(zeroed, 30.0), dds.logs()
+    assert dds.spin_until(zeroed, 60.0), dds.logs()
     effort = [s.effort[0] for s in states]
     z = next(k for k in range(len(effort) - 1, 0, -1) if effort[k - 1] != 0.0)
     # the last fresh command is held for command_timeout / control_period = 10 samples, then 0
     held = effort[z - 10:z]
     assert held == [effort[z - 1]] * 10 and effort[z - 11] != effort[z - 1], effort[z - 12:z + 1]
-    assert "effort 0" in dds.logs()
-    dds.start("pid2", "pid_controller", "pid", params)
+    assert "effort 0" in dds.log_of(plant)
     k_restart = len(states)
-    assert dds.spin_until(lambda: len(states) > k_restart + 300, 60.0), dds.logs()
-    resumed = [s.effort[0] for s in states[k_restart + 250:k_restart + 300]]
-    assert any(e != 0.0 for e in resumed), "effort did not resume after the PID restarted"
-    assert "commands resumed" in dds.logs()
+    dds.start("pid2", "pid_controller", "pid", params)
+    assert dds.spin_until(lambda: "commands resumed" in dds.log_of(plant), 120.0), dds.logs()
+    assert dds.spin_until(lambda: pushing(k_restart), 60.0), (
+        f"effort did not resume after the PID restarted\n{dds.logs()}")
 
 
 def test_pid_setpoint_from_parameter_then_reference_topic(dds):
@@ -164,26 +171,37 @@ def test_pid_setpoint_from_parameter_then_reference_topic(dds):
     pub_state = obs.create_publisher(JointState, "joint_states", 100)
     pub_ref = obs.create_publisher(Float64, "reference", 10)
     cmds: list[JointState] = []
-    obs.create_subscription(JointState, "joint_commands", cmds.append, 100)
-    dds.start("pid", "pid_controller", "pid", params)
+    sub_cmds = obs.create_subscription(JointState, "joint_commands", cmds.append, 100)
+    pid = dds.start("pid", "pid_controller", "pid", params)
     assert dds.spin_until(lambda: pub_state.get_subscription_count() >= 1
-                          and pub_ref.get_subscription_count() >= 1, 30.0), dds.logs()
-    dds.spin_for(0.3)
+                          and pub_ref.get_subscription_count() >= 1
+                          and sub_cmds.get_publisher_count() >= 1, 60.0), dds.logs()
 
     def send(k: int, x: float) -> JointState:
-        n = len(cmds)
+        """Publish the state of sample k until the answer stamped with it arrives.
+
+        Each end sees a match at its own moment, so a first state may reach no reader; a
+        repeated stamp is harmless (dt = 0: the PID returns its last command unchanged).
+        """
         msg = JointState(name=["other", "joint1"], position=[9.0, x], velocity=[9.0, 0.0],
                          effort=[0.0, 0.0])
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * 5_000_000, 1_000_000_000)
-        pub_state.publish(msg)
-        assert dds.spin_until(lambda: len(cmds) > n, 10.0), dds.logs()
-        return cmds[-1]
+        stamp = _stamp(msg)
+        answers = [c for c in cmds if _stamp(c) == stamp]
+        deadline = time.monotonic() + 60.0
+        while not answers and time.monotonic() < deadline:
+            pub_state.publish(msg)
+            dds.spin_until(lambda: any(_stamp(c) == stamp for c in cmds), 1.0)
+            answers = [c for c in cmds if _stamp(c) == stamp]
+        assert answers, f"no answer to sample {k}\n{dds.logs()}"
+        return answers[0]
 
     assert send(0, 0.2).effort[0] == 0.0          # dt_0 = 0: the initial command
     c = send(1, 0.2)
     assert c.effort[0] == pytest.approx(2.5 * (1.0 - 0.2), abs=1e-12)
     assert _stamp(c) == 5_000_000 and list(c.name) == ["joint1"]
     pub_ref.publish(Float64(data=-0.5))
-    pub_ref.publish(Float64(data=math.nan))       # ignored
-    dds.spin_for(0.3)
+    pub_ref.publish(Float64(data=math.nan))       # ignored, with a warning
+    # in order on one reliable topic: once the NaN is logged, -0.5 has been taken
+    assert dds.spin_until(lambda: "non-finite reference" in dds.log_of(pid), 60.0), dds.logs()
     assert send(2, 0.2).effort[0] == pytest.approx(2.5 * (-0.5 - 0.2), abs=1e-12)

@@ -272,7 +272,11 @@ class PlantNode(Node):
                 if now - self._warned.get(text, -math.inf) < WARN_THROTTLE:
                     continue
                 self._warned[text] = now
-            (log.warning if level == "warning" else log.info)(text)
+            # Two call sites: rclpy refuses one call site logging at two severities.
+            if level == "warning":
+                log.warning(text)
+            else:
+                log.info(text)
         notices.clear()
 
     # ---------------------------------------------------------------- callbacks
