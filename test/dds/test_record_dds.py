@@ -7,14 +7,11 @@ stopped by SIGINT/SIGTERM to its group and reaped.
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import os
-import random
 import shutil
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -26,44 +23,22 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
+from lc_monitor.app.launcher import DomainLease
 from lc_monitor.recording.reader import open_bag
 from lc_monitor.recording.writer import BagRecorder, qos_profile
 
 pytestmark = pytest.mark.dds
 
 PERIOD_NS = 5_000_000
+SHM = Path("/dev/shm")
 SCENARIO = "# lcsim scenario 'dds-test'\nplant:\n  ros__parameters:\n    mass: 1.0\n"
 
 
 @contextlib.contextmanager
 def domain_id() -> Iterator[int]:
-    """A ROS_DOMAIN_ID no other run on this host holds (same lock files as the launcher)."""
-    try:
-        from lc_monitor.app.launcher import DomainLease
-    except ImportError:
-        DomainLease = None
-    if DomainLease is not None:
-        with DomainLease(seed=os.getpid()) as lease:
-            yield lease.domain_id
-        return
-    lock_dir = Path(os.environ.get("LCSIM_DOMAIN_LOCK_DIR",
-                                   Path(tempfile.gettempdir()) / "lcsim-domains"))
-    lock_dir.mkdir(parents=True, exist_ok=True)
-    ids = list(range(1, 102))
-    random.Random(os.getpid()).shuffle(ids)
-    for d in ids:
-        fd = os.open(lock_dir / f"domain-{d}.lock", os.O_RDWR | os.O_CREAT, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
-            continue
-        try:
-            yield d
-        finally:
-            os.close(fd)
-        return
-    raise RuntimeError("no free ROS_DOMAIN_ID")
+    """A ROS_DOMAIN_ID no other run on this host holds (the launcher's lock files)."""
+    with DomainLease(seed=os.getpid()) as lease:
+        yield lease.domain_id
 
 
 class Procs:
@@ -120,6 +95,15 @@ def source_bag(folder: Path, n: int = 400) -> Path:
             if k % 40 == 0:
                 rec.write(note, serialize_message(String(data=f"k={k}")), ns)
     return folder
+
+
+def fastdds_shm_files(pid: int) -> set[str]:
+    """The Fast DDS files in /dev/shm (``fastrtps_*``) process ``pid`` has open or mapped."""
+    fds = {os.readlink(fd) for fd in Path(f"/proc/{pid}/fd").iterdir()}
+    maps = {line.split(maxsplit=5)[-1].strip()
+            for line in Path(f"/proc/{pid}/maps").read_text().splitlines()
+            if len(line.split(maxsplit=5)) == 6}
+    return {Path(f).name for f in fds | maps if f.startswith(str(SHM / "fastrtps_"))}
 
 
 def wait_for(path: Path, text: str, timeout: float) -> None:
@@ -224,7 +208,11 @@ def test_recorder_node_killed_keeps_its_finished_chunks(tmp_path: Path) -> None:
     sent = [deserialize_message(m.data, JointState)
             for m in open_bag(src).messages(["/joint_states"])]
     with domain_id() as dom:
-        env = {**os.environ, "ROS_DOMAIN_ID": str(dom), "PYTHONUNBUFFERED": "1"}
+        # A SIGKILLed Fast DDS participant leaves its shared-memory segment and ports in
+        # /dev/shm, and its peers' ports it had open (their reference counts never drop): UDP
+        # only, so the kill leaves nothing there for anyone to clean up.
+        env = {**os.environ, "ROS_DOMAIN_ID": str(dom), "PYTHONUNBUFFERED": "1",
+               "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
         procs = Procs(env, tmp_path)
         try:
             rec = start_recorder(procs, tmp_path, "recorder", output=str(tmp_path / "killed"),
@@ -239,6 +227,7 @@ def test_recorder_node_killed_keeps_its_finished_chunks(tmp_path: Path) -> None:
             while time.monotonic() < deadline and (
                     (tmp_path / "killed" / "killed_0.mcap").stat().st_size < 4000):
                 time.sleep(0.05)
+            assert fastdds_shm_files(rec.pid) == set(), "UDP only: no shared memory to leave"
             assert procs.stop(rec, signal.SIGKILL) == -signal.SIGKILL
             procs.stop(replay, timeout=30)
         finally:

@@ -70,6 +70,7 @@ _KNOWN: dict[str, frozenset[str]] = {
             "x0",
             "v0",
             "joint_name",
+            "joint_type",
             "clock_mode",
             "command_timeout",
             "lockstep_timeout",
