@@ -57,13 +57,16 @@ def test_invalid_parameter_sets_rejected_with_reason_node_keeps_running(dds):
         ([Parameter("mass", value=-1.0)], "mass"),
         ([Parameter("friction.F_c", value=2.0)], "F_c"),           # F_s = 1 in this scenario
         ([Parameter("friction.model", value="no-such-model")], "friction.model"),
+        ([Parameter("joint_type", value="spherical")], "joint_type must be one of"),
+        ([Parameter("joint_type", value="revolute")], "joint_type cannot change"),
     ]
     for change, word in bad_plant:
         (res,) = _set(dds, plant, change)
         assert not res.successful, change
         assert word in res.reason, res.reason
     # the values did not change, and a valid set still works
-    assert _get(dds, plant, ["mass", "friction.F_c", "friction.model"]) == [1.0, 0.6, "lugre"]
+    assert _get(dds, plant, ["mass", "friction.F_c", "friction.model", "joint_type"]) == [
+        1.0, 0.6, "lugre", "prismatic"]
     (ok,) = _set(dds, plant, [Parameter("mass", value=2.0)])
     assert ok.successful, ok.reason
     assert _get(dds, plant, ["mass"]) == [2.0]
