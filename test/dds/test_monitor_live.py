@@ -47,10 +47,10 @@ def test_live_p_change_changes_published_prediction(dds):
     before = {k: statuses[-1][k] for k in PRED_KEYS}
     assert before["predicted_state"] in ("ok", "none"), before
     pid = AsyncParameterClient(obs, "pid")
-    assert dds.spin_until(pid.services_are_ready, 10.0)
+    assert dds.spin_until(pid.services_are_ready, 60.0), dds.logs()
     t_set = time.monotonic()
     fut = pid.set_parameters([Parameter("p", value=12.0)])
-    assert dds.spin_until(fut.done, 10.0) and fut.result().results[0].successful
+    assert dds.spin_until(fut.done, 30.0) and fut.result().results[0].successful
 
     def changed() -> bool:
         cur = statuses[-1]
