@@ -13,7 +13,7 @@ from mcap_ros2._cdr import CdrWriter, EncapsulationKind
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
-from friction_plant.cdr import CdrTemplate, JointStateDecoder, parse_joint_state
+from friction_plant.cdr import CdrTemplate, JointStateDecoder
 
 
 def _random_state(rng: np.random.Generator, k: int) -> JointState:
@@ -47,7 +47,7 @@ def test_decoder_equals_rclpy_on_every_layout_learnt_or_not() -> None:
         m.effort = [v - 2.0 for v in m.effort]
         data2 = serialize_message(m)
         assert decode(data2) == _as_tuple(deserialize_message(data2, JointState))
-        assert parse_joint_state(data2) == decode(data2)
+        assert JointStateDecoder()(data2) == decode(data2)  # general parser == learnt
 
 
 def test_same_length_other_names_is_not_taken_for_the_learnt_layout() -> None:

@@ -28,27 +28,11 @@ _U32 = struct.Struct("<I")
 _FIELD = re.compile(r"^([A-Za-z_]\w*)(?:\[(\d+)\])?$")
 
 
-def parse_joint_state(data: bytes) -> JointStateTuple:
+def _parse_joint_state(data: bytes) -> JointStateTuple:
     """Decode one serialised JointState (plain CDR, either byte order), field by field.
 
-    Alignment is relative to byte 4, after the encapsulation header. This is the general
-    parser behind :class:`JointStateDecoder`; call the decoder instead.
-
-    Raises
-    ------
-    ValueError
-        For an encapsulation other than plain CDR, a payload too short for what it declares,
-        or a bad string.
-
-    Examples
-    --------
-    >>> import struct
-    >>> msg = (b"\\x00\\x01\\x00\\x00" + struct.pack("<iI", 3, 7) + struct.pack("<I", 1) + b"\\x00"
-    ...        + b"\\x00" * 3 + struct.pack("<I", 1) + struct.pack("<I", 2) + b"j\\x00"
-    ...        + b"\\x00" * 2 + struct.pack("<I", 1) + struct.pack("<d", 0.5)
-    ...        + struct.pack("<I", 0) + struct.pack("<I", 0))
-    >>> parse_joint_state(msg)
-    (3, 7, ('j',), (0.5,), (), ())
+    Alignment is relative to byte 4, after the encapsulation header. The general path of
+    :class:`JointStateDecoder` (raises ValueError as documented there).
     """
     order = _BYTE_ORDER.get(data[1]) if len(data) >= 4 and data[0] == 0 else None
     if order is None:
@@ -87,14 +71,20 @@ def parse_joint_state(data: bytes) -> JointStateTuple:
 
 
 class JointStateDecoder:
-    """The JointState decoder: :func:`parse_joint_state` with a learnt fast path.
+    """The JointState decoder: a general field-by-field parser with a learnt fast path.
 
-    A lock-step peer sends the same names and array lengths every time; after one full parse of
-    a little-endian message the layout becomes one ``struct`` that unpacks everything at once,
-    and the fixed fields (lengths, counts, frame_id and name bytes) are compared with the learnt
-    ones (and the encapsulation kind). Any other message takes the full parser (and is learnt
-    in turn). Calling the decoder
-    returns a :data:`JointStateTuple` and raises ValueError as :func:`parse_joint_state` does.
+    Calling it with a serialised ``sensor_msgs/msg/JointState`` (plain CDR, either byte order)
+    returns a :data:`JointStateTuple`. A lock-step peer sends the same names and array lengths
+    every time; after one full parse of a little-endian message the layout becomes one
+    ``struct`` that unpacks everything at once, and the fixed fields (encapsulation kind,
+    lengths, counts, frame_id and name bytes) are compared with the learnt ones. Any other
+    message takes the general parser (and is learnt in turn).
+
+    Raises
+    ------
+    ValueError
+        (When called.) For an encapsulation other than plain CDR, a payload too short for what
+        it declares, or a bad string.
 
     Examples
     --------
@@ -118,7 +108,7 @@ class JointStateDecoder:
             if f[2](v) == f[3]:
                 s = f[4]
                 return v[1], v[2], f[5], v[s[0]], v[s[1]], v[s[2]]
-        out = parse_joint_state(data)
+        out = _parse_joint_state(data)
         self._learn(data, out)
         return out
 
