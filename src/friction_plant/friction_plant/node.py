@@ -143,7 +143,6 @@ class PlantNode(Node):
 
         # Build everything once: a bad params file stops the node with the core's reason.
         cfg, params, friction = self._build(self._values())
-        self._cfg = cfg
         self._stepper = Stepper(cfg, Plant(params, friction, x0=cfg.x0, v0=cfg.v0))
         self._friction_sig = (friction.name, dict(friction.params))
 
@@ -179,6 +178,11 @@ class PlantNode(Node):
         self.get_logger().info(
             f"plant: {friction.name} friction, mass {params.mass} kg, period "
             f"{cfg.control_period} s, {cfg.clock_mode} mode, {cfg.joint_type} joint")
+
+    @property
+    def config(self) -> NodeConfig:
+        """The node-level settings in force (replaced whole by a parameter set)."""
+        return self._stepper.cfg
 
     # ---------------------------------------------------------------- parameters
     def _values(self, changes: Iterable[Parameter] = ()) -> dict[str, Any]:
@@ -216,7 +220,7 @@ class PlantNode(Node):
             fixed = ("clock_mode", "control_period", "joint_name", "joint_type",
                      "wait_for_subscribers")
             for name in fixed:
-                if getattr(cfg, name) != getattr(self._cfg, name):
+                if getattr(cfg, name) != getattr(self.config, name):
                     raise ValueError(f"{name} cannot change while running, "
                                      f"got {name}={getattr(cfg, name)!r}")
         except ValueError as err:
@@ -226,7 +230,7 @@ class PlantNode(Node):
     def _post_set(self, changes: list[Parameter]) -> None:
         # Runs between two steps (single-threaded executor): swap the whole plant at once.
         cfg, params, friction = self._build(self._values())
-        self._cfg = self._stepper.cfg = cfg
+        self._stepper.cfg = cfg
         old = self._stepper.plant
         sig = (friction.name, dict(friction.params))
         if sig == self._friction_sig:
@@ -250,7 +254,7 @@ class PlantNode(Node):
         if self._pub_clock is not None:
             c = self._clock_cdr.chunks
             self._pub_clock.publish(self._clock_cdr.struct.pack(c[0], sec, c[1], nsec, c[2]))
-        if self._cfg.publish_friction and self._friction_listened():
+        if self._stepper.cfg.publish_friction and self._friction_listened():
             c = self._friction_cdr.chunks
             self._pub_friction.publish(self._friction_cdr.struct.pack(
                 c[0], sec, c[1], nsec, c[2], x.friction_force, c[3]))
@@ -294,7 +298,7 @@ class PlantNode(Node):
             self._log(st.notices)
 
     def _ready(self) -> bool:
-        need = self._cfg.wait_for_subscribers
+        need = self._stepper.cfg.wait_for_subscribers
         if need == 0:
             return True
         return (self._pub_state.get_subscription_count() >= need
@@ -321,7 +325,7 @@ def main(args: list[str] | None = None) -> None:
     node: PlantNode | None = None
     try:
         node = PlantNode()
-        if node._cfg.clock_mode == "lockstep":
+        if node.config.clock_mode == "lockstep":
             spin_fast(node, FastPath(node, node._sub_cmd, node._on_command_raw))
         else:
             rclpy.spin(node)  # real time: the wall timer paces the loop, not the commands
