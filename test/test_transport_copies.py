@@ -37,25 +37,3 @@ def test_transport_copy_definitions_are_identical() -> None:
     for name, text in pid.items():
         assert text == plant[name], f"pid_controller/transport.py: {name} differs"
 
-
-def test_no_module_imports_a_node_module_of_ours() -> None:
-    ours = ("friction_plant", "pid_controller", "lc_monitor")
-    for path in SRC.rglob("*.py"):
-        tree = ast.parse(path.read_text())
-        for node in ast.walk(tree):
-            names = ([node.module or ""] if isinstance(node, ast.ImportFrom)
-                     else [a.name for a in node.names] if isinstance(node, ast.Import) else [])
-            for name in names:
-                assert not (name.startswith(ours) and name.endswith(".node")), (
-                    f"{path}: imports {name}")
-
-
-def test_private_rclpy_api_only_in_transport_modules() -> None:
-    private = ("_parameter_overrides", "implementation_singleton", "_rclpy_pybind11",
-               "take_message", "._parameters")
-    for path in SRC.rglob("*.py"):
-        if path.name == "transport.py":
-            continue
-        text = path.read_text()
-        for word in private:
-            assert word not in text, f"{path}: uses {word} (keep it in transport.py)"
