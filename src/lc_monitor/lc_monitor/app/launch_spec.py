@@ -1,0 +1,87 @@
+"""What ``limit_cycle.launch.py`` starts, as plain data (no launch, no rclpy).
+
+The launch file translates these specs into ``launch_ros`` ``Node`` actions one to one; keeping the
+decisions here means they are tested without a ROS install (``test/test_launch_spec.py``), and the
+launch file itself is executed by ``test/dds/test_launch_real.py`` where ``launch``/``launch_ros``
+are installed.
+
+Each node gets its own section of the scenario as a parameter dictionary, not the file's path:
+a parameters file keyed ``plant:`` matches only the node ``/plant``, so under a namespace the
+nodes would silently start with their defaults; a dictionary applies to the node whatever its
+namespace.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from lc_monitor.app.launcher import node_sections
+from lc_monitor.scenario import load_scenario
+
+__all__ = ["NodeSpec", "loop_node_specs"]
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node of the loop: ``ros2 run <package> <executable>``, named ``name``, with these
+    ``parameters``."""
+
+    package: str
+    executable: str
+    name: str
+    parameters: dict[str, Any] = field(default_factory=dict)
+
+
+def loop_node_specs(params_file: str | Path, *, duration: float = 0.0, record: bool = False,
+                    bag: str = "bags/limit_cycle") -> list[NodeSpec]:
+    """The plant, PID and monitor (and recorder) of the lock-step loop a scenario file describes.
+
+    Parameters
+    ----------
+    params_file : str or Path
+        A scenario (ROS 2 parameters file with ``plant``, ``pid``, ``monitor`` sections).
+    duration : float
+        Simulated seconds until the plant stops stepping (its ``end_time``); 0 = until stopped.
+    record : bool
+        Also start the recorder, writing ``bag`` with the scenario text stored in it (so
+        ``lcsim analyze`` of the bag rebuilds the loop model and compares offline with online).
+    bag : str
+        The recorder's bag folder.
+
+    Returns
+    -------
+    list of NodeSpec
+
+    Raises
+    ------
+    ValueError
+        If the file is not a valid scenario, or describes no mass + PID loop (a textbook
+        describing-function case), or ``duration`` is negative or not finite.
+    """
+    duration = float(duration)
+    if not (math.isfinite(duration) and duration >= 0.0):
+        raise ValueError(f"duration must be a finite number >= 0, got duration={duration!r}")
+    scenario = load_scenario(str(params_file))
+    if scenario.linear_plant is not None or scenario.nonlinearity is not None:
+        raise ValueError(
+            f"scenario {scenario.name!r} is a textbook describing-function case "
+            "(lcsim.linear_plant/nonlinearity), not a mass + PID loop: there is nothing to "
+            "launch; use `lcsim predict` for it")
+    missing = [s for s in ("plant", "pid") if s not in scenario.sections]
+    if missing:
+        raise ValueError(f"scenario {scenario.name!r} has no {' or '.join(missing)} section: "
+                         "not a mass + PID loop")
+    extra: dict[str, dict[str, Any]] = {}
+    if record:
+        extra["recorder"] = {"output": str(bag), "topics": [""], "use_sim_time": True,
+                             "scenario_yaml": scenario.to_yaml()}
+    # the same per-node parameters as `lcsim run` (plant lock-step, followers on sim time)
+    sections = node_sections(scenario.sections, duration=duration or None,
+                             subscribers=3 if record else 2, extra=extra)
+    packages = {"plant": ("friction_plant", "plant"), "pid": ("pid_controller", "pid"),
+                "monitor": ("lc_monitor", "monitor"), "recorder": ("lc_monitor", "recorder")}
+    specs = [NodeSpec(*packages[node], node, params) for node, params in sections.items()]
+    return specs

@@ -1,0 +1,65 @@
+"""What the launch file starts (lc_monitor.app.launch_spec), checked without a ROS install.
+
+The launch file turns these specs into launch_ros actions one to one; it is executed with the real
+``launch``/``launch_ros`` by test/dds/test_launch_real.py where they are installed.
+"""
+
+from __future__ import annotations
+
+import pytest
+import yaml
+
+from lc_monitor.app.launch_spec import loop_node_specs
+from lc_monitor.scenario import available_scenarios, config_dir, load_scenario
+
+LOOPS = [n for n in available_scenarios() if load_scenario(n).linear_plant is None]
+
+
+def test_there_are_loops_and_textbook_cases() -> None:
+    assert {"paper", "paper-lugre", "canudas1995", "coulomb-pid"} <= set(LOOPS)
+    assert "textbook-saturation" not in LOOPS
+
+
+@pytest.mark.parametrize("name", LOOPS)
+@pytest.mark.parametrize("record", [False, True])
+def test_every_loop_scenario_starts_its_nodes_with_its_own_parameters(name: str,
+                                                                       record: bool) -> None:
+    path = config_dir() / f"{name}.yaml"
+    specs = {s.name: s for s in loop_node_specs(path, duration=20.0, record=record, bag="b")}
+    assert set(specs) == {"plant", "pid", "monitor"} | ({"recorder"} if record else set())
+    raw = yaml.safe_load(path.read_text())
+    for node in ("plant", "pid", "monitor"):
+        for key, value in raw.get(node, {}).get("ros__parameters", {}).items():
+            assert specs[node].parameters[key] == value, (node, key)
+    plant = specs["plant"].parameters
+    # the plant starts once every other node subscribes to joint_states
+    assert plant["wait_for_subscribers"] == len(specs) - 1
+    assert plant["end_time"] == 20.0 and plant["clock_mode"] == "lockstep"
+    assert not plant["use_sim_time"]
+    assert all(specs[n].parameters["use_sim_time"] for n in specs if n != "plant")
+
+
+def test_the_recorder_stores_the_scenario_it_was_started_with() -> None:
+    path = config_dir() / "paper-lugre.yaml"
+    rec = {s.name: s for s in loop_node_specs(path, record=True, bag="bags/x")}["recorder"]
+    assert rec.parameters["output"] == "bags/x"
+    stored = load_scenario(str(path)).to_yaml()
+    assert rec.parameters["scenario_yaml"] == stored
+    again = yaml.safe_load(stored)
+    assert again["plant"]["ros__parameters"]["friction"]["model"] == "lugre"
+
+
+def test_duration_zero_runs_until_stopped() -> None:
+    specs = loop_node_specs(config_dir() / "paper.yaml")
+    assert specs[0].parameters["end_time"] == 0.0
+
+
+@pytest.mark.parametrize("duration", [-1.0, float("nan"), float("inf")])
+def test_bad_duration_is_refused(duration: float) -> None:
+    with pytest.raises(ValueError, match="duration"):
+        loop_node_specs(config_dir() / "paper.yaml", duration=duration)
+
+
+def test_a_textbook_case_is_refused_with_a_reason() -> None:
+    with pytest.raises(ValueError, match="textbook describing-function case"):
+        loop_node_specs(config_dir() / "textbook-saturation.yaml")
