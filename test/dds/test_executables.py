@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 
+from lc_monitor.app.launch_spec import loop_node_specs
 from lc_monitor.app.launcher import package_prefix, resolve_executable
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -47,7 +48,9 @@ def test_unknown_executable_is_a_value_error_naming_it():
         package_prefix("no_such_pkg")
 
 
-def test_launch_file_compiles_and_references_existing_things():
+def test_launch_file_is_installed_and_starts_resolvable_executables():
+    # The file itself runs under real launch in test_launch_real.py (skipped without launch);
+    # here: it is installed, compiles, and what it starts (its specs) resolves like `ros2 run`.
     share = Path(get_package_share_directory("lc_monitor"))
     path = share / "launch" / "limit_cycle.launch.py"
     assert path.is_file(), "launch file not installed (make build)"
@@ -55,15 +58,13 @@ def test_launch_file_compiles_and_references_existing_things():
     compile(tree, str(path), "exec")
     assert any(isinstance(n, ast.FunctionDef) and n.name == "generate_launch_description"
                for n in tree.body)
-    nodes = []
-    for call in ast.walk(tree):
-        if isinstance(call, ast.Call) and getattr(call.func, "id", None) == "Node":
-            kw = {k.arg: k.value for k in call.keywords}
-            nodes.append((ast.literal_eval(kw["package"]), ast.literal_eval(kw["executable"])))
-    assert {("friction_plant", "plant"), ("pid_controller", "pid"),
-            ("lc_monitor", "monitor"), ("lc_monitor", "recorder")} <= set(nodes)
-    for package, executable in nodes:
-        resolve_executable(package, executable)
+    assert "loop_node_specs" in path.read_text()
+    specs = loop_node_specs(share / "config" / "paper.yaml", record=True)
+    assert {(s.package, s.executable) for s in specs} == {
+        ("friction_plant", "plant"), ("pid_controller", "pid"), ("lc_monitor", "monitor"),
+        ("lc_monitor", "recorder")}
+    for s in specs:
+        resolve_executable(s.package, s.executable)
     # the default scenario it loads is an installed config file
     default = re.search(r'"scenario", default_value="([\w-]+)"', path.read_text())
     assert default and (share / "config" / f"{default.group(1)}.yaml").is_file()

@@ -1,0 +1,76 @@
+"""The launch file under the real ``launch``/``launch_ros`` (jazzy), where they are installed.
+
+PyPI has no launch or launch_ros, so CI skips this; ``test/test_launch_spec.py`` checks there what
+the launch file starts. To run it, build the tools from their jazzy sources into a throwaway venv
+beside the project's ROS wheels (README, "The real ROS 2 command-line tools") and point
+``LCSIM_ROS_TOOLS_PYTHON`` at that venv's python.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+from pathlib import Path
+
+import pytest
+from ament_index_python.packages import get_package_share_directory
+
+from lc_monitor.app.launcher import DomainLease
+from lc_monitor.monitor.offline import analyze_bag
+
+TOOLS = os.environ.get("LCSIM_ROS_TOOLS_PYTHON", "")
+
+# LaunchService over the installed launch file with name:=value arguments, as `ros2 launch` does.
+RUNNER = """
+import sys
+from launch import LaunchDescription, LaunchService
+from launch.actions import IncludeLaunchDescription
+from launch.launch_description_sources import PythonLaunchDescriptionSource
+args = [a.split(":=", 1) for a in sys.argv[2:]]
+service = LaunchService()
+service.include_launch_description(LaunchDescription([IncludeLaunchDescription(
+    PythonLaunchDescriptionSource(sys.argv[1]), launch_arguments=args)]))
+sys.exit(service.run())
+"""
+
+
+def _tools_ok() -> bool:
+    if not TOOLS:
+        return False
+    probe = subprocess.run([TOOLS, "-c", "import launch, launch_ros"], capture_output=True,
+                           timeout=120)
+    return probe.returncode == 0
+
+
+pytestmark = [pytest.mark.dds, pytest.mark.skipif(
+    not _tools_ok(), reason="real launch/launch_ros not installed (set LCSIM_ROS_TOOLS_PYTHON)")]
+
+LAUNCH_FILE = Path(get_package_share_directory("lc_monitor")) / "launch" / "limit_cycle.launch.py"
+
+
+def _launch(tmp: Path, *args: str) -> subprocess.CompletedProcess[str]:
+    with DomainLease() as lease:
+        env = dict(os.environ, ROS_DOMAIN_ID=str(lease.domain_id),
+                   ROS_LOG_DIR=str(tmp / "roslog"))
+        return subprocess.run([TOOLS, "-c", RUNNER, str(LAUNCH_FILE), *args], env=env,
+                              capture_output=True, text=True, timeout=300,
+                              start_new_session=True)
+
+
+def test_a_namespaced_recorded_run_ends_with_its_duration_and_analyses_offline_equal_online(
+        tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    p = _launch(tmp_path, "scenario:=paper", "duration:=5", "record:=true", f"bag:={bag}",
+                "namespace:=/arm1")
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert "Traceback" not in p.stderr, p.stderr[-3000:]
+    result = analyze_bag(bag, topic="/arm1/joint_states")
+    assert result.samples == 1001  # t = 0 .. 5 s every 5 ms: the namespace kept the parameters
+    assert result.scenario_name == "paper"
+    assert result.compared > 0 and result.equal, result.mismatches[:5]
+
+
+def test_a_textbook_scenario_is_refused(tmp_path: Path) -> None:
+    p = _launch(tmp_path, "scenario:=textbook-saturation", "duration:=1")
+    assert p.returncode != 0
+    assert "textbook describing-function case" in p.stderr + p.stdout
