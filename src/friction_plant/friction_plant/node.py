@@ -56,18 +56,20 @@ from friction_plant.cdr import CdrTemplate, JointStateDecoder
 from friction_plant.lockstep import JOINT_TYPES, NodeConfig, Notice, Stepper
 from friction_plant.models import MODEL_NAMES, FrictionModel, make_model
 from friction_plant.plant import DEFAULT_SUBSTEP, Plant, PlantParams
-from friction_plant.transport import FastPath, parameter_overrides, spin_fast
+from friction_plant.transport import FastPath, RCLError, parameter_overrides, spin_fast
 
-# Reliable queues. A reader that lags (monitor, recorder on a loaded machine) loses samples once
-# the writer's keep-last history overflows: 100 lost ~1 % of a 200 s run under load, 1000 still
-# 2.5 % of a 75 s run with two runs at once on a loaded machine; 10000 = 50 s of sim time at
-# 200 Hz, bounded (a few MB).
+# Reliable queues. Real time: keep-last, a reader that lags loses the oldest samples (the recorder
+# counts them, metadata.yaml ``lcsim_recording``); 10000 = 50 s at 200 Hz, bounded (a few MB).
+# Lock-step: keep-all, nothing is ever overwritten. Fast DDS bounds a keep-all writer's history
+# (max_samples 5000, measured); when it is full because a keep-all reader (the recorder) has not
+# taken its samples, publish blocks for max_blocking_time (100 ms) and then fails, the sample not
+# written: _send retries, so a reader that cannot keep up slows the loop (back-pressure).
 STATE_QOS = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE,
                        history=HistoryPolicy.KEEP_LAST)
+LOCKSTEP_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                          history=HistoryPolicy.KEEP_ALL)
 COMMAND_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST)
-CLOCK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                       history=HistoryPolicy.KEEP_LAST)
 WARN_THROTTLE = 2.0  # s between repeated warnings of one kind
 
 
@@ -158,11 +160,13 @@ class PlantNode(Node):
             ("i", "header.stamp.sec"), ("I", "header.stamp.nanosec"), ("d", "wrench.force.x")])
         self._cmd_decode = JointStateDecoder()
         self._warned: dict[str, float] = {}  # last time each throttled notice was logged
-        self._pub_state = self.create_publisher(JointState, "joint_states", STATE_QOS)
-        self._pub_friction = self.create_publisher(WrenchStamped, "friction_force", STATE_QOS)
+        lockstep = cfg.clock_mode == "lockstep"
+        state_qos = LOCKSTEP_QOS if lockstep else STATE_QOS
+        self._pub_state = self.create_publisher(JointState, "joint_states", state_qos)
+        self._pub_friction = self.create_publisher(WrenchStamped, "friction_force", state_qos)
         self._friction_readers = 0
-        self._pub_clock = (self.create_publisher(ClockMsg, "/clock", CLOCK_QOS)
-                           if cfg.clock_mode == "lockstep" else None)
+        self._pub_clock = (self.create_publisher(ClockMsg, "/clock", LOCKSTEP_QOS)
+                           if lockstep else None)
         self._sub_cmd = self.create_subscription(JointState, "joint_commands",
                                                  self._on_command_raw, COMMAND_QOS, raw=True)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -249,15 +253,30 @@ class PlantNode(Node):
         x = st.plant.state
         # The state first: it is the critical path to the controller; the rest overlaps its work.
         c = self._state_cdr.chunks
-        self._pub_state.publish(self._state_cdr.struct.pack(
+        self._send(self._pub_state, self._state_cdr.struct.pack(
             c[0], sec, c[1], nsec, c[2], x.x, c[3], x.v, c[4], st.u_applied, c[5]))
         if self._pub_clock is not None:
             c = self._clock_cdr.chunks
-            self._pub_clock.publish(self._clock_cdr.struct.pack(c[0], sec, c[1], nsec, c[2]))
+            self._send(self._pub_clock, self._clock_cdr.struct.pack(c[0], sec, c[1], nsec, c[2]))
         if self._stepper.cfg.publish_friction and self._friction_listened():
             c = self._friction_cdr.chunks
-            self._pub_friction.publish(self._friction_cdr.struct.pack(
+            self._send(self._pub_friction, self._friction_cdr.struct.pack(
                 c[0], sec, c[1], nsec, c[2], x.friction_force, c[3]))
+
+    def _send(self, pub: Any, data: bytes) -> None:
+        # Back-pressure (see LOCKSTEP_QOS): a full keep-all history fails the publish after
+        # 100 ms; try again until a reader took its samples (or the reader is gone and
+        # unmatched). A failure with the context shut down is the stop request: re-raise.
+        while True:
+            try:
+                pub.publish(data)
+                return
+            except RCLError:
+                if not self.context.ok():
+                    raise
+                self.get_logger().warning(
+                    f"{pub.topic_name}: a reader is behind (keep-all history full), waiting",
+                    throttle_duration_sec=WARN_THROTTLE)
 
     def _friction_listened(self) -> bool:
         # A publish that nobody reads still costs ~10 us of the loop's critical path. Without

@@ -36,6 +36,32 @@ DOMAIN_MIN = 1
 DOMAIN_MAX = 101
 # Queue depth for joint_states readers that must not lose a sample (reliable, keep-last).
 STATE_QOS_DEPTH = 10000
+# Lock-step back-pressure: the plant's keep-all writers hold at most this many samples not yet
+# acknowledged by every reader (Fast DDS resource limit; its default is 5000). The controller's
+# joint_commands writer is keep-last 100: a sample it overwrote before the recorder acknowledged
+# it is lost. With the plant <= 32 unacknowledged samples ahead, the commands the recorder has not
+# acknowledged are at most ~33, so none is overwritten however late the recorder is.
+PLANT_WRITER_BUDGET = 32
+PROFILES_ENV = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+
+
+def plant_profiles_env(folder: str | Path) -> dict[str, str]:
+    """Write the lock-step plant's Fast DDS profile into ``folder``; its environment variables.
+
+    One default writer profile: resource limits :data:`PLANT_WRITER_BUDGET` (rmw_fastrtps
+    overrides only the ROS QoS policies of it, so the limits stay). For the plant process only.
+    """
+    b = PLANT_WRITER_BUDGET
+    xml = ('<?xml version="1.0" encoding="UTF-8" ?><profiles xmlns="http://www.eprosima.com/'
+           'XMLSchemas/fastRTPS_Profiles"><data_writer profile_name="lcsim_plant_writer" '
+           'is_default_profile="true"><topic><resourceLimitsQos>'
+           f"<max_samples>{b}</max_samples><max_instances>1</max_instances>"
+           f"<max_samples_per_instance>{b}</max_samples_per_instance>"
+           f"<allocated_samples>{b}</allocated_samples></resourceLimitsQos></topic>"
+           "</data_writer></profiles>")
+    path = Path(folder) / "fastdds-plant.xml"
+    path.write_text(xml)
+    return {name: str(path) for name in PROFILES_ENV}
 
 
 def lock_dir() -> Path:
@@ -237,8 +263,9 @@ class ProcessGroup:
         self.env.setdefault("PYTHONUNBUFFERED", "1")
         self.processes: list[NodeProcess] = []
 
-    def start(self, name: str, argv: Sequence[str]) -> NodeProcess:
-        """Start ``argv`` as process ``name`` in its own session."""
+    def start(self, name: str, argv: Sequence[str],
+              env: Mapping[str, str] | None = None) -> NodeProcess:
+        """Start ``argv`` as process ``name`` in its own session (``env``: extra variables)."""
         log_path = None
         out: IO[bytes] | int | None = None
         log = None
@@ -247,20 +274,21 @@ class ProcessGroup:
             log = open(log_path, "ab")  # closed in stop()
             out = log
         popen = subprocess.Popen(
-            list(argv), env=self.env, stdin=subprocess.DEVNULL, stdout=out,
+            list(argv), env={**self.env, **(env or {})}, stdin=subprocess.DEVNULL, stdout=out,
             stderr=subprocess.STDOUT if out is not None else None, start_new_session=True)
         proc = NodeProcess(name, list(argv), popen, log_path, log)
         self.processes.append(proc)
         return proc
 
     def start_node(self, name: str, package: str, executable: str,
-                   ros_args: Sequence[str] = ()) -> NodeProcess:
+                   ros_args: Sequence[str] = (),
+                   env: Mapping[str, str] | None = None) -> NodeProcess:
         """Start ``ros2 run package executable --ros-args ...`` resolved via the ament index."""
         exe = resolve_executable(package, executable)
         argv = [str(exe)]
         if ros_args:
             argv += ["--ros-args", *ros_args]
-        return self.start(name, argv)
+        return self.start(name, argv, env)
 
     def start_python(self, name: str, args: Sequence[str]) -> NodeProcess:
         """Start ``python args...`` with our interpreter (helpers such as the ping-pong echo)."""

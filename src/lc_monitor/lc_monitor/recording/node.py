@@ -14,6 +14,9 @@ Parameters (the interface ``lcsim run --record DIR`` uses):
 ``chunk_size`` (int), ``max_chunk_age`` (float s), ``discovery_period`` (float s)
     Writer chunk limits and how often the graph is scanned for new topics (steady clock).
 
+``~/progress`` (std_msgs/Int64, published every ``discovery_period``): the header stamp [ns] up
+to which every recorded topic of :data:`PACED` is written (-1 before the first message).
+
 Subscriptions are raw (the serialized bytes go to the writer untouched), with the QoS adapted to
 the publishers' offers as rosbag2 does. SIGINT/SIGTERM finish the file (summary, index,
 ``metadata.yaml``).
@@ -22,8 +25,12 @@ the publishers' offers as rosbag2 does. SIGINT/SIGTERM finish the file (summary,
 from __future__ import annotations
 
 import importlib
+import os
 import signal
+import struct
 import sys
+import tempfile
+from pathlib import Path
 from typing import Any
 
 import rclpy
@@ -37,6 +44,7 @@ from rclpy.qos import (
     QoSProfile,
     ReliabilityPolicy,
 )
+from std_msgs.msg import Int64
 
 from friction_plant.transport import RCLError, take_raw
 from lc_monitor.recording.writer import (
@@ -46,6 +54,7 @@ from lc_monitor.recording.writer import (
     qos_profile,
 )
 
+_STAMP = struct.Struct("<iI")
 ALWAYS = ("/clock", "/diagnostics", "/parameter_events", "/rosout")
 # Subscribed at start-up, before any publisher is seen, so nothing published after discovery is
 # lost to the scan period. (A node's declarations published before DDS matched it are lost
@@ -60,7 +69,20 @@ EARLY = {
     "/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray",
                      qos_profile(depth=10, reliability="reliable", durability="volatile")),
 }
-SUBSCRIPTION_DEPTH = 1000  # deep queue: a burst is buffered, not dropped
+SUBSCRIPTION_DEPTH = 1000  # the depth stored for the early subscriptions' requests
+# Zero loss: every subscription is reliable (when the offers are) and keep-all, so the DDS reader
+# never overwrites a sample it has not handed to us; when its history is full it stops
+# acknowledging, and a keep-all writer (the lock-step plant) blocks: the loop waits for the
+# recorder. The budgets (Fast DDS resource limits, set by the XML profile written before
+# rclpy.init) keep that bounded and ordered: a topic the lock-step loop paces (PACED, the plant's
+# outputs) holds at most PACED_BUDGET samples here plus the plant's writer history (Fast DDS
+# default 5000), so the loop stops at most ~6000 samples ahead of the recorder; every other topic
+# (joint_commands, whose keep-last writer in the controller cannot wait, /diagnostics, ...) has
+# OTHER_BUDGET > that, so it never fills first. Memory: budget x message size per topic.
+PACED = ("/joint_states", "/friction_force", "/clock")
+PACED_BUDGET = 1000
+OTHER_BUDGET = 10000
+PROFILES_ENV = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 DRAIN_MAX = 256  # messages taken per callback beyond the first (fairness between topics)
 
 
@@ -94,11 +116,45 @@ def request_qos(offers: list[QoSProfile]) -> QoSProfile:
     latched = bool(offers) and all(
         o.durability == DurabilityPolicy.TRANSIENT_LOCAL for o in offers)
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
+        history=HistoryPolicy.KEEP_ALL,
         depth=SUBSCRIPTION_DEPTH,
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
     )
+
+
+def _limits(budget: int) -> str:
+    return (f"<topic><historyQos><kind>KEEP_ALL</kind></historyQos><resourceLimitsQos>"
+            f"<max_samples>{budget}</max_samples><max_instances>1</max_instances>"
+            f"<max_samples_per_instance>{budget}</max_samples_per_instance>"
+            f"<allocated_samples>100</allocated_samples></resourceLimitsQos></topic>")
+
+
+def reader_profiles_xml() -> str:
+    """Fast DDS XML profiles with the recorder's reader budgets (see :data:`PACED`).
+
+    rmw_fastrtps starts a reader's QoS from the profile named after its topic (else the default
+    profile) and overrides only the ROS QoS policies, so the resource limits stay.
+    """
+    ns = "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"
+    body = "".join(f'<data_reader profile_name="{t}">{_limits(PACED_BUDGET)}</data_reader>'
+                   for t in PACED)
+    default = (f'<data_reader profile_name="lcsim_recorder_default" is_default_profile="true">'
+               f"{_limits(OTHER_BUDGET)}</data_reader>")
+    return (f'<?xml version="1.0" encoding="UTF-8" ?><profiles xmlns="{ns}">{default}{body}'
+            "</profiles>")
+
+
+def use_reader_profiles(folder: Path) -> Path:
+    """Write :func:`reader_profiles_xml` into ``folder`` and point Fast DDS at it.
+
+    Must run before ``rclpy.init`` (Fast DDS reads the file once, at its first participant).
+    """
+    path = folder / "fastdds-recorder.xml"
+    path.write_text(reader_profiles_xml())
+    for name in PROFILES_ENV:
+        os.environ[name] = str(path)
+    return path
 
 
 def message_class(type_name: str) -> Any:
@@ -142,6 +198,8 @@ class RecorderNode(Node):
             scenario_yaml=scenario,
         )
         self._subs: dict[str, Any] = {}
+        self._stamps: dict[str, int] = {}
+        self._pub_progress = self.create_publisher(Int64, "~/progress", 10)
         clock = self.get_clock()
         self._now_ns = lambda: clock.now().nanoseconds
         # Under sim time: log times from the /clock receptions, by each message's reception time.
@@ -155,20 +213,22 @@ class RecorderNode(Node):
             clock=Clock(clock_type=ClockType.STEADY_TIME))
         for name, (type_name, offer) in EARLY.items():
             self._subscribe(name, type_name, [offer],
-                            QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SUBSCRIPTION_DEPTH,
+                            QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=SUBSCRIPTION_DEPTH,
                                        reliability=ReliabilityPolicy.RELIABLE,
                                        durability=DurabilityPolicy.VOLATILE))
         self._discover()
         self.get_logger().info(f"recording into {self.recorder.mcap_path}")
 
     def _discover(self) -> None:
+        self._publish_progress()
         for name, types in self.get_topic_names_and_types():
             if name in self._subs or not types:
                 continue
             if self._wanted is not None and name not in self._wanted:
                 continue
+            # Not our own ~/progress (nor our own /rosout ... alone).
             infos = [i for i in self.get_publishers_info_by_topic(name)
-                     if i.node_name != self.get_name() or name not in ALWAYS]
+                     if i.node_name != self.get_name()]
             if not infos:
                 continue  # rosbag2 too waits for a publisher (it needs the offered QoS)
             type_name = types[0]
@@ -192,6 +252,8 @@ class RecorderNode(Node):
             cid, self._now_ns, sim_clock=self._sim_clock, is_clock=is_clock,
             before=None if is_clock else self._drain_clock)
         holder: list[Any] = []
+        if name in PACED:
+            write = self._tracking(name, write)
 
         # One executor wake-up per message costs more than writing it; drain whatever else is
         # already queued on this subscription in the same callback.
@@ -210,6 +272,26 @@ class RecorderNode(Node):
         self._subs[name] = sub
         if is_clock:
             self._clock_sub, self._clock_cb = sub, write
+
+    def _tracking(self, name: str, write: Any) -> Any:
+        """``write`` that also keeps the stamp of the last message of ``name`` (progress)."""
+        stamps = self._stamps
+        stamps[name] = -1
+        unpack = _STAMP.unpack_from
+
+        def tracked(data: bytes, info: Any) -> None:
+            write(data, info)
+            if len(data) >= 12 and data[1] == 1:  # little-endian CDR: stamp first after header
+                sec, nsec = unpack(data, 4)
+                stamps[name] = sec * 1_000_000_000 + nsec
+
+        return tracked
+
+    def _publish_progress(self) -> None:
+        # The stamp up to which every paced topic is written: `lcsim run` waits for the final
+        # one before it stops the nodes (the plant's unacknowledged samples die with it).
+        if self._stamps:
+            self._pub_progress.publish(Int64(data=min(self._stamps.values())))
 
     def _drain_clock(self) -> None:
         """Write every /clock message already received, so sim-time lookups are complete."""
@@ -232,6 +314,8 @@ class RecorderNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Console entry point ``recorder``."""
+    profiles = tempfile.TemporaryDirectory(prefix="lcsim-recorder-")
+    use_reader_profiles(Path(profiles.name))
     rclpy.init(args=args)
     node: RecorderNode | None = None
     try:
@@ -256,6 +340,7 @@ def main(args: list[str] | None = None) -> None:
             node.finish()
             node.destroy_node()
         rclpy.try_shutdown()
+        profiles.cleanup()
 
 
 if __name__ == "__main__":

@@ -42,6 +42,7 @@ from lc_monitor.recording.format import SCENARIO_KEY, SCENARIO_METADATA
 __all__ = [
     "DEFAULT_CHUNK_SIZE",
     "DEFAULT_QOS",
+    "DROPS_KEY",
     "BagRecorder",
     "ReceptionSimClock",
     "TopicInfo",
@@ -55,6 +56,7 @@ __all__ = [
 # rosbag2_storage_mcap's default (mcap C++ writer): 768 KiB chunks, zstd.
 DEFAULT_CHUNK_SIZE = 768 * 1024
 ROS_DISTRO = "jazzy"
+DROPS_KEY = "lcsim_recording"  # metadata.yaml: our drop accounting beside rosbag2's key
 LIBRARY = "lcsim recorder 0.1.0 (mcap python)"
 # rmw's RMW_DURATION_INFINITE as rosbag2 writes it ({sec, nsec}).
 INFINITE_NS = 9_223_372_036_854_775_807
@@ -361,6 +363,10 @@ class BagRecorder:
             use_chunking=True,
             use_statistics=True,
             use_summary_offsets=True,
+            enable_crcs=True,
+            # The data-section CRC (DataEnd) covers what the chunk CRCs do not: chunk headers
+            # and message indexes (zlib.crc32 over the bytes written, ~1 GB/s).
+            enable_data_crcs=True,
         )
         self._writer.start(profile="ros2", library=LIBRARY)
         if scenario_yaml is not None:
@@ -369,6 +375,11 @@ class BagRecorder:
         self._by_channel: list[TopicInfo | None] = [None]  # channel ids start at 1
         self._schemas: dict[str, int] = {}
         self._counts: list[int] = [0]
+        # Drop accounting: per channel the last publication sequence number seen (0 = none yet)
+        # and the messages missing between consecutive ones; None once it went backwards
+        # (several publishers interleave their numbers: not countable).
+        self._last_seq: list[int] = [0]
+        self._dropped: list[int | None] = [0]
         self._start = -1
         self._end = -1
         self._max_age_s = float(max_chunk_age)
@@ -450,6 +461,8 @@ class BagRecorder:
         while len(self._by_channel) <= channel_id:
             self._by_channel.append(None)
             self._counts.append(0)
+            self._last_seq.append(0)
+            self._dropped.append(0)
         self._by_channel[channel_id] = info
         return channel_id
 
@@ -475,7 +488,9 @@ class BagRecorder:
         publish_time_ns
             Send time in integer nanoseconds (default: ``log_time_ns``).
         sequence
-            Publisher sequence number (stored modulo 2**32).
+            Publisher sequence number (stored modulo 2**32; > 0 also counts drops: a jump
+            from ``n`` to ``n + 1 + d`` is ``d`` messages the publisher sent and we never got,
+            see :meth:`drops`).
 
         Raises
         ------
@@ -490,6 +505,15 @@ class BagRecorder:
             raise ValueError(f"unknown channel_id={channel_id}")
         pub = log_time_ns if publish_time_ns is None else publish_time_ns
         self._writer.add_message(channel_id, log_time_ns, data, pub, sequence & 0xFFFFFFFF)
+        if sequence > 0:
+            last = self._last_seq[channel_id]
+            if sequence > last + 1 and last > 0:
+                dropped = self._dropped[channel_id]
+                if dropped is not None:
+                    self._dropped[channel_id] = dropped + sequence - last - 1
+            elif sequence <= last:
+                self._dropped[channel_id] = None
+            self._last_seq[channel_id] = sequence
         self._counts[channel_id] += 1
         self.message_count += 1
         if self._start < 0 or log_time_ns < self._start:
@@ -616,6 +640,21 @@ class BagRecorder:
             "ros_distro": ROS_DISTRO,
         }
 
+    def drops(self) -> dict[str, Any]:
+        """The drop accounting written to ``metadata.yaml`` as top-level key ``lcsim_recording``.
+
+        ``dropped_messages`` maps each topic to the number of messages missing between the
+        publication sequence numbers received (rmw's ``publication_sequence_number``, counted
+        from the first message received), or None where the numbers went backwards (several
+        publishers on the topic: not countable); ``dropped_total`` sums the countable ones.
+        """
+        per = {info.name: self._dropped[info.channel_id] for info in self._topics.values()}
+        return {
+            "version": 1,
+            "dropped_total": sum(v for v in per.values() if v is not None),
+            "dropped_messages": per,
+        }
+
     def close(self) -> dict[str, Any]:
         """Finish the file (last chunk, ``rosbag2`` metadata record, summary, footer) and write
         ``metadata.yaml``. Closing twice is harmless.
@@ -629,7 +668,7 @@ class BagRecorder:
         if self._closed:
             return meta
         self._closed = True
-        text = dump_metadata_yaml(meta)
+        text = dump_metadata_yaml(meta, self.drops())
         try:
             # rosbag2 embeds the BagMetadata mapping itself (no top-level key) in the file.
             inner = yaml.safe_dump(meta, sort_keys=False, default_flow_style=False)
@@ -717,7 +756,13 @@ def _dump_qos(profiles: Iterable[Mapping[str, Any]]) -> str:
     return yaml.safe_dump(items, sort_keys=False, default_flow_style=False)
 
 
-def dump_metadata_yaml(info: Mapping[str, Any]) -> str:
-    """``metadata.yaml`` text for a ``rosbag2_bagfile_information`` mapping (key order kept)."""
-    return yaml.safe_dump({"rosbag2_bagfile_information": dict(info)}, sort_keys=False,
-                          default_flow_style=False)
+def dump_metadata_yaml(info: Mapping[str, Any], drops: Mapping[str, Any] | None = None) -> str:
+    """``metadata.yaml`` text for a ``rosbag2_bagfile_information`` mapping (key order kept).
+
+    ``drops`` (:meth:`BagRecorder.drops`) goes beside it as top-level key ``lcsim_recording``
+    (rosbag2 reads only its own key).
+    """
+    doc: dict[str, Any] = {"rosbag2_bagfile_information": dict(info)}
+    if drops is not None:
+        doc[DROPS_KEY] = dict(drops)
+    return yaml.safe_dump(doc, sort_keys=False, default_flow_style=False)

@@ -118,7 +118,12 @@ def _pingpong(domain_id: int, log_dir: Path, fast: bool) -> float:
 
 
 def _lockstep(domain_id: int, log_dir: Path) -> dict[str, float]:
-    from lc_monitor.app.launcher import ProcessGroup, node_sections, params_file
+    from lc_monitor.app.launcher import (
+        ProcessGroup,
+        node_sections,
+        params_file,
+        plant_profiles_env,
+    )
     from lc_monitor.scenario import load_scenario
 
     sc = load_scenario("paper")
@@ -129,7 +134,8 @@ def _lockstep(domain_id: int, log_dir: Path) -> dict[str, float]:
     with ProcessGroup(domain_id, log_dir=log_dir) as group:
         mon = group.start_node("monitor", "lc_monitor", "monitor", ros)
         pid = group.start_node("pid", "pid_controller", "pid", ros)
-        plant = group.start_node("plant", "friction_plant", "plant", ros)
+        plant = group.start_node("plant", "friction_plant", "plant", ros,
+                                 env=plant_profiles_env(log_dir))  # as `lcsim run` starts it
         procs = {"monitor": mon, "pid": pid, "plant": plant}
         assert plant.log_path is not None
         deadline = time.monotonic() + 120.0

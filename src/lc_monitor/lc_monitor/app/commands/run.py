@@ -73,6 +73,7 @@ class _Watcher:
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
         from rclpy.signals import SignalHandlerOptions
+        from std_msgs.msg import Int64
 
         self._rclpy = rclpy
         self.context = Context()
@@ -89,6 +90,11 @@ class _Watcher:
         self.first_samples = 0
         self.last_wall = 0.0
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 100)
+        self.recorded_ns = -1  # the recorder's ~/progress
+        self.node.create_subscription(Int64, "/recorder/progress", self._on_progress, 10)
+
+    def _on_progress(self, msg: Any) -> None:
+        self.recorded_ns = int(msg.data)
 
     def _on_diag(self, msg: Any) -> None:
         for st in msg.status:
@@ -146,6 +152,7 @@ def run(args: argparse.Namespace) -> int:
         has_executable,
         node_sections,
         params_file,
+        plant_profiles_env,
     )
     from lc_monitor.scenario import load_scenario
     from lc_monitor.simulate import n_samples
@@ -193,7 +200,8 @@ def run(args: argparse.Namespace) -> int:
             group.start_node("recorder", "lc_monitor", "recorder", ros)
         group.start_node("monitor", "lc_monitor", "monitor", ros)
         group.start_node("pid", "pid_controller", "pid", ros)
-        group.start_node("plant", "friction_plant", "plant", ros)
+        group.start_node("plant", "friction_plant", "plant", ros,
+                         env=None if args.realtime else plant_profiles_env(run_dir))
         budget = START_TIMEOUT + (duration * 1.5 if args.realtime else duration * 2.0)
         deadline = time.monotonic() + budget
         last_progress = 0.0
@@ -222,6 +230,14 @@ def run(args: argparse.Namespace) -> int:
                 sys.stderr.write(f"\r  lcsim run: t = {t:8.2f} / {duration:.2f} s  {cyc:<9}"
                                  f" {rtxt:<16}")
                 sys.stderr.flush()
+        if record and not args.realtime:
+            # Lock-step: the recorder may be behind (back-pressure bounds it); the plant's
+            # samples it has not acknowledged die with the plant, so wait for the final one.
+            while watcher.recorded_ns < final_ns:
+                if time.monotonic() > deadline:
+                    raise CliError(f"the recorder did not catch up within {budget:.0f} s wall "
+                                   f"(at {watcher.recorded_ns * 1e-9:.2f} s); logs in {run_dir}")
+                watcher.spin(0.1)
         wait_end = time.monotonic() + args.prediction_wait
         while watcher.values.get("predicted_state") == "pending" and time.monotonic() < wait_end:
             watcher.spin(0.1)
