@@ -50,8 +50,13 @@ def write_report(result: AnalysisResult, directory: str | Path) -> Path:
         plt.close(fig)
         figs.append((name, caption))
 
+    cut = result.gap_after  # never draw a line across a gap in the samples: NaN breaks it
+
+    def broken(a: Any) -> Any:
+        return np.insert(np.asarray(a, dtype=np.float64), cut + 1, np.nan) if len(cut) else a
+
     fig, ax = plt.subplots(figsize=(9, 3.5))
-    ax.plot(t, x, lw=0.8)
+    ax.plot(broken(t), broken(x), lw=0.8)
     ax.set_xlabel("t [s]")
     ax.set_ylabel(f"{result.joint} position")
     ax.grid(True, alpha=0.3)
@@ -60,7 +65,7 @@ def write_report(result: AnalysisResult, directory: str | Path) -> Path:
     v = result.v if result.v is not None else np.gradient(x, t) if len(t) > 2 else None
     if v is not None:
         fig, ax = plt.subplots(figsize=(5, 4.5))
-        ax.plot(x, v, lw=0.5)
+        ax.plot(broken(x), broken(v), lw=0.5)
         ax.set_xlabel("x")
         ax.set_ylabel("v" if result.v is not None else "dx/dt (numerical)")
         ax.grid(True, alpha=0.3)
@@ -68,7 +73,7 @@ def write_report(result: AnalysisResult, directory: str | Path) -> Path:
 
     if result.friction is not None:
         fig, ax = plt.subplots(figsize=(5, 4.5))
-        ax.plot(x, result.friction, lw=0.5)
+        ax.plot(broken(x), broken(result.friction), lw=0.5)
         ax.set_xlabel("x")
         ax.set_ylabel("friction force [N]")
         ax.grid(True, alpha=0.3)
@@ -114,7 +119,10 @@ figure{{display:inline-block;margin:8px}}img{{max-width:100%}}</style></head><bo
 <p>Topic {html.escape(result.topic)}, joint {html.escape(result.joint)}, {result.samples}
 samples; scenario: {html.escape(str(result.scenario_name))} ({result.scenario_source}),
 {result.parameter_changes} parameter changes; core: {html.escape(result.core)}.
-{"<b>Recovered from a truncated file.</b>" if result.truncated else ""}</p>
+{"<b>Recovered from a truncated file.</b>" if result.truncated else ""}
+{f"<b>{result.gaps} gaps in the sample stamps (longest {result.longest_gap_s:.6g} s).</b>"
+ if result.gaps else ""}
+{f"<b>The recorder dropped {result.dropped} messages.</b>" if result.dropped else ""}</p>
 <p><b>{html.escape(verdict[result.equal])}</b></p>
 <table><tr><th>value</th><th>offline</th><th>online (last)</th></tr>{rows}</table>
 {imgs}

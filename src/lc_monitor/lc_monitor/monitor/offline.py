@@ -49,6 +49,8 @@ DIAGNOSTICS = "/diagnostics"
 PARAMETER_EVENTS = "/parameter_events"
 # Relative tolerance for comparing numbers the monitor published as text.
 TEXT_RTOL = 1e-9
+# A gap in the samples: consecutive stamps further apart than this many median intervals.
+GAP_FACTOR = 1.5
 
 
 @dataclass(frozen=True)
@@ -95,6 +97,11 @@ class AnalysisResult:
     truncated: bool
     core: str  # which core produced `offline`
     pending_predictions: int = 0  # compared statuses whose online prediction was pending
+    gaps: int = 0  # holes in the sample stamps (an interval > GAP_FACTOR x the median one)
+    longest_gap_s: float = 0.0  # the longest such interval [s] (0 without gaps)
+    recording: dict[str, Any] | None = None  # the recorder's drop accounting, when it wrote one
+    gap_after: NDArray[np.int64] = field(repr=False,
+                                         default_factory=lambda: np.empty(0, dtype=np.int64))
     stale_predictions: int = 0  # ... or still that of the parameters before a change
     t: NDArray[np.float64] = field(repr=False, default_factory=lambda: np.empty(0))
     x: NDArray[np.float64] = field(repr=False, default_factory=lambda: np.empty(0))
@@ -111,6 +118,16 @@ class AnalysisResult:
             return None
         return not self.mismatches
 
+    @property
+    def dropped(self) -> int:
+        """Messages the recorder counted as dropped (all topics; 0 without its accounting)."""
+        return int(self.recording.get("dropped_total", 0)) if self.recording else 0
+
+    @property
+    def complete(self) -> bool:
+        """No gap in the sample stamps and no message dropped by the recorder."""
+        return self.gaps == 0 and self.dropped == 0
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (no sample arrays)."""
         return {
@@ -126,6 +143,8 @@ class AnalysisResult:
             "unmatched_online_statuses": self.unmatched,
             "online_predictions_pending": self.pending_predictions,
             "online_predictions_stale": self.stale_predictions,
+            "gaps": self.gaps, "longest_gap_s": self.longest_gap_s,
+            "recording_drops": self.recording, "complete": self.complete,
             "truncated": self.truncated,
         }
 
@@ -256,16 +275,23 @@ class _Comparer:
     are counted as ``pending`` / ``stale``. Everything else must be equal.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, predict: bool = True) -> None:
+        self.predict = predict  # False: measurements only (predictions are not compared)
         self.compared = 0
         self.pending = 0
         self.stale = 0
-        self.stamp_mismatches = 0
         self.mismatches: list[str] = []
         self._history: list[dict[str, str]] = []  # offline predicted key/values, per change
 
     def check(self, online: OnlineStatus, offline: dict[str, str]) -> None:
         self.compared += 1
+        if not self.predict:
+            for key, val in online.values.items():
+                if (not key.startswith("predicted_") and key in offline
+                        and not _same(val, offline[key])):
+                    self.mismatches.append(
+                        f"samples={online.samples}: {key} online={val} offline={offline[key]}")
+            return
         pred = {k: v for k, v in offline.items() if k.startswith("predicted_")}
         if not self._history or self._history[-1] != pred:
             self._history.append(pred)
@@ -452,7 +478,7 @@ def analyze_bag(
     index: int | None = None
     names_seen: tuple[str, ...] | None = None
     changes = 0
-    cmp = _Comparer()
+    cmp = _Comparer(predict)
     for st in wanted.get(0, []):  # published before the first sample
         cmp.check(st, _status_values(core.status()))
     decoders: dict[str, Any] = {}
@@ -487,16 +513,16 @@ def analyze_bag(
         stamp = sec * 1_000_000_000 + nsec
         if names != names_seen:
             names_seen = names
+            if not names:
+                index = None  # a JointState of no joint carries nothing to measure
+                continue
             if joint is None:
-                if not names:
-                    continue
                 joint = names[0]
             if joint not in names:
                 raise BagError(f"joint {joint!r} is not in {name} of {bag.path} "
-                               f"(joints: {', '.join(names) or 'none'})")
+                               f"(joints: {', '.join(names)})")
             index = names.index(joint)
-        assert index is not None
-        if index >= len(position):
+        if index is None or index >= len(position):
             continue  # a JointState without positions carries nothing to measure
         # Header stamp, as the node takes it (a robot that leaves it 0: the receive time).
         if stamp == 0:
@@ -523,15 +549,18 @@ def analyze_bag(
             offline_values = _status_values(core.status())
             for st in match:
                 if st.last_stamp_ns is not None and st.last_stamp_ns != stamp:
-                    cmp.stamp_mismatches += 1
+                    cmp.compared += 1  # compared, and different: at another sample online
                     cmp.mismatches.append(f"samples={st.samples}: last_stamp_ns online="
                                           f"{st.last_stamp_ns} offline={stamp}")
                     continue
                 cmp.check(st, offline_values)
     if not ts:
-        if joint is not None and names_seen is None:
+        if names_seen is None:
             raise BagError(f"topic {name} in {bag.path} has no messages")
+        if joint is None:
+            raise BagError(f"topic {name} in {bag.path} has no joint in any message")
         raise BagError(f"no samples of joint {joint!r} on {name} in {bag.path}")
+    gap_after = _gaps(ts)
     compared, mismatches = cmp.compared, cmp.mismatches
     status = core.status()
     t = ((np.asarray(ts, dtype=np.int64) - ts[0]) * 1e-9).astype(np.float64)
@@ -550,13 +579,27 @@ def analyze_bag(
         online=(dict(online[-1].values) | {"level": online[-1].level,
                                            "message": online[-1].message}) if online else None,
         online_statuses=len(online), compared=compared, mismatches=mismatches,
-        unmatched=len(online) - cmp.compared - cmp.stamp_mismatches,
+        unmatched=len(online) - cmp.compared,
         pending_predictions=cmp.pending, stale_predictions=cmp.stale,
-        truncated=bag.truncated, core=core_name,
+        truncated=bag.truncated, core=core_name, gaps=len(gap_after),
+        longest_gap_s=(max(ts[i + 1] - ts[i] for i in gap_after) * 1e-9 if len(gap_after)
+                       else 0.0),
+        recording=bag.recording, gap_after=gap_after,
         t=t, x=np.asarray(xs), v=np.asarray(vs) if have_v and vs else None,
         effort=np.asarray(es) if have_e and es else None, friction=friction,
         scenario=scenario, status_object=status,
     )
+
+
+def _gaps(ts: list[int]) -> NDArray[np.int64]:
+    """Indices ``i`` where ``ts[i + 1] - ts[i]`` exceeds :data:`GAP_FACTOR` median intervals."""
+    if len(ts) < 3:
+        return np.empty(0, dtype=np.int64)
+    d = np.diff(np.asarray(ts, dtype=np.int64))
+    med = float(np.median(d))
+    if med <= 0:
+        return np.empty(0, dtype=np.int64)
+    return np.flatnonzero(d > GAP_FACTOR * med).astype(np.int64)
 
 
 def _fmt(v: Any) -> str:

@@ -6,9 +6,12 @@ The scenario a run was started with is stored as the MCAP metadata record ``lcsi
 
 from __future__ import annotations
 
-__all__ = ["MCAP_MAGIC", "SCENARIO_KEY", "SCENARIO_METADATA"]
+__all__ = ["DROPS_KEY", "MCAP_MAGIC", "SCENARIO_KEY", "SCENARIO_METADATA"]
 
 SCENARIO_METADATA = "lcsim_scenario"
 SCENARIO_KEY = "scenario_yaml"
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 """The 8 bytes that open and close every MCAP file."""
+# metadata.yaml: our recorder's drop accounting, a top-level key beside rosbag2's
+# ``rosbag2_bagfile_information`` (BagRecorder.drops()).
+DROPS_KEY = "lcsim_recording"

@@ -26,11 +26,11 @@ from typing import IO, Any
 import yaml
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Footer, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Chunk, Footer, Message, MessageIndex, Metadata, Schema
+from mcap.stream_reader import StreamReader, get_chunk_data_stream
 
+from lc_monitor.recording.format import DROPS_KEY, SCENARIO_KEY, SCENARIO_METADATA
 from lc_monitor.recording.format import MCAP_MAGIC as MAGIC
-from lc_monitor.recording.format import SCENARIO_KEY, SCENARIO_METADATA
 
 __all__ = ["Bag", "BagError", "BagMessage", "BagTopic", "open_bag"]
 
@@ -104,10 +104,15 @@ class Bag:
         :class:`BagTopic` by name.
     truncated
         True when at least one file was incomplete and read in recovery mode.
+    recording
+        Our recorder's drop accounting (``metadata.yaml`` key ``lcsim_recording``:
+        ``dropped_total``, ``dropped_messages`` per topic, None where not countable), or None.
     """
 
-    def __init__(self, path: Path, files: list[_File], metadata: dict[str, Any] | None) -> None:
+    def __init__(self, path: Path, files: list[_File], metadata: dict[str, Any] | None,
+                 recording: dict[str, Any] | None = None) -> None:
         self.path = path
+        self.recording = recording
         self._files = files
         self.files = [f.path for f in files]
         self.metadata = metadata
@@ -308,7 +313,7 @@ def _recover_messages(stream: IO[bytes], limit: int) -> Iterator[Message]:
         return  # the scan already proved everything up to `limit` reads
 
 
-def _scan(path: Path, recover: bool) -> _File:
+def _scan(path: Path, recover: bool, verify: bool = True) -> _File:
     """Check one MCAP file and collect its schemas, channels, counts and metadata."""
     size = path.stat().st_size
     if size == 0:
@@ -330,6 +335,13 @@ def _scan(path: Path, recover: bool) -> _File:
             except _READ_ERRORS as err:
                 raise BagError(f"corrupted MCAP file {path}: summary unreadable "
                                f"({_one_line(err)})") from None
+        if has_footer and verify:
+            try:
+                _verify(stream, path, summary, size)
+            except BagError:
+                raise
+            except _READ_ERRORS as err:
+                raise BagError(f"corrupted MCAP file {path}: {_one_line(err)}") from None
         if summary is not None and summary.statistics is not None:
             idx = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
             f.chunks_in_time_order = all(b.message_start_time >= a.message_end_time
@@ -355,6 +367,66 @@ def _scan(path: Path, recover: bool) -> _File:
         if not f.channels:
             raise BagError(f"truncated MCAP file {path}: no complete chunk to recover")
         return f
+
+
+def _verify(stream: IO[bytes], path: Path, summary: Any, size: int) -> None:
+    """Check everything in a complete file that its checksums or its redundancy protect.
+
+    - every chunk: decompresses to ``uncompressed_size`` bytes with ``uncompressed_crc``;
+    - the data section against ``DataEnd.data_section_crc`` (when the writer computed it: it
+      covers the chunk headers and message indexes, which no chunk CRC does);
+    - the summary section and footer against ``Footer.summary_crc`` (the mcap library never
+      checks it);
+    - each chunk index of the summary against the chunk it points to (offset, length, times,
+      sizes, compression) and its message index offsets against the message index records.
+    """
+    stream.seek(0)
+    reader = StreamReader(stream, skip_magic=False, validate_crcs=True,  # type: ignore[arg-type]
+                          emit_chunks=True)
+    chunks: dict[int, tuple[int, Chunk]] = {}
+    indexes: set[int] = set()
+    footer: Footer | None = None
+    start = len(MAGIC)
+    for rec in reader.records:
+        end = stream.tell()
+        if isinstance(rec, Chunk):
+            _, n = get_chunk_data_stream(rec, validate_crc=True)
+            if n != rec.uncompressed_size:
+                raise BagError(f"corrupted MCAP file {path}: chunk at byte {start} holds {n} "
+                               f"bytes, its header says {rec.uncompressed_size}")
+            chunks[start] = (end - start, rec)
+        elif isinstance(rec, MessageIndex):
+            indexes.add(start)
+        elif isinstance(rec, Footer):
+            footer = rec
+        start = end
+    if footer is None:
+        raise BagError(f"corrupted MCAP file {path}: no footer record")
+    if footer.summary_crc != 0 and footer.summary_start != 0:
+        stream.seek(footer.summary_start)
+        # From the summary start through the footer's summary_offset_start field.
+        crc = zlib.crc32(stream.read(size - len(MAGIC) - 4 - footer.summary_start))
+        if crc != footer.summary_crc:
+            raise BagError(f"corrupted MCAP file {path}: summary CRC mismatch")
+    if summary is None:
+        return
+    if len(summary.chunk_indexes) != len(chunks):
+        raise BagError(f"corrupted MCAP file {path}: {len(chunks)} chunks, the summary indexes "
+                       f"{len(summary.chunk_indexes)}")
+    for ci in summary.chunk_indexes:
+        found = chunks.get(ci.chunk_start_offset)
+        if found is None:
+            raise BagError(f"corrupted MCAP file {path}: no chunk at byte "
+                           f"{ci.chunk_start_offset} (chunk index)")
+        length, ch = found
+        same = (ci.chunk_length == length and ci.message_start_time == ch.message_start_time
+                and ci.message_end_time == ch.message_end_time
+                and ci.compression == ch.compression and ci.compressed_size == len(ch.data)
+                and ci.uncompressed_size == ch.uncompressed_size
+                and all(o in indexes for o in ci.message_index_offsets.values()))
+        if not same:
+            raise BagError(f"corrupted MCAP file {path}: chunk at byte {ci.chunk_start_offset} "
+                           "disagrees with its chunk index")
 
 
 def _linear_scan(stream: IO[bytes], f: _File, path: Path, *, strict: bool) -> None:
@@ -391,24 +463,55 @@ def _linear_scan(stream: IO[bytes], f: _File, path: Path, *, strict: bool) -> No
             f.end_ns = m.log_time if f.end_ns is None else max(f.end_ns, m.log_time)
 
 
-def _read_metadata_yaml(path: Path) -> dict[str, Any]:
+def _read_metadata_yaml(path: Path) -> tuple[dict[str, Any], dict[str, Any] | None]:
     try:
         doc = yaml.safe_load(path.read_text())
-    except (yaml.YAMLError, UnicodeDecodeError) as err:
+    except (yaml.YAMLError, UnicodeDecodeError, ValueError, RecursionError) as err:
         raise BagError(f"unreadable {path}: {_one_line(err)}") from None
     info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
     if not isinstance(info, dict):
         raise BagError(f"{path} has no rosbag2_bagfile_information")
+    assert isinstance(doc, dict)
+    recording = doc.get(DROPS_KEY)
+    if recording is not None:
+        per = recording.get("dropped_messages") if isinstance(recording, dict) else None
+        total = recording.get("dropped_total") if isinstance(recording, dict) else None
+        if (not isinstance(per, dict) or not _count(total) or not all(
+                isinstance(k, str) and (v is None or _count(v)) for k, v in per.items())):
+            raise BagError(f"{path}: {DROPS_KEY} is not a drop accounting (dropped_total, "
+                           "dropped_messages)")
     storage = info.get("storage_identifier")
     if storage != "mcap":
         raise BagError(f"bag {path.parent} uses storage {storage!r}; only mcap is supported")
     files = info.get("relative_file_paths")
-    if not isinstance(files, list) or not files:
+    if not isinstance(files, list) or not files or not all(isinstance(x, str) for x in files):
         raise BagError(f"{path} lists no relative_file_paths")
-    return info
+    return info, recording
 
 
-def open_bag(path: str | os.PathLike[str], *, recover: bool = False) -> Bag:
+def _count(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+
+
+def _check_counts(bag: Bag, path: Path) -> None:
+    """``metadata.yaml``'s message counts must be the file's (a damaged one is refused)."""
+    assert bag.metadata is not None
+    entries = bag.metadata.get("topics_with_message_count")
+    if not isinstance(entries, list):
+        raise BagError(f"{path}: topics_with_message_count is not a list")
+    for e in entries:
+        meta = e.get("topic_metadata") if isinstance(e, dict) else None
+        name = meta.get("name") if isinstance(meta, dict) else None
+        count = e.get("message_count") if isinstance(e, dict) else None
+        if not isinstance(name, str) or not _count(count):
+            raise BagError(f"{path}: a topics_with_message_count entry has no name/count")
+        have = bag.topics[name].message_count if name in bag.topics else 0
+        if have != count:
+            raise BagError(f"{path} says {count} messages on {name}, the file holds {have}")
+
+
+def open_bag(path: str | os.PathLike[str], *, recover: bool = False,
+             verify: bool = True) -> Bag:
     """Open a rosbag2 MCAP bag folder (with ``metadata.yaml``) or a single ``.mcap`` file.
 
     Parameters
@@ -418,6 +521,9 @@ def open_bag(path: str | os.PathLike[str], *, recover: bool = False) -> Bag:
         recording that did not finish) is read as that file.
     recover
         Read a truncated file (no footer) up to its last complete record instead of refusing it.
+    verify
+        Check every checksum and index of a complete file first (:func:`_verify`: one linear
+        read); ``metadata.yaml``'s counts are always checked against the file's.
 
     Returns
     -------
@@ -437,11 +543,11 @@ def open_bag(path: str | os.PathLike[str], *, recover: bool = False) -> Bag:
     p = Path(path)
     if not p.exists():
         raise BagError(f"bag {p} does not exist")
-    metadata = None
+    metadata = recording = None
     if p.is_dir():
         meta_path = p / "metadata.yaml"
         if meta_path.is_file():
-            metadata = _read_metadata_yaml(meta_path)
+            metadata, recording = _read_metadata_yaml(meta_path)
             files = [p / str(rel) for rel in metadata["relative_file_paths"]]
             for fp in files:
                 if not fp.is_file():
@@ -452,4 +558,7 @@ def open_bag(path: str | os.PathLike[str], *, recover: bool = False) -> Bag:
                 raise BagError(f"{p} is not a bag: no metadata.yaml and {len(files)} .mcap files")
     else:
         files = [p]
-    return Bag(p, [_scan(fp, recover) for fp in files], metadata)
+    bag = Bag(p, [_scan(fp, recover, verify) for fp in files], metadata, recording)
+    if metadata is not None and not bag.truncated:
+        _check_counts(bag, p / "metadata.yaml")
+    return bag

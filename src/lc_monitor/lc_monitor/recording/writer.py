@@ -37,7 +37,7 @@ from typing import Any
 import yaml
 from mcap.writer import CompressionType, IndexType, Writer
 
-from lc_monitor.recording.format import SCENARIO_KEY, SCENARIO_METADATA
+from lc_monitor.recording.format import DROPS_KEY, SCENARIO_KEY, SCENARIO_METADATA
 
 __all__ = [
     "DEFAULT_CHUNK_SIZE",
@@ -56,7 +56,6 @@ __all__ = [
 # rosbag2_storage_mcap's default (mcap C++ writer): 768 KiB chunks, zstd.
 DEFAULT_CHUNK_SIZE = 768 * 1024
 ROS_DISTRO = "jazzy"
-DROPS_KEY = "lcsim_recording"  # metadata.yaml: our drop accounting beside rosbag2's key
 LIBRARY = "lcsim recorder 0.1.0 (mcap python)"
 # rmw's RMW_DURATION_INFINITE as rosbag2 writes it ({sec, nsec}).
 INFINITE_NS = 9_223_372_036_854_775_807

@@ -10,10 +10,21 @@ from lc_monitor.app.commands._common import fmt, print_json
 NAME = "analyze"
 HELP = ("analyse a recorded rosbag2 MCAP bag offline (same measurement and prediction as the "
         "online monitor; compared with what it published)")
+EPILOG = """exit status:
+  0  analysed; offline == online where the bag holds the monitor's statuses (or none to
+     compare: a foreign bag), no gap in the sample stamps, no message dropped by the recorder
+  1  analysed, but offline differs from online, or samples are missing: gaps in the sample
+     stamps (an interval > 1.5 x the median) or drops the recorder counted (metadata.yaml
+     lcsim_recording, real-time runs)
+  2  bad input: missing/unreadable/damaged bag (any checksum or index that does not match,
+     truncated without --recover), bad metadata.yaml, no usable JointState topic or joint,
+     bad options (e.g. --report pointing at a file)"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``lcsim analyze``."""
+    parser.epilog = EPILOG
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.add_argument("bag", metavar="BAG", help="bag folder (with metadata.yaml) or .mcap file")
     parser.add_argument("--topic", default=None, metavar="T",
                         help="sensor_msgs/msg/JointState topic (default: the only one, or "
@@ -37,8 +48,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``lcsim analyze``; exit 1 when offline and online values differ."""
+    """Run ``lcsim analyze``; the exit status is :data:`EPILOG`'s."""
+    from pathlib import Path
+
+    from lc_monitor.app.errors import CliError
     from lc_monitor.monitor.offline import analyze_bag, iter_offline_statuses
+
+    if args.report is not None and Path(args.report).exists() and not Path(args.report).is_dir():
+        raise CliError(f"--report {args.report} exists and is not a folder")
 
     scenario = None
     if args.scenario is not None:
@@ -53,7 +70,11 @@ def run(args: argparse.Namespace) -> int:
     if args.report:
         from lc_monitor.app.bag_report import write_report
 
-        report = write_report(result, args.report)
+        try:
+            report = write_report(result, args.report)
+        except OSError as err:
+            raise CliError(f"cannot write the report into {args.report}: "
+                           f"{err.strerror or err}") from None
     if args.json:
         d = result.to_dict()
         d["report"] = None if report is None else str(report)
@@ -81,9 +102,16 @@ def run(args: argparse.Namespace) -> int:
               "statuses compared:\n")
             for line in result.mismatches[:20]:
                 w(f"  {line}\n")
+        if result.gaps:
+            w(f"samples: {result.gaps} gaps in the stamps, the longest "
+              f"{fmt(result.longest_gap_s, 's')}\n")
+        if result.recording is not None:
+            per = result.recording.get("dropped_messages", {})
+            lost = ", ".join(f"{k} {v}" for k, v in per.items() if v)
+            w(f"recorder: {result.dropped} messages dropped{f' ({lost})' if lost else ''}\n")
         if result.unmatched:
             w(f"online monitor: {result.unmatched} statuses not compared (more samples than "
               "the bag holds, or no samples key)\n")
         if report is not None:
             w(f"report: {report}\n")
-    return 1 if result.equal is False else 0
+    return 1 if result.equal is False or not result.complete else 0
