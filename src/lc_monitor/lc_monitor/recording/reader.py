@@ -26,7 +26,7 @@ from typing import IO, Any
 import yaml
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Chunk, Footer, Message, MessageIndex, Metadata, Schema
+from mcap.records import Channel, Chunk, DataEnd, Footer, Message, MessageIndex, Metadata, Schema
 from mcap.stream_reader import StreamReader, get_chunk_data_stream
 
 from lc_monitor.recording.format import DROPS_KEY, SCENARIO_KEY, SCENARIO_METADATA
@@ -386,6 +386,7 @@ def _verify(stream: IO[bytes], path: Path, summary: Any, size: int) -> None:
     chunks: dict[int, tuple[int, Chunk]] = {}
     indexes: set[int] = set()
     footer: Footer | None = None
+    data_end = -1  # where the record after DataEnd starts (the summary section, if any)
     start = len(MAGIC)
     for rec in reader.records:
         end = stream.tell()
@@ -397,11 +398,17 @@ def _verify(stream: IO[bytes], path: Path, summary: Any, size: int) -> None:
             chunks[start] = (end - start, rec)
         elif isinstance(rec, MessageIndex):
             indexes.add(start)
+        elif isinstance(rec, DataEnd):
+            data_end = end
         elif isinstance(rec, Footer):
             footer = rec
         start = end
     if footer is None:
         raise BagError(f"corrupted MCAP file {path}: no footer record")
+    # Its opcode and length are the only bytes no CRC covers: a damaged one hides the
+    # data-section CRC, or moves the records after it.
+    if data_end < 0 or (footer.summary_start != 0 and data_end != footer.summary_start):
+        raise BagError(f"corrupted MCAP file {path}: no data end record before the summary")
     if footer.summary_crc != 0 and footer.summary_start != 0:
         stream.seek(footer.summary_start)
         # From the summary start through the footer's summary_offset_start field.
@@ -496,6 +503,9 @@ def _count(v: Any) -> bool:
 def _check_counts(bag: Bag, path: Path) -> None:
     """``metadata.yaml``'s message counts must be the file's (a damaged one is refused)."""
     assert bag.metadata is not None
+    total = bag.metadata.get("message_count")
+    if total is not None and total != bag.message_count:
+        raise BagError(f"{path} says {total} messages, the file holds {bag.message_count}")
     entries = bag.metadata.get("topics_with_message_count")
     if not isinstance(entries, list):
         raise BagError(f"{path}: topics_with_message_count is not a list")
