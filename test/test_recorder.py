@@ -5,9 +5,11 @@ from __future__ import annotations
 import json
 import os
 import signal
+import struct
 import subprocess
 import sys
 import textwrap
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -289,3 +291,41 @@ def test_sim_time_log_is_the_clock_at_reception_not_at_processing(tmp_path: Path
             cb_x(serialize_message(Float64(data=float(k))), {"received_timestamp": 100 * k + 2})
     logs = [m.log_time_ns for m in open_bag(tmp_path / "s").messages(["/x"])]
     assert logs == [0, 1_000_000_000, 2_000_000_000, 3_000_000_000]
+
+
+def test_drop_accounting_counts_sequence_gaps(tmp_path: Path) -> None:
+    """metadata.yaml ``lcsim_recording``: per topic the messages missing between the
+    publication sequence numbers written (truth: the numbers we skipped on purpose)."""
+    sent = list(range(1, 201))
+    lost = {17, 18, 19, 100, 150}  # 5 messages that never arrived
+    mixed = [1, 2, 3, 1, 2]  # two publishers interleaving: not countable
+    with BagRecorder(tmp_path / "d") as rec:
+        a = rec.add_topic("/a", "std_msgs/msg/Float64")
+        b = rec.add_topic("/b", "std_msgs/msg/Float64")
+        c = rec.add_topic("/c", "std_msgs/msg/Float64")
+        payload = serialize_message(Float64(data=1.0))
+        for k, seq in enumerate(s for s in sent if s not in lost):
+            rec.write(a, payload, k, k, seq)
+        for k, seq in enumerate(mixed):
+            rec.write(b, payload, k, k, seq)
+        rec.write(c, payload, 0, 0, 0)  # no sequence number known: nothing counted
+    doc = yaml.safe_load((tmp_path / "d" / "metadata.yaml").read_text())
+    drops = doc["lcsim_recording"]
+    assert drops["dropped_messages"] == {"/a": len(lost), "/b": None, "/c": 0}
+    assert drops["dropped_total"] == len(lost)
+    assert open_bag(tmp_path / "d").recording == drops
+
+
+def test_file_carries_data_and_summary_crcs(tmp_path: Path) -> None:
+    """The data-section CRC (DataEnd) and the summary CRC (Footer) are written and equal
+    zlib.crc32 of the bytes they cover (MCAP spec), computed here from the raw file."""
+    record_mixed(tmp_path / "c")
+    data = (tmp_path / "c" / "c_0.mcap").read_bytes()
+    footer = data[-8 - 29:-8]
+    assert footer[0] == 0x02  # Footer opcode
+    summary_start, _offsets, summary_crc = struct.unpack_from("<QQI", footer, 9)
+    assert summary_crc == zlib.crc32(data[summary_start:len(data) - 8 - 4])
+    # DataEnd: opcode 0x0F, length 4, crc; right before the summary.
+    de = data[summary_start - 13:summary_start]
+    assert de[0] == 0x0F and struct.unpack_from("<Q", de, 1)[0] == 4
+    assert struct.unpack_from("<I", de, 9)[0] == zlib.crc32(data[:summary_start - 13])

@@ -241,3 +241,53 @@ def test_recorder_node_killed_keeps_its_finished_chunks(tmp_path: Path) -> None:
     # Something was saved, and it is exactly the start of what was sent.
     assert 0 < len(got) < len(sent)
     assert got == sent[: len(got)]
+
+
+def _children(pid: int) -> dict[int, str]:
+    out = {}
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            if ppid == pid:
+                out[int(d.name)] = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except (OSError, IndexError, ValueError):
+            continue
+    return out
+
+
+def test_a_stopped_recorder_pauses_the_lockstep_loop_and_loses_nothing(tmp_path: Path) -> None:
+    """Back-pressure: the recorder is frozen (SIGSTOP) for 3 s mid-run; the lock-step plant
+    waits for it instead of losing samples. Truth: k = 0..n-1 of the run, publication sequence
+    numbers 1..n of each lock-step topic, and the plant's own log saying it waited."""
+    bag = tmp_path / "bags" / "bp"
+    logs = tmp_path / "logs"
+    n = 6001  # 30 s at 5 ms
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    run = subprocess.Popen(
+        [*lcsim_exe(), "run", "--scenario", "coulomb-pid", "--duration", "30", "--record",
+         str(bag), "--no-reference", "--log-dir", str(logs)],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        start_new_session=True)
+    try:
+        wait_for(logs / "plant.log", "t = 0", 120.0)
+        rec = [p for p, cmd in _children(run.pid).items() if "recorder" in cmd]
+        assert len(rec) == 1
+        os.kill(rec[0], signal.SIGSTOP)
+        time.sleep(3.0)
+        os.kill(rec[0], signal.SIGCONT)
+        out, _ = run.communicate(timeout=240)
+    finally:
+        if run.poll() is None:
+            os.killpg(run.pid, signal.SIGINT)
+            run.wait(timeout=30)
+    assert run.returncode == 0, out
+    assert "a reader is behind" in (logs / "plant.log").read_text()
+    b = open_bag(bag)
+    assert b.recording is not None and b.recording["dropped_total"] == 0
+    for topic in ("/joint_states", "/clock", "/friction_force", "/joint_commands"):
+        seq = [m.sequence for m in b.messages([topic], file_order=True)]
+        assert seq == list(range(1, n + 1)), topic
+    stamps = sorted(m.log_time_ns for m in b.messages(["/clock"]))
+    assert stamps == [k * PERIOD_NS for k in range(n)]
