@@ -38,10 +38,13 @@ DOMAIN_MAX = 101
 STATE_QOS_DEPTH = 10000
 # Lock-step back-pressure: the plant's keep-all writers hold at most this many samples not yet
 # acknowledged by every reader (Fast DDS resource limit; its default is 5000). The controller's
-# joint_commands writer is keep-last 100: a sample it overwrote before the recorder acknowledged
-# it is lost. With the plant <= 32 unacknowledged samples ahead, the commands the recorder has not
-# acknowledged are at most ~33, so none is overwritten however late the recorder is.
-PLANT_WRITER_BUDGET = 32
+# joint_commands writer is keep-last 100: a command it overwrote before the recorder received it
+# (e.g. the recorder's shared-memory port overflowed while it was starved) cannot be repaired.
+# The plant stops when 64 of its samples are unacknowledged, so the controller gets no new state
+# and has sent at most ~65 commands the recorder may lack: all still in its history of 100.
+# Measured (2-core machine, loaded, alternating runs): 32 cost ~15-25 % of the loop rate, 64 is
+# within the noise of Fast DDS's default (1142/1186 vs 1111/1306 steps/s).
+PLANT_WRITER_BUDGET = 64
 PROFILES_ENV = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 
 
