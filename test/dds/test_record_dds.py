@@ -272,7 +272,7 @@ def test_a_stopped_recorder_pauses_the_lockstep_loop_and_loses_nothing(tmp_path:
         start_new_session=True)
     try:
         wait_for(logs / "plant.log", "t = 0", 120.0)
-        rec = [p for p, cmd in _children(run.pid).items() if "recorder" in cmd]
+        rec = [p for p, cmd in _children(run.pid).items() if "/lc_monitor/recorder " in cmd]
         assert len(rec) == 1
         os.kill(rec[0], signal.SIGSTOP)
         time.sleep(3.0)

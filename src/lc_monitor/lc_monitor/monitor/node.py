@@ -59,7 +59,10 @@ from lc_monitor.monitor.core import (
 
 STATE_QOS = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE,
                        history=HistoryPolicy.KEEP_LAST)
-OUT_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+# Outputs (wall-clock rate, a few per second): a reader that receives nothing for a while (a
+# recorder frozen or starved) loses what the history overwrote. 1000 = minutes at that rate,
+# bounded (each status a few hundred bytes).
+OUT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                      history=HistoryPolicy.KEEP_LAST)
 EVENTS_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                         history=HistoryPolicy.KEEP_LAST)
