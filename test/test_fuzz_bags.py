@@ -66,7 +66,8 @@ def joint_state(k: int, names: list[str] | None = None) -> bytes:
 def make_bag(folder: Path, *, names: list[str] | None = None, n: int = N,
              definition: str | None = None, payload: Callable[[int], bytes] | None = None,
              extra_empty: bool = False) -> Path:
-    with BagRecorder(folder, chunk_size=CHUNK) as rec:
+    # No age limit: the layout is the same on a loaded machine.
+    with BagRecorder(folder, chunk_size=CHUNK, max_chunk_age=math.inf) as rec:
         cid = rec.add_topic("/joint_states", JS, definition=definition)
         if extra_empty:
             rec.add_topic("/empty", "std_msgs/msg/Float64")
@@ -87,7 +88,7 @@ def layout(mcap: Path) -> dict[str, Any]:
         reader = StreamReader(f, skip_magic=False, emit_chunks=True)
         start = 8
         regions: dict[str, list[tuple[int, int]]] = {"MessageIndex": [], "DataEnd": [],
-                                                     "Header": []}
+                                                     "Header": [], "Metadata": []}
         for rec in reader.records:
             end = f.tell()
             kind = type(rec).__name__
@@ -103,6 +104,22 @@ def layout(mcap: Path) -> dict[str, Any]:
     footer_start = size - 8 - 29
     return {"chunks": chunks, "size": size, "summary_start": regions["DataEnd"][0][1],
             "footer": (footer_start, size - 8), **regions}
+
+
+def region(lay: dict[str, Any], off: int) -> str:
+    """The record an offset of the intact file lies in (for the failure messages)."""
+    for s, e, _m in lay["chunks"]:
+        if s <= off < e:
+            return f"chunk@{s}+{off - s}"
+    for kind in ("MessageIndex", "DataEnd", "Header", "Metadata"):
+        for s, e in lay[kind]:
+            if s <= off < e:
+                return f"{kind}@{s}+{off - s}"
+    if off < 8 or off >= lay["size"] - 8:
+        return "magic"
+    if off >= lay["footer"][0]:
+        return "footer"
+    return "summary" if off >= lay["summary_start"] else "other data record"
 
 
 def run_analyze(args: list[str], capsys: Any) -> tuple[int, str, str]:
@@ -202,20 +219,24 @@ def test_fuzz_damaged_bags(intact: Path, tmp_path: Path, capsys: Any) -> None:
     targets = set(range(0, size, max(1, size // 60)))
     for s, _e, _m in chunks[:3]:
         targets |= {s, s + 1, s + 9, s + 17, s + 25, s + 33, s + 41, s + 45, s + 60}
-    for kind in ("MessageIndex", "DataEnd", "Header"):
+    for kind in ("MessageIndex", "DataEnd", "Header", "Metadata"):
         for s, e in lay[kind][:2]:
             targets |= {s, s + 1, s + 9, (s + e) // 2, e - 1}
     fs, fe = lay["footer"]
     targets |= {lay["summary_start"], lay["summary_start"] + 9, fs, fs + 9, fs + 17, fs + 25,
                 fe - 1, size - 1, 0, 3}
-    for off in sorted(targets):
-        bag = tmp_path / f"flip{off}"
+    # Every bit of the data end record's length (no CRC covers it; 4 -> 0 reads the same).
+    de = lay["DataEnd"][0][0]
+    flips = sorted({(off, off % 8) for off in targets} | {(de + 1, bit) for bit in range(8)})
+    for off, bit in flips:
+        bag = tmp_path / f"flip{off}-{bit}"
         bag.mkdir()
         b = bytearray(data)
-        b[off] ^= 1 << (off % 8)
+        b[off] ^= 1 << bit
         (bag / src.name).write_bytes(b)
         shutil.copy(intact / "metadata.yaml", bag / "metadata.yaml")
-        tally.case(f"flip byte {off}", [str(bag)], capsys, must_fail=True)
+        tally.case(f"flip byte {off} ({region(lay, off)}, size {size})", [str(bag)], capsys,
+                   must_fail=True)
 
     # metadata.yaml: missing (read as the one .mcap), empty, garbage, binary, wrong counts,
     # wrong storage, a missing file, our drop accounting damaged.

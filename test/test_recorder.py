@@ -309,9 +309,13 @@ def test_drop_accounting_counts_sequence_gaps(tmp_path: Path) -> None:
         for k, seq in enumerate(mixed):
             rec.write(b, payload, k, k, seq)
         rec.write(c, payload, 0, 0, 0)  # no sequence number known: nothing counted
+        late = rec.add_topic("/late", "std_msgs/msg/Float64")
+        for k, seq in enumerate(range(5, 9)):  # subscribed after the publisher's first 4
+            rec.write(late, payload, k, k, seq)
     doc = yaml.safe_load((tmp_path / "d" / "metadata.yaml").read_text())
     drops = doc["lcsim_recording"]
-    assert drops["dropped_messages"] == {"/a": len(lost), "/b": None, "/c": 0}
+    assert drops["dropped_messages"] == {"/a": len(lost), "/b": None, "/c": 0, "/late": 0}
+    assert drops["missed_at_start"] == {"/a": 0, "/b": 0, "/c": 0, "/late": 4}
     assert drops["dropped_total"] == len(lost)
     assert open_bag(tmp_path / "d").recording == drops
 

@@ -386,7 +386,7 @@ def _verify(stream: IO[bytes], path: Path, summary: Any, size: int) -> None:
     chunks: dict[int, tuple[int, Chunk]] = {}
     indexes: set[int] = set()
     footer: Footer | None = None
-    data_end = -1  # where the record after DataEnd starts (the summary section, if any)
+    data_end = data_end_start = -1  # DataEnd: its end (= the summary start) and its start
     start = len(MAGIC)
     for rec in reader.records:
         end = stream.tell()
@@ -399,7 +399,7 @@ def _verify(stream: IO[bytes], path: Path, summary: Any, size: int) -> None:
         elif isinstance(rec, MessageIndex):
             indexes.add(start)
         elif isinstance(rec, DataEnd):
-            data_end = end
+            data_end, data_end_start = end, start
         elif isinstance(rec, Footer):
             footer = rec
         start = end
@@ -409,6 +409,10 @@ def _verify(stream: IO[bytes], path: Path, summary: Any, size: int) -> None:
     # data-section CRC, or moves the records after it.
     if data_end < 0 or (footer.summary_start != 0 and data_end != footer.summary_start):
         raise BagError(f"corrupted MCAP file {path}: no data end record before the summary")
+    stream.seek(data_end_start)
+    # The mcap reader accepts a record shorter than its fields (length 0 here reads the same).
+    if stream.read(9) != b"\x0f" + struct.pack("<Q", 4):
+        raise BagError(f"corrupted MCAP file {path}: damaged data end record")
     if footer.summary_crc != 0 and footer.summary_start != 0:
         stream.seek(footer.summary_start)
         # From the summary start through the footer's summary_offset_start field.
@@ -483,8 +487,11 @@ def _read_metadata_yaml(path: Path) -> tuple[dict[str, Any], dict[str, Any] | No
     if recording is not None:
         per = recording.get("dropped_messages") if isinstance(recording, dict) else None
         total = recording.get("dropped_total") if isinstance(recording, dict) else None
+        late = recording.get("missed_at_start", {}) if isinstance(recording, dict) else None
         if (not isinstance(per, dict) or not _count(total) or not all(
-                isinstance(k, str) and (v is None or _count(v)) for k, v in per.items())):
+                isinstance(k, str) and (v is None or _count(v)) for k, v in per.items())
+                or not isinstance(late, dict)
+                or not all(isinstance(k, str) and _count(v) for k, v in late.items())):
             raise BagError(f"{path}: {DROPS_KEY} is not a drop accounting (dropped_total, "
                            "dropped_messages)")
     storage = info.get("storage_identifier")

@@ -379,6 +379,7 @@ class BagRecorder:
         # (several publishers interleave their numbers: not countable).
         self._last_seq: list[int] = [0]
         self._dropped: list[int | None] = [0]
+        self._missed_start: list[int] = [0]  # first sequence number received - 1
         self._start = -1
         self._end = -1
         self._max_age_s = float(max_chunk_age)
@@ -462,6 +463,7 @@ class BagRecorder:
             self._counts.append(0)
             self._last_seq.append(0)
             self._dropped.append(0)
+            self._missed_start.append(0)
         self._by_channel[channel_id] = info
         return channel_id
 
@@ -510,6 +512,8 @@ class BagRecorder:
                 dropped = self._dropped[channel_id]
                 if dropped is not None:
                     self._dropped[channel_id] = dropped + sequence - last - 1
+            elif last == 0:
+                self._missed_start[channel_id] = sequence - 1
             elif sequence <= last:
                 self._dropped[channel_id] = None
             self._last_seq[channel_id] = sequence
@@ -646,12 +650,17 @@ class BagRecorder:
         publication sequence numbers received (rmw's ``publication_sequence_number``, counted
         from the first message received), or None where the numbers went backwards (several
         publishers on the topic: not countable); ``dropped_total`` sums the countable ones.
+        ``missed_at_start`` maps each topic to the first sequence number received - 1: what its
+        publisher sent before we were subscribed (0 in lock-step runs: the plant waits for the
+        recorder; a real-time plant starts at once; meaningless for several publishers).
         """
-        per = {info.name: self._dropped[info.channel_id] for info in self._topics.values()}
+        topics = self._topics.values()
+        per = {info.name: self._dropped[info.channel_id] for info in topics}
         return {
             "version": 1,
             "dropped_total": sum(v for v in per.values() if v is not None),
             "dropped_messages": per,
+            "missed_at_start": {info.name: self._missed_start[info.channel_id] for info in topics},
         }
 
     def close(self) -> dict[str, Any]:

@@ -109,6 +109,11 @@ def run(args: argparse.Namespace) -> int:
             per = result.recording.get("dropped_messages", {})
             lost = ", ".join(f"{k} {v}" for k, v in per.items() if v)
             w(f"recorder: {result.dropped} messages dropped{f' ({lost})' if lost else ''}\n")
+            late = {k: v for k, v in result.recording.get("missed_at_start", {}).items()
+                    if v and result.recording["dropped_messages"].get(k) is not None}
+            if late:
+                w("recorder: subscribed after the first messages of "
+                  + ", ".join(f"{k} ({v})" for k, v in late.items()) + "\n")
         if result.unmatched:
             w(f"online monitor: {result.unmatched} statuses not compared (more samples than "
               "the bag holds, or no samples key)\n")
