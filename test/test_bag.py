@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import shutil
 import subprocess
@@ -206,12 +207,14 @@ def test_real_entry_point_no_traceback_no_hang(tmp_path: Path) -> None:
     assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
 
 
-def _diag(core, stamp_ns: int, tamper: bool = False) -> DiagnosticArray:
+def _diag(core, stamp_ns: int, tamper: bool = False, shift_ns: int = 0) -> DiagnosticArray:
     from lc_monitor.monitor.core import status_key_values
 
     values = status_key_values(core.status())
     if tamper:  # change one published measured value
         values["measured_mean"] = "12345.0"
+    if shift_ns:  # the status says another sample was the last
+        values["last_stamp_ns"] = str(int(values["last_stamp_ns"]) + shift_ns)
     st = DiagnosticStatus(name="lc_monitor: joint1", message="x", hardware_id="joint1",
                           values=[KeyValue(key=k, value=v) for k, v in values.items()])
     # A second monitor, watching another joint, publishes in the same array: not ours.
@@ -232,7 +235,8 @@ def fake_predict(sections, name="online", revision=-1):
                       stable=True, reliable=True, method="fake", count=1, revision=revision)
 
 
-def _bag_with_online_statuses(folder: Path, tamper: bool = False) -> tuple[Path, int]:
+def _bag_with_online_statuses(folder: Path, tamper: bool = False,
+                              shift_ns: int = 0) -> tuple[Path, int]:
     """Our own bag as a run records it: the scenario, JointStates, a gain change on
     /parameter_events, and the statuses of a monitor core run the way the node runs it (its
     detector defaults, parameters of plant and pid only, predictions arriving 150 samples after
@@ -271,7 +275,7 @@ def _bag_with_online_statuses(folder: Path, tamper: bool = False) -> tuple[Path,
             if k % 100 == 99:
                 published += 1
                 bad = tamper and published == 15
-                rec.write(dg, serialize_message(_diag(core, ns, bad)), ns + 2)
+                rec.write(dg, serialize_message(_diag(core, ns, bad, shift_ns)), ns + 2)
     return folder, published
 
 
@@ -329,3 +333,81 @@ def test_replay_of_a_bad_bag_exits_2_before_ros(tmp_path: Path, capsys, kind: st
     assert rc == 2 and err.count("\n") == 1 and err.startswith("lcsim replay: error:")
 
 
+
+
+def test_no_predict_compares_measurements_only(tmp_path: Path, capsys, monkeypatch) -> None:
+    """The online statuses carry predictions; --no-predict computes none offline, so only the
+    measured values are compared: a complete bag is equal (exit 0), a changed measured value
+    is still found (exit 1)."""
+    from lc_monitor.monitor import core as monitor_core
+
+    monkeypatch.setattr(monitor_core, "predict_sections", fake_predict)
+    folder, published = _bag_with_online_statuses(tmp_path / "own")
+    assert lcsim(["analyze", str(folder), "--no-predict", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["compared"] == published and d["offline_equals_online"] is True
+    assert d["offline"]["predicted"]["state"] != "ok"  # really no prediction offline
+    folder, _ = _bag_with_online_statuses(tmp_path / "bad", tamper=True)
+    assert lcsim(["analyze", str(folder), "--no-predict", "--json"]) == 1
+    d = json.loads(capsys.readouterr().out)
+    assert [m for m in d["mismatches"] if "measured_mean" in m] == d["mismatches"]
+    assert len(d["mismatches"]) == 1
+
+
+def test_json_counts_agree_when_stamps_differ(tmp_path: Path, capsys, monkeypatch) -> None:
+    """Statuses whose last stamp is not the offline one at that sample count are compared and
+    different: compared, mismatches and offline_equals_online agree."""
+    from lc_monitor.monitor import core as monitor_core
+
+    monkeypatch.setattr(monitor_core, "predict_sections", fake_predict)
+    folder, published = _bag_with_online_statuses(tmp_path / "own", shift_ns=5_000_000)
+    assert lcsim(["analyze", str(folder), "--json"]) == 1
+    d = json.loads(capsys.readouterr().out)
+    assert d["compared"] == published == len(d["mismatches"])
+    assert d["offline_equals_online"] is False and d["unmatched_online_statuses"] == 0
+
+
+def _gap_bag(folder: Path, gap: range) -> Path:
+    with BagRecorder(folder) as rec:
+        js = rec.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+        for k in range(2000):
+            if k in gap:
+                continue
+            ns = k * 5_000_000
+            m = JointState(name=["joint1"], position=[0.01 * math.sin(k / 40)],
+                           velocity=[0.0], effort=[0.0])
+            m.header.stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
+            rec.write(js, serialize_message(m), ns)
+    return folder
+
+
+def test_gaps_reported_and_never_drawn_across(tmp_path: Path, capsys, monkeypatch) -> None:
+    import matplotlib.axes
+
+    folder = _gap_bag(tmp_path / "gap", range(700, 900))
+    drawn: list[np.ndarray] = []
+    real_plot = matplotlib.axes.Axes.plot
+
+    def plot(self, *args, **kw):
+        drawn.append(np.asarray(args[0], dtype=float))
+        return real_plot(self, *args, **kw)
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "plot", plot)
+    assert lcsim(["analyze", str(folder), "--json", "--report", str(tmp_path / "rep")]) == 1
+    d = json.loads(capsys.readouterr().out)
+    assert d["gaps"] == 1 and d["longest_gap_s"] == pytest.approx(201 * 0.005)
+    assert d["complete"] is False and d["samples"] == 1800
+    t = drawn[0]  # the time series: one NaN, right after the last sample before the gap
+    assert np.isnan(t).sum() == 1 and t[700] != t[700] and t[699] == pytest.approx(699 * 0.005)
+    assert t[701] == pytest.approx(900 * 0.005)
+    assert "1 gaps in the sample stamps" in (tmp_path / "rep" / "index.html").read_text()
+
+
+def test_report_onto_a_file_exits_2(tmp_path: Path, capsys) -> None:
+    folder = _gap_bag(tmp_path / "b", range(0))
+    target = tmp_path / "taken.html"
+    target.write_text("x")
+    assert lcsim(["analyze", str(folder), "--report", str(target)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--report" in err[0] and "not a folder" in err[0]
+    assert lcsim(["analyze", str(folder)]) == 0  # complete, nothing online to compare
