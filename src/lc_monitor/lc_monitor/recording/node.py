@@ -18,7 +18,12 @@ Parameters (the interface ``lcsim run --record DIR`` uses):
 to which every recorded topic of :data:`PACED` is written (-1 before the first message).
 
 Subscriptions are raw (the serialized bytes go to the writer untouched), with the QoS adapted to
-the publishers' offers as rosbag2 does. SIGINT/SIGTERM finish the file (summary, index,
+the publishers' offers as rosbag2 does, but keep-all: nothing is lost in this process. With the
+lock-step plant's keep-all writers that is back-pressure: a recorder that falls behind stops the
+loop until it caught up (reader budgets: :data:`PACED`, written as a Fast DDS XML profile before
+``rclpy.init``; this sets ``FASTRTPS_DEFAULT_PROFILES_FILE`` for the recorder process). Drops
+(real-time runs) are counted from the publication sequence numbers: ``metadata.yaml`` key
+``lcsim_recording`` (:meth:`BagRecorder.drops`). SIGINT/SIGTERM finish the file (summary, index,
 ``metadata.yaml``).
 """
 

@@ -7,7 +7,11 @@ A bag is a folder ``NAME/`` holding ``NAME_0.mcap`` and ``metadata.yaml``, laid 
   definition text (the type's ``.msg`` plus its dependencies in ``====``/``MSG:`` blocks, the text
   rosbag2's message-definition cache builds); one channel per topic with message encoding ``cdr``
   and the channel metadata ``offered_qos_profiles`` (YAML) and ``topic_type_hash`` (RIHS01).
-* Chunked, zstd-compressed, with message indexes, chunk indexes, statistics and summary offsets.
+* Chunked, zstd-compressed, with message indexes, chunk indexes, statistics and summary offsets;
+  chunk CRCs, the data-section CRC and the summary CRC (every byte but the data end record's
+  opcode and length is covered by one; the reader checks those two by position and value).
+* ``metadata.yaml`` also holds our drop accounting, top-level key ``lcsim_recording`` beside
+  rosbag2's (:meth:`BagRecorder.drops`).
 * A metadata record ``rosbag2`` (``serialized_metadata``) and ``metadata.yaml`` (version 9) written
   on :meth:`BagRecorder.close`; the scenario text, when given, as metadata record
   ``lcsim_scenario`` (key ``scenario_yaml``) at the start of the file.
