@@ -7,7 +7,11 @@ A bag is a folder ``NAME/`` holding ``NAME_0.mcap`` and ``metadata.yaml``, laid 
   definition text (the type's ``.msg`` plus its dependencies in ``====``/``MSG:`` blocks, the text
   rosbag2's message-definition cache builds); one channel per topic with message encoding ``cdr``
   and the channel metadata ``offered_qos_profiles`` (YAML) and ``topic_type_hash`` (RIHS01).
-* Chunked, zstd-compressed, with message indexes, chunk indexes, statistics and summary offsets.
+* Chunked, zstd-compressed, with message indexes, chunk indexes, statistics and summary offsets;
+  chunk CRCs, the data-section CRC and the summary CRC (every byte but the data end record's
+  opcode and length is covered by one; the reader checks those two by position and value).
+* ``metadata.yaml`` also holds our drop accounting, top-level key ``lcsim_recording`` beside
+  rosbag2's (:meth:`BagRecorder.drops`).
 * A metadata record ``rosbag2`` (``serialized_metadata``) and ``metadata.yaml`` (version 9) written
   on :meth:`BagRecorder.close`; the scenario text, when given, as metadata record
   ``lcsim_scenario`` (key ``scenario_yaml``) at the start of the file.
@@ -37,11 +41,12 @@ from typing import Any
 import yaml
 from mcap.writer import CompressionType, IndexType, Writer
 
-from lc_monitor.recording.format import SCENARIO_KEY, SCENARIO_METADATA
+from lc_monitor.recording.format import DROPS_KEY, SCENARIO_KEY, SCENARIO_METADATA
 
 __all__ = [
     "DEFAULT_CHUNK_SIZE",
     "DEFAULT_QOS",
+    "DROPS_KEY",
     "BagRecorder",
     "ReceptionSimClock",
     "TopicInfo",
@@ -361,6 +366,10 @@ class BagRecorder:
             use_chunking=True,
             use_statistics=True,
             use_summary_offsets=True,
+            enable_crcs=True,
+            # The data-section CRC (DataEnd) covers what the chunk CRCs do not: chunk headers
+            # and message indexes (zlib.crc32 over the bytes written, ~1 GB/s).
+            enable_data_crcs=True,
         )
         self._writer.start(profile="ros2", library=LIBRARY)
         if scenario_yaml is not None:
@@ -369,6 +378,12 @@ class BagRecorder:
         self._by_channel: list[TopicInfo | None] = [None]  # channel ids start at 1
         self._schemas: dict[str, int] = {}
         self._counts: list[int] = [0]
+        # Drop accounting: per channel the last publication sequence number seen (0 = none yet)
+        # and the messages missing between consecutive ones; None once it went backwards
+        # (several publishers interleave their numbers: not countable).
+        self._last_seq: list[int] = [0]
+        self._dropped: list[int | None] = [0]
+        self._missed_start: list[int] = [0]  # first sequence number received - 1
         self._start = -1
         self._end = -1
         self._max_age_s = float(max_chunk_age)
@@ -450,6 +465,9 @@ class BagRecorder:
         while len(self._by_channel) <= channel_id:
             self._by_channel.append(None)
             self._counts.append(0)
+            self._last_seq.append(0)
+            self._dropped.append(0)
+            self._missed_start.append(0)
         self._by_channel[channel_id] = info
         return channel_id
 
@@ -475,7 +493,9 @@ class BagRecorder:
         publish_time_ns
             Send time in integer nanoseconds (default: ``log_time_ns``).
         sequence
-            Publisher sequence number (stored modulo 2**32).
+            Publisher sequence number (stored modulo 2**32; > 0 also counts drops: a jump
+            from ``n`` to ``n + 1 + d`` is ``d`` messages the publisher sent and we never got,
+            see :meth:`drops`).
 
         Raises
         ------
@@ -490,6 +510,17 @@ class BagRecorder:
             raise ValueError(f"unknown channel_id={channel_id}")
         pub = log_time_ns if publish_time_ns is None else publish_time_ns
         self._writer.add_message(channel_id, log_time_ns, data, pub, sequence & 0xFFFFFFFF)
+        if sequence > 0:
+            last = self._last_seq[channel_id]
+            if sequence > last + 1 and last > 0:
+                dropped = self._dropped[channel_id]
+                if dropped is not None:
+                    self._dropped[channel_id] = dropped + sequence - last - 1
+            elif last == 0:
+                self._missed_start[channel_id] = sequence - 1
+            elif sequence <= last:
+                self._dropped[channel_id] = None
+            self._last_seq[channel_id] = sequence
         self._counts[channel_id] += 1
         self.message_count += 1
         if self._start < 0 or log_time_ns < self._start:
@@ -616,6 +647,26 @@ class BagRecorder:
             "ros_distro": ROS_DISTRO,
         }
 
+    def drops(self) -> dict[str, Any]:
+        """The drop accounting written to ``metadata.yaml`` as top-level key ``lcsim_recording``.
+
+        ``dropped_messages`` maps each topic to the number of messages missing between the
+        publication sequence numbers received (rmw's ``publication_sequence_number``, counted
+        from the first message received), or None where the numbers went backwards (several
+        publishers on the topic: not countable); ``dropped_total`` sums the countable ones.
+        ``missed_at_start`` maps each topic to the first sequence number received - 1: what its
+        publisher sent before we were subscribed (0 in lock-step runs: the plant waits for the
+        recorder; a real-time plant starts at once; meaningless for several publishers).
+        """
+        topics = self._topics.values()
+        per = {info.name: self._dropped[info.channel_id] for info in topics}
+        return {
+            "version": 1,
+            "dropped_total": sum(v for v in per.values() if v is not None),
+            "dropped_messages": per,
+            "missed_at_start": {info.name: self._missed_start[info.channel_id] for info in topics},
+        }
+
     def close(self) -> dict[str, Any]:
         """Finish the file (last chunk, ``rosbag2`` metadata record, summary, footer) and write
         ``metadata.yaml``. Closing twice is harmless.
@@ -629,7 +680,7 @@ class BagRecorder:
         if self._closed:
             return meta
         self._closed = True
-        text = dump_metadata_yaml(meta)
+        text = dump_metadata_yaml(meta, self.drops())
         try:
             # rosbag2 embeds the BagMetadata mapping itself (no top-level key) in the file.
             inner = yaml.safe_dump(meta, sort_keys=False, default_flow_style=False)
@@ -717,7 +768,13 @@ def _dump_qos(profiles: Iterable[Mapping[str, Any]]) -> str:
     return yaml.safe_dump(items, sort_keys=False, default_flow_style=False)
 
 
-def dump_metadata_yaml(info: Mapping[str, Any]) -> str:
-    """``metadata.yaml`` text for a ``rosbag2_bagfile_information`` mapping (key order kept)."""
-    return yaml.safe_dump({"rosbag2_bagfile_information": dict(info)}, sort_keys=False,
-                          default_flow_style=False)
+def dump_metadata_yaml(info: Mapping[str, Any], drops: Mapping[str, Any] | None = None) -> str:
+    """``metadata.yaml`` text for a ``rosbag2_bagfile_information`` mapping (key order kept).
+
+    ``drops`` (:meth:`BagRecorder.drops`) goes beside it as top-level key ``lcsim_recording``
+    (rosbag2 reads only its own key).
+    """
+    doc: dict[str, Any] = {"rosbag2_bagfile_information": dict(info)}
+    if drops is not None:
+        doc[DROPS_KEY] = dict(drops)
+    return yaml.safe_dump(doc, sort_keys=False, default_flow_style=False)
