@@ -33,7 +33,7 @@ def test_cdr_copies_are_identical_files() -> None:
 
 def test_transport_copy_definitions_are_identical() -> None:
     plant, pid = _definitions(PLANT / "transport.py"), _definitions(PID / "transport.py")
-    assert set(pid) == {"FastPath", "spin_fast"}
+    assert set(pid) == {"FastPath", "ignore_stop_signals", "spin_fast"}
     for name, text in pid.items():
         assert text == plant[name], f"pid_controller/transport.py: {name} differs"
 

@@ -56,7 +56,13 @@ from friction_plant.cdr import CdrTemplate, JointStateDecoder
 from friction_plant.lockstep import JOINT_TYPES, NodeConfig, Notice, Stepper
 from friction_plant.models import MODEL_NAMES, FrictionModel, make_model
 from friction_plant.plant import DEFAULT_SUBSTEP, Plant, PlantParams
-from friction_plant.transport import FastPath, parameter_overrides, spin_fast
+from friction_plant.transport import (
+    FastPath,
+    RCLError,
+    ignore_stop_signals,
+    parameter_overrides,
+    spin_fast,
+)
 
 # Reliable queues. A reader that lags (monitor, recorder on a loaded machine) loses samples once
 # the writer's keep-last history overflows: 100 lost ~1 % of a 200 s run under load, 1000 still
@@ -331,11 +337,17 @@ def main(args: list[str] | None = None) -> None:
             rclpy.spin(node)  # real time: the wall timer paces the loop, not the commands
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        # A SIGINT/SIGTERM shut the context down under a call (construction, wait, publish):
+        # a stop request, not a failure.
+        if rclpy.ok():
+            raise
     except ValueError as err:
         # A bad parameters file: one line with the core's reason, non-zero exit.
         print(f"plant: error: {err}", flush=True)
         raise SystemExit(2) from None
     finally:
+        ignore_stop_signals()  # a second SIGINT during cleanup must not raise
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -13,6 +13,7 @@ definitions the controller needs (``test/test_transport_copies.py`` keeps them i
 
 from __future__ import annotations
 
+import signal
 import time
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -24,7 +25,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-__all__ = ["FastPath", "RCLError", "parameter_overrides", "spin_fast", "take_raw"]
+__all__ = ["FastPath", "RCLError", "ignore_stop_signals", "parameter_overrides", "spin_fast",
+           "take_raw"]
 
 
 class FastPath:
@@ -84,7 +86,7 @@ def spin_fast(node: Node, fast: FastPath, *, turn: float = 0.02, idle: float = 0
     ``idle`` s without one, so parameter calls and timers are served within tens of ms. A turn
     costs ~0.2-0.4 ms (the wait set over all of the node's entities is rebuilt in Python): in a
     lock-step loop it sits on the critical path, so it is paced by time, not by message count.
-    Returns when the node's context shuts down.
+    Returns when the node's context shuts down (also when that happens under a call).
     """
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
@@ -96,9 +98,23 @@ def spin_fast(node: Node, fast: FastPath, *, turn: float = 0.02, idle: float = 0
             while poll(idle) and clock() < end:
                 pass
             executor.spin_once(timeout_sec=0.0)
+    except RCLError:
+        # A signal shut the context down under a wait, take or publish: a stop, not a failure.
+        if node.context.ok():
+            raise
     finally:
         executor.remove_node(node)
         executor.shutdown()
+
+
+def ignore_stop_signals() -> None:
+    """Ignore SIGINT and SIGTERM from now on: the node is shutting down.
+
+    A terminal plus a launcher send SIGINT twice; a second one during cleanup must not raise a
+    ``KeyboardInterrupt`` out of ``destroy_node``.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
 def take_raw(subscription: Any) -> tuple[bytes, Any] | None:

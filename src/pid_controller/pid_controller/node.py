@@ -34,7 +34,7 @@ from std_msgs.msg import Float64
 
 from pid_controller.cdr import CdrTemplate, JointStateDecoder
 from pid_controller.pid import JointPid, Pid, PidGains
-from pid_controller.transport import FastPath, spin_fast
+from pid_controller.transport import FastPath, RCLError, ignore_stop_signals, spin_fast
 
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                  history=HistoryPolicy.KEEP_LAST)
@@ -169,10 +169,16 @@ def main(args: list[str] | None = None) -> None:
         spin_fast(node, FastPath(node, node._sub_state, node._on_state_raw))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        # A SIGINT/SIGTERM shut the context down under a call (construction, wait, publish):
+        # a stop request, not a failure.
+        if rclpy.ok():
+            raise
     except ValueError as err:
         print(f"pid: error: {err}", flush=True)
         raise SystemExit(2) from None
     finally:
+        ignore_stop_signals()  # a second SIGINT during cleanup must not raise
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -9,14 +9,18 @@ depends on nothing of ours); ``test/test_transport_copies.py`` keeps them identi
 
 from __future__ import annotations
 
+import signal
 import time
 from collections.abc import Callable
 from typing import Any
 
+# Private: rclpy exports no public name for the exception its C layer raises (e.g. when a
+# signal shut the context down between a node's construction and its spin).
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-__all__ = ["FastPath", "spin_fast"]
+__all__ = ["FastPath", "RCLError", "ignore_stop_signals", "spin_fast"]
 
 
 class FastPath:
@@ -76,7 +80,7 @@ def spin_fast(node: Node, fast: FastPath, *, turn: float = 0.02, idle: float = 0
     ``idle`` s without one, so parameter calls and timers are served within tens of ms. A turn
     costs ~0.2-0.4 ms (the wait set over all of the node's entities is rebuilt in Python): in a
     lock-step loop it sits on the critical path, so it is paced by time, not by message count.
-    Returns when the node's context shuts down.
+    Returns when the node's context shuts down (also when that happens under a call).
     """
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
@@ -88,6 +92,20 @@ def spin_fast(node: Node, fast: FastPath, *, turn: float = 0.02, idle: float = 0
             while poll(idle) and clock() < end:
                 pass
             executor.spin_once(timeout_sec=0.0)
+    except RCLError:
+        # A signal shut the context down under a wait, take or publish: a stop, not a failure.
+        if node.context.ok():
+            raise
     finally:
         executor.remove_node(node)
         executor.shutdown()
+
+
+def ignore_stop_signals() -> None:
+    """Ignore SIGINT and SIGTERM from now on: the node is shutting down.
+
+    A terminal plus a launcher send SIGINT twice; a second one during cleanup must not raise a
+    ``KeyboardInterrupt`` out of ``destroy_node``.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)

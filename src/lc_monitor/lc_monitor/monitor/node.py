@@ -46,7 +46,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from friction_plant.cdr import JointStateDecoder
-from friction_plant.transport import FastPath
+from friction_plant.transport import FastPath, RCLError, ignore_stop_signals
 from lc_monitor.measure import LimitCycleDetector
 from lc_monitor.monitor.core import (
     NODE_DETECTOR_DEFAULTS,
@@ -382,10 +382,16 @@ def main(args: list[str] | None = None) -> None:
         _spin_batched(node, FastPath(node, node._sub_state, node._on_state_raw))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        # A SIGINT/SIGTERM shut the context down under a call (construction, wait, publish):
+        # a stop request, not a failure.
+        if rclpy.ok():
+            raise
     except ValueError as err:
         print(f"monitor: error: {err}", flush=True)
         raise SystemExit(2) from None
     finally:
+        ignore_stop_signals()  # a second SIGINT during cleanup must not raise
         if node is not None:
             node.shutdown_worker()
             node.destroy_node()
