@@ -98,11 +98,57 @@ def test_joint_selection_and_bad_commands_are_ignored_with_a_notice() -> None:
     assert not s.command(0, ("joint1",), [math.inf])
     assert s.rejected_commands == 2 and s.k == 0
     assert _texts(s) == ["joint_commands without joint 'joint1': ignored",
-                         "joint_commands without effort: ignored",
+                         "joint_commands with 2 names and 1 efforts: ignored",
                          "non-finite command nan ignored", "non-finite command inf ignored"]
     assert all(n[2] for n in s.notices)  # throttled kinds
     assert s.command(0, (), [1.5]) and s.u_applied == 1.5  # an unnamed command: its only entry
     assert s.command(PERIOD_NS, ("a", "joint1"), [7.0, 2.5]) and s.u_applied == 2.5
+
+
+@pytest.mark.parametrize(("names", "effort", "word"), [
+    ((), [], "0 names and 0 efforts"),
+    ((), [1.0, 2.0], "0 names and 2 efforts"),
+    (("joint1",), [], "1 names and 0 efforts"),
+    (("joint1", "b"), [1.0], "2 names and 1 efforts"),
+    (tuple(f"j{i}" for i in range(100)), [1.0] * 100, "without joint 'joint1'"),
+    (("joint1",), [1e308], "beyond"),
+    (("joint1",), [-2e12], "beyond"),
+    (("joint1",), [-math.inf], "non-finite"),
+])
+def test_malformed_commands_are_never_integrated(names: tuple, effort: list, word: str) -> None:
+    s, _ = _started(_cfg())
+    before = s.plant.get_state_vector().tolist()
+    assert not s.command(0, names, effort)
+    assert s.k == 0 and s.plant.get_state_vector().tolist() == before
+    (text,) = _texts(s)
+    assert word in text, text
+    assert s.command(0, ("joint1",), [1.0])  # the next good command still advances
+
+
+def test_lockstep_ignores_duplicate_backwards_zero_and_future_stamps() -> None:
+    s, _ = _started(_cfg())
+    assert s.command(0, ("joint1",), [1.0]) and s.k == 1
+    for ns in (0, 0, -PERIOD_NS, 7 * PERIOD_NS):  # duplicate, zero, backwards, future
+        assert not s.command(ns, ("joint1",), [50.0])
+    assert s.k == 1 and s.u_applied == 1.0
+    assert s.command(PERIOD_NS, ("joint1",), [2.0]) and s.u_applied == 2.0
+
+
+def test_a_step_that_overflows_holds_the_last_finite_state() -> None:
+    # a tiny mass under a huge external force: finite parameters, an overflowing step
+    plant = Plant(PlantParams(mass=1e-300, external_force=1e300), make_model("coulomb", F_c=0.5))
+    cfg = _cfg(wait_for_subscribers=0)
+    clock = WallClock()
+    s = Stepper(cfg, plant, clock=clock)
+    s.tick(lambda: True)
+    clock.t += STARTUP_SETTLE + 1e-9
+    assert s.tick(lambda: True)
+    for k in range(3):
+        s.command(k * PERIOD_NS, ("joint1",), [0.0])
+    st = s.plant.state
+    assert s.k == 3 and s.non_finite_steps >= 1
+    assert math.isfinite(st.x) and math.isfinite(st.v) and math.isfinite(st.friction_force)
+    assert any("non-finite" in t for t in _texts(s))
 
 
 def test_lockstep_timeout_holds_the_last_command_and_counts() -> None:
@@ -189,6 +235,16 @@ def test_realtime_takes_any_finite_command_and_advances_on_ticks() -> None:
     assert s.u_applied == 1.5  # plant time since the command: 0.015 < 0.02
     assert s.realtime_tick(0) and s.u_applied == 0.0
     assert any("effort 0" in t for t in _texts(s))
+
+
+def test_realtime_ignores_commands_stamped_before_the_last_one_taken() -> None:
+    s = Stepper(_cfg(clock_mode="realtime"), _plant(), clock=WallClock())
+    assert s.realtime_tick(1_000_000_000)
+    s.command(2_000_000_000, ("joint1",), [1.5])
+    s.command(2_000_000_000, ("joint1",), [2.5])  # a duplicate stamp is a repeat: taken
+    s.command(0, ("joint1",), [9.0])              # zero / backwards: ignored
+    assert _texts(s) == ["joint_commands stamp went backwards: ignored"]
+    assert s.realtime_tick(0) and s.u_applied == 2.5
 
 
 @pytest.mark.parametrize(("change", "word"), [

@@ -14,6 +14,14 @@ command. Real time: a wall timer advances the plant; any finite command is taken
 
 Watchdog (both modes): no fresh finite command for ``command_timeout`` s of *plant* time ->
 effort 0 until a command arrives again.
+
+Bad input is never integrated (each case is ignored with a throttled notice): a command without
+our joint, with name and effort arrays of different lengths (an unnamed command must carry exactly
+one effort), a non-finite effort or one beyond :data:`MAX_ABS_COMMAND`; in lock-step any stamp
+but the awaited one (duplicates, old, future, zero); in real time a stamp older than the last
+command taken. Should a step still leave the plant with a non-finite state (parameters that
+overflow, e.g. a huge external force on a tiny mass), the plant is rebuilt at the last finite
+position and velocity (state held, throttled warning), so what is published stays finite.
 """
 
 from __future__ import annotations
@@ -28,6 +36,9 @@ from friction_plant.plant import Plant
 CLOCK_MODES = ("lockstep", "realtime")
 JOINT_TYPES = ("prismatic", "revolute")
 STARTUP_SETTLE = 0.3  # s of wall time after matching: both ends of each match have completed
+#: Largest command magnitude taken [N or N m]; larger ones are ignored as corrupt (1e12 N moves a
+#: 1 kg mass 1e7 m in one 5 ms period: no servo loop sends that).
+MAX_ABS_COMMAND = 1e12
 
 Notice = tuple[str, str, bool]
 """``(level, text, throttled)``: level ``"info"`` or ``"warning"``; throttled: may repeat often."""
@@ -108,7 +119,9 @@ class Stepper:
     notices : list of Notice
         What happened that is worth logging; the caller logs and clears it.
     timeouts, rejected_commands : int
-        Lock-step timeouts so far; non-finite commands ignored so far.
+        Lock-step timeouts so far; non-finite or out-of-range commands ignored so far.
+    non_finite_steps : int
+        Steps that left the plant non-finite (each undone: the state was held).
 
     Examples
     --------
@@ -136,6 +149,7 @@ class Stepper:
         self.notices: list[Notice] = []
         self.timeouts = 0
         self.rejected_commands = 0
+        self.non_finite_steps = 0
         self.started = False
         self.finished = False
         self._pending_ns: int | None = None  # stamp whose command we wait for (lock-step)
@@ -148,6 +162,9 @@ class Stepper:
         self._wall_start = 0.0
         self._cmd_names: tuple[str, ...] | None = None
         self._cmd_idx = 0
+        self._last_cmd_ns: int | None = None  # stamp of the last command taken (real time)
+        st = plant.state
+        self._good = (st.x, st.v)  # last finite position and velocity
 
     # ---------------------------------------------------------------- time
     def stamp_ns(self) -> int:
@@ -180,15 +197,28 @@ class Stepper:
             self.notices.append(("warning", f"joint_commands without joint "
                                             f"{self.cfg.joint_name!r}: ignored", True))
             return False
-        if idx >= len(effort):
-            self.notices.append(("warning", "joint_commands without effort: ignored", True))
+        if len(effort) != (len(names) or 1):
+            self.notices.append((
+                "warning", f"joint_commands with {len(names)} names and {len(effort)} efforts: "
+                           "ignored", True))
             return False
         u = float(effort[idx])
         if not math.isfinite(u):
             self.rejected_commands += 1
             self.notices.append(("warning", f"non-finite command {u!r} ignored", True))
             return False
+        if abs(u) > MAX_ABS_COMMAND:
+            self.rejected_commands += 1
+            self.notices.append(("warning", f"command {u!r} beyond +-{MAX_ABS_COMMAND:g} "
+                                            "ignored", True))
+            return False
         if self.cfg.clock_mode != "lockstep":
+            last = self._last_cmd_ns
+            if last is not None and ns < last:
+                self.notices.append(("warning", "joint_commands stamp went backwards: ignored",
+                                     True))
+                return False
+            self._last_cmd_ns = ns
             self._accept(u)
             return False
         if self._pending_ns is None or ns != self._pending_ns:
@@ -220,10 +250,25 @@ class Stepper:
 
     def _advance(self) -> None:
         u = self._effort()
-        self.plant.step(u, self.cfg.control_period)
+        st = self.plant.step(u, self.cfg.control_period)
+        if math.isfinite(st.x) and math.isfinite(st.v) and math.isfinite(st.friction_force):
+            self._good = (st.x, st.v)
+        else:
+            self._hold()
         self.u_applied = u
         self.k += 1
         self._fresh_for_k = False
+
+    def _hold(self) -> None:
+        # The step overflowed: rebuild the plant at the last finite state (friction element
+        # virgin there); the parameters were accepted, so the same plant builds again.
+        self.non_finite_steps += 1
+        old = self.plant
+        x, v = self._good
+        self.plant = type(old)(old.params, old.friction, x0=x, v0=v)
+        self.notices.append((
+            "warning", f"plant state became non-finite (mass {old.params.mass!r}, external force "
+                       f"{old.params.external_force!r}): state held at x={x!r}, v={v!r}", True))
 
     # ---------------------------------------------------------------- lock-step
     def _step_lockstep(self) -> bool:

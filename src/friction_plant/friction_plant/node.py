@@ -21,11 +21,16 @@ Clock modes (``clock_mode``)
     ``realtime``: a wall-clock timer at ``control_period``; stamps from the node's clock.
 
 Watchdog: no fresh finite command for ``command_timeout`` seconds of plant time -> effort 0 and
-a warning. Non-finite commands are ignored (throttled warning) and never integrated. The state
+a warning. Bad commands (non-finite or huge efforts, mismatched arrays, wrong names, stale or
+backwards stamps, undecodable payloads) are ignored with a throttled warning and never
+integrated; a step that overflows holds the last finite state (see
+:mod:`friction_plant.lockstep`). The state
 machine of both modes and the watchdog is :class:`friction_plant.lockstep.Stepper`; the wire
 format is :mod:`friction_plant.cdr`, the hot-path spinning :mod:`friction_plant.transport`.
-Parameters are validated in the on-set callback by building the core objects; an invalid set is
-rejected with the core's reason and the node keeps running. ``end_time`` > 0 stops stepping after
+Parameters are validated in the on-set callback by building the whole plant (node config, plant
+parameters, friction model and the Plant with its contact-stability check) exactly as the
+post-set callback will; an invalid set is rejected with the core's reason plus the names and
+values of the set, and the node keeps running. ``end_time`` > 0 stops stepping after
 the sample at ``end_time`` (what ``lcsim run`` uses to end a run of known length).
 """
 
@@ -221,16 +226,23 @@ class PlantNode(Node):
         return cfg, params, friction
 
     def _on_set(self, changes: list[Parameter]) -> SetParametersResult:
+        # Accept only a set from which the whole plant can be built, as _post_set builds it
+        # (the contact-stability check lives in the Plant, not in the model): nothing that
+        # _post_set does may fail after the set is accepted.
         try:
-            cfg, _, _ = self._build(self._values(changes))
+            cfg, params, friction = self._build(self._values(changes))
+            x = self._stepper.plant.state
+            Plant(params, friction, x0=x.x, v0=x.v)
             fixed = ("clock_mode", "control_period", "joint_name", "joint_type",
                      "wait_for_subscribers")
             for name in fixed:
                 if getattr(cfg, name) != getattr(self.config, name):
                     raise ValueError(f"{name} cannot change while running, "
                                      f"got {name}={getattr(cfg, name)!r}")
-        except ValueError as err:
-            return SetParametersResult(successful=False, reason=str(err))
+        except Exception as err:  # any failure to build is a rejection, never a dead node
+            names = ", ".join(f"{p.name}={p.value!r}" for p in changes)
+            return SetParametersResult(successful=False,
+                                       reason=f"{err} (rejected set: {names})")
         return SetParametersResult(successful=True)
 
     def _post_set(self, changes: list[Parameter]) -> None:
