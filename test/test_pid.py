@@ -368,3 +368,54 @@ def test_joint_pid_dt_from_integer_stamps_joint_by_name_and_reset_on_backwards_s
     jp.joint, jp.setpoint = "j1", 2.0
     want = ref2.update(2.0, 0.5, 0.005, measurement_rate=0.1)
     assert jp.update(5_000_000, ("j1", "j2"), (0.5, 0.3), (0.1, 0.0)) == want
+
+
+def test_joint_pid_holds_the_command_for_bad_inputs_and_never_integrates_them() -> None:
+    from pid_controller.pid import JointPid
+
+    gains = PidGains(p=3.0, i=4.0, d=0.5)
+    jp = JointPid(Pid(gains), "j", setpoint=1.0)
+    ref = Pid(gains)
+    assert jp.update(0, ("j",), (0.1,), (0.0,)) == ref.update(1.0, 0.1, 0.0, measurement_rate=0.0)
+    u1 = jp.update(5_000_000, ("j",), (0.2,), (0.1,))
+    assert u1 == ref.update(1.0, 0.2, 0.005, measurement_rate=0.1)
+    state = jp.pid.get_state().tolist()
+    for x, v in ((math.nan, 0.0), (0.0, math.inf), (1e308, 0.0), (0.0, -1e300)):
+        assert jp.update(10_000_000, ("j",), (x,), (v,)) == u1  # held
+    assert len(jp.notices) == 4 and all("command held" in t for t in jp.notices)
+    assert jp.pid.integral == state[0]
+    assert jp.update(10_000_000, ("j",), (0.3,), (0.1, 0.2)) is None  # mismatched arrays
+    assert jp.update(10_000_000, (), (), ()) is None                  # empty
+    # a duplicate stamp: dt = 0, the last command, no state change
+    assert jp.update(10_000_000, ("j",), (0.9,), (0.0,)) == u1
+    # the good sample after the bad ones integrates their time too (dt carried over)
+    assert jp.update(15_000_000, ("j",), (0.3,), (0.1,)) == ref.update(
+        1.0, 0.3, 0.010, measurement_rate=0.1)
+    assert not jp.set_setpoint(math.nan) and not jp.set_setpoint(1e300) and jp.setpoint == 1.0
+    assert jp.set_setpoint(2.0) and jp.setpoint == 2.0
+
+
+def test_joint_pid_a_stray_old_stamp_is_undone_when_the_old_timeline_goes_on() -> None:
+    from pid_controller.pid import JointPid
+
+    gains = PidGains(p=3.0, i=4.0, d=0.5)
+    jp, ref = JointPid(Pid(gains), "j", setpoint=1.0), Pid(gains)
+    for k in range(4):
+        want = ref.update(1.0, 0.1 * k, 0.0 if k == 0 else 0.005, measurement_rate=0.0)
+        assert jp.update(k * 5_000_000, ("j",), (0.1 * k,), (0.0,)) == want
+    jp.update(0, ("j",), (7.0,), (0.0,))  # a stray zero stamp: reset (it might be a restart)
+    # the old timeline goes on: state restored, dt from the old last stamp (no 20 ms kick)
+    want = ref.update(1.0, 0.4, 0.005, measurement_rate=0.0)
+    assert jp.update(20_000_000, ("j",), (0.4,), (0.0,)) == want
+    assert jp.pid.get_state().tolist() == ref.get_state().tolist()
+    assert any("restored" in t for t in jp.notices)
+
+
+def test_pid_overflowing_command_keeps_the_state_and_returns_the_last_command() -> None:
+    pid = Pid(PidGains(p=1e308, i=1e308, d=0.0))
+    assert pid.update(0.0, 0.0, 0.0) == 0.0
+    assert pid.update(0.0, 0.5, 0.005) == -0.5e308
+    state = pid.get_state().tolist()
+    assert pid.update(0.0, -3.0, 0.005) == -0.5e308  # 3e308 overflows: held
+    assert pid.last_rejected and pid.rejected == 1
+    assert pid.get_state().tolist() == state

@@ -6,14 +6,18 @@ Topics (relative names)
     ``joint_commands`` (sensor_msgs/JointState, published): ``effort`` = the command [N], stamped
     with the stamp of the state it answers (what the lock-step plant waits for); ``position`` and
     ``velocity`` are NaN (ros2_control's "no command on this interface").
-    ``reference`` (std_msgs/Float64, subscribed): a new setpoint [m]; non-finite values ignored.
+    ``reference`` (std_msgs/Float64, subscribed): a new setpoint [m]; non-finite or huge values
+    are ignored with a throttled warning.
 
 One update per ``joint_states`` message, exactly as the in-process loop of
 ``lc_monitor.simulate``: ``dt = (ns_k - ns_{k-1}) * 1e-9`` from the integer-ns stamps, ``dt_0 = 0``,
 ``measurement_rate`` = the message's velocity (:class:`pid_controller.pid.JointPid`). Gains are
-parameters (control_toolbox names); a set is validated by building :class:`PidGains` and swapped
-in whole between two updates. Wire format: :mod:`pid_controller.cdr`; hot-path spinning:
-:mod:`pid_controller.transport`.
+parameters (control_toolbox names); the on-set callback accepts a set only if the whole
+controller it configures builds (:class:`PidGains`, :class:`Pid`, a finite setpoint, a joint
+name) and rejects it otherwise with the reason and the set's names and values; it is swapped in
+whole between two updates. Bad samples are ignored or answered with the held command, with a
+throttled warning (:class:`pid_controller.pid.JointPid`). Wire format:
+:mod:`pid_controller.cdr`; hot-path spinning: :mod:`pid_controller.transport`.
 """
 
 from __future__ import annotations
@@ -33,7 +37,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from pid_controller.cdr import CdrTemplate, JointStateDecoder
-from pid_controller.pid import JointPid, Pid, PidGains
+from pid_controller.pid import MAX_ABS_INPUT, JointPid, Pid, PidGains
 from pid_controller.transport import FastPath, RCLError, ignore_stop_signals, spin_fast
 
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
@@ -101,19 +105,24 @@ class PidNode(Node):
 
     @staticmethod
     def _check_setpoint(value: float) -> None:
-        if not math.isfinite(float(value)):
-            raise ValueError(f"setpoint must be finite, got setpoint={value!r}")
+        v = float(value)
+        if not (math.isfinite(v) and abs(v) <= MAX_ABS_INPUT):
+            raise ValueError(f"setpoint must be finite with |setpoint| <= {MAX_ABS_INPUT:g}, "
+                             f"got setpoint={value!r}")
 
     def _on_set(self, changes: list[Parameter]) -> SetParametersResult:
+        # Build what _post_set will install, so nothing can fail after acceptance.
         try:
-            self._gains(changes)
+            pid = Pid(self._gains(changes))
             for p in changes:
                 if p.name == "setpoint":
                     self._check_setpoint(p.value)
                 if p.name == "joint_name" and not p.value:
                     raise ValueError(f"joint_name must be non-empty, got joint_name={p.value!r}")
-        except (ValueError, TypeError) as err:
-            return SetParametersResult(successful=False, reason=str(err))
+            JointPid(pid, str(self._loop.joint))
+        except Exception as err:  # any failure to build is a rejection, never a dead node
+            names = ", ".join(f"{p.name}={p.value!r}" for p in changes)
+            return SetParametersResult(successful=False, reason=f"{err} (rejected set: {names})")
         return SetParametersResult(successful=True)
 
     def _post_set(self, changes: list[Parameter]) -> None:
@@ -129,11 +138,9 @@ class PidNode(Node):
 
     # ---------------------------------------------------------------- callbacks
     def _on_reference(self, msg: Float64) -> None:
-        if not math.isfinite(msg.data):
-            self.get_logger().warning(f"non-finite reference {msg.data!r} ignored",
-                                      throttle_duration_sec=WARN_THROTTLE)
-            return
-        self._loop.setpoint = float(msg.data)
+        loop = self._loop
+        if not loop.set_setpoint(msg.data):
+            self._warn(loop.notices)
 
     def _on_state_raw(self, data: bytes) -> None:
         try:

@@ -52,7 +52,9 @@ except that the very first sample after construction/reset *primes* the controll
 ``dt < 0`` or a non-finite ``dt`` raises :class:`ValueError`; a non-finite setpoint,
 measurement or rate never produces a command: the last good command is returned, the
 sample is counted in :attr:`Pid.rejected` / flagged in :attr:`Pid.last_rejected`, and its
-``dt`` is carried over to the next good sample so no time is lost from the integral.
+``dt`` is carried over to the next good sample so no time is lost from the integral. A sample
+whose command would overflow (``v_k`` not finite: huge gains or inputs) is rejected the same
+way, without changing the state.
 """
 
 from __future__ import annotations
@@ -65,8 +67,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ANTIWINDUP_STRATEGIES", "DERIVATIVE_MODES", "STATE_FIELDS", "JointPid", "Pid",
-           "PidGains"]
+__all__ = ["ANTIWINDUP_STRATEGIES", "DERIVATIVE_MODES", "MAX_ABS_INPUT", "STATE_FIELDS", "JointPid",
+           "Pid", "PidGains"]
 
 ANTIWINDUP_STRATEGIES: tuple[str, ...] = ("none", "back_calculation", "conditional_integration")
 DERIVATIVE_MODES: tuple[str, ...] = ("measurement", "error")
@@ -186,7 +188,8 @@ class Pid:
     Attributes
     ----------
     rejected : int
-        Number of samples ignored because an input was non-finite.
+        Number of samples ignored because an input was non-finite or the command they would
+        give overflowed (the state is then unchanged and the last command returned).
     last_rejected : bool
         Whether the most recent call ignored its sample.
 
@@ -348,6 +351,7 @@ class Pid:
         g = self._gains
         e = sp - x
         prev_e = self._prev_sp - self._prev_x
+        integral = self._integral
         if not first and g.i != 0.0:
             # Integral over [t_{k-1}, t_k] of the held error e_{k-1}, with anti-windup.
             inc = g.i * prev_e * dt
@@ -356,7 +360,7 @@ class Pid:
             elif g.antiwindup_strategy == "conditional_integration":
                 if self._u != self._v and prev_e * self._v > 0.0:
                     inc = 0.0
-            self._integral += inc
+            integral += inc
         # Raw derivative of the term that d multiplies (sign included).
         if g.derivative_on == "measurement":
             if rate is not None:
@@ -370,23 +374,40 @@ class Pid:
             else:
                 raw = 0.0 if first else (e - prev_e) / dt
         tf = g.derivative_filter_time_constant
-        if tf > 0.0:
-            self._filter += -math.expm1(-dt / tf) * (raw - self._filter)
-        else:
-            self._filter = raw
-        v = g.p * e + self._integral + g.d * self._filter
+        filt = self._filter - math.expm1(-dt / tf) * (raw - self._filter) if tf > 0.0 else raw
+        v = g.p * e + integral + g.d * filt
+        if not math.isfinite(v):
+            # Overflow (huge gains or inputs): keep the state, answer with the last command.
+            self.rejected += 1
+            self.last_rejected = True
+            return self._u
+        self._integral, self._filter = integral, filt
         u = min(max(v, g.u_clamp_min), g.u_clamp_max)
         self._prev_x, self._prev_sp = x, sp
         self._u, self._v = u, v
         return u
 
 
+#: Largest position, velocity or setpoint magnitude taken [m, m/s]; larger ones are treated as
+#: corrupt, like non-finite ones (the command is held).
+MAX_ABS_INPUT = 1e12
+
+
 class JointPid:
     """One :class:`Pid` update per stamped joint sample, as the ``pid`` node runs it.
 
     The joint is picked by name from each sample; ``dt = (ns_k - ns_{k-1}) * 1e-9`` from the
-    integer-ns stamps (``dt_0 = 0``); the sample's velocity is the measurement rate. A stamp
-    that goes backwards resets the controller (a restarted plant) and counts as ``dt = 0``.
+    integer-ns stamps (``dt_0 = 0``); the sample's velocity is the measurement rate.
+
+    Bad samples are never integrated, each with a notice: without our joint, or with position
+    and velocity arrays not as long as the names -> ignored (None, no command); a non-finite
+    position or velocity, or one beyond :data:`MAX_ABS_INPUT` -> the last command is held (the
+    :class:`Pid` rejects it and carries its ``dt`` over); a duplicate stamp -> ``dt = 0``, the
+    last command, state unchanged. A stamp that goes backwards resets the controller (a
+    restarted plant) and primes it with that sample; if the next sample continues the old
+    timeline instead, the backwards one was a stray message and the state from before it is
+    restored (so a stray old stamp costs one answer, which a lock-step plant ignores, and never
+    integrates the gap back to the old timeline).
 
     Parameters
     ----------
@@ -395,7 +416,7 @@ class JointPid:
     joint : str
         Joint name to control.
     setpoint : float
-        Initial position setpoint [m]; assign :attr:`setpoint` to change it.
+        Initial position setpoint [m]; change it with :meth:`set_setpoint`.
 
     Attributes
     ----------
@@ -421,6 +442,7 @@ class JointPid:
         self._names: tuple[str, ...] | None = None
         self._idx = -1
         self._prev_ns: int | None = None
+        self._before_reset: tuple[NDArray[np.float64], int] | None = None
 
     @property
     def joint(self) -> str:
@@ -431,21 +453,57 @@ class JointPid:
     def joint(self, name: str) -> None:
         self._joint, self._names, self._idx = name, None, -1
 
+    def set_setpoint(self, value: float) -> bool:
+        """Take a new setpoint (the ``reference`` topic); a non-finite or huge one is ignored.
+
+        Returns whether it was taken (if not, a notice says why).
+        """
+        v = float(value)
+        if not (math.isfinite(v) and abs(v) <= MAX_ABS_INPUT):
+            self.notices.append(f"reference {v!r} ignored (must be finite, |r| <= "
+                                f"{MAX_ABS_INPUT:g})")
+            return False
+        self.setpoint = v
+        return True
+
     def update(self, ns: int, names: tuple[str, ...], position: Sequence[float],
                velocity: Sequence[float]) -> float | None:
-        """The command for the sample stamped ``ns``, or None if it lacks our joint."""
+        """The command for the sample stamped ``ns``, or None if the sample is ignored."""
         if names != self._names:  # cache the index: the name list rarely changes
             self._names = names
             self._idx = names.index(self._joint) if self._joint in names else -1
         i = self._idx
-        if i < 0 or i >= len(position) or i >= len(velocity):
+        if i < 0:
             self.notices.append(f"joint_states without joint {self._joint!r}: ignored")
             return None
+        n = len(names)
+        if len(position) != n or len(velocity) != n:
+            self.notices.append(f"joint_states with {n} names, {len(position)} positions and "
+                                f"{len(velocity)} velocities: ignored")
+            return None
         prev = self._prev_ns
+        saved = self._before_reset
+        if saved is not None:
+            self._before_reset = None
+            if ns > saved[1]:  # the old timeline goes on: the backwards sample was a stray
+                self.notices.append("joint_states stamp back on the old timeline: controller "
+                                    "state from before the stray sample restored")
+                self.pid.set_state(saved[0])
+                prev = saved[1]
         dt = 0.0 if prev is None else (ns - prev) * 1e-9
         if dt < 0.0:
             self.notices.append("joint_states stamp went backwards: controller reset")
+            assert prev is not None
+            self._before_reset = (self.pid.get_state(), prev)
             self.pid.reset()
             dt = 0.0
         self._prev_ns = ns
-        return self.pid.update(self.setpoint, position[i], dt, measurement_rate=velocity[i])
+        x, r = position[i], velocity[i]
+        if not (abs(x) <= MAX_ABS_INPUT and abs(r) <= MAX_ABS_INPUT):  # NaN fails too
+            self.notices.append(f"joint_states position {x!r} / velocity {r!r} not finite or "
+                                f"beyond {MAX_ABS_INPUT:g}: command held")
+            x = math.nan  # the Pid's rejection path: last command, dt carried over
+        u = self.pid.update(self.setpoint, x, dt, measurement_rate=r)
+        if self.pid.last_rejected and x == x:
+            self.notices.append("PID command overflowed: last command held")
+        return u
