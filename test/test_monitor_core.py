@@ -297,3 +297,17 @@ def test_detector_config_from_monitor_section():
     assert cfg == {"cycles": 6, "early_cycles": 3, "min_amplitude": 1e-6}
     with pytest.raises(ValueError, match="cycles"):
         MonitorCore(detector={"cycles": 1})
+
+
+def test_check_sample_names_what_a_live_node_must_ignore() -> None:
+    core = MonitorCore(auto_predict=False)
+    assert core.check_sample(0, 0.0) is None  # the first sample may be stamped 0
+    core.on_sample(0, 0.0)
+    core.on_sample(PERIOD_NS, 0.1)
+    for ns, x, word in ((2 * PERIOD_NS, math.nan, "not finite"), (2 * PERIOD_NS, math.inf,
+                        "not finite"), (2 * PERIOD_NS, 1e308, "beyond"),
+                        (PERIOD_NS, 0.2, "duplicate"), (0, 0.2, "backwards")):
+        why = core.check_sample(ns, x)
+        assert why is not None and word in why, (ns, x, why)
+    assert core.check_sample(2 * PERIOD_NS, -0.1) is None
+    assert core.status().samples == 2

@@ -43,6 +43,7 @@ from lc_monitor.units import Units
 
 __all__ = [
     "KEY_TYPES",
+    "MAX_ABS_POSITION",
     "MonitorCore",
     "MonitorStatus",
     "Prediction",
@@ -51,6 +52,8 @@ __all__ = [
     "status_key_values",
 ]
 
+#: Largest position magnitude a live sample may have [m] (see :meth:`MonitorCore.check_sample`).
+MAX_ABS_POSITION = 1e12
 #: Parameter sections the loop model is built from (others, e.g. ``monitor``, are ignored).
 MODEL_SECTIONS = ("plant", "pid", "lcsim")
 #: Node-only keys that are not part of the scenario's loop model (clocking, ROS bookkeeping).
@@ -335,6 +338,22 @@ class MonitorCore:
         self._last_ns: int | None = None
 
     # ---------------------------------------------------------------- inputs
+    def check_sample(self, stamp_ns: int, position: float) -> str | None:
+        """Why the node should ignore this live sample, or None to take it.
+
+        A live topic can carry anything: a non-finite position, one beyond
+        :data:`MAX_ABS_POSITION` (it would overflow the amplitude estimates), or a stamp that does
+        not come after the last one taken (a duplicate, out of order, or zero).
+        """
+        if not abs(position) <= MAX_ABS_POSITION:  # NaN fails too
+            return (f"position {position!r} not finite or beyond {MAX_ABS_POSITION:g}: "
+                    "sample ignored")
+        last = self._last_ns
+        if last is not None and stamp_ns <= last:
+            kind = "duplicate" if stamp_ns == last else "backwards"
+            return f"{kind} stamp {stamp_ns} ns (last {last} ns): sample ignored"
+        return None
+
     def on_sample(self, stamp_ns: int, position: float) -> None:
         """Consume one sample (stamp in integer ns, position in m); non-finite ones are skipped.
 

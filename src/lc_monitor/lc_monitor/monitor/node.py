@@ -13,6 +13,11 @@ runs :class:`lc_monitor.monitor.core.MonitorCore`. Publishes
 - plottable std_msgs/Float64 topics ``~/measured/{amplitude,period,omega}``,
   ``~/predicted/{amplitude,period,omega}`` and ``~/cycle_detected`` (0/1), at the same moments.
 
+Bad samples (undecodable, without our joint, arrays of mismatched lengths, a non-finite or huge
+position, a duplicate, backwards or zero stamp: :meth:`MonitorCore.check_sample`) are ignored
+with a warning throttled per kind; the on-set callback builds the detector config and the publish
+period before accepting a set and rejects it with the reason and the set's values otherwise.
+
 Predictions run in a worker process (a DF table for a new friction model can take seconds to
 minutes; the worker keeps its tables, so a gain change is re-predicted in well under a second),
 at low CPU priority so the control loop is not starved, and never block sample processing.
@@ -20,6 +25,7 @@ at low CPU priority so the control loop is not starved, and never block sample p
 
 from __future__ import annotations
 
+import math
 import multiprocessing
 import os
 import signal
@@ -116,6 +122,7 @@ class MonitorNode(Node):
         self._level_detected = False
         self._fetched: set[str] = set()
         self._fetching: set[str] = set()
+        self._warned: dict[str, float] = {}  # last time each kind of warning was logged
 
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", OUT_QOS)
         self._plots = {name: self.create_publisher(Float64, f"~/{name}", OUT_QOS) for name in (
@@ -137,13 +144,28 @@ class MonitorNode(Node):
 
     # ---------------------------------------------------------------- parameters of this node
     def _on_set(self, changes: list[Parameter]) -> SetParametersResult:
-        for p in changes:
-            if p.name == "joint_name" and not p.value:
-                return SetParametersResult(
-                    successful=False, reason=f"joint_name must be non-empty, got {p.value!r}")
-            if p.name in ("plant_node", "controller_node"):
-                return SetParametersResult(
-                    successful=False, reason=f"{p.name} cannot change while running")
+        # Build what the set configures (the detector config, the publish period) before
+        # accepting it: nothing may fail after acceptance.
+        try:
+            for p in changes:
+                if p.name == "joint_name" and not p.value:
+                    raise ValueError(f"joint_name must be non-empty, got joint_name={p.value!r}")
+                if p.name in ("plant_node", "controller_node"):
+                    raise ValueError(f"{p.name} cannot change while running, "
+                                     f"got {p.name}={p.value!r}")
+                if p.name == "publish_rate":
+                    rate = float(p.value)
+                    if not (math.isfinite(rate) and 0.0 < rate):
+                        raise ValueError(f"publish_rate must be finite and > 0, "
+                                         f"got publish_rate={p.value!r}")
+                    int(1e9 / rate)
+            det = {k: self.get_parameter(f"detector.{k}").value for k in NODE_DETECTOR_DEFAULTS}
+            det.update({p.name.split(".", 1)[1]: p.value for p in changes
+                        if p.name.startswith("detector.")})
+            LimitCycleDetector(**det)
+        except Exception as err:  # any failure to build is a rejection, never a dead node
+            names = ", ".join(f"{p.name}={p.value!r}" for p in changes)
+            return SetParametersResult(successful=False, reason=f"{err} (rejected set: {names})")
         return SetParametersResult(successful=True)
 
     def _post_set(self, changes: list[Parameter]) -> None:
@@ -255,7 +277,7 @@ class MonitorNode(Node):
         try:
             sec, nsec, names, position, _, _ = self._decode(data)
         except ValueError as err:
-            self.get_logger().warning(f"sample ignored: {err}", throttle_duration_sec=WARN_THROTTLE)
+            self._warn(f"sample ignored: {err}")
             return
         self._sample(sec * 1_000_000_000 + nsec, names, position)
 
@@ -264,20 +286,37 @@ class MonitorNode(Node):
             self._names = names
             self._idx = names.index(self._joint) if self._joint in names else -1
         i = self._idx
-        if i < 0 or i >= len(position):
-            self.get_logger().warning(f"joint_states without joint {self._joint!r}",
-                                      throttle_duration_sec=WARN_THROTTLE)
+        if i < 0:
+            self._warn(f"joint_states without joint {self._joint!r}: sample ignored")
+            return
+        if len(position) != len(names):
+            self._warn(f"joint_states with {len(names)} names and {len(position)} positions: "
+                       "sample ignored")
+            return
+        x = position[i]
+        why = self._core.check_sample(ns, x)
+        if why is not None:
+            self._warn(why)
             return
         try:
-            self._core.on_sample(ns, position[i])
+            self._core.on_sample(ns, x)
         except ValueError as err:
-            self.get_logger().warning(f"sample ignored: {err}", throttle_duration_sec=WARN_THROTTLE)
+            self._warn(f"sample ignored: {err}")
             return
         self._since_check += 1
         if self._since_check >= LEVEL_CHECK_EVERY:
             self._since_check = 0
             if self._core.cycle_detected() != self._level_detected:
                 self.publish_status()
+
+    def _warn(self, text: str) -> None:
+        # Throttled per kind of text (rclpy throttles per call site; texts carry values).
+        kind = text.split(" ", 2)[:2]
+        key = " ".join(kind)
+        now = time.monotonic()
+        if now - self._warned.get(key, -1e9) >= WARN_THROTTLE:
+            self._warned[key] = now
+            self.get_logger().warning(text)
 
     def publish_status(self) -> MonitorStatus:
         """Publish the current status on /diagnostics and the plot topics; return it."""
