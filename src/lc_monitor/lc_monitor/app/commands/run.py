@@ -6,6 +6,8 @@ The nodes run as separate OS processes resolved like ``ros2 run`` (ament index p
 host holds (flock-ed lease), configured by one generated ``--params-file``. The run ends when the
 monitor has consumed the last sample (lock-step: the plant stops at ``duration``), on Ctrl-C or
 SIGTERM; then every process group gets SIGINT (escalating to SIGTERM/SIGKILL) and is reaped.
+A node that dies during the run ends it the same way, with one line naming the node and its log
+file and exit status :data:`EXIT_NODE_DIED` (the statuses are in the command's ``--help``).
 """
 
 from __future__ import annotations
@@ -27,9 +29,27 @@ HELP = "run plant, PID and monitor as ROS 2 nodes over DDS and compare with the 
 
 START_TIMEOUT = 60.0  # s of wall time for the nodes to come up and the first sample to flow
 
+#: Exit statuses of ``lcsim run``.
+EXIT_OK = 0           # the run finished; summary printed
+EXIT_BAD_INPUT = 2    # bad scenario, value or file, missing executable, busy domain, timeout
+EXIT_NODE_DIED = 3    # a node exited during the run (one line names it and its log file)
+EXIT_INTERRUPTED = 130  # Ctrl-C or SIGTERM; every node stopped
+
+EPILOG = f"""\
+exit status:
+  {EXIT_OK}    the run finished (summary or JSON on stdout)
+  {EXIT_BAD_INPUT}    bad input: scenario, value or file, missing executable (`make build`), a busy
+       --domain-id, or the run did not finish in time (one line on stderr)
+  {EXIT_NODE_DIED}    a node died during the run: one line on stderr names it, its exit code and its
+       log file; every other node is stopped and reaped
+  {EXIT_INTERRUPTED}  interrupted (Ctrl-C or SIGTERM); every node stopped and reaped
+"""
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``lcsim run``."""
+    parser.epilog = EPILOG
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
     add_scenario_arguments(parser)
     parser.add_argument("--realtime", action="store_true",
                         help="wall-clock plant instead of lock-step (runs for DURATION s of wall)")
@@ -184,6 +204,7 @@ def run(args: argparse.Namespace) -> int:
     watcher: _Watcher | None = None
     old_term = signal.signal(signal.SIGTERM, _on_sigterm)
     interrupted = False
+    died: list[Any] = []  # the node processes found dead during the run
     wall0 = time.monotonic()
     codes: dict[str, int | None] = {}
     try:
@@ -199,9 +220,9 @@ def run(args: argparse.Namespace) -> int:
         last_progress = 0.0
         while True:
             watcher.spin(0.1)
-            dead = [p.name for p in group if not p.alive()]
-            if dead:
-                raise CliError(f"node(s) {', '.join(dead)} exited early; logs in {run_dir}")
+            died = [p for p in group if not p.alive()]
+            if died:
+                break  # reported after every other node is stopped (below)
             stamp = watcher.last_stamp_ns
             # lock-step stamps start at 0; real-time ones at the wall clock: count samples there
             if args.realtime:
@@ -223,7 +244,8 @@ def run(args: argparse.Namespace) -> int:
                                  f" {rtxt:<16}")
                 sys.stderr.flush()
         wait_end = time.monotonic() + args.prediction_wait
-        while watcher.values.get("predicted_state") == "pending" and time.monotonic() < wait_end:
+        while not died and watcher.values.get("predicted_state") == "pending" \
+                and time.monotonic() < wait_end:
             watcher.spin(0.1)
         if tty:
             sys.stderr.write("\n")
@@ -241,7 +263,13 @@ def run(args: argparse.Namespace) -> int:
     wall = time.monotonic() - wall0
     if interrupted:
         print(f"lcsim run: interrupted; all nodes stopped (logs in {run_dir})", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    if died:
+        what = "; ".join(f"{p.name} (exit code {codes.get(p.name)}, log {p.log_path})"
+                         for p in died)
+        print(f"lcsim run: error: node {what} died during the run; the other nodes were stopped",
+              file=sys.stderr)
+        return EXIT_NODE_DIED
 
     from lc_monitor.monitor.core import parse_key_values
 
