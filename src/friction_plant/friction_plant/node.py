@@ -80,6 +80,7 @@ COMMAND_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
 CLOCK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                        history=HistoryPolicy.KEEP_LAST)
 WARN_THROTTLE = 2.0  # s between repeated warnings of one kind
+MAX_SUBSTEPS = 1e5  # physics substeps per control period (~ms of CPU per step at most)
 
 
 def _f(lo: float, hi: float) -> list[FloatingPointRange]:
@@ -215,6 +216,10 @@ class PlantNode(Node):
         if params.substep > cfg.control_period:
             raise ValueError(f"substep must be <= control_period, got substep={params.substep}, "
                              f"control_period={cfg.control_period}")
+        if cfg.control_period > MAX_SUBSTEPS * params.substep:
+            raise ValueError(f"substep must be >= control_period / {MAX_SUBSTEPS:g} (a step of "
+                             "the loop must stay cheap), got substep="
+                             f"{params.substep}, control_period={cfg.control_period}")
         model = str(v["friction.model"])
         if model not in MODEL_NAMES:
             raise ValueError(f"friction.model must be one of {', '.join(MODEL_NAMES)}, "
