@@ -76,8 +76,11 @@ WARN_THROTTLE = 2.0
 
 
 def _worker_init() -> None:
-    # The launcher stops us with SIGINT to the group; the worker is stopped by us, quietly.
+    # The launcher stops us with SIGINT to the group; the worker is stopped by us, quietly. It
+    # starts with SIGINT blocked (see MonitorNode._schedule), so a SIGINT that arrives while it
+    # is still importing cannot print a KeyboardInterrupt traceback into our log.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     try:
         os.nice(10)  # predictions must not starve the lock-step loop on a small machine
     except OSError:
@@ -235,7 +238,14 @@ class MonitorNode(Node):
                 max_workers=1, mp_context=multiprocessing.get_context("spawn"),
                 initializer=_worker_init)
         revision, sections = req
-        fut = self._pool.submit(_predict, sections, "online", revision)
+        # The worker process is spawned by submit(): it inherits this thread's signal mask, so
+        # it starts with SIGINT blocked until _worker_init ignores it. Ours is restored at once
+        # (a SIGINT that came meanwhile is delivered then).
+        old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            fut = self._pool.submit(_predict, sections, "online", revision)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
         self._inflight = fut
         cur = self._core.prediction
         if cur.state == "pending":  # say what we wait for; a real old prediction stays shown
@@ -345,12 +355,15 @@ class MonitorNode(Node):
         if self._pool is None:
             return
         procs = list(getattr(self._pool, "_processes", {}).values())
-        self._pool.shutdown(wait=False, cancel_futures=True)
         for proc in procs:
             if proc.is_alive():
                 proc.terminate()
         for proc in procs:
             proc.join(timeout=2.0)
+        # With the worker gone the pool's manager thread ends at once; waiting for it here
+        # leaves nothing for concurrent.futures' exit hook (which would otherwise write to the
+        # closed wake-up pipe and print a traceback at interpreter exit).
+        self._pool.shutdown(wait=True, cancel_futures=True)
         self._pool = None
 
 
