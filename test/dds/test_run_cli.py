@@ -106,3 +106,62 @@ def test_run_stopped_by_signal_leaves_no_processes(tmp_path, sig):
     assert p.returncode == 130, err.decode()[-1000:]
     assert "interrupted" in err.decode()
     assert _processes_mentioning(str(log_dir)) == []
+
+
+def _node_pid(log_dir: str, exe: str) -> int | None:
+    for pid in _processes_mentioning(log_dir):
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as f:
+                args = f.read().decode(errors="replace").split("\0")
+        except OSError:
+            continue
+        if any(a.endswith(f"/lib/{exe}") for a in args):
+            return pid
+    return None
+
+
+@pytest.mark.parametrize("exe", ["friction_plant/plant", "lc_monitor/monitor"])
+def test_a_node_that_dies_ends_the_run_with_one_line_and_status_3(tmp_path, exe):
+    log_dir = tmp_path / "run"
+    cmd = [sys.executable, "-m", "lc_monitor", "run", "--scenario", "paper",
+           "--duration", "1000", "--no-reference", "--log-dir", str(log_dir)]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         start_new_session=True)
+    try:
+        deadline = time.monotonic() + 90
+        # wait until the monitor has the loop's parameters: every node is up and serving
+        monitor_log = log_dir / "monitor.log"
+        while time.monotonic() < deadline and not (
+                monitor_log.exists() and monitor_log.read_text().count("fetched") >= 2):
+            time.sleep(0.2)
+        pid = _node_pid(str(log_dir), exe)
+        assert pid is not None, list(log_dir.glob("*.log"))
+        groups = set(_processes_mentioning(str(log_dir)))  # each node leads its own group
+        os.kill(pid, signal.SIGKILL)
+        _, err = p.communicate(timeout=90)
+    finally:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+            p.wait(timeout=60)
+    text = err.decode()
+    name = exe.split("/")[1]
+    assert p.returncode == 3, text[-1000:]
+    assert len(text.strip().splitlines()) == 1, text
+    assert f"node {name} (exit code -9, log {log_dir / (name + '.log')})" in text, text
+    assert _processes_mentioning(str(log_dir)) == []
+    assert _live_in_groups(groups) == []  # nor anything they spawned (the prediction worker)
+
+
+def _live_in_groups(groups: set[int]) -> list[int]:
+    out = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if fields[0] != "Z" and int(fields[2]) in groups:
+            out.append(int(d))
+    return out
