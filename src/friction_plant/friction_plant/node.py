@@ -37,6 +37,7 @@ the sample at ``end_time`` (what ``lcsim run`` uses to end a run of known length
 from __future__ import annotations
 
 import math
+import re
 import time
 from collections.abc import Iterable, Mapping
 from typing import Any
@@ -81,6 +82,7 @@ CLOCK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                        history=HistoryPolicy.KEEP_LAST)
 WARN_THROTTLE = 2.0  # s between repeated warnings of one kind
 MAX_SUBSTEPS = 1e5  # physics substeps per control period (~ms of CPU per step at most)
+_NUMBER = re.compile(r"[-+]?(?:\d[\d_]*\.?\d*(?:e[-+]?\d+)?|nan|inf)\b")
 
 
 def _f(lo: float, hi: float) -> list[FloatingPointRange]:
@@ -101,6 +103,11 @@ def _friction_defaults() -> dict[str, float]:
         for key, val in make_model(name).params.items():
             out.setdefault(key, float(val))
     return out
+
+
+def _kind(text: str) -> str:
+    """The kind of a warning: its text with the numbers taken out (throttled per kind)."""
+    return _NUMBER.sub("#", text)
 
 
 def _model_keys(model: str) -> set[str]:
@@ -291,14 +298,15 @@ class PlantNode(Node):
         return self._friction_readers > 0
 
     def _log(self, notices: list[Notice]) -> None:
-        # Throttled per text (rclpy throttles per call site, and all notices share this one).
+        # Throttled per kind (rclpy throttles per call site, and all notices share this one).
         log = self.get_logger()
         now = time.monotonic()
         for level, text, throttled in notices:
             if throttled:
-                if now - self._warned.get(text, -math.inf) < WARN_THROTTLE:
+                kind = _kind(text)
+                if now - self._warned.get(kind, -math.inf) < WARN_THROTTLE:
                     continue
-                self._warned[text] = now
+                self._warned[kind] = now
             # Two call sites: rclpy refuses one call site logging at two severities.
             if level == "warning":
                 log.warning(text)

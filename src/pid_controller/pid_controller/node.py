@@ -23,6 +23,7 @@ throttled warning (:class:`pid_controller.pid.JointPid`). Wire format:
 from __future__ import annotations
 
 import math
+import re
 import time
 from collections.abc import Iterable
 from typing import Any
@@ -43,8 +44,14 @@ from pid_controller.transport import FastPath, RCLError, ignore_stop_signals, sp
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                  history=HistoryPolicy.KEEP_LAST)
 WARN_THROTTLE = 2.0
+_NUMBER = re.compile(r"[-+]?(?:\d[\d_]*\.?\d*(?:e[-+]?\d+)?|nan|inf)\b")
 GAIN_NAMES = ("p", "i", "d", "u_clamp_min", "u_clamp_max", "antiwindup_strategy",
               "tracking_time_constant", "derivative_on", "derivative_filter_time_constant")
+
+
+def _kind(text: str) -> str:
+    """The kind of a warning: its text with the numbers taken out (throttled per kind)."""
+    return _NUMBER.sub("#", text)
 
 
 def _desc(text: str, lo: float | None = None) -> ParameterDescriptor:
@@ -158,11 +165,12 @@ class PidNode(Node):
             self._warn(loop.notices)
 
     def _warn(self, notices: list[str]) -> None:
-        # Throttled per text (rclpy throttles per call site, and all notices share this one).
+        # Throttled per kind (rclpy throttles per call site, and all notices share this one).
         now = time.monotonic()
         for text in notices:
-            if now - self._warned.get(text, -math.inf) >= WARN_THROTTLE:
-                self._warned[text] = now
+            kind = _kind(text)
+            if now - self._warned.get(kind, -math.inf) >= WARN_THROTTLE:
+                self._warned[kind] = now
                 self.get_logger().warning(text)
         notices.clear()
 

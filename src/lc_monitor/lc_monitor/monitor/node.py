@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 import multiprocessing
 import os
+import re
 import signal
 import threading
 import time
@@ -73,6 +74,12 @@ BATCH_SLEEP = 0.01  # s between drains of joint_states (see _spin_batched)
 EXECUTOR_TURN = 0.05  # s of wall time between executor turns while samples flow
 LEVEL_CHECK_EVERY = 10  # samples between checks for a change of level (cheap, O(cycles))
 WARN_THROTTLE = 2.0
+_NUMBER = re.compile(r"[-+]?(?:\d[\d_]*\.?\d*(?:e[-+]?\d+)?|nan|inf)\b")
+
+
+def _kind(text: str) -> str:
+    """The kind of a warning: its text with the numbers taken out (throttled per kind)."""
+    return _NUMBER.sub("#", text)
 
 
 def _worker_init() -> None:
@@ -321,8 +328,7 @@ class MonitorNode(Node):
 
     def _warn(self, text: str) -> None:
         # Throttled per kind of text (rclpy throttles per call site; texts carry values).
-        kind = text.split(" ", 2)[:2]
-        key = " ".join(kind)
+        key = _kind(text)
         now = time.monotonic()
         if now - self._warned.get(key, -1e9) >= WARN_THROTTLE:
             self._warned[key] = now
