@@ -265,7 +265,10 @@ class PlantNode(Node):
         sig = (friction.name, dict(friction.params))
         if sig == self._friction_sig:
             new = Plant(params, old.friction)
-            new.set_state_vector(old.get_state_vector())
+            try:
+                new.set_state_vector(old.get_state_vector())
+            except ValueError:  # a non-finite friction state: restart the element virgin
+                new = Plant(params, old.friction, x0=old.state.x, v0=old.state.v)
         else:
             # A new friction law starts virgin at the current position and velocity.
             new = Plant(params, friction, x0=old.state.x, v0=old.state.v)
