@@ -36,6 +36,20 @@ the sample at ``end_time`` (what ``lcsim run`` uses to end a run of known length
 
 from __future__ import annotations
 
+import signal
+import sys
+
+
+def _stop_while_importing(signum: int, frame: object) -> None:
+    # A SIGINT or SIGTERM while the imports below run (rclpy, numba: seconds on a loaded
+    # machine) ends the process quietly with status 0, as one during spin does; main() gives
+    # the signals back to their defaults just before rclpy.init() installs its handlers.
+    sys.exit(0)
+
+
+signal.signal(signal.SIGINT, _stop_while_importing)
+signal.signal(signal.SIGTERM, _stop_while_importing)
+
 import math
 import re
 import time
@@ -355,6 +369,8 @@ class PlantNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Console entry point ``plant``."""
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     rclpy.init(args=args)
     node: PlantNode | None = None
     try:

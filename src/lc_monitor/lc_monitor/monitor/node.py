@@ -25,11 +25,24 @@ at low CPU priority so the control loop is not starved, and never block sample p
 
 from __future__ import annotations
 
+import signal
+import sys
+
+
+def _stop_while_importing(signum: int, frame: object) -> None:
+    # A SIGINT or SIGTERM while the imports below run (rclpy, numba: seconds on a loaded
+    # machine) ends the process quietly with status 0, as one during spin does; main() gives
+    # the signals back to their defaults just before rclpy.init() installs its handlers.
+    sys.exit(0)
+
+
+signal.signal(signal.SIGINT, _stop_while_importing)
+signal.signal(signal.SIGTERM, _stop_while_importing)
+
 import math
 import multiprocessing
 import os
 import re
-import signal
 import threading
 import time
 from concurrent.futures import Future, ProcessPoolExecutor
@@ -433,6 +446,8 @@ def _spin_batched(node: Node, fast: FastPath, *, every: int = 100, idle: float =
 
 def main(args: list[str] | None = None) -> None:
     """Console entry point ``monitor``."""
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     rclpy.init(args=args)
     node: MonitorNode | None = None
     try:

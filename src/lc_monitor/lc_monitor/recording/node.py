@@ -21,9 +21,21 @@ the publishers' offers as rosbag2 does. SIGINT/SIGTERM finish the file (summary,
 
 from __future__ import annotations
 
-import importlib
 import signal
 import sys
+
+
+def _stop_while_importing(signum: int, frame: object) -> None:
+    # A SIGINT or SIGTERM while the imports below run (rclpy, numba: seconds on a loaded
+    # machine) ends the process quietly with status 0, as one during spin does; main() gives
+    # the signals back to their defaults just before rclpy.init() installs its handlers.
+    sys.exit(0)
+
+
+signal.signal(signal.SIGINT, _stop_while_importing)
+signal.signal(signal.SIGTERM, _stop_while_importing)
+
+import importlib
 from typing import Any
 
 import rclpy
@@ -232,6 +244,8 @@ class RecorderNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Console entry point ``recorder``."""
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     rclpy.init(args=args)
     node: RecorderNode | None = None
     try:
