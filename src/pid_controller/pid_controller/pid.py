@@ -459,9 +459,11 @@ class JointPid:
         Returns whether it was taken (if not, a notice says why).
         """
         v = float(value)
-        if not (math.isfinite(v) and abs(v) <= MAX_ABS_INPUT):
-            self.notices.append(f"reference {v!r} ignored (must be finite, |r| <= "
-                                f"{MAX_ABS_INPUT:g})")
+        if not math.isfinite(v):
+            self.notices.append(f"non-finite reference {v!r} ignored")
+            return False
+        if abs(v) > MAX_ABS_INPUT:
+            self.notices.append(f"reference {v!r} beyond +-{MAX_ABS_INPUT:g} ignored")
             return False
         self.setpoint = v
         return True
