@@ -138,7 +138,20 @@ def test_fuzz_parameters_and_messages_no_node_dies(dds):
                        for k, v in zip(names, values, strict=True) if k not in SKIP}
     joint = declared["plant"]["joint_name"][1]
 
+    # the sets of issue 12: built as a whole, the plant refuses them, naming key and value
+    if "friction.Z_b" in declared["plant"]:
+        paper = Parameter("friction.model", value="paper")  # the model that uses Z_b
+        for change in ([paper, Parameter("friction.Z_b", value=5e-324)],
+                       [paper, Parameter("mass", value=1e308),
+                        Parameter("friction.Z_b", value=5e-324)]):
+            res = _wait(dds, clients["plant"].set_parameters_atomically(change), "set").result
+            assert not res.successful and "friction.Z_b=5e-324" in res.reason, res.reason
+    fut = clients["plant"].set_parameters_atomically([Parameter("substep", value=1e-9)])
+    res = _wait(dds, fut, "set").result
+    assert not res.successful and "substep" in res.reason, res.reason
+
     tried = accepted = rejected = without_reason = 0
+    reasons: dict[str, str] = {}
     for k in range(N_SETS):
         node = NODES[k % 3]
         keys = list(declared[node])
@@ -164,6 +177,7 @@ def test_fuzz_parameters_and_messages_no_node_dies(dds):
             else:
                 rejected += 1
                 without_reason += not res.reason
+                reasons.setdefault(res.reason.split(",")[0][:60], res.reason)
         if k % 40 == 39:  # malformed traffic now and then, while the loop runs
             last_ns = max((s.header.stamp.sec * 10**9 + s.header.stamp.nanosec
                            for s in states[-5:]), default=0)
@@ -175,7 +189,9 @@ def test_fuzz_parameters_and_messages_no_node_dies(dds):
             dds.spin_for(0.2)
 
     print(f"fuzz: {tried} parameter results, {accepted} accepted, {rejected} rejected "
-          f"({without_reason} without reason)")
+          f"({without_reason} without reason); {len(reasons)} kinds of reason, e.g.")
+    for text in list(reasons.values())[:12]:
+        print("   ", text[:160])
     assert tried >= 200 and accepted > 0 and rejected > 0
     assert without_reason == 0
     # every node alive and still answering its parameter service

@@ -173,7 +173,8 @@ class MonitorNode(Node):
             for p in changes:
                 if p.name == "joint_name" and not p.value:
                     raise ValueError(f"joint_name must be non-empty, got joint_name={p.value!r}")
-                if p.name in ("plant_node", "controller_node"):
+                if p.name in ("plant_node", "controller_node") \
+                        and p.value != self.get_parameter(p.name).value:
                     raise ValueError(f"{p.name} cannot change while running, "
                                      f"got {p.name}={p.value!r}")
                 if p.name == "publish_rate":
