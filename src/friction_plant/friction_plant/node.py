@@ -369,6 +369,15 @@ class PlantNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Console entry point ``plant``."""
+    try:
+        _run(args)
+    except KeyboardInterrupt:
+        # A second SIGINT that lands after the first one's handling began but before the
+        # cleanup ignores further signals: the stop was asked for twice, nothing failed.
+        pass
+
+
+def _run(args: list[str] | None) -> None:
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     rclpy.init(args=args)

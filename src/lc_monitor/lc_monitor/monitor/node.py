@@ -447,6 +447,15 @@ def _spin_batched(node: Node, fast: FastPath, *, every: int = 100, idle: float =
 
 def main(args: list[str] | None = None) -> None:
     """Console entry point ``monitor``."""
+    try:
+        _run(args)
+    except KeyboardInterrupt:
+        # A second SIGINT that lands after the first one's handling began but before the
+        # cleanup ignores further signals: the stop was asked for twice, nothing failed.
+        pass
+
+
+def _run(args: list[str] | None) -> None:
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     rclpy.init(args=args)
