@@ -21,17 +21,37 @@ Clock modes (``clock_mode``)
     ``realtime``: a wall-clock timer at ``control_period``; stamps from the node's clock.
 
 Watchdog: no fresh finite command for ``command_timeout`` seconds of plant time -> effort 0 and
-a warning. Non-finite commands are ignored (throttled warning) and never integrated. The state
+a warning. Bad commands (non-finite or huge efforts, mismatched arrays, wrong names, stale or
+backwards stamps, undecodable payloads) are ignored with a throttled warning and never
+integrated; a step that overflows holds the last finite state (see
+:mod:`friction_plant.lockstep`). The state
 machine of both modes and the watchdog is :class:`friction_plant.lockstep.Stepper`; the wire
 format is :mod:`friction_plant.cdr`, the hot-path spinning :mod:`friction_plant.transport`.
-Parameters are validated in the on-set callback by building the core objects; an invalid set is
-rejected with the core's reason and the node keeps running. ``end_time`` > 0 stops stepping after
+Parameters are validated in the on-set callback by building the whole plant (node config, plant
+parameters, friction model and the Plant with its contact-stability check) exactly as the
+post-set callback will; an invalid set is rejected with the core's reason plus the names and
+values of the set, and the node keeps running. ``end_time`` > 0 stops stepping after
 the sample at ``end_time`` (what ``lcsim run`` uses to end a run of known length).
 """
 
 from __future__ import annotations
 
+import signal
+import sys
+
+
+def _stop_while_importing(signum: int, frame: object) -> None:
+    # A SIGINT or SIGTERM while the imports below run (rclpy, numba: seconds on a loaded
+    # machine) ends the process quietly with status 0, as one during spin does; main() gives
+    # the signals back to their defaults just before rclpy.init() installs its handlers.
+    sys.exit(0)
+
+
+signal.signal(signal.SIGINT, _stop_while_importing)
+signal.signal(signal.SIGTERM, _stop_while_importing)
+
 import math
+import re
 import time
 from collections.abc import Iterable, Mapping
 from typing import Any
@@ -56,7 +76,13 @@ from friction_plant.cdr import CdrTemplate, JointStateDecoder
 from friction_plant.lockstep import JOINT_TYPES, NodeConfig, Notice, Stepper
 from friction_plant.models import MODEL_NAMES, FrictionModel, make_model
 from friction_plant.plant import DEFAULT_SUBSTEP, Plant, PlantParams
-from friction_plant.transport import FastPath, RCLError, parameter_overrides, spin_fast
+from friction_plant.transport import (
+    FastPath,
+    RCLError,
+    ignore_stop_signals,
+    parameter_overrides,
+    spin_fast,
+)
 
 # Reliable queues. Real time: keep-last, a reader that lags loses the oldest samples (the recorder
 # counts them, metadata.yaml ``lcsim_recording``); 10000 = 50 s at 200 Hz, bounded (a few MB).
@@ -71,6 +97,8 @@ LOCKSTEP_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 COMMAND_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST)
 WARN_THROTTLE = 2.0  # s between repeated warnings of one kind
+MAX_SUBSTEPS = 1e5  # physics substeps per control period (~ms of CPU per step at most)
+_NUMBER = re.compile(r"[-+]?(?:\d[\d_]*\.?\d*(?:e[-+]?\d+)?|nan|inf)\b")
 
 
 def _f(lo: float, hi: float) -> list[FloatingPointRange]:
@@ -91,6 +119,11 @@ def _friction_defaults() -> dict[str, float]:
         for key, val in make_model(name).params.items():
             out.setdefault(key, float(val))
     return out
+
+
+def _kind(text: str) -> str:
+    """The kind of a warning: its text with the numbers taken out (throttled per kind)."""
+    return _NUMBER.sub("#", text)
 
 
 def _model_keys(model: str) -> set[str]:
@@ -208,6 +241,10 @@ class PlantNode(Node):
         if params.substep > cfg.control_period:
             raise ValueError(f"substep must be <= control_period, got substep={params.substep}, "
                              f"control_period={cfg.control_period}")
+        if cfg.control_period > MAX_SUBSTEPS * params.substep:
+            raise ValueError(f"substep must be >= control_period / {MAX_SUBSTEPS:g} (a step of "
+                             "the loop must stay cheap), got substep="
+                             f"{params.substep}, control_period={cfg.control_period}")
         model = str(v["friction.model"])
         if model not in MODEL_NAMES:
             raise ValueError(f"friction.model must be one of {', '.join(MODEL_NAMES)}, "
@@ -219,16 +256,23 @@ class PlantNode(Node):
         return cfg, params, friction
 
     def _on_set(self, changes: list[Parameter]) -> SetParametersResult:
+        # Accept only a set from which the whole plant can be built, as _post_set builds it
+        # (the contact-stability check lives in the Plant, not in the model): nothing that
+        # _post_set does may fail after the set is accepted.
         try:
-            cfg, _, _ = self._build(self._values(changes))
+            cfg, params, friction = self._build(self._values(changes))
+            x = self._stepper.plant.state
+            Plant(params, friction, x0=x.x, v0=x.v)
             fixed = ("clock_mode", "control_period", "joint_name", "joint_type",
                      "wait_for_subscribers")
             for name in fixed:
                 if getattr(cfg, name) != getattr(self.config, name):
                     raise ValueError(f"{name} cannot change while running, "
                                      f"got {name}={getattr(cfg, name)!r}")
-        except ValueError as err:
-            return SetParametersResult(successful=False, reason=str(err))
+        except Exception as err:  # any failure to build is a rejection, never a dead node
+            names = ", ".join(f"{p.name}={p.value!r}" for p in changes)
+            return SetParametersResult(successful=False,
+                                       reason=f"{err} (rejected set: {names})")
         return SetParametersResult(successful=True)
 
     def _post_set(self, changes: list[Parameter]) -> None:
@@ -239,7 +283,10 @@ class PlantNode(Node):
         sig = (friction.name, dict(friction.params))
         if sig == self._friction_sig:
             new = Plant(params, old.friction)
-            new.set_state_vector(old.get_state_vector())
+            try:
+                new.set_state_vector(old.get_state_vector())
+            except ValueError:  # a non-finite friction state: restart the element virgin
+                new = Plant(params, old.friction, x0=old.state.x, v0=old.state.v)
         else:
             # A new friction law starts virgin at the current position and velocity.
             new = Plant(params, friction, x0=old.state.x, v0=old.state.v)
@@ -287,14 +334,15 @@ class PlantNode(Node):
         return self._friction_readers > 0
 
     def _log(self, notices: list[Notice]) -> None:
-        # Throttled per text (rclpy throttles per call site, and all notices share this one).
+        # Throttled per kind (rclpy throttles per call site, and all notices share this one).
         log = self.get_logger()
         now = time.monotonic()
         for level, text, throttled in notices:
             if throttled:
-                if now - self._warned.get(text, -math.inf) < WARN_THROTTLE:
+                kind = _kind(text)
+                if now - self._warned.get(kind, -math.inf) < WARN_THROTTLE:
                     continue
-                self._warned[text] = now
+                self._warned[kind] = now
             # Two call sites: rclpy refuses one call site logging at two severities.
             if level == "warning":
                 log.warning(text)
@@ -340,6 +388,17 @@ class PlantNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Console entry point ``plant``."""
+    try:
+        _run(args)
+    except KeyboardInterrupt:
+        # A second SIGINT that lands after the first one's handling began but before the
+        # cleanup ignores further signals: the stop was asked for twice, nothing failed.
+        pass
+
+
+def _run(args: list[str] | None) -> None:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     rclpy.init(args=args)
     node: PlantNode | None = None
     try:
@@ -350,11 +409,17 @@ def main(args: list[str] | None = None) -> None:
             rclpy.spin(node)  # real time: the wall timer paces the loop, not the commands
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        # A SIGINT/SIGTERM shut the context down under a call (construction, wait, publish):
+        # a stop request, not a failure.
+        if rclpy.ok():
+            raise
     except ValueError as err:
         # A bad parameters file: one line with the core's reason, non-zero exit.
         print(f"plant: error: {err}", flush=True)
         raise SystemExit(2) from None
     finally:
+        ignore_stop_signals()  # a second SIGINT during cleanup must not raise
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

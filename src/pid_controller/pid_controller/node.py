@@ -6,19 +6,38 @@ Topics (relative names)
     ``joint_commands`` (sensor_msgs/JointState, published): ``effort`` = the command [N], stamped
     with the stamp of the state it answers (what the lock-step plant waits for); ``position`` and
     ``velocity`` are NaN (ros2_control's "no command on this interface").
-    ``reference`` (std_msgs/Float64, subscribed): a new setpoint [m]; non-finite values ignored.
+    ``reference`` (std_msgs/Float64, subscribed): a new setpoint [m]; non-finite or huge values
+    are ignored with a throttled warning.
 
 One update per ``joint_states`` message, exactly as the in-process loop of
 ``lc_monitor.simulate``: ``dt = (ns_k - ns_{k-1}) * 1e-9`` from the integer-ns stamps, ``dt_0 = 0``,
 ``measurement_rate`` = the message's velocity (:class:`pid_controller.pid.JointPid`). Gains are
-parameters (control_toolbox names); a set is validated by building :class:`PidGains` and swapped
-in whole between two updates. Wire format: :mod:`pid_controller.cdr`; hot-path spinning:
-:mod:`pid_controller.transport`.
+parameters (control_toolbox names); the on-set callback accepts a set only if the whole
+controller it configures builds (:class:`PidGains`, :class:`Pid`, a finite setpoint, a joint
+name) and rejects it otherwise with the reason and the set's names and values; it is swapped in
+whole between two updates. Bad samples are ignored or answered with the held command, with a
+throttled warning (:class:`pid_controller.pid.JointPid`). Wire format:
+:mod:`pid_controller.cdr`; hot-path spinning: :mod:`pid_controller.transport`.
 """
 
 from __future__ import annotations
 
+import signal
+import sys
+
+
+def _stop_while_importing(signum: int, frame: object) -> None:
+    # A SIGINT or SIGTERM while the imports below run (rclpy, numba: seconds on a loaded
+    # machine) ends the process quietly with status 0, as one during spin does; main() gives
+    # the signals back to their defaults just before rclpy.init() installs its handlers.
+    sys.exit(0)
+
+
+signal.signal(signal.SIGINT, _stop_while_importing)
+signal.signal(signal.SIGTERM, _stop_while_importing)
+
 import math
+import re
 import time
 from collections.abc import Iterable
 from typing import Any
@@ -33,14 +52,20 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from pid_controller.cdr import CdrTemplate, JointStateDecoder
-from pid_controller.pid import JointPid, Pid, PidGains
-from pid_controller.transport import FastPath, spin_fast
+from pid_controller.pid import MAX_ABS_INPUT, JointPid, Pid, PidGains
+from pid_controller.transport import FastPath, RCLError, ignore_stop_signals, spin_fast
 
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                  history=HistoryPolicy.KEEP_LAST)
 WARN_THROTTLE = 2.0
+_NUMBER = re.compile(r"[-+]?(?:\d[\d_]*\.?\d*(?:e[-+]?\d+)?|nan|inf)\b")
 GAIN_NAMES = ("p", "i", "d", "u_clamp_min", "u_clamp_max", "antiwindup_strategy",
               "tracking_time_constant", "derivative_on", "derivative_filter_time_constant")
+
+
+def _kind(text: str) -> str:
+    """The kind of a warning: its text with the numbers taken out (throttled per kind)."""
+    return _NUMBER.sub("#", text)
 
 
 def _desc(text: str, lo: float | None = None) -> ParameterDescriptor:
@@ -101,19 +126,24 @@ class PidNode(Node):
 
     @staticmethod
     def _check_setpoint(value: float) -> None:
-        if not math.isfinite(float(value)):
-            raise ValueError(f"setpoint must be finite, got setpoint={value!r}")
+        v = float(value)
+        if not (math.isfinite(v) and abs(v) <= MAX_ABS_INPUT):
+            raise ValueError(f"setpoint must be finite with |setpoint| <= {MAX_ABS_INPUT:g}, "
+                             f"got setpoint={value!r}")
 
     def _on_set(self, changes: list[Parameter]) -> SetParametersResult:
+        # Build what _post_set will install, so nothing can fail after acceptance.
         try:
-            self._gains(changes)
+            pid = Pid(self._gains(changes))
             for p in changes:
                 if p.name == "setpoint":
                     self._check_setpoint(p.value)
                 if p.name == "joint_name" and not p.value:
                     raise ValueError(f"joint_name must be non-empty, got joint_name={p.value!r}")
-        except (ValueError, TypeError) as err:
-            return SetParametersResult(successful=False, reason=str(err))
+            JointPid(pid, str(self._loop.joint))
+        except Exception as err:  # any failure to build is a rejection, never a dead node
+            names = ", ".join(f"{p.name}={p.value!r}" for p in changes)
+            return SetParametersResult(successful=False, reason=f"{err} (rejected set: {names})")
         return SetParametersResult(successful=True)
 
     def _post_set(self, changes: list[Parameter]) -> None:
@@ -129,11 +159,9 @@ class PidNode(Node):
 
     # ---------------------------------------------------------------- callbacks
     def _on_reference(self, msg: Float64) -> None:
-        if not math.isfinite(msg.data):
-            self.get_logger().warning(f"non-finite reference {msg.data!r} ignored",
-                                      throttle_duration_sec=WARN_THROTTLE)
-            return
-        self._loop.setpoint = float(msg.data)
+        loop = self._loop
+        if not loop.set_setpoint(msg.data):
+            self._warn(loop.notices)
 
     def _on_state_raw(self, data: bytes) -> None:
         try:
@@ -151,17 +179,29 @@ class PidNode(Node):
             self._warn(loop.notices)
 
     def _warn(self, notices: list[str]) -> None:
-        # Throttled per text (rclpy throttles per call site, and all notices share this one).
+        # Throttled per kind (rclpy throttles per call site, and all notices share this one).
         now = time.monotonic()
         for text in notices:
-            if now - self._warned.get(text, -math.inf) >= WARN_THROTTLE:
-                self._warned[text] = now
+            kind = _kind(text)
+            if now - self._warned.get(kind, -math.inf) >= WARN_THROTTLE:
+                self._warned[kind] = now
                 self.get_logger().warning(text)
         notices.clear()
 
 
 def main(args: list[str] | None = None) -> None:
     """Console entry point ``pid``."""
+    try:
+        _run(args)
+    except KeyboardInterrupt:
+        # A second SIGINT that lands after the first one's handling began but before the
+        # cleanup ignores further signals: the stop was asked for twice, nothing failed.
+        pass
+
+
+def _run(args: list[str] | None) -> None:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     rclpy.init(args=args)
     node: PidNode | None = None
     try:
@@ -169,10 +209,16 @@ def main(args: list[str] | None = None) -> None:
         spin_fast(node, FastPath(node, node._sub_state, node._on_state_raw))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        # A SIGINT/SIGTERM shut the context down under a call (construction, wait, publish):
+        # a stop request, not a failure.
+        if rclpy.ok():
+            raise
     except ValueError as err:
         print(f"pid: error: {err}", flush=True)
         raise SystemExit(2) from None
     finally:
+        ignore_stop_signals()  # a second SIGINT during cleanup must not raise
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

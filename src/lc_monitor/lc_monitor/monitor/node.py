@@ -13,6 +13,11 @@ runs :class:`lc_monitor.monitor.core.MonitorCore`. Publishes
 - plottable std_msgs/Float64 topics ``~/measured/{amplitude,period,omega}``,
   ``~/predicted/{amplitude,period,omega}`` and ``~/cycle_detected`` (0/1), at the same moments.
 
+Bad samples (undecodable, without our joint, arrays of mismatched lengths, a non-finite or huge
+position, a duplicate, backwards or zero stamp: :meth:`MonitorCore.check_sample`) are ignored
+with a warning throttled per kind; the on-set callback builds the detector config and the publish
+period before accepting a set and rejects it with the reason and the set's values otherwise.
+
 Predictions run in a worker process (a DF table for a new friction model can take seconds to
 minutes; the worker keeps its tables, so a gain change is re-predicted in well under a second),
 at low CPU priority so the control loop is not starved, and never block sample processing.
@@ -20,9 +25,24 @@ at low CPU priority so the control loop is not starved, and never block sample p
 
 from __future__ import annotations
 
+import signal
+import sys
+
+
+def _stop_while_importing(signum: int, frame: object) -> None:
+    # A SIGINT or SIGTERM while the imports below run (rclpy, numba: seconds on a loaded
+    # machine) ends the process quietly with status 0, as one during spin does; main() gives
+    # the signals back to their defaults just before rclpy.init() installs its handlers.
+    sys.exit(0)
+
+
+signal.signal(signal.SIGINT, _stop_while_importing)
+signal.signal(signal.SIGTERM, _stop_while_importing)
+
+import math
 import multiprocessing
 import os
-import signal
+import re
 import threading
 import time
 from concurrent.futures import Future, ProcessPoolExecutor
@@ -46,7 +66,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from friction_plant.cdr import JointStateDecoder
-from friction_plant.transport import FastPath
+from friction_plant.transport import FastPath, RCLError, ignore_stop_signals
 from lc_monitor.measure import LimitCycleDetector
 from lc_monitor.monitor.core import (
     NODE_DETECTOR_DEFAULTS,
@@ -70,11 +90,20 @@ BATCH_SLEEP = 0.01  # s between drains of joint_states (see _spin_batched)
 EXECUTOR_TURN = 0.05  # s of wall time between executor turns while samples flow
 LEVEL_CHECK_EVERY = 10  # samples between checks for a change of level (cheap, O(cycles))
 WARN_THROTTLE = 2.0
+_NUMBER = re.compile(r"[-+]?(?:\d[\d_]*\.?\d*(?:e[-+]?\d+)?|nan|inf)\b")
+
+
+def _kind(text: str) -> str:
+    """The kind of a warning: its text with the numbers taken out (throttled per kind)."""
+    return _NUMBER.sub("#", text)
 
 
 def _worker_init() -> None:
-    # The launcher stops us with SIGINT to the group; the worker is stopped by us, quietly.
+    # The launcher stops us with SIGINT to the group; the worker is stopped by us, quietly. It
+    # starts with SIGINT blocked (see MonitorNode._schedule), so a SIGINT that arrives while it
+    # is still importing cannot print a KeyboardInterrupt traceback into our log.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     try:
         os.nice(10)  # predictions must not starve the lock-step loop on a small machine
     except OSError:
@@ -119,6 +148,7 @@ class MonitorNode(Node):
         self._level_detected = False
         self._fetched: set[str] = set()
         self._fetching: set[str] = set()
+        self._warned: dict[str, float] = {}  # last time each kind of warning was logged
 
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", OUT_QOS)
         self._plots = {name: self.create_publisher(Float64, f"~/{name}", OUT_QOS) for name in (
@@ -140,13 +170,29 @@ class MonitorNode(Node):
 
     # ---------------------------------------------------------------- parameters of this node
     def _on_set(self, changes: list[Parameter]) -> SetParametersResult:
-        for p in changes:
-            if p.name == "joint_name" and not p.value:
-                return SetParametersResult(
-                    successful=False, reason=f"joint_name must be non-empty, got {p.value!r}")
-            if p.name in ("plant_node", "controller_node"):
-                return SetParametersResult(
-                    successful=False, reason=f"{p.name} cannot change while running")
+        # Build what the set configures (the detector config, the publish period) before
+        # accepting it: nothing may fail after acceptance.
+        try:
+            for p in changes:
+                if p.name == "joint_name" and not p.value:
+                    raise ValueError(f"joint_name must be non-empty, got joint_name={p.value!r}")
+                if p.name in ("plant_node", "controller_node") \
+                        and p.value != self.get_parameter(p.name).value:
+                    raise ValueError(f"{p.name} cannot change while running, "
+                                     f"got {p.name}={p.value!r}")
+                if p.name == "publish_rate":
+                    rate = float(p.value)
+                    if not (math.isfinite(rate) and 0.0 < rate):
+                        raise ValueError(f"publish_rate must be finite and > 0, "
+                                         f"got publish_rate={p.value!r}")
+                    int(1e9 / rate)
+            det = {k: self.get_parameter(f"detector.{k}").value for k in NODE_DETECTOR_DEFAULTS}
+            det.update({p.name.split(".", 1)[1]: p.value for p in changes
+                        if p.name.startswith("detector.")})
+            LimitCycleDetector(**det)
+        except Exception as err:  # any failure to build is a rejection, never a dead node
+            names = ", ".join(f"{p.name}={p.value!r}" for p in changes)
+            return SetParametersResult(successful=False, reason=f"{err} (rejected set: {names})")
         return SetParametersResult(successful=True)
 
     def _post_set(self, changes: list[Parameter]) -> None:
@@ -216,7 +262,14 @@ class MonitorNode(Node):
                 max_workers=1, mp_context=multiprocessing.get_context("spawn"),
                 initializer=_worker_init)
         revision, sections = req
-        fut = self._pool.submit(_predict, sections, "online", revision)
+        # The worker process is spawned by submit(): it inherits this thread's signal mask, so
+        # it starts with SIGINT blocked until _worker_init ignores it. Ours is restored at once
+        # (a SIGINT that came meanwhile is delivered then).
+        old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            fut = self._pool.submit(_predict, sections, "online", revision)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
         self._inflight = fut
         cur = self._core.prediction
         if cur.state == "pending":  # say what we wait for; a real old prediction stays shown
@@ -258,7 +311,7 @@ class MonitorNode(Node):
         try:
             sec, nsec, names, position, _, _ = self._decode(data)
         except ValueError as err:
-            self.get_logger().warning(f"sample ignored: {err}", throttle_duration_sec=WARN_THROTTLE)
+            self._warn(f"sample ignored: {err}")
             return
         self._sample(sec * 1_000_000_000 + nsec, names, position)
 
@@ -267,20 +320,36 @@ class MonitorNode(Node):
             self._names = names
             self._idx = names.index(self._joint) if self._joint in names else -1
         i = self._idx
-        if i < 0 or i >= len(position):
-            self.get_logger().warning(f"joint_states without joint {self._joint!r}",
-                                      throttle_duration_sec=WARN_THROTTLE)
+        if i < 0:
+            self._warn(f"joint_states without joint {self._joint!r}: sample ignored")
+            return
+        if len(position) != len(names):
+            self._warn(f"joint_states with {len(names)} names and {len(position)} positions: "
+                       "sample ignored")
+            return
+        x = position[i]
+        why = self._core.check_sample(ns, x)
+        if why is not None:
+            self._warn(why)
             return
         try:
-            self._core.on_sample(ns, position[i])
+            self._core.on_sample(ns, x)
         except ValueError as err:
-            self.get_logger().warning(f"sample ignored: {err}", throttle_duration_sec=WARN_THROTTLE)
+            self._warn(f"sample ignored: {err}")
             return
         self._since_check += 1
         if self._since_check >= LEVEL_CHECK_EVERY:
             self._since_check = 0
             if self._core.cycle_detected() != self._level_detected:
                 self.publish_status()
+
+    def _warn(self, text: str) -> None:
+        # Throttled per kind of text (rclpy throttles per call site; texts carry values).
+        key = _kind(text)
+        now = time.monotonic()
+        if now - self._warned.get(key, -1e9) >= WARN_THROTTLE:
+            self._warned[key] = now
+            self.get_logger().warning(text)
 
     def publish_status(self) -> MonitorStatus:
         """Publish the current status on /diagnostics and the plot topics; return it."""
@@ -309,12 +378,15 @@ class MonitorNode(Node):
         if self._pool is None:
             return
         procs = list(getattr(self._pool, "_processes", {}).values())
-        self._pool.shutdown(wait=False, cancel_futures=True)
         for proc in procs:
             if proc.is_alive():
                 proc.terminate()
         for proc in procs:
             proc.join(timeout=2.0)
+        # With the worker gone the pool's manager thread ends at once; waiting for it here
+        # leaves nothing for concurrent.futures' exit hook (which would otherwise write to the
+        # closed wake-up pipe and print a traceback at interpreter exit).
+        self._pool.shutdown(wait=True, cancel_futures=True)
         self._pool = None
 
 
@@ -378,6 +450,17 @@ def _spin_batched(node: Node, fast: FastPath, *, every: int = 100, idle: float =
 
 def main(args: list[str] | None = None) -> None:
     """Console entry point ``monitor``."""
+    try:
+        _run(args)
+    except KeyboardInterrupt:
+        # A second SIGINT that lands after the first one's handling began but before the
+        # cleanup ignores further signals: the stop was asked for twice, nothing failed.
+        pass
+
+
+def _run(args: list[str] | None) -> None:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     rclpy.init(args=args)
     node: MonitorNode | None = None
     try:
@@ -385,10 +468,16 @@ def main(args: list[str] | None = None) -> None:
         _spin_batched(node, FastPath(node, node._sub_state, node._on_state_raw))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        # A SIGINT/SIGTERM shut the context down under a call (construction, wait, publish):
+        # a stop request, not a failure.
+        if rclpy.ok():
+            raise
     except ValueError as err:
         print(f"monitor: error: {err}", flush=True)
         raise SystemExit(2) from None
     finally:
+        ignore_stop_signals()  # a second SIGINT during cleanup must not raise
         if node is not None:
             node.shutdown_worker()
             node.destroy_node()

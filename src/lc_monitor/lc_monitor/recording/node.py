@@ -29,11 +29,23 @@ loop until it caught up (reader budgets: :data:`PACED`, written as a Fast DDS XM
 
 from __future__ import annotations
 
+import signal
+import sys
+
+
+def _stop_while_importing(signum: int, frame: object) -> None:
+    # A SIGINT or SIGTERM while the imports below run (rclpy, numba: seconds on a loaded
+    # machine) ends the process quietly with status 0, as one during spin does; main() gives
+    # the signals back to their defaults just before rclpy.init() installs its handlers.
+    sys.exit(0)
+
+
+signal.signal(signal.SIGINT, _stop_while_importing)
+signal.signal(signal.SIGTERM, _stop_while_importing)
+
 import importlib
 import os
-import signal
 import struct
-import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -319,6 +331,17 @@ class RecorderNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Console entry point ``recorder``."""
+    try:
+        _run(args)
+    except KeyboardInterrupt:
+        # A second SIGINT that lands after the first one's handling began but before the
+        # cleanup ignores further signals: the stop was asked for twice, nothing failed.
+        pass
+
+
+def _run(args: list[str] | None) -> None:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     profiles = tempfile.TemporaryDirectory(prefix="lcsim-recorder-")
     use_reader_profiles(Path(profiles.name))
     rclpy.init(args=args)
