@@ -13,7 +13,7 @@ import lc_monitor
 import pid_controller
 
 # Node modules import rclpy and do ROS plumbing; their examples are the DDS tests.
-SKIP = {"node", "launcher", "__main__"}
+SKIP = {"node", "__main__"}
 
 
 def _modules_with_examples() -> list[str]:

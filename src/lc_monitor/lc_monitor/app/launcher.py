@@ -97,8 +97,10 @@ class DomainLease:
 
     Example
     -------
-    >>> with DomainLease() as lease:            # doctest: +SKIP
+    >>> with DomainLease() as lease:
     ...     env = {**os.environ, "ROS_DOMAIN_ID": str(lease.domain_id)}
+    ...     DOMAIN_MIN <= lease.domain_id <= DOMAIN_MAX
+    True
     """
 
     def __init__(self, domain_id: int | None = None, *, wait: bool = False,

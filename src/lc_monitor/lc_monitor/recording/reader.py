@@ -554,8 +554,12 @@ def open_bag(path: str | os.PathLike[str], *, recover: bool = False,
 
     Examples
     --------
-    >>> bag = open_bag("bags/run1")                                      # doctest: +SKIP
-    >>> [m.log_time_ns for m in bag.messages(["/joint_states"])][:2]     # doctest: +SKIP
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from lc_monitor.recording.synthetic import synthetic_bag
+    >>> bag = open_bag(synthetic_bag(Path(tempfile.mkdtemp()) / "run", duration=0.01))
+    >>> [m.log_time_ns for m in bag.messages(["/joint_states"])]
+    [0, 5000000, 10000000]
     """
     p = Path(path)
     if not p.exists():

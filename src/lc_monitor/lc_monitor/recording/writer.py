@@ -323,9 +323,15 @@ class BagRecorder:
 
     Examples
     --------
-    >>> with BagRecorder(tmp / "run") as rec:                                # doctest: +SKIP
-    ...     cid = rec.add_topic("/joint_states", "sensor_msgs/msg/JointState")
-    ...     rec.write(cid, serialize_message(msg), log_time_ns=1_000)
+    >>> import tempfile
+    >>> from rclpy.serialization import serialize_message
+    >>> from std_msgs.msg import Float64
+    >>> tmp = Path(tempfile.mkdtemp())
+    >>> with BagRecorder(tmp / "run") as rec:
+    ...     cid = rec.add_topic("/x", "std_msgs/msg/Float64")
+    ...     rec.write(cid, serialize_message(Float64(data=1.5)), log_time_ns=1_000)
+    >>> sorted(p.name for p in (tmp / "run").iterdir())
+    ['metadata.yaml', 'run_0.mcap']
     """
 
     def __init__(
