@@ -43,6 +43,7 @@ from numpy.typing import NDArray
 from friction_plant import kernels
 from friction_plant.kernels import GMS as _GMS_KIND
 from friction_plant.kernels import friction_step
+from friction_plant.models import FrictionModel
 from lc_monitor.describing.elements import Element
 from lc_monitor.describing.fourier import HARMONICS, harmonics
 
@@ -56,9 +57,7 @@ StepOut = tuple[NDArray[np.complex128], NDArray[np.float64], NDArray[np.float64]
 def has_kernel(model: Any) -> bool:
     """Whether ``model`` is stepped by :func:`step_compiled` (a FrictionModel with a compiled
     kernel) rather than :func:`step_python`."""
-    kind = getattr(model, "kind", None)
-    return (isinstance(kind, int) and kind >= 0 and getattr(model, "kernel_params", None)
-            is not None and not isinstance(model, Element))
+    return isinstance(model, FrictionModel)
 
 
 _GL_CACHE: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
@@ -443,7 +442,7 @@ def _value_mode(model: Any) -> str:
     primitive of the force is integrated instead, see :func:`step_python`)."""
     if isinstance(model, Element):
         return "point"
-    return "mean" if getattr(model, "name", "") == "lugre" else "probe"
+    return "mean" if isinstance(model, FrictionModel) and model.name == "lugre" else "probe"
 
 
 class _Driver:
