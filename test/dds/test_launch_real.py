@@ -9,7 +9,9 @@ beside the project's ROS wheels (README, "The real ROS 2 command-line tools") an
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -74,3 +76,34 @@ def test_a_textbook_scenario_is_refused(tmp_path: Path) -> None:
     p = _launch(tmp_path, "scenario:=textbook-saturation", "duration:=1")
     assert p.returncode != 0
     assert "textbook describing-function case" in p.stderr + p.stdout
+
+
+def test_ctrl_c_twice_on_the_launch_ends_every_node_cleanly_and_the_bag_is_complete(
+        tmp_path: Path) -> None:
+    # A terminal's Ctrl-C reaches the whole group and launch forwards it: each node gets SIGINT
+    # twice. Wait until the recorder has written samples, then do the same.
+    bag = tmp_path / "bag"
+    with DomainLease() as lease:
+        env = dict(os.environ, ROS_DOMAIN_ID=str(lease.domain_id),
+                   ROS_LOG_DIR=str(tmp_path / "roslog"))
+        p = subprocess.Popen([TOOLS, "-c", RUNNER, str(LAUNCH_FILE), "scenario:=paper",
+                              "record:=true", f"bag:={bag}"], env=env, text=True,
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                             start_new_session=True)
+        try:
+            deadline = time.monotonic() + 120
+            while sum(f.stat().st_size for f in bag.glob("*.mcap")) < 200_000:
+                assert time.monotonic() < deadline and p.poll() is None, "no recording"
+                time.sleep(0.2)
+            os.killpg(p.pid, signal.SIGINT)
+            time.sleep(0.05)
+            os.killpg(p.pid, signal.SIGINT)
+            out, _ = p.communicate(timeout=120)
+        finally:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+    assert p.returncode == 0, out[-3000:]
+    assert "Traceback" not in out and "process has died" not in out, out[-3000:]
+    result = analyze_bag(bag, topic="/joint_states", predict=False)
+    assert result.samples > 0 and result.equal, result.mismatches[:5]

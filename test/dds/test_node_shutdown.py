@@ -14,6 +14,7 @@ import signal
 import time
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import JointState
 
@@ -56,3 +57,25 @@ def test_nodes_exit_0_without_traceback(dds, signals):
     for name, p in procs.items():
         text = dds.log_of(p)
         assert "Traceback" not in text, f"{name}:\n{text[-3000:]}"
+
+
+def test_monitor_exits_0_while_its_prediction_is_still_running(dds):
+    # The prediction runs in a worker process (an orbit and DF tables: seconds to minutes);
+    # a stop must not wait for it, or launch escalates to SIGTERM and SIGKILL.
+    sc = load_scenario("paper")
+    sections = node_sections(sc.sections, duration=None, subscribers=0)
+    sections["plant"]["lockstep_timeout"] = 0.01
+    params = dds.params(sections)
+    obs = dds.node("observer")
+    computing: list[bool] = []
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        computing.extend(any("computing" in kv.value for kv in st.values) for st in msg.status)
+
+    obs.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 100)
+    procs = {name: dds.start(name, pkg, name, params) for name, pkg in NODES[:3]}
+    assert dds.spin_until(lambda: any(computing), 120.0), dds.logs()
+    os.killpg(procs["monitor"].pid, signal.SIGINT)
+    procs["monitor"].popen.wait(timeout=30.0)
+    assert procs["monitor"].returncode() == 0, dds.logs()
+    assert "Traceback" not in dds.log_of(procs["monitor"])
