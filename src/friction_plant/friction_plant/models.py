@@ -55,16 +55,28 @@ __all__ = [
 
 
 def check_finite(name: str, value: float) -> float:
-    """``value`` as a finite float; ValueError naming ``name`` and the value otherwise."""
-    if isinstance(value, bool):
-        raise ValueError(f"{name} must be a number, got {name}={value!r}")
+    """``value`` as a finite float; ValueError naming ``name`` and the value otherwise.
+
+    Only real numbers are numbers: a ``bool``, a string (even ``"1.5"``), a list or a map is
+    refused before any arithmetic, as is an integer too large for a float.
+    """
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise ValueError(f"{name} must be a number, got {name}={_show(value)}")
     try:
         f = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {name}={value!r}") from None
+    except OverflowError:
+        raise ValueError(f"{name} must be finite, got {name}={_show(value)}") from None
     if not math.isfinite(f):
         raise ValueError(f"{name} must be finite, got {name}={value!r}")
     return f
+
+
+def _show(value: object, limit: int = 60) -> str:
+    """``repr(value)`` cut to ``limit`` characters (one-line messages)."""
+    if isinstance(value, int) and value.bit_length() > 1000:  # repr fails past 4300 digits
+        return f"<integer of {value.bit_length()} bits>"
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _nonneg(params: Mapping[str, float], *names: str) -> None:
@@ -546,14 +558,10 @@ class GmsFriction(FrictionModel):
     __slots__ = ()
 
     def _count(self, params: Mapping[str, Any]) -> int:
-        n = params.get("N", self.DEFAULTS["N"])
-        try:
-            ok = float(n) == int(float(n)) and 1 <= int(float(n)) <= 64
-        except (TypeError, ValueError, OverflowError):
-            ok = False
-        if not ok:
+        n = check_finite("N", params.get("N", self.DEFAULTS["N"]))
+        if not (n == int(n) and 1 <= n <= 64):
             raise ValueError(f"N must be an integer in 1..64, got N={n!r}")
-        return int(float(n))
+        return int(n)
 
     def _extra_names(self, params: Mapping[str, Any]) -> tuple[str, ...]:
         n = self._count(params)

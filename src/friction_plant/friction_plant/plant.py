@@ -22,22 +22,40 @@ Example
 from __future__ import annotations
 
 import math
+import re
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from friction_plant import kernels
-from friction_plant.models import FrictionModel
+from friction_plant.models import FrictionModel, make_model
 from friction_plant.models import check_finite as _finite
 
-__all__ = ["DEFAULT_SUBSTEP", "Plant", "PlantParams", "PlantState"]
+__all__ = [
+    "DEFAULT_SUBSTEP",
+    "MAX_SUBSTEPS_PER_PERIOD",
+    "PLANT_KEYS",
+    "Plant",
+    "PlantParams",
+    "PlantState",
+    "plant_from_parameters",
+]
 
 #: Default internal physics step, s. Halving it changes the canudas1995 LuGre hunting amplitude
 #: by about 1e-6 relative (test/test_plant.py asserts < 0.1 %); the Plant refuses substeps with
 #: sqrt(k/m) * substep > 1 for the contact's rest stiffness k (canudas1995: 0.03).
 DEFAULT_SUBSTEP = 1e-4
+#: Most substeps one control period may take (``control_period / substep``): 1e7 substeps are
+#: 0.5 to 5 s of compute, far more than any real-time period can afford and 2e5 times the
+#: shipped scenarios' 50.
+MAX_SUBSTEPS_PER_PERIOD = 10_000_000
+#: Parameters :func:`plant_from_parameters` reads (besides ``friction.*``), with their defaults.
+PLANT_KEYS: dict[str, float] = {
+    "mass": 1.0, "substep": DEFAULT_SUBSTEP, "external_force": 0.0, "x0": 0.0, "v0": 0.0,
+}
 
 
 @dataclass(frozen=True)
@@ -71,6 +89,110 @@ class PlantParams:
             raise ValueError(f"mass must be > 0, got mass={self.mass!r}")
         if self.substep <= 0.0:
             raise ValueError(f"substep must be > 0, got substep={self.substep!r}")
+
+
+_LEADING_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]* (must|is|needs)\b")
+
+
+def _named(where: str, err: ValueError) -> ValueError:
+    """``err`` with the parameter group it is about: ``plant.mass must ...``."""
+    msg = str(err).strip().splitlines()[0] if str(err).strip() else "invalid value"
+    return ValueError(f"{where}{'.' if _LEADING_KEY.match(msg) else ': '}{msg}")
+
+
+def plant_from_parameters(params: Mapping[str, Any], *, where: str = "plant") -> Plant:
+    """Build and check the whole plant from its parameters, as the plant node or a scenario
+    holds them: the one validation path for plant parameters.
+
+    Parameters
+    ----------
+    params : mapping
+        ``mass``, ``substep``, ``external_force``, ``x0``, ``v0`` (defaults
+        :data:`PLANT_KEYS`), optionally ``control_period``, and the friction model as a nested
+        ``friction: {model, ...}`` map or as flat ``friction.model``, ``friction.F_s``, ... keys
+        (ROS parameter names). Other keys (node settings such as ``clock_mode``) are ignored:
+        :class:`friction_plant.lockstep.NodeConfig` checks those.
+    where : str
+        Prefix of the names in messages (``plant`` gives ``plant.friction.F_s``).
+
+    Returns
+    -------
+    Plant
+        A plant at ``(x0, v0)``, built with its friction model and contact-stability check.
+
+    Raises
+    ------
+    ValueError
+        One line naming the key and the value: a missing or unknown friction model, a value of
+        the wrong type (types are checked before any arithmetic), a non-finite or out-of-range
+        value, a substep too large for the contact or larger than ``control_period``, or more
+        than :data:`MAX_SUBSTEPS_PER_PERIOD` substeps per control period.
+
+    Examples
+    --------
+    >>> plant = plant_from_parameters({"mass": 2.0, "friction.model": "coulomb"})
+    >>> plant.params.mass
+    2.0
+    >>> plant_from_parameters({"mass": "heavy", "friction": {"model": "lugre"}})
+    Traceback (most recent call last):
+    ...
+    ValueError: plant.mass must be a number, got plant.mass='heavy'
+    """
+    if not isinstance(params, Mapping):
+        raise ValueError(f"{where} parameters must be a map, got {type(params).__name__}")
+    friction: dict[str, Any] = {}
+    nested = params.get("friction")
+    if nested is not None:
+        if not isinstance(nested, Mapping):
+            raise ValueError(f"{where}.friction must be a map, got {where}.friction="
+                             f"{_short(nested)}")
+        friction.update({str(k): v for k, v in nested.items()})
+    for key, val in params.items():
+        if isinstance(key, str) and key.startswith("friction."):
+            friction[key[len("friction."):]] = val
+    model = friction.pop("model", None)
+    if model is None:
+        raise ValueError(f"{where}.friction.model is missing")
+    if not isinstance(model, str):
+        raise ValueError(f"{where}.friction.model must be a string, got {where}.friction.model="
+                         f"{_short(model)}")
+    values = {k: _finite(f"{where}.{k}", params.get(k, d)) for k, d in PLANT_KEYS.items()}
+    for key, val in friction.items():
+        _finite(f"{where}.friction.{key}", val)
+    try:
+        model_obj = make_model(model, **friction)
+    except ValueError as err:
+        raise _named(f"{where}.friction", err) from None
+    try:
+        plant = Plant(
+            PlantParams(values["mass"], values["substep"], values["external_force"]),
+            model_obj, x0=values["x0"], v0=values["v0"],
+        )
+    except ValueError as err:
+        raise _named(where, err) from None
+    if "control_period" in params:
+        period = _finite(f"{where}.control_period", params["control_period"])
+        if period <= 0.0:
+            raise ValueError(f"{where}.control_period must be > 0, got {where}.control_period="
+                             f"{period!r}")
+        h = values["substep"]
+        if h > period:
+            raise ValueError(f"{where}.substep must be <= {where}.control_period, got "
+                             f"substep={h!r}, control_period={period!r}")
+        if period / h > MAX_SUBSTEPS_PER_PERIOD:
+            raise ValueError(
+                f"{where}.substep is refused: control_period / substep = {period / h:.3g} "
+                f"substeps per control period (limit {MAX_SUBSTEPS_PER_PERIOD:.0e}), got "
+                f"substep={h!r}, control_period={period!r}"
+            )
+    return plant
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    if isinstance(value, int) and value.bit_length() > 1000:
+        return f"<integer of {value.bit_length()} bits>"
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 class PlantState(NamedTuple):

@@ -71,14 +71,22 @@ from __future__ import annotations
 import cmath
 import math
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ["CycleSummary", "LimitCycleDetector", "LimitCycleMeasurement", "measure_limit_cycle"]
+__all__ = [
+    "DETECTOR_KEYS",
+    "MAX_DETECTOR_CYCLES",
+    "CycleSummary",
+    "LimitCycleDetector",
+    "LimitCycleMeasurement",
+    "detector_settings",
+    "measure_limit_cycle",
+]
 
 _TWO_PI = 2.0 * math.pi
 _N_MOMENTS = 9  # Taylor terms m = 0..8 for the fundamental at the true period (unrolled)
@@ -151,7 +159,12 @@ class LimitCycleMeasurement:
 
 
 def _positive(name: str, value: float, *, allow_zero: bool = False) -> float:
-    v = float(value)
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise ValueError(f"{name} must be a number, got {name}={_show(value)}")
+    try:
+        v = float(value)
+    except OverflowError:
+        raise ValueError(f"{name} must be finite, got {name}={_show(value)}") from None
     ok = math.isfinite(v) and (v >= 0.0 if allow_zero else v > 0.0)
     if not ok:
         bound = ">= 0" if allow_zero else "> 0"
@@ -159,10 +172,86 @@ def _positive(name: str, value: float, *, allow_zero: bool = False) -> float:
     return v
 
 
+#: Largest ``cycles`` / ``early_cycles`` a detector accepts (its history holds that many cycles).
+MAX_DETECTOR_CYCLES = 10_000
+
+
 def _count(name: str, value: int, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {name}={value!r}")
+    if (isinstance(value, bool) or not isinstance(value, int | np.integer)
+            or not minimum <= value <= MAX_DETECTOR_CYCLES):
+        raise ValueError(f"{name} must be an integer in {minimum}..{MAX_DETECTOR_CYCLES}, got "
+                         f"{name}={_show(value)}")
     return int(value)
+
+
+def _show(value: object, limit: int = 60) -> str:
+    """``repr(value)`` cut to ``limit`` characters (one-line messages)."""
+    if isinstance(value, int) and value.bit_length() > 1000:  # repr fails past 4300 digits
+        return f"<integer of {value.bit_length()} bits>"
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+#: Settings :class:`LimitCycleDetector` takes; ``cycles`` and ``early_cycles`` are integers.
+DETECTOR_KEYS: tuple[str, ...] = (
+    "cycles", "amplitude_tolerance", "period_tolerance", "growth_tolerance", "min_amplitude",
+    "min_relative_amplitude", "hysteresis", "noise_factor", "early_cycles", "early_tolerance",
+    "stale_factor", "swing_fraction",
+)
+_INT_DETECTOR_KEYS = frozenset({"cycles", "early_cycles"})
+
+
+def detector_settings(params: Mapping[str, Any]) -> dict[str, Any]:
+    """Detector keyword arguments from a monitor section's ``detector.<name>`` (or bare) keys.
+
+    The one conversion of detector parameters (scenario files, ``lcsim analyze``, the monitor
+    node): types are checked before conversion; other keys are not detector settings and are
+    skipped, except an unknown ``detector.<name>``, which is an error.
+
+    Parameters
+    ----------
+    params : mapping
+        Flat parameter names (``detector.cycles``) or bare detector names (``cycles``).
+
+    Returns
+    -------
+    dict
+        ``{name: value}`` for :class:`LimitCycleDetector` (integers where it wants them; a
+        whole float such as ``6.0`` is accepted for an integer setting).
+
+    Raises
+    ------
+    ValueError
+        Naming the key and the value: an unknown ``detector.*`` key, a non-number, a
+        fractional count.
+
+    Examples
+    --------
+    >>> detector_settings({"detector.cycles": 6.0, "joint_name": "j", "hysteresis": 1e-6})
+    {'cycles': 6, 'hysteresis': 1e-06}
+    """
+    out: dict[str, Any] = {}
+    for key, val in params.items():
+        key = str(key)
+        leaf = key[len("detector."):] if key.startswith("detector.") else key
+        if leaf not in DETECTOR_KEYS:
+            if key.startswith("detector."):
+                raise ValueError(f"unknown key {key!r} (known: detector."
+                                 f"{', detector.'.join(DETECTOR_KEYS)})")
+            continue
+        if isinstance(val, bool) or not isinstance(val, int | float | np.integer | np.floating):
+            raise ValueError(f"{key} must be a number, got {key}={_show(val)}")
+        if leaf in _INT_DETECTOR_KEYS:
+            if isinstance(val, float | np.floating) and not (math.isfinite(val)
+                                                             and val == int(val)):
+                raise ValueError(f"{key} must be an integer, got {key}={_show(val)}")
+            out[leaf] = int(val)
+        else:
+            try:
+                out[leaf] = float(val)
+            except OverflowError:
+                raise ValueError(f"{key} must be finite, got {key}={_show(val)}") from None
+    return out
 
 
 class _ZigZag:

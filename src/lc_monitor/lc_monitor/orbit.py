@@ -82,6 +82,7 @@ import math
 import os
 import threading
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
@@ -91,7 +92,7 @@ from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from friction_plant import kernels
-from lc_monitor.scenario import Scenario
+from lc_monitor.scenario import MAX_PERIOD_SUBSTEPS, MAX_SUBSTEPS, Scenario
 
 __all__ = [
     "REFERENCE_MODELS",
@@ -115,6 +116,9 @@ _G_P, _G_I, _G_D, _G_UMIN, _G_UMAX, _G_AW, _G_TT, _G_TF, _G_R, _G_FEXT, _G_M = r
 _AW_NONE, _AW_BACK, _AW_COND = 0.0, 1.0, 2.0
 # controller state c[...]
 _C_I, _C_D = 0, 1
+#: Integrated periods a converged orbit typically costs (6 to 15 measured, Jacobian included):
+#: the budget estimate of the search once its period is known.
+EXPECTED_PERIODS = 20
 
 
 @njit(cache=True)
@@ -311,6 +315,12 @@ class ClosedLoop:
             raise ValueError(f"substep must be finite and > 0, got substep={substep!r}")
         self.h = h
         self._xs = np.empty(0)
+        self.spent = 0
+        """Substeps integrated so far (all runs; at most :data:`MAX_SUBSTEPS`)."""
+        self.progress: Callable[[str], None] | None = None
+        """Called with a one-line status after every run (see ``stderr_lines``)."""
+        self._spend = threading.Lock()  # runs come from the Jacobian's threads
+        self._t0 = time.perf_counter()
 
     # --------------------------------------------------------------------------------------
     def initial_state(self) -> LoopState:
@@ -349,6 +359,14 @@ class ClosedLoop:
         ``xint``, ``events`` and ``x`` (samples every ``record_every`` s; bounded by duration).
         """
         nmax = max(1, math.ceil(duration / self.h))
+        if nmax > MAX_PERIOD_SUBSTEPS:
+            raise _OverBudget(f"one run of {duration:.4g} s at substep {self.h:g} s is {nmax:.3g} "
+                              f"substeps (limit {MAX_PERIOD_SUBSTEPS:.3g})")
+        with self._spend:
+            if self.spent + nmax > MAX_SUBSTEPS:
+                raise _OverBudget(f"{self.spent:.3g} substeps integrated, the next run needs up "
+                                  f"to {nmax:.3g} more (limit {MAX_SUBSTEPS:.3g})")
+            self.spent += nmax  # reserved; what the run does not use is given back below
         dec = round(record_every / self.h) if record_every > 0 else 0
         xs = np.empty(nmax // dec + 1 if dec else 0)
         fs_prev = np.empty_like(st.fs)
@@ -358,6 +376,11 @@ class ClosedLoop:
             self.kind, self.p, self.breakaway, self.g, st.fs, st.y, st.c, self.h, nmax,
             float(level), int(min_time / self.h), dec, xs, fs_prev, y_prev, c_prev,
         )
+        with self._spend:
+            self.spent -= nmax - int(steps)
+        if self.progress is not None:
+            self.progress(f"orbit search: {self.spent:.3g} substeps integrated in "
+                          f"{time.perf_counter() - self._t0:.0f} s (limit {MAX_SUBSTEPS:.3g})")
         t0 = st.t
         st.t = t0 + steps * self.h
         out: dict[str, Any] = {
@@ -515,6 +538,27 @@ class _ReturnMap:
 
 class _NoReturn(Exception):
     pass
+
+
+class _OverBudget(Exception):
+    """A run of the search would exceed the work budget (the message says by how much)."""
+
+
+def _period_over_budget(t_guess: float, horizon: float, h: float) -> str:
+    """Why a search for an orbit of period about ``t_guess`` is refused, or ``""``."""
+    if t_guess > horizon:
+        return (f"the predicted period {t_guess:.4g} s is longer than the {horizon:.4g} s the "
+                "search integrates (orbit: lcsim.duration): a longer horizon is needed to find "
+                "this orbit")
+    per = (4.0 * t_guess + 10.0) / h
+    if per > MAX_PERIOD_SUBSTEPS:
+        return (f"refused: one period of the search (4 x {t_guess:.4g} s + 10 s at substep "
+                f"{h:g} s) is {per:.3g} substeps (limit {MAX_PERIOD_SUBSTEPS:.3g})")
+    if per * EXPECTED_PERIODS > MAX_SUBSTEPS:
+        return (f"refused: the search is estimated at {EXPECTED_PERIODS} periods of "
+                f"{per:.3g} substeps = {per * EXPECTED_PERIODS:.3g} substeps (limit "
+                f"{MAX_SUBSTEPS:.3g})")
+    return ""
 
 
 # ---------------------------------------------------------------------------------- results
@@ -703,6 +747,7 @@ def find_orbit(
     start_time: float | None = None,
     waveform_points: int = 2000,
     seed: str = "map",
+    progress: Callable[[str], None] | None = None,
 ) -> OrbitResult:
     """Find the periodic orbit of the scenario's continuous closed loop by shooting.
 
@@ -730,16 +775,25 @@ def find_orbit(
         Start Newton from the stick-slip map's prediction (:mod:`lc_monitor.stickslip`; LuGre and
         paper models, no start-up simulation) and fall back to a short simulation when that
         fails, or always start from the simulation.
+    progress : callable, optional
+        Called with a one-line status after every integrated run (the CLI rate-limits it).
 
     Returns
     -------
     OrbitResult
-        ``found`` False with a ``reason`` when the loop settles or Newton fails.
+        ``found`` False with a ``reason`` when the loop settles, Newton fails, or the search is
+        over the work budget once its period is known: a period longer than the start-up
+        horizon, more than :data:`lc_monitor.scenario.MAX_PERIOD_SUBSTEPS` substeps per period,
+        or an estimated :data:`EXPECTED_PERIODS` periods over
+        :data:`lc_monitor.scenario.MAX_SUBSTEPS` (the work actually done is capped there too).
 
     Raises
     ------
     ValueError
-        On a textbook LTI scenario, or non-positive ``tol`` / ``max_iterations``.
+        On a textbook LTI scenario, non-positive ``tol`` / ``max_iterations``, or, before any
+        work, a start-up simulation (``start_time / substep``) over
+        :data:`lc_monitor.scenario.MAX_SUBSTEPS` substeps or a shortest period (10 s of search)
+        over :data:`lc_monitor.scenario.MAX_PERIOD_SUBSTEPS`.
     """
     if not (tol > 0.0):
         raise ValueError(f"tol must be > 0, got tol={tol!r}")
@@ -749,16 +803,41 @@ def find_orbit(
         raise ValueError(f"max_iterations must be >= 1, got max_iterations={max_iterations!r}")
     t_wall = time.perf_counter()
     loop = ClosedLoop(scenario, substep)
+    loop.progress = progress
     horizon = scenario.duration if start_time is None else float(start_time)
+    h = loop.h
+    if horizon / h > MAX_SUBSTEPS:
+        raise ValueError(f"the orbit search is refused: its start-up simulation of {horizon:g} s "
+                         f"at plant.substep={h:g} s is {horizon / h:.3g} substeps (limit "
+                         f"{MAX_SUBSTEPS:.3g})")
+    if 10.0 / h > MAX_PERIOD_SUBSTEPS:
+        raise ValueError(f"the orbit search is refused: a period of its search (at least 10 s) "
+                         f"at plant.substep={h:g} s is {10.0 / h:.3g} substeps (limit "
+                         f"{MAX_PERIOD_SUBSTEPS:.3g})")
+    try:
+        return _find_orbit(loop, scenario, tol, accept_tol, int(max_iterations), horizon,
+                           waveform_points, seed, t_wall)
+    except _OverBudget as err:
+        return OrbitResult(scenario.name, False, f"work budget exhausted: {err}", substep=loop.h,
+                           wall_time=time.perf_counter() - t_wall)
+
+
+def _find_orbit(loop: ClosedLoop, scenario: Scenario, tol: float, accept_tol: float,
+                max_iterations: int, horizon: float, waveform_points: int, seed: str,
+                t_wall: float) -> OrbitResult:
     info = None
     seeded = _seed_from_map(loop) if seed == "map" else None
     t_start = 0.0
     start_method = "stick-slip map"
     if seeded is not None:
         template, level, t_guess = seeded
+        why = _period_over_budget(t_guess, horizon, loop.h)
+        if why:
+            return OrbitResult(scenario.name, False, f"stick-slip map seed: {why}",
+                               substep=loop.h, wall_time=time.perf_counter() - t_wall)
         pmap = _ReturnMap(loop, template, level, t_guess)
         try:
-            q, info = _newton(pmap, pmap.pack(template), tol, int(max_iterations), accept_tol)
+            q, info = _newton(pmap, pmap.pack(template), tol, max_iterations, accept_tol)
             if info["residual"] > accept_tol or not info["final"]["discrete_ok"]:
                 info = None
         except _NoReturn:
@@ -770,6 +849,10 @@ def find_orbit(
             return OrbitResult(scenario.name, False, started, substep=loop.h,
                                wall_time=time.perf_counter() - t_wall)
         st, level, t_guess, t_start = started
+        why = _period_over_budget(t_guess, math.inf, loop.h)
+        if why:
+            return OrbitResult(scenario.name, False, f"start-up cycle: {why}",
+                               substep=loop.h, wall_time=time.perf_counter() - t_wall)
         res = loop.run(st, 4.0 * t_guess + 10.0, level=level)
         if not res["crossed"]:
             return OrbitResult(scenario.name, False,
@@ -779,7 +862,7 @@ def find_orbit(
                                loop.kind == kernels.PAPER)
         pmap = _ReturnMap(loop, template, level, t_guess)
         try:
-            q, info = _newton(pmap, pmap.pack(template), tol, int(max_iterations), accept_tol)
+            q, info = _newton(pmap, pmap.pack(template), tol, max_iterations, accept_tol)
         except _NoReturn as err:
             return OrbitResult(scenario.name, False, str(err), substep=loop.h,
                                wall_time=time.perf_counter() - t_wall)
@@ -1014,12 +1097,16 @@ def simulate_continuous(
     Raises
     ------
     ValueError
-        If ``duration`` is not finite and positive.
+        If ``duration`` is not finite and positive, or ``duration / substep`` is over
+        :data:`lc_monitor.scenario.MAX_PERIOD_SUBSTEPS` (one compiled run), before any work.
     """
     if not (math.isfinite(duration) and duration > 0):
         raise ValueError(f"duration must be finite and > 0, got duration={duration!r}")
     t0 = time.perf_counter()
     loop = ClosedLoop(scenario, substep)
+    if duration / loop.h > MAX_PERIOD_SUBSTEPS:
+        raise ValueError(f"the long simulation is refused: {duration:g} s at substep {loop.h:g} s "
+                         f"is {duration / loop.h:.3g} substeps (limit {MAX_PERIOD_SUBSTEPS:.3g})")
     st = loop.initial_state()
     lvl = scenario.setpoint if level is None else float(level)
     ot, omax, omin = np.empty(keep), np.empty(keep), np.empty(keep)
@@ -1432,12 +1519,18 @@ def check_orbit(
     ------
     ValueError
         If ``result`` is not a found orbit with its Jacobian, or an orbit at ``h/2`` or ``h/4``
-        is not found.
+        is not found, or (before any work) those orbits are estimated over
+        :data:`lc_monitor.scenario.MAX_SUBSTEPS` substeps.
     """
     if not result.found or result.jacobian.size == 0 or not math.isfinite(result.tol):
         raise ValueError("check_orbit needs a found orbit with its Jacobian and tol "
                          "(as find_orbit returns it)")
     tol = result.tol
+    # the orbits at h/2 and h/4 cost about 2 + 4 times the one at h
+    cost = 6.0 * max(result.evaluations, 1) * result.period / result.substep
+    if cost > MAX_SUBSTEPS:
+        raise ValueError(f"the orbit check is refused: the orbits at substeps h/2 and h/4 are "
+                         f"estimated at {cost:.3g} substeps (limit {MAX_SUBSTEPS:.3g})")
     t0 = time.perf_counter()
     periods, amps = [result.period], [result.amplitude]
     substeps = (result.substep, 0.5 * result.substep, 0.25 * result.substep)

@@ -887,13 +887,16 @@ class CyclePredictions:
         return d
 
 
-def predict_cycles(scenario: Any, **df_options: Any) -> CyclePredictions:
+def predict_cycles(scenario: Any, *, progress: Callable[[str], None] | None = None,
+                   **df_options: Any) -> CyclePredictions:
     """The exact orbit, the stick-slip map and the describing-function verdict of a scenario.
 
     Parameters
     ----------
     scenario
         A :class:`lc_monitor.scenario.Scenario`.
+    progress
+        Status sink of the orbit search (:func:`lc_monitor.orbit.find_orbit`).
     **df_options
         Keyword arguments of :func:`predict_scenario`.
 
@@ -915,7 +918,7 @@ def predict_cycles(scenario: Any, **df_options: Any) -> CyclePredictions:
     from lc_monitor.stickslip import stick_slip_cycle
 
     orbit = find_orbit(scenario, waveform_points=0, start_time=ORBIT_START_TIME,
-                       max_iterations=ORBIT_MAX_ITERATIONS)
+                       max_iterations=ORBIT_MAX_ITERATIONS, progress=progress)
     try:
         ss, why = stick_slip_cycle(scenario), ""
     except ValueError as err:  # e.g. no integral action: the map does not apply

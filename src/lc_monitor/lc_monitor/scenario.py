@@ -25,6 +25,16 @@ Overrides use ``SECTION.KEY=VALUE`` (``pid.p=5``, ``plant.mass=2``, ``lcsim.dura
 ``friction.KEY`` is short for ``plant.friction.KEY``. Values parse as YAML scalars. Overriding
 ``friction.model`` drops the file's friction parameters (they belong to the old model), so the new
 model starts from its defaults plus any ``friction.*`` overrides given.
+
+Validation: every scenario file and every override value is read by :func:`load_yaml` (YAML 1.2
+floats, so ``1e-3`` is a number as in ROS; at most :data:`MAX_YAML_DEPTH` levels of nesting and
+:data:`MAX_YAML_NODES` nodes after alias expansion; files of at most :data:`MAX_FILE_BYTES`), and
+:func:`scenario_from_sections` accepts a parameter set only if every object it configures can be
+built from it: the plant with its friction model and contact-stability check
+(:func:`friction_plant.plant.plant_from_parameters`), the PID gains
+(:class:`pid_controller.pid.PidGains`) and the monitor's detector
+(:func:`lc_monitor.measure.detector_settings`). Types are checked before any arithmetic; every
+error is one line naming the key (``pid.p``) and the value.
 """
 
 from __future__ import annotations
@@ -32,6 +42,7 @@ from __future__ import annotations
 import copy
 import math
 import os
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,13 +51,34 @@ from typing import Any
 import yaml
 
 from friction_plant.models import FrictionModel, make_model
-from friction_plant.plant import Plant, PlantParams
+from friction_plant.plant import Plant, PlantParams, plant_from_parameters
+from lc_monitor.measure import LimitCycleDetector, detector_settings
 from lc_monitor.params import flatten_params, nest_params
 from lc_monitor.units import JOINT_TYPES, Units
 from pid_controller.pid import Pid, PidGains
 
 SECTIONS: tuple[str, ...] = ("plant", "pid", "monitor", "lcsim")
 DEFAULT_DURATION = 60.0
+#: Largest scenario file read, bytes (the shipped ones are ~1 KiB).
+MAX_FILE_BYTES = 1 << 20
+#: Deepest nesting of YAML collections accepted (a parameters file needs about 6).
+MAX_YAML_DEPTH = 64
+#: Most YAML nodes accepted in one document after alias expansion (refuses "billion laughs").
+MAX_YAML_NODES = 100_000
+#: Longest scenario name (a shipped one is a file stem; longer names are refused as unknown).
+MAX_NAME_LENGTH = 100
+# Work budget of the CLI's computations (``simulate``, ``orbit``, ``predict``): inputs whose
+# estimated cost exceeds it are refused before the work starts, the estimate in the message.
+#: Most plant substeps one command may integrate in all: 2e9 substeps are about 2 (LuGre) to
+#: 15 (paper model) minutes of compute, with progress lines on stderr; the shipped scenarios
+#: need 2e6 (simulate) and about 1e7 (orbit).
+MAX_SUBSTEPS = 2_000_000_000
+#: Most substeps one integrated period of the orbit search may take (one compiled call that
+#: cannot report progress: up to about 90 s for the paper model).
+MAX_PERIOD_SUBSTEPS = 200_000_000
+#: Largest memory the time series of one simulation may take, bytes (2 GiB: 3.3e7 samples,
+#: 46 hours at the shipped 5 ms control period; the shipped scenarios use 2.2 MiB).
+MAX_ARRAY_BYTES = 2 << 30
 # Friction parameters that are integers; every other numeric value is a float for ROS typing.
 INT_KEYS: frozenset[str] = frozenset()
 
@@ -84,6 +116,112 @@ _KNOWN: dict[str, frozenset[str]] = {
     "monitor": frozenset(),  # the monitor node owns its keys; any are passed through
     "lcsim": frozenset({"duration", "description", "linear_plant", "nonlinearity", "box"}),
 }
+
+
+class _Limit(ValueError):
+    """A YAML document over one of the loader's limits."""
+
+
+# YAML 1.2 (and ROS's params parser) read 1e-3 as a number; PyYAML's 1.1 resolver needs a dot.
+_FLOAT_12 = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$")
+
+
+class _ScenarioLoader(yaml.SafeLoader):
+    """SafeLoader with YAML 1.2 exponent floats, a nesting limit and an expansion limit."""
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._depth = 0
+
+    def compose_node(self, parent: Any, index: Any) -> Any:  # PyYAML hook
+        self._depth += 1
+        try:
+            if self._depth > MAX_YAML_DEPTH:
+                raise _Limit(f"nested deeper than {MAX_YAML_DEPTH} levels")
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def get_single_node(self) -> Any:  # PyYAML hook
+        node = super().get_single_node()
+        if node is not None:
+            size = _expanded_size(node, {})
+            if size > MAX_YAML_NODES:
+                raise _Limit(f"expands to more than {MAX_YAML_NODES} nodes (aliases)")
+        return node
+
+
+for _first in "-+0123456789.":
+    _ScenarioLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_12, [_first])
+
+
+def _expanded_size(node: yaml.Node, memo: dict[int, int]) -> int:
+    """Nodes of the tree ``node`` stands for, every alias expanded (memoised per node)."""
+    key = id(node)
+    if key in memo:
+        return memo[key]
+    memo[key] = MAX_YAML_NODES + 1  # a node reached again while being counted: a cycle
+    size = 1
+    if isinstance(node, yaml.SequenceNode):
+        for item in node.value:
+            size += _expanded_size(item, memo)
+            if size > MAX_YAML_NODES:
+                break
+    elif isinstance(node, yaml.MappingNode):
+        for k, v in node.value:
+            size += _expanded_size(k, memo) + _expanded_size(v, memo)
+            if size > MAX_YAML_NODES:
+                break
+    memo[key] = size
+    return size
+
+
+def load_yaml(text: str, origin: str) -> Any:
+    """Parse one YAML document the way scenario files and ``--set`` values are read.
+
+    Parameters
+    ----------
+    text : str
+        The YAML text.
+    origin : str
+        What it is, for the message (``"scenario file x.yaml"``, ``"override 'pid.p=...'"``).
+
+    Returns
+    -------
+    Any
+        The document (SafeLoader types; ``1e-3`` is a float as in YAML 1.2 and ROS).
+
+    Raises
+    ------
+    ValueError
+        One line naming ``origin``: invalid YAML, nesting deeper than :data:`MAX_YAML_DEPTH`, or
+        more than :data:`MAX_YAML_NODES` nodes once aliases are expanded.
+
+    Examples
+    --------
+    >>> load_yaml("{p: 1e-3}", "example")
+    {'p': 0.001}
+    """
+    loader = _ScenarioLoader(text)
+    try:
+        return loader.get_single_data()
+    except _Limit as err:
+        raise ValueError(f"{origin} is refused: {err}") from None
+    except yaml.YAMLError as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise ValueError(f"{origin} is not valid YAML: {first}") from None
+    except RecursionError:  # the constructor of a pathological document (the composer is capped)
+        raise ValueError(f"{origin} is refused: nested too deeply") from None
+    finally:
+        loader.dispose()
+
+
+def show(value: Any, limit: int = 60) -> str:
+    """``repr(value)`` cut to ``limit`` characters, for one-line error messages."""
+    if isinstance(value, int) and value.bit_length() > 1000:  # repr fails past 4300 digits
+        return f"<integer of {value.bit_length()} bits>"
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def config_dir() -> Path:
@@ -188,7 +326,10 @@ def _coerce(key: str, value: Any) -> Any:
     if isinstance(value, bool):
         return value
     if isinstance(value, int) and leaf not in INT_KEYS:
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:
+            raise ValueError(f"{key} must be a finite number, got {key}={show(value)}") from None
     if isinstance(value, float) and leaf in INT_KEYS and value.is_integer():
         return int(value)
     return value
@@ -202,13 +343,21 @@ def resolve_scenario_path(name_or_path: str) -> Path:
     ValueError
         If it is neither a shipped scenario nor an existing file.
     """
+    if not isinstance(name_or_path, str) or not name_or_path or "\0" in name_or_path:
+        raise ValueError(f"scenario must be a name or a file path, got {show(name_or_path)}")
     p = Path(name_or_path)
     if p.suffix in (".yaml", ".yml") or os.sep in name_or_path:
-        if not p.is_file():
-            raise ValueError(f"scenario file not found: {name_or_path}")
+        try:
+            found = p.is_file()
+        except OSError as err:  # e.g. a name too long for the file system
+            raise ValueError(f"cannot read scenario file {show(name_or_path)}: "
+                             f"{err.strerror}") from None
+        if not found:
+            raise ValueError(f"scenario file not found: {show(name_or_path)}")
         return p
     candidate = config_dir() / f"{name_or_path}.yaml"
-    if not candidate.is_file():
+    if len(name_or_path) > MAX_NAME_LENGTH or not candidate.is_file():
+        name_or_path = show(name_or_path)
         known = ", ".join(available_scenarios()) or "none installed"
         raise ValueError(f"unknown scenario '{name_or_path}' (known: {known})")
     return candidate
@@ -223,24 +372,30 @@ def read_sections(path: Path) -> dict[str, Any]:
         If the file is not valid YAML or not in the ``node: ros__parameters:`` format.
     """
     try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as err:
-        first = str(err).splitlines()[0]
-        raise ValueError(f"scenario file {path} is not valid YAML: {first}") from None
+        with path.open("rb") as f:
+            raw = f.read(MAX_FILE_BYTES + 1)
     except OSError as err:
         raise ValueError(f"cannot read scenario file {path}: {err.strerror}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ValueError(f"scenario file {path} is refused: larger than {MAX_FILE_BYTES} bytes")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ValueError(f"scenario file {path} is not UTF-8 text (byte {err.start})") from None
+    data = load_yaml(text, f"scenario file {path}")
     return check_sections(data, str(path))
 
 
 def check_sections(data: Any, origin: str) -> dict[str, Any]:
     """Check the ``node: ros__parameters:`` structure; return a deep copy."""
     if not isinstance(data, Mapping) or not data:
-        raise ValueError(f"scenario {origin} must map node names to 'ros__parameters'")
+        raise ValueError(f"scenario {origin} must map node names to 'ros__parameters', got "
+                         f"{type(data).__name__} {show(data)}")
     out: dict[str, Any] = {}
     for sec, body in data.items():
-        if sec not in SECTIONS:
+        if not isinstance(sec, str) or sec not in SECTIONS:
             raise ValueError(
-                f"scenario {origin}: unknown section '{sec}' (known: {', '.join(SECTIONS)})"
+                f"scenario {origin}: unknown section {show(sec)} (known: {', '.join(SECTIONS)})"
             )
         if not isinstance(body, Mapping) or not isinstance(body.get("ros__parameters"), Mapping):
             raise ValueError(f"scenario {origin}: section '{sec}' needs a 'ros__parameters' map")
@@ -252,6 +407,8 @@ def check_sections(data: Any, origin: str) -> dict[str, Any]:
                 if not isinstance(params[key], Mapping):
                     raise ValueError(f"scenario {origin}: plant.friction must be a map")
                 continue
+            if not isinstance(key, str):
+                raise ValueError(f"scenario {origin}: keys must be names, got {sec}.{show(key)}")
             if _KNOWN[sec] and key not in _KNOWN[sec]:
                 raise ValueError(f"scenario {origin}: unknown key '{sec}.{key}'")
     return out
@@ -268,26 +425,23 @@ def apply_overrides(sections: dict[str, Any], overrides: Sequence[str]) -> dict[
     out = copy.deepcopy(sections)
     for item in overrides:
         if "=" not in item:
-            raise ValueError(f"override '{item}' must look like SECTION.KEY=VALUE")
+            raise ValueError(f"override {show(item)} must look like SECTION.KEY=VALUE")
         lhs, rhs = item.split("=", 1)
         lhs = lhs.strip()
         if lhs.startswith("friction."):
             lhs = "plant." + lhs
         parts = lhs.split(".")
         if len(parts) < 2 or not all(parts):
-            raise ValueError(f"override '{item}' must look like SECTION.KEY=VALUE")
+            raise ValueError(f"override {show(item)} must look like SECTION.KEY=VALUE")
         sec = parts[0]
         if sec not in SECTIONS:
-            raise ValueError(f"override '{item}': unknown section '{sec}' (known: "
+            raise ValueError(f"override {show(item)}: unknown section '{sec}' (known: "
                              f"{', '.join(SECTIONS)}, or friction.KEY)")
-        try:
-            value = yaml.safe_load(rhs) if rhs.strip() else ""
-        except yaml.YAMLError:
-            raise ValueError(f"override '{item}': value '{rhs}' is not a YAML scalar") from None
+        value = load_yaml(rhs, f"override {show(item)}") if rhs.strip() else ""
         params = out.setdefault(sec, {"ros__parameters": {}})["ros__parameters"]
         if sec == "plant" and parts[1] == "friction":
             if len(parts) != 3:
-                raise ValueError(f"override '{item}': use friction.KEY=VALUE")
+                raise ValueError(f"override {show(item)}: use friction.KEY=VALUE")
             fr = params.setdefault("friction", {})
             if parts[2] == "model" and fr.get("model") != value:
                 fr.clear()
@@ -295,7 +449,7 @@ def apply_overrides(sections: dict[str, Any], overrides: Sequence[str]) -> dict[
             continue
         key = ".".join(parts[1:])
         if _KNOWN[sec] and key not in _KNOWN[sec]:
-            raise ValueError(f"override '{item}': unknown key '{sec}.{key}' (known: "
+            raise ValueError(f"override {show(item)}: unknown key '{sec}.{key}' (known: "
                              f"{', '.join(sorted(_KNOWN[sec]))})")
         params[key] = value
     return out
@@ -308,8 +462,22 @@ def _num(params: Mapping[str, Any], key: str, default: float | None, where: str)
         return default
     val = params[key]
     if isinstance(val, bool) or not isinstance(val, int | float):
-        raise ValueError(f"{where}.{key} must be a number, got {val!r}")
-    return float(val)
+        raise ValueError(f"{where}.{key} must be a number, got {where}.{key}={show(val)}")
+    try:
+        out = float(val)
+    except OverflowError:
+        raise ValueError(f"{where}.{key} must be a finite number, got {where}.{key}="
+                         f"{show(val)}") from None
+    if math.isnan(out) or (math.isinf(out) and not (where == "pid" and key.startswith("u_clamp"))):
+        raise ValueError(f"{where}.{key} must be finite, got {where}.{key}={show(val)}")
+    return out
+
+
+def _text(params: Mapping[str, Any], key: str, default: str, where: str) -> str:
+    val = params.get(key, default)
+    if not isinstance(val, str):
+        raise ValueError(f"{where}.{key} must be a string, got {where}.{key}={show(val)}")
+    return val
 
 
 def _positive(value: float, name: str) -> float:
@@ -318,8 +486,81 @@ def _positive(value: float, name: str) -> float:
     return value
 
 
+_LEADING_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]* (must|is|needs)\b")
+
+
+def _in(where: str, build: Any) -> Any:
+    """``build()``, its ValueError given the section it is about (``pid.p must ...``)."""
+    try:
+        return build()
+    except ValueError as err:
+        msg = str(err).strip().splitlines()[0] if str(err).strip() else "invalid"
+        sep = "." if _LEADING_KEY.match(msg) else ": "
+        raise ValueError(f"{where}{sep}{msg}") from None
+
+
+def _numbers(value: Any, where: str, *, length: int | None = None) -> tuple[float, ...]:
+    """A list of finite numbers (``length`` of them if given), named ``where`` in errors."""
+    if not isinstance(value, list | tuple) or not value or (length and len(value) != length):
+        want = f"a list of {length} numbers" if length else "a non-empty list of numbers"
+        raise ValueError(f"{where} must be {want}, got {where}={show(value)}")
+    out = []
+    for j, c in enumerate(value):
+        out.append(_num({str(j): c}, str(j), None, where))
+    return tuple(out)
+
+
+def _structured(cli: Mapping[str, Any]) -> tuple[Any, Any, Any]:
+    """``lcsim.linear_plant``, ``lcsim.nonlinearity`` and ``lcsim.box``, shape-checked."""
+    linear_plant = None
+    if "linear_plant" in cli:
+        lp = cli["linear_plant"]
+        if not isinstance(lp, Mapping) or "num" not in lp or "den" not in lp:
+            raise ValueError("lcsim.linear_plant needs 'num' and 'den' coefficient lists, got "
+                             f"lcsim.linear_plant={show(lp)}")
+        unknown = sorted(str(k) for k in lp if k not in ("num", "den"))
+        if unknown:
+            raise ValueError(f"lcsim.linear_plant: unknown key {unknown[0]!r} (known: num, den)")
+        num = _numbers(lp["num"], "lcsim.linear_plant.num")
+        den = _numbers(lp["den"], "lcsim.linear_plant.den")
+        if den[0] == 0.0 or len(num) > len(den):
+            raise ValueError("lcsim.linear_plant must be proper with a non-zero leading "
+                             f"denominator coefficient, got num={list(num)}, den={list(den)}")
+        linear_plant = (num, den)
+    nonlinearity = None
+    if "nonlinearity" in cli:
+        nl_in = cli["nonlinearity"]
+        if not isinstance(nl_in, Mapping) or "model" not in nl_in:
+            raise ValueError("lcsim.nonlinearity needs a 'model', got "
+                             f"lcsim.nonlinearity={show(nl_in)}")
+        nl = dict(nl_in)
+        nl_name = _text(nl, "model", "", "lcsim.nonlinearity")
+        del nl["model"]
+        nonlinearity = (nl_name, {str(k): _num(nl, k, None, "lcsim.nonlinearity") for k in nl})
+    box = None
+    if "box" in cli:
+        box_in = cli["box"]
+        if not isinstance(box_in, Mapping):
+            raise ValueError("lcsim.box must map amplitude and omega to [lo, hi], got "
+                             f"lcsim.box={show(box_in)}")
+        box = {}
+        for k, v in box_in.items():
+            if k not in ("amplitude", "omega"):
+                raise ValueError(f"lcsim.box: unknown key {show(k)} (known: amplitude, omega)")
+            lo, hi = _numbers(v, f"lcsim.box.{k}", length=2)
+            if not 0.0 < lo < hi:
+                raise ValueError(f"lcsim.box.{k} must satisfy 0 < lo < hi, got "
+                                 f"lcsim.box.{k}={show(v)}")
+            box[k] = (lo, hi)
+    return linear_plant, nonlinearity, box
+
+
 def scenario_from_sections(sections: Mapping[str, Any], name: str) -> Scenario:
     """Build and validate a :class:`Scenario` from parameter sections.
+
+    Every object the sections configure is built once, so a scenario exists only if the plant
+    (with its contact-stability check), the PID gains and the monitor's detector can be made
+    from it.
 
     Parameters
     ----------
@@ -331,61 +572,63 @@ def scenario_from_sections(sections: Mapping[str, Any], name: str) -> Scenario:
     Raises
     ------
     ValueError
-        Naming the first missing or invalid value.
+        Naming the first missing or invalid value (``section.key`` and the value).
     """
     secs: dict[str, Any] = {}
     for sec, body in sections.items():
         params = body.get("ros__parameters", body) if isinstance(body, Mapping) else {}
-        flat = {k: _coerce(k, v) for k, v in flatten_params(params).items()}
+        if not isinstance(params, Mapping):
+            raise ValueError(f"scenario {name}: section {show(sec)} needs a 'ros__parameters' "
+                             f"map, got {show(params)}")
+        flat = {k: _coerce(f"{sec}.{k}", v) for k, v in flatten_params(params).items()}
         secs[sec] = {"ros__parameters": nest_params(flat)}
     secs = check_sections(secs, name)
     plant = secs.get("plant", {}).get("ros__parameters", {})
     pid = secs.get("pid", {}).get("ros__parameters", {})
     cli = secs.get("lcsim", {}).get("ros__parameters", {})
+    monitor = secs.get("monitor", {}).get("ros__parameters", {})
 
     friction = dict(plant.get("friction", {}))
     model = friction.pop("model", None)
     if model is None:
         raise ValueError("scenario is missing required parameter plant.friction.model")
+    if not isinstance(model, str):
+        raise ValueError(f"plant.friction.model must be a string, got plant.friction.model="
+                         f"{show(model)}")
     gains_kw: dict[str, Any] = {}
     for key in _PID_FIELDS:
         if key in pid:
-            gains_kw[key] = pid[key]
+            if key in ("antiwindup_strategy", "derivative_on"):
+                gains_kw[key] = _text(pid, key, "", "pid")
+            else:
+                gains_kw[key] = _num(pid, key, None, "pid")
     for key in ("p", "i", "d"):
         gains_kw.setdefault(key, 0.0)
-    gains = PidGains(**gains_kw)
+    gains = _in("pid", lambda: PidGains(**gains_kw))
+    for sec_name, sec in (("plant", plant), ("pid", pid), ("monitor", monitor)):
+        if "joint_name" in sec and not _text(sec, "joint_name", "", sec_name):
+            raise ValueError(f"{sec_name}.joint_name must be non-empty, got "
+                             f"{sec_name}.joint_name=''")
+    detector = _in("monitor", lambda: detector_settings(flatten_params(monitor)))
+    _in("monitor.detector", lambda: LimitCycleDetector(**detector))
 
-    substep = plant.get("substep")
-    linear_plant = None
-    if "linear_plant" in cli:
-        lp = cli["linear_plant"]
-        if not isinstance(lp, Mapping) or "num" not in lp or "den" not in lp:
-            raise ValueError("lcsim.linear_plant needs 'num' and 'den' coefficient lists")
-        linear_plant = (tuple(float(c) for c in lp["num"]), tuple(float(c) for c in lp["den"]))
-    nonlinearity = None
-    if "nonlinearity" in cli:
-        nl = dict(cli["nonlinearity"])
-        if "model" not in nl:
-            raise ValueError("lcsim.nonlinearity needs a 'model'")
-        nl_name = str(nl.pop("model"))
-        nonlinearity = (nl_name, {k: float(v) for k, v in nl.items()})
-    box = None
-    if "box" in cli:
-        box = {k: (float(v[0]), float(v[1])) for k, v in dict(cli["box"]).items()}
+    substep = None if "substep" not in plant else _positive(
+        _num(plant, "substep", None, "plant"), "plant.substep")
+    linear_plant, nonlinearity, box = _structured(cli)
 
-    joint_type = plant.get("joint_type", "prismatic")
+    joint_type = _text(plant, "joint_type", "prismatic", "plant")
     if joint_type not in JOINT_TYPES:
         raise ValueError(f"plant.joint_type must be one of {', '.join(JOINT_TYPES)}, got "
-                         f"plant.joint_type={joint_type!r}")
+                         f"plant.joint_type={show(joint_type)}")
     scenario = Scenario(
         name=name,
-        friction_model=str(model),
+        friction_model=model,
         friction_params={k: v for k, v in friction.items()},
         mass=_num(plant, "mass", 1.0, "plant"),
         control_period=_positive(
             _num(plant, "control_period", 0.005, "plant"), "plant.control_period"
         ),
-        substep=None if substep is None else _positive(float(substep), "plant.substep"),
+        substep=substep,
         external_force=_num(plant, "external_force", 0.0, "plant"),
         x0=_num(plant, "x0", 0.0, "plant"),
         v0=_num(plant, "v0", 0.0, "plant"),
@@ -396,15 +639,12 @@ def scenario_from_sections(sections: Mapping[str, Any], name: str) -> Scenario:
         linear_plant=linear_plant,
         nonlinearity=nonlinearity,
         box=box,
-        joint_type=str(joint_type),
+        joint_type=joint_type,
     )
-    # Build the core objects once so every invalid value is reported now, by name.
-    scenario.make_plant()
-    if scenario.substep is not None and scenario.substep > scenario.control_period:
-        raise ValueError(
-            f"plant.substep must be <= plant.control_period, got substep={scenario.substep}, "
-            f"control_period={scenario.control_period}"
-        )
+    if "description" in cli:
+        _text(cli, "description", "", "lcsim")
+    # Build the plant once so every invalid value is reported now, by name.
+    plant_from_parameters({**plant, "control_period": scenario.control_period})
     return scenario
 
 

@@ -14,6 +14,7 @@ The friction force reported for sample ``k`` is the one at ``t_k`` (before the s
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections.abc import Callable
@@ -23,7 +24,13 @@ from typing import cast
 import numpy as np
 from numpy.typing import NDArray
 
-from lc_monitor.scenario import Scenario
+from lc_monitor.scenario import MAX_ARRAY_BYTES, MAX_SUBSTEPS, Scenario
+
+#: Bytes of time series per sample (t, stamp, x, v, u, friction, reference and a float copy the
+#: measurement takes).
+BYTES_PER_SAMPLE = 8 * 8
+#: Seconds of wall time between progress lines when stderr is not a terminal.
+PROGRESS_EVERY = 15.0
 
 
 @dataclass(frozen=True)
@@ -54,6 +61,35 @@ def n_samples(duration: float, control_period: float) -> int:
     return int(np.floor(duration / control_period + 1e-9)) + 1
 
 
+def simulation_cost(scenario: Scenario, duration: float) -> tuple[int, int, int]:
+    """Estimated cost of :func:`simulate`: ``(samples, substeps, bytes)``.
+
+    Raises
+    ------
+    ValueError
+        If it exceeds the work budget (:data:`lc_monitor.scenario.MAX_SUBSTEPS` substeps,
+        :data:`lc_monitor.scenario.MAX_ARRAY_BYTES` of arrays), with the estimate.
+    """
+    period = scenario.control_period
+    samples = n_samples(duration, period)
+    per_period = max(1, math.ceil(period / scenario.plant_params().substep - 1e-9))
+    substeps = samples * per_period
+    nbytes = samples * BYTES_PER_SAMPLE
+    if nbytes > MAX_ARRAY_BYTES:
+        raise ValueError(
+            f"the simulation is refused: duration {duration:g} s at plant.control_period="
+            f"{period:g} s is {samples:.3g} samples, {nbytes / 2**30:.3g} GiB of arrays "
+            f"(limit {MAX_ARRAY_BYTES / 2**30:g} GiB)"
+        )
+    if substeps > MAX_SUBSTEPS:
+        raise ValueError(
+            f"the simulation is refused: duration {duration:g} s at plant.substep="
+            f"{scenario.plant_params().substep:g} s is {substeps:.3g} substeps "
+            f"(limit {MAX_SUBSTEPS:.3g})"
+        )
+    return samples, substeps, nbytes
+
+
 def simulate(
     scenario: Scenario,
     duration: float | None = None,
@@ -78,14 +114,15 @@ def simulate(
     Raises
     ------
     ValueError
-        If ``duration`` is not finite and positive.
+        If ``duration`` is not finite and positive, or the run is over the work budget
+        (:func:`simulation_cost`), before any work.
     """
     duration = scenario.duration if duration is None else float(duration)
     if not np.isfinite(duration) or duration <= 0.0:
         raise ValueError(f"duration must be finite and > 0, got duration={duration}")
     period = scenario.control_period
     period_ns = scenario.control_period_ns
-    n = n_samples(duration, period)
+    n, _, _ = simulation_cost(scenario, duration)
 
     plant = scenario.make_plant()
     pid = scenario.make_pid()
@@ -127,10 +164,17 @@ def simulate(
     )
 
 
-def stderr_progress() -> Callable[[float, float], None] | None:
-    """A progress callback writing a one-line bar to stderr, or None if stderr is no terminal."""
+def stderr_progress() -> Callable[[float, float], None]:
+    """A progress callback for stderr: a one-line bar on a terminal; otherwise one line every
+    :data:`PROGRESS_EVERY` s of wall time (none for a run shorter than that)."""
     if not sys.stderr.isatty():
-        return None
+        lines = stderr_lines()
+
+        def line(t: float, total: float) -> None:
+            if t < total:
+                lines(f"simulating: t = {t:.6g} / {total:.6g} s")
+
+        return line
 
     def report(t: float, total: float) -> None:
         frac = min(1.0, t / total) if total > 0 else 1.0
@@ -139,6 +183,21 @@ def stderr_progress() -> Callable[[float, float], None] | None:
         sys.stderr.flush()
 
     return report
+
+
+def stderr_lines(every: float = PROGRESS_EVERY) -> Callable[[str], None]:
+    """A progress sink for long computations: writes ``lcsim: <text>`` to stderr at most once
+    per ``every`` s of wall time, the first after ``every`` s (short runs stay silent)."""
+    last = [time.monotonic()]
+
+    def write(text: str) -> None:
+        now = time.monotonic()
+        if now - last[0] >= every:
+            last[0] = now
+            sys.stderr.write(f"lcsim: {text}\n")
+            sys.stderr.flush()
+
+    return write
 
 
 def plot_simulation(result: SimResult, path: str) -> None:

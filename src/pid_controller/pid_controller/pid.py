@@ -84,10 +84,23 @@ STATE_FIELDS: tuple[str, ...] = (
 )
 
 
-def _finite_nonneg(name: str, value: float) -> float:
-    v = float(value)
+def _real(name: str, value: object) -> float:
+    """``value`` as a float if it is a real number (not a bool, string, list or map)."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        text = repr(value)
+        raise ValueError(f"{name} must be a number, got {name}="
+                         f"{text if len(text) <= 60 else text[:57] + '...'}")
+    try:
+        return float(value)
+    except OverflowError:
+        raise ValueError(f"{name} must be finite, got an integer of {value.bit_length()} "
+                         "bits") from None
+
+
+def _finite_nonneg(name: str, value: object) -> float:
+    v = _real(name, value)
     if not math.isfinite(v) or v < 0.0:
-        raise ValueError(f"{name} must be finite and >= 0, got {name}={value!r}")
+        raise ValueError(f"{name} must be finite and >= 0, got {name}={v!r}")
     return v
 
 
@@ -133,7 +146,8 @@ class PidGains:
     def __post_init__(self) -> None:
         for name in ("p", "i", "d", "tracking_time_constant", "derivative_filter_time_constant"):
             object.__setattr__(self, name, _finite_nonneg(name, getattr(self, name)))
-        lo, hi = float(self.u_clamp_min), float(self.u_clamp_max)
+        lo = _real("u_clamp_min", self.u_clamp_min)
+        hi = _real("u_clamp_max", self.u_clamp_max)
         if math.isnan(lo) or lo == math.inf:
             raise ValueError(f"u_clamp_min must be < inf and not NaN, got u_clamp_min={lo}")
         if math.isnan(hi) or hi == -math.inf:
@@ -144,12 +158,14 @@ class PidGains:
             )
         object.__setattr__(self, "u_clamp_min", lo)
         object.__setattr__(self, "u_clamp_max", hi)
-        if self.antiwindup_strategy not in ANTIWINDUP_STRATEGIES:
+        if not isinstance(self.antiwindup_strategy, str) or (
+            self.antiwindup_strategy not in ANTIWINDUP_STRATEGIES
+        ):
             raise ValueError(
                 f"antiwindup_strategy must be one of {ANTIWINDUP_STRATEGIES}, "
                 f"got antiwindup_strategy={self.antiwindup_strategy!r}"
             )
-        if self.derivative_on not in DERIVATIVE_MODES:
+        if not isinstance(self.derivative_on, str) or self.derivative_on not in DERIVATIVE_MODES:
             raise ValueError(
                 f"derivative_on must be one of {DERIVATIVE_MODES}, "
                 f"got derivative_on={self.derivative_on!r}"

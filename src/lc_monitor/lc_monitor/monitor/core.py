@@ -37,7 +37,8 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
-from lc_monitor.measure import LimitCycleDetector, LimitCycleMeasurement
+from lc_monitor.measure import DETECTOR_KEYS as _DETECTOR_KEYS
+from lc_monitor.measure import LimitCycleDetector, LimitCycleMeasurement, detector_settings
 from lc_monitor.params import flatten_params, nest_params
 from lc_monitor.units import Units
 
@@ -59,12 +60,7 @@ _NODE_ONLY = frozenset({
     "lockstep_timeout", "publish_friction", "wait_for_subscribers", "end_time", "joint_name",
 })
 #: Detector settings the ``monitor`` section may carry (``detector.<name>``).
-DETECTOR_KEYS = frozenset({
-    "cycles", "amplitude_tolerance", "period_tolerance", "growth_tolerance", "min_amplitude",
-    "min_relative_amplitude", "hysteresis", "noise_factor", "early_cycles", "early_tolerance",
-    "stale_factor", "swing_fraction",
-})
-_INT_DETECTOR_KEYS = frozenset({"cycles", "early_cycles"})
+DETECTOR_KEYS = frozenset(_DETECTOR_KEYS)
 
 
 @dataclass(frozen=True)
@@ -294,13 +290,12 @@ def _keep_model_friction(plant: dict[str, Any]) -> None:
 
 
 def detector_config(params: Mapping[str, Any]) -> dict[str, Any]:
-    """Detector keyword arguments from ``detector.*`` (or bare) keys of the monitor section."""
-    out: dict[str, Any] = {}
-    for key, val in params.items():
-        leaf = key[len("detector."):] if key.startswith("detector.") else key
-        if leaf in DETECTOR_KEYS:
-            out[leaf] = int(val) if leaf in _INT_DETECTOR_KEYS else float(val)
-    return out
+    """Detector keyword arguments from ``detector.*`` (or bare) keys of the monitor section.
+
+    The same conversion as scenarios use, :func:`lc_monitor.measure.detector_settings`
+    (``ValueError`` naming the key and the value on a bad one).
+    """
+    return detector_settings(params)
 
 
 class MonitorCore:

@@ -62,9 +62,10 @@ def run(args: argparse.Namespace) -> int:
     """Run ``lcsim orbit``."""
     from lc_monitor.orbit import compare_sampled, find_orbit
     from lc_monitor.scenario import load_scenario
+    from lc_monitor.simulate import stderr_lines
 
     scenario = load_scenario(args.scenario, args.overrides)
-    orbit = find_orbit(scenario, tol=args.tol, waveform_points=0)
+    orbit = find_orbit(scenario, tol=args.tol, waveform_points=0, progress=stderr_lines())
     out = orbit.to_dict()
     if orbit.found and args.check:
         from lc_monitor.orbit import check_orbit

@@ -32,10 +32,12 @@ def run(args: argparse.Namespace) -> int:
     """Run ``lcsim predict``."""
     from lc_monitor.predict import ORBIT_METHOD, STICK_SLIP_METHOD, plot_prediction, predict_cycles
     from lc_monitor.scenario import load_scenario
+    from lc_monitor.simulate import stderr_lines
 
     scenario = load_scenario(args.scenario, args.overrides)
     inputs = ("position", "velocity") if args.input == "both" else (args.input,)
-    cycles = predict_cycles(scenario, inputs=inputs, sampled=args.sampled, paper_eq23=args.eq23)
+    cycles = predict_cycles(scenario, inputs=inputs, sampled=args.sampled, paper_eq23=args.eq23,
+                            progress=stderr_lines())
     result = cycles.df
     if args.plot:
         plot_prediction(result, args.plot)
