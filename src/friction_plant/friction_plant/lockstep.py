@@ -23,6 +23,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+from friction_plant.models import check_finite
 from friction_plant.plant import Plant
 
 CLOCK_MODES = ("lockstep", "realtime")
@@ -59,10 +60,13 @@ class NodeConfig:
     def __post_init__(self) -> None:
         for name in ("control_period", "x0", "v0", "command_timeout", "lockstep_timeout",
                      "end_time"):
-            v = float(getattr(self, name))
-            if not math.isfinite(v):
-                raise ValueError(f"{name} must be finite, got {name}={v!r}")
-            object.__setattr__(self, name, v)
+            object.__setattr__(self, name, check_finite(name, getattr(self, name)))
+        for name in ("joint_name", "clock_mode", "joint_type"):
+            if not isinstance(getattr(self, name), str):
+                raise ValueError(f"{name} must be a string, got {name}={getattr(self, name)!r}")
+        if not isinstance(self.publish_friction, bool):
+            raise ValueError("publish_friction must be true or false, got "
+                             f"publish_friction={self.publish_friction!r}")
         if self.control_period <= 0.0:
             raise ValueError(
                 f"control_period must be > 0, got control_period={self.control_period}")

@@ -249,8 +249,10 @@ class Plant:
         if wh > 1.0 or ch > 1.0:
             h_max = 1.0 / max(math.sqrt(friction.rest_stiffness / m), friction.rest_damping / m)
             raise ValueError(
-                f"substep must be <= {h_max:.3g} s for this contact (sqrt(k/m)*substep={wh:.3g}, "
-                f"c*substep/m={ch:.3g}, both must be <= 1), got substep={h!r}"
+                f"substep must be <= {h_max:.3g} s for this contact (rest stiffness k="
+                f"{friction.rest_stiffness:.3g}, damping c={friction.rest_damping:.3g} of the "
+                f"{friction.name} friction parameters, mass m={m:.3g}: sqrt(k/m)*substep="
+                f"{wh:.3g}, c*substep/m={ch:.3g}, both must be <= 1), got substep={h!r}"
             )
         self.params = params
         self.friction = friction

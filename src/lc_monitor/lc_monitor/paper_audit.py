@@ -111,7 +111,9 @@ def _check(F_s: float, Z_b: float) -> None:
 
 
 def _printed_X(a: NDArray[np.float64], Z_b: float) -> NDArray[np.float64]:
-    r = np.sqrt(np.clip(1.0 - Z_b**2 / a**2, 0.0, None))
+    zb = np.float64(Z_b)  # numpy arithmetic: Z_b**2 past 1e308 is inf (r = 0), not OverflowError
+    with np.errstate(over="ignore"):
+        r = np.sqrt(np.clip(1.0 - zb**2 / a**2, 0.0, None))
     return r - np.sqrt(32.0) * Z_b * np.sin(a * np.pi * r / (4.0 * Z_b)) / (a * np.pi)
 
 

@@ -12,12 +12,13 @@ STRUCTURED_KEYS = ("linear_plant", "nonlinearity", "box")
 def flatten_params(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     """Nested parameter maps as ROS names: ``{"friction": {"F_s": 1}}`` -> ``{"friction.F_s": 1}``.
 
-    ``linear_plant``, ``nonlinearity`` and ``box`` are structured values, kept whole.
+    ``linear_plant``, ``nonlinearity`` and ``box`` are structured values, kept whole; so is an
+    empty map (a value, ``{}``, that the reader then refuses by name, not a vanishing key).
     """
     out: dict[str, Any] = {}
     for k, v in d.items():
         key = f"{prefix}{k}"
-        if isinstance(v, Mapping) and key not in STRUCTURED_KEYS:
+        if isinstance(v, Mapping) and v and key not in STRUCTURED_KEYS:
             out.update(flatten_params(v, key + "."))
         else:
             out[key] = v

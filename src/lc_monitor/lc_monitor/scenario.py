@@ -50,6 +50,7 @@ from typing import Any
 
 import yaml
 
+from friction_plant.lockstep import NodeConfig
 from friction_plant.models import FrictionModel, make_model
 from friction_plant.plant import Plant, PlantParams, plant_from_parameters
 from lc_monitor.measure import LimitCycleDetector, detector_settings
@@ -202,8 +203,9 @@ def load_yaml(text: str, origin: str) -> Any:
     >>> load_yaml("{p: 1e-3}", "example")
     {'p': 0.001}
     """
-    loader = _ScenarioLoader(text)
+    loader: _ScenarioLoader | None = None
     try:
+        loader = _ScenarioLoader(text)  # the reader checks the characters here
         return loader.get_single_data()
     except _Limit as err:
         raise ValueError(f"{origin} is refused: {err}") from None
@@ -213,7 +215,8 @@ def load_yaml(text: str, origin: str) -> Any:
     except RecursionError:  # the constructor of a pathological document (the composer is capped)
         raise ValueError(f"{origin} is refused: nested too deeply") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def show(value: Any, limit: int = 60) -> str:
@@ -359,7 +362,7 @@ def resolve_scenario_path(name_or_path: str) -> Path:
     if len(name_or_path) > MAX_NAME_LENGTH or not candidate.is_file():
         name_or_path = show(name_or_path)
         known = ", ".join(available_scenarios()) or "none installed"
-        raise ValueError(f"unknown scenario '{name_or_path}' (known: {known})")
+        raise ValueError(f"unknown scenario {name_or_path} (known: {known})")
     return candidate
 
 
@@ -643,8 +646,17 @@ def scenario_from_sections(sections: Mapping[str, Any], name: str) -> Scenario:
     )
     if "description" in cli:
         _text(cli, "description", "", "lcsim")
-    # Build the plant once so every invalid value is reported now, by name.
+    # Build the plant (and the plant node's settings) once so every invalid value is reported
+    # now, by name.
     plant_from_parameters({**plant, "control_period": scenario.control_period})
+    _in("plant", lambda: NodeConfig(
+        control_period=scenario.control_period, x0=scenario.x0, v0=scenario.v0,
+        joint_name=plant.get("joint_name", "joint1"),
+        clock_mode=plant.get("clock_mode", "lockstep"),
+        command_timeout=_num(plant, "command_timeout", 0.05, "plant"),
+        lockstep_timeout=_num(plant, "lockstep_timeout", 0.5, "plant"),
+        publish_friction=plant.get("publish_friction", True), wait_for_subscribers=0,
+        end_time=0.0, joint_type=joint_type))
     return scenario
 
 
