@@ -270,7 +270,7 @@ def test_malformed_scenario_files(tmp_path: Path) -> None:
 
 
 @pytest.mark.timeout(600)
-@settings(max_examples=160, derandomize=True, deadline=None, database=None,
+@settings(max_examples=500, derandomize=True, deadline=None, database=None,
           suppress_health_check=list(HealthCheck))
 @given(items=overrides)
 def test_fuzz_simulate_overrides(items: list[str]) -> None:

@@ -649,14 +649,14 @@ def scenario_from_sections(sections: Mapping[str, Any], name: str) -> Scenario:
     # Build the plant (and the plant node's settings) once so every invalid value is reported
     # now, by name.
     plant_from_parameters({**plant, "control_period": scenario.control_period})
+    timeouts = {k: _num(plant, k, d, "plant")
+                for k, d in (("command_timeout", 0.05), ("lockstep_timeout", 0.5))}
     _in("plant", lambda: NodeConfig(
         control_period=scenario.control_period, x0=scenario.x0, v0=scenario.v0,
         joint_name=plant.get("joint_name", "joint1"),
         clock_mode=plant.get("clock_mode", "lockstep"),
-        command_timeout=_num(plant, "command_timeout", 0.05, "plant"),
-        lockstep_timeout=_num(plant, "lockstep_timeout", 0.5, "plant"),
         publish_friction=plant.get("publish_friction", True), wait_for_subscribers=0,
-        end_time=0.0, joint_type=joint_type))
+        end_time=0.0, joint_type=joint_type, **timeouts))
     return scenario
 
 

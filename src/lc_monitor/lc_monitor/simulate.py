@@ -115,7 +115,8 @@ def simulate(
     ------
     ValueError
         If ``duration`` is not finite and positive, or the run is over the work budget
-        (:func:`simulation_cost`), before any work.
+        (:func:`simulation_cost`), before any work; if the loop diverges (a non-finite state
+        or command), when it does.
     """
     duration = scenario.duration if duration is None else float(duration)
     if not np.isfinite(duration) or duration <= 0.0:
@@ -145,6 +146,12 @@ def simulate(
         v[k] = state.v
         f[k] = state.friction_force
         u[k] = pid.update(setpoint, state.x, dt, measurement_rate=state.v)
+        if not (math.isfinite(u[k]) and math.isfinite(state.x) and math.isfinite(state.v)):
+            raise ValueError(
+                f"the closed loop diverged at t = {k * period:.6g} s (x = {state.x:.3g}, "
+                f"v = {state.v:.3g}, u = {u[k]:.3g}): the gains are unstable at "
+                f"plant.control_period={period:g} s"
+            )
         state = plant.step(u[k], period)
         if progress is not None and k % every == 0:
             progress(k * period, duration)
