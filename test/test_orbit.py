@@ -148,3 +148,29 @@ def test_map_seed_and_simulation_seed_find_the_same_orbit() -> None:
     assert b.amplitude == pytest.approx(a.amplitude, rel=1e-8)
     with pytest.raises(ValueError, match="seed"):
         find_orbit(sc, seed="guess")
+
+
+# ------------------------------------------------------------------------------ work budget
+def test_the_orbit_search_is_refused_up_front_when_its_estimate_is_over_budget(monkeypatch):
+    from lc_monitor import orbit as orbit_mod
+
+    with pytest.raises(ValueError, match=r"start-up simulation of 200 s at plant.substep=1e-09 s "
+                                         r"is 2e\+11 substeps"):
+        find_orbit(load_scenario("paper-lugre", ["plant.substep=1e-9"]))
+    # estimate: 20 periods of (4 x 20.8 s + 10 s) / 1e-4 s = 9.3e5 substeps each
+    monkeypatch.setattr(orbit_mod, "MAX_SUBSTEPS", 3_000_000)
+    res = find_orbit(load_scenario("paper-lugre"), waveform_points=0)
+    assert not res.found and "refused: the search is estimated at 20 periods" in res.reason
+
+
+def test_the_work_actually_done_is_capped_and_reported(monkeypatch):
+    from lc_monitor import orbit as orbit_mod
+
+    monkeypatch.setattr(orbit_mod, "EXPECTED_PERIODS", 1)
+    monkeypatch.setattr(orbit_mod, "MAX_SUBSTEPS", 3_000_000)
+    lines: list[str] = []
+    res = find_orbit(load_scenario("paper-lugre"), waveform_points=0, progress=lines.append)
+    assert not res.found and res.reason.startswith("work budget exhausted"), res.reason
+    # substeps spent (and reserved by runs in flight on the Jacobian's threads) never pass it
+    spent = [float(ln.split()[2]) for ln in lines]
+    assert lines and 0 < min(spent) and max(spent) <= 3_000_000

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from friction_plant.models import MODEL_NAMES, make_model
-from friction_plant.plant import DEFAULT_SUBSTEP, Plant, PlantParams
+from friction_plant.plant import DEFAULT_SUBSTEP, Plant, PlantParams, plant_from_parameters
 
 TC = 0.005  # control period used throughout
 
@@ -309,3 +309,44 @@ def test_demo_helpers_measure_breakaway_and_loop_area():
     assert loop["area"] == pytest.approx(4 * F_s * (A - 2 * Z_b + 4 * Z_b / math.pi), rel=1e-6)
     small = hysteresis_loop(make_model("paper"), 0.5e-3, 0.39, n=2000)
     assert not small["saturated"] and small["area"] > 0.0
+
+
+# ---------------------------------------------------------------- plant_from_parameters
+def test_plant_from_parameters_builds_the_same_plant_from_flat_or_nested_names():
+    nested = {"mass": 2.0, "substep": 5e-5, "x0": 0.1, "friction": {"model": "lugre",
+                                                                     "F_s": 2.0}}
+    flat = {"mass": 2.0, "substep": 5e-5, "x0": 0.1, "friction.model": "lugre",
+            "friction.F_s": 2.0}
+    direct = Plant(PlantParams(mass=2.0, substep=5e-5), make_model("lugre", F_s=2.0), x0=0.1)
+    runs = []
+    for plant in (plant_from_parameters(nested), plant_from_parameters(flat), direct):
+        runs.append([plant.step(1.0 + 0.5 * math.sin(k), TC).x for k in range(200)])
+    assert runs[0] == runs[2] and runs[1] == runs[2]
+
+
+@pytest.mark.parametrize(("params", "message"), [
+    ({"mass": "heavy", "friction.model": "lugre"}, "plant.mass must be a number, got "
+                                                   "plant.mass='heavy'"),
+    ({"mass": [1.0], "friction.model": "lugre"}, "plant.mass must be a number"),
+    ({"mass": True, "friction.model": "lugre"}, "plant.mass must be a number"),
+    ({"x0": 10**400, "friction.model": "lugre"}, "plant.x0 must be finite"),
+    ({"friction.model": "lugre", "friction.F_s": {"a": 1}}, "plant.friction.F_s must be a "
+                                                            "number"),
+    ({"friction.model": "lugre", "friction.F_c": 3.0}, "plant.friction.F_c must be <= F_s"),
+    ({"friction.model": 3}, "plant.friction.model must be a string"),
+    ({"mass": 1.0}, "plant.friction.model is missing"),
+    ({"friction.model": "lugre", "substep": 0.1}, "plant.substep must be <= "),
+    ({"friction.model": "coulomb", "substep": 1e-3, "control_period": 5e-4},
+     "plant.substep must be <= plant.control_period"),
+    ({"friction.model": "coulomb", "substep": 1e-12, "control_period": 5e-3},
+     "5e\\+09 substeps per control period"),
+])
+def test_plant_from_parameters_names_the_bad_key_and_value(params, message):
+    with pytest.raises(ValueError, match=message.replace("[", r"\[").replace("(", r"\(")):
+        plant_from_parameters(params)
+
+
+def test_the_contact_check_names_the_stiffness_it_comes_from():
+    # paper model: k = pi F_s / (2 Z_b) = 1.57e3 N/m, c = sigma = 1e9: c h / m = 1e5 > 1
+    with pytest.raises(ValueError, match=r"damping c=1e\+09 of the paper friction"):
+        plant_from_parameters({"friction": {"model": "paper", "sigma": 1e9}})

@@ -12,6 +12,7 @@ from lc_monitor.scenario import (
     apply_overrides,
     available_scenarios,
     load_scenario,
+    load_yaml,
     read_sections,
     resolve_scenario_path,
 )
@@ -160,3 +161,56 @@ def test_simulate_and_orbit_text_in_the_joints_units(capsys) -> None:
         assert re.search(r"[0-9] rad\b", text) and "kg·m²" in text, text
         # the orbit's own reasons are not printed for a found orbit; no metre anywhere
         assert not re.search(r"[0-9] m\b", text), text
+
+
+# ------------------------------------------------------------------------ the YAML loader
+def test_load_yaml_reads_exponent_floats_as_ros_does() -> None:
+    assert load_yaml("[1e-3, 1E5, -2e+2, 1.5e3, 1_000, 12, '1e-3', 1e]", "t") == [
+        1e-3, 1e5, -200.0, 1500.0, 1000, 12, "1e-3", "1e"]
+
+
+def test_load_yaml_refuses_deep_nesting_and_alias_bombs_but_keeps_small_aliases() -> None:
+    assert load_yaml("a: &x [1, 2]\nb: *x\n", "t") == {"a": [1, 2], "b": [1, 2]}
+    with pytest.raises(ValueError, match="nested deeper than 64 levels"):
+        load_yaml("[" * 65 + "]" * 65, "t")
+    assert load_yaml("[" * 63 + "]" * 63, "t") is not None
+    laughs = 'a1: &a1 [l, l, l, l, l, l, l, l, l]\n' + "".join(
+        f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 9)}]\n" for i in range(2, 8))
+    with pytest.raises(ValueError, match="expands to more than 100000 nodes"):
+        load_yaml(laughs, "t")
+    with pytest.raises(ValueError, match=r"^t is not valid YAML"):
+        load_yaml("a: \x00", "t")
+
+
+def test_scenario_files_over_the_size_limit_or_not_text_are_refused(tmp_path) -> None:
+    big = tmp_path / "big.yaml"
+    big.write_text("# " + "x" * (1 << 20) + "\n")
+    with pytest.raises(ValueError, match="larger than 1048576 bytes"):
+        read_sections(big)
+    binary = tmp_path / "bin.yaml"
+    binary.write_bytes(b"plant: \xff\xfe")
+    with pytest.raises(ValueError, match="not UTF-8 text"):
+        read_sections(binary)
+
+
+@pytest.mark.parametrize(("overrides", "message"), [
+    (["pid.p=abc"], "pid.p must be a number, got pid.p='abc'"),
+    (["pid.p={}"], "pid.p must be a number, got pid.p={}"),
+    (["pid.i=-1"], "pid.i must be finite and >= 0"),
+    (["pid.antiwindup_strategy=[1]"], "pid.antiwindup_strategy must be a string"),
+    (["plant.x0=" + "9" * 400], "plant.x0 must be a finite number, got plant.x0=<integer"),
+    (["lcsim.box={amplitude: [2, 1], omega: [1, 2]}"], "lcsim.box.amplitude must satisfy"),
+    (["lcsim.box={amplitude: 1}"], "lcsim.box.amplitude must be a list of 2 numbers"),
+    (["lcsim.linear_plant={num: [1], den: [0, 1]}"], "lcsim.linear_plant must be proper"),
+    (["lcsim.nonlinearity={model: [1]}"], "lcsim.nonlinearity.model must be a string"),
+    (["monitor.detector.cycles=1"], "monitor.detector.cycles must be an integer in 2..10000"),
+    (["monitor.detector.bogus=1"], "unknown key 'detector.bogus'"),
+    (["plant.publish_friction=1"], "plant.publish_friction must be true or false"),
+])
+def test_every_error_names_the_key_and_the_value(overrides: list[str], message: str) -> None:
+    base = ["lcsim.linear_plant={num: [1], den: [1, 1]}"] if "nonlinearity" in overrides[0] \
+        else []
+    with pytest.raises(ValueError) as err:
+        load_scenario("paper", [*base, *overrides])
+    assert message in str(err.value)
+    assert "\n" not in str(err.value)

@@ -164,3 +164,38 @@ def test_which_scenarios_hunt(name: str, expected: bool) -> None:
     res = simulate(s)
     lc = measure_limit_cycle(res.t, res.x)
     assert lc.detected is expected, lc
+
+
+# ------------------------------------------------------------------------------ work budget
+def test_an_absurd_run_is_refused_before_any_work_with_its_estimate() -> None:
+    import math
+
+    from lc_monitor.simulate import simulation_cost
+
+    s = load_scenario("paper")
+    # independent count: samples k = 0..N-1 of T, each ceil(T / h) substeps, 64 B per sample
+    samples, substeps, nbytes = simulation_cost(s, 200.0)
+    assert samples == 40001 and substeps == 40001 * math.ceil(0.005 / 1e-4)
+    assert nbytes == 64 * 40001
+    with pytest.raises(ValueError, match=r"2e\+11 samples, 1.19e\+04 GiB of arrays"):
+        simulate(s, 1e9)
+    fine = load_scenario("paper", ["plant.substep=1e-8"])
+    with pytest.raises(ValueError, match=r"is 2e\+10 substeps \(limit 2e\+09\)"):
+        simulate(fine, 200.0)
+
+
+def test_a_diverging_loop_is_reported_not_passed_to_the_plant() -> None:
+    s = load_scenario("paper", ["pid.p=1e15"])
+    with pytest.raises(ValueError, match="the closed loop diverged at t = "):
+        simulate(s, 10.0)
+
+
+def test_progress_lines_on_a_stderr_that_is_not_a_terminal(monkeypatch, capsys) -> None:
+    from lc_monitor import simulate as sim
+
+    monkeypatch.setattr(sim, "PROGRESS_EVERY", 0.0)
+    report = sim.stderr_progress()  # pytest's captured stderr is not a terminal
+    assert report is not None
+    simulate(load_scenario("paper"), 1.0, progress=report)
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) >= 50 and all(ln.startswith("lcsim: simulating: t = ") for ln in lines)

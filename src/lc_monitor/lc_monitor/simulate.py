@@ -192,9 +192,11 @@ def stderr_progress() -> Callable[[float, float], None]:
     return report
 
 
-def stderr_lines(every: float = PROGRESS_EVERY) -> Callable[[str], None]:
+def stderr_lines(every: float | None = None) -> Callable[[str], None]:
     """A progress sink for long computations: writes ``lcsim: <text>`` to stderr at most once
-    per ``every`` s of wall time, the first after ``every`` s (short runs stay silent)."""
+    per ``every`` s of wall time (default :data:`PROGRESS_EVERY`), the first after ``every`` s
+    (short runs stay silent)."""
+    every = PROGRESS_EVERY if every is None else float(every)
     last = [time.monotonic()]
 
     def write(text: str) -> None:
