@@ -107,3 +107,18 @@ def test_bad_input() -> None:
         stick_slip_cycle(load_scenario("paper", ["pid.i=0"]))
     with pytest.raises(ValueError, match="textbook"):
         stick_slip_cycle(load_scenario("textbook-saturation"))
+
+
+def test_the_defective_case_propagates_a_uniform_grid_as_the_per_point_exponentials():
+    # a huge mass clusters the slip eigenvalues: the modal form is refused (cond(V) > 1e8) and
+    # the augmented matrix exponential is used; on the slip scan's uniform grid it is stepped
+    from lc_monitor.stickslip import StickSlipMap, stick_slip_levels
+
+    sc = load_scenario("paper", ["plant.mass=1.5e16"])
+    mp = StickSlipMap(sc, *stick_slip_levels(sc))
+    assert mp._modal(1.0) is None
+    xi0 = np.array([-0.1, 0.0, 1.2])
+    grid = 0.5 + mp.dt * np.arange(1, 513)
+    stepped = mp.trajectory(1.0, xi0, grid)
+    pointwise = np.array([mp.trajectory(1.0, xi0, np.array([t]))[:, 0] for t in grid]).T
+    assert np.max(np.abs(stepped - pointwise)) <= 1e-12 * np.max(np.abs(pointwise))

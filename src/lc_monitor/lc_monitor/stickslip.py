@@ -176,7 +176,18 @@ class StickSlipMap:
         if md is None:  # repeated eigenvalues: the matrix exponential of the augmented system
             M = self._aug(s)
             x0 = np.append(xi0, 1.0)
-            return np.array([(expm(M * tk) @ x0)[:3] for tk in np.atleast_1d(t)]).T
+            tt = np.atleast_1d(t)
+            steps = np.diff(tt)
+            if tt.size > 2 and np.all(np.abs(steps - steps[0]) <= 1e-12 * abs(tt[-1])):
+                # a uniform grid (the slip scan): one exponential per step, not per point
+                # (512 matrix exponentials per scan chunk took seconds)
+                E = expm(M * steps[0])
+                out = np.empty((tt.size, 4))
+                out[0] = expm(M * tt[0]) @ x0
+                for k in range(1, tt.size):
+                    out[k] = E @ out[k - 1]
+                return out[:, :3].T
+            return np.array([(expm(M * tk) @ x0)[:3] for tk in tt]).T
         xp, lam, V, Vi = md
         c = Vi @ (xi0 - xp)
         E = np.exp(np.outer(lam, np.atleast_1d(t)))  # (3, nt)
