@@ -1120,16 +1120,22 @@ def simulate_continuous(
                          time.perf_counter() - t0)
 
 
-def compare_sampled(orbit: OrbitResult, scenario: Scenario) -> dict[str, Any]:
+def compare_sampled(
+    orbit: OrbitResult,
+    scenario: Scenario,
+    *,
+    progress: Callable[[float, float], None] | None = None,
+) -> dict[str, Any]:
     """Run the sampled lock-step ``simulate`` and compare its measured cycle with the orbit.
 
     Returns a dict with the sampled amplitude/period and their relative deviations from the
-    orbit (the ZOH-sampling effect, not an error of either method).
+    orbit (the ZOH-sampling effect, not an error of either method). ``progress`` is passed to
+    :func:`lc_monitor.simulate.simulate`.
     """
     from lc_monitor.measure import measure_limit_cycle
     from lc_monitor.simulate import simulate
 
-    sim = simulate(scenario)
+    sim = simulate(scenario, progress=progress)
     lc = measure_limit_cycle(sim.t, sim.x)
     out: dict[str, Any] = {
         "detected": bool(lc.detected),

@@ -73,7 +73,9 @@ def run(args: argparse.Namespace) -> int:
         out["check"] = check_orbit(orbit, scenario).to_dict()
         out["long_simulation"] = _long_simulation(orbit, scenario)
     if orbit.found and args.sampled:
-        out["sampled_simulation"] = compare_sampled(orbit, scenario)
+        from lc_monitor.simulate import stderr_progress
+
+        out["sampled_simulation"] = compare_sampled(orbit, scenario, progress=stderr_progress())
     if args.better:
         from lc_monitor.stickslip import stick_slip_cycle
 
