@@ -209,6 +209,11 @@ def test_issue_12_cases_that_have_an_answer() -> None:
     assert code == 0
     res = json.loads(out)
     assert not res["found"] and "longer than the 200 s" in res["reason"], res["reason"]
+    # pid.d=12286: the stick-slip map's scan would take hours; it is refused, the rest answers
+    code, out, _ = run_cli(["predict", "--scenario", "paper", "--json", "--input", "position",
+                            "--set", "pid.d=12286"])
+    assert code == 0
+    assert "stick-slip map is refused" in json.loads(out)["stick_slip"]["reason"]
     # 1e-3 is a number (YAML 1.2, as ROS reads it), not the string '1e-3'
     code, out, _ = run_cli(["simulate", "--scenario", "paper", "--duration", "1", "--json",
                             "--set", "plant.substep=1e-5"])

@@ -122,3 +122,16 @@ def test_the_defective_case_propagates_a_uniform_grid_as_the_per_point_exponenti
     stepped = mp.trajectory(1.0, xi0, grid)
     pointwise = np.array([mp.trajectory(1.0, xi0, np.array([t]))[:, 0] for t in grid]).T
     assert np.max(np.abs(stepped - pointwise)) <= 1e-12 * np.max(np.abs(pointwise))
+
+
+def test_slip_scans_past_the_work_budget_are_refused_naming_the_time_scales():
+    from lc_monitor.stickslip import stick_slip_cycle
+
+    sc = load_scenario("paper", ["pid.d=1000"])
+    # independent: the slip dynamics x' = A x of (y, v, I), fastest over slowest |eigenvalue|
+    g, m = sc.gains, sc.mass
+    lam = np.abs(np.linalg.eigvals(np.array([[0.0, 1.0, 0.0], [-g.p / m, -g.d / m, 1.0 / m],
+                                             [-g.i, 0.0, 0.0]])))
+    with pytest.raises(ValueError, match=r"refused: its slip scans passed 3e\+07") as err:
+        stick_slip_cycle(sc)
+    assert f"time scales are {lam.max() / lam.min():.3g} apart" in str(err.value)

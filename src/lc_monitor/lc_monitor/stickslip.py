@@ -71,6 +71,7 @@ from scipy.optimize import brentq
 from lc_monitor.scenario import Scenario
 
 __all__ = [
+    "MAX_SCAN_SAMPLES",
     "StickSlipMap",
     "StickSlipResult",
     "stick_slip_cycle",
@@ -133,6 +134,13 @@ class StickSlipResult:
         }
 
 
+#: Most grid samples the slip scans of one map may evaluate (about 0.1 us each: 3e7 are about
+#: 3 s). The grid step is 1/50 of the fastest time scale, so the count grows with the ratio of
+#: the loop's time scales: the shipped scenarios need 1.6e5, ``pid.d = 100`` 9e6, ``pid.d =
+#: 1000`` (a unit mass) 3e8.
+MAX_SCAN_SAMPLES = 30_000_000
+
+
 class StickSlipMap:
     """Exact stick and slip phases of the static-friction loop."""
 
@@ -151,6 +159,9 @@ class StickSlipMap:
         slow = float(lam[lam > 0].min()) if np.any(lam > 0) else 1.0
         self.dt = 0.02 / max(fast, 1e-9)
         self.t_max = 20.0 / max(slow, 1e-9)
+        self.ratio = fast / slow
+        self.scanned = 0
+        """Grid samples the slip scans evaluated so far (at most :data:`MAX_SCAN_SAMPLES`)."""
         self._prop: dict[float, Any] = {}
 
     def _aug(self, s: float) -> NDArray[np.float64]:
@@ -199,6 +210,13 @@ class StickSlipMap:
         t0 = 0.0
         n = 512
         while t0 < self.t_max:
+            self.scanned += n
+            if self.scanned > MAX_SCAN_SAMPLES:
+                raise ValueError(
+                    f"the stick-slip map is refused: its slip scans passed {MAX_SCAN_SAMPLES:.0e} "
+                    f"grid samples (the loop's time scales are {self.ratio:.3g} apart; the "
+                    "shipped scenarios need 1.6e+05 samples)"
+                )
             t = t0 + self.dt * np.arange(1, n + 1, dtype=np.float64)
             v = self.trajectory(s, xi0, t)[1]
             bad = np.nonzero(s * v <= 0.0)[0]
@@ -267,7 +285,8 @@ def stick_slip_cycle(scenario: Scenario, *, scan: int = 60) -> StickSlipResult:
     Raises
     ------
     ValueError
-        On a textbook LTI scenario, ``i = 0`` or ``scan < 8``.
+        On a textbook LTI scenario, ``i = 0`` or ``scan < 8``, or when the slip scans pass
+        :data:`MAX_SCAN_SAMPLES` grid samples.
     """
     t0 = time.perf_counter()
     if scenario.linear_plant is not None or scenario.nonlinearity is not None:
