@@ -75,7 +75,13 @@ from sensor_msgs.msg import JointState
 from friction_plant.cdr import CdrTemplate, JointStateDecoder
 from friction_plant.lockstep import JOINT_TYPES, NodeConfig, Notice, Stepper
 from friction_plant.models import MODEL_NAMES, FrictionModel, make_model
-from friction_plant.plant import DEFAULT_SUBSTEP, Plant, PlantParams
+from friction_plant.plant import (
+    DEFAULT_SUBSTEP,
+    PLANT_KEYS,
+    Plant,
+    PlantParams,
+    plant_from_parameters,
+)
 from friction_plant.transport import (
     FastPath,
     RCLError,
@@ -236,33 +242,26 @@ class PlantNode(Node):
             publish_friction=bool(v["publish_friction"]),
             wait_for_subscribers=int(v["wait_for_subscribers"]), end_time=v["end_time"],
             joint_type=str(v["joint_type"]))
-        params = PlantParams(mass=v["mass"], substep=v["substep"],
-                             external_force=v["external_force"])
-        if params.substep > cfg.control_period:
-            raise ValueError(f"substep must be <= control_period, got substep={params.substep}, "
-                             f"control_period={cfg.control_period}")
+        model = v["friction.model"]
+        keys = _model_keys(model) if model in MODEL_NAMES else set()
+        if model == self._file_model:
+            keys |= self._file_friction
+        # the one validation path for plant parameters: the whole Plant is built and checked
+        plant = plant_from_parameters({
+            **{k: v[k] for k in PLANT_KEYS}, "control_period": cfg.control_period,
+            "friction": {"model": model, **{k: v[f"friction.{k}"] for k in sorted(keys)}}})
+        params, friction = plant.params, plant.friction
         if cfg.control_period > MAX_SUBSTEPS * params.substep:
             raise ValueError(f"substep must be >= control_period / {MAX_SUBSTEPS:g} (a step of "
                              "the loop must stay cheap), got substep="
                              f"{params.substep}, control_period={cfg.control_period}")
-        model = str(v["friction.model"])
-        if model not in MODEL_NAMES:
-            raise ValueError(f"friction.model must be one of {', '.join(MODEL_NAMES)}, "
-                             f"got friction.model={model!r}")
-        keys = _model_keys(model)
-        if model == self._file_model:
-            keys |= self._file_friction
-        friction = make_model(model, **{k: float(v[f"friction.{k}"]) for k in sorted(keys)})
         return cfg, params, friction
 
     def _on_set(self, changes: list[Parameter]) -> SetParametersResult:
-        # Accept only a set from which the whole plant can be built, as _post_set builds it
-        # (the contact-stability check lives in the Plant, not in the model): nothing that
-        # _post_set does may fail after the set is accepted.
+        # Accept only a set from which the whole plant can be built (_build builds it, with the
+        # contact-stability check): nothing that _post_set does may fail after acceptance.
         try:
-            cfg, params, friction = self._build(self._values(changes))
-            x = self._stepper.plant.state
-            Plant(params, friction, x0=x.x, v0=x.v)
+            cfg, _, _ = self._build(self._values(changes))
             fixed = ("clock_mode", "control_period", "joint_name", "joint_type",
                      "wait_for_subscribers")
             for name in fixed:
