@@ -310,7 +310,7 @@ def scenario_loops(scenario: Any, *, inputs: tuple[str, ...] = ("position", "vel
     """
     for inp in inputs:
         check_input(inp)
-    if getattr(scenario, "linear_plant", None) is not None:
+    if scenario.linear_plant is not None:
         num, den = scenario.linear_plant
         return {"position": linear_plant_loop(num, den)}
     g = scenario.gains

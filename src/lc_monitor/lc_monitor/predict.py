@@ -675,7 +675,7 @@ def _validity(source: DFSource, A: float, omega: float, n: complex, residual: fl
 def scenario_sources(scenario: Any, inputs: Sequence[str], box: dict[str, tuple[float, float]],
                      *, paper_eq23: bool = True) -> list[DFSource]:
     """The describing functions to try for a scenario (numerical, analytic, the paper's eq. 23)."""
-    if getattr(scenario, "nonlinearity", None) is not None:
+    if scenario.nonlinearity is not None:
         name, params = scenario.nonlinearity
         el = make_element(name, **params)
         if el.analytic(1.0, 1.0, input="position") is not None:
@@ -803,8 +803,8 @@ def predict_scenario(scenario: Any, *, inputs: Sequence[str] = ("position", "vel
         check_input(inp)
     if not inputs:
         raise ValueError("inputs must name at least one of 'position', 'velocity', got inputs=()")
-    bx = _check_box(box or getattr(scenario, "box", None) or DEFAULT_BOX)
-    textbook = getattr(scenario, "linear_plant", None) is not None
+    bx = _check_box(box or scenario.box or DEFAULT_BOX)
+    textbook = scenario.linear_plant is not None
     loops = scenario_loops(scenario, inputs=("position",) if textbook else tuple(inputs),
                            sampled=sampled)
     sources = scenario_sources(scenario, tuple(loops), bx, paper_eq23=paper_eq23)
@@ -819,7 +819,7 @@ def predict_scenario(scenario: Any, *, inputs: Sequence[str] = ("position", "vel
         if miss is not None:
             misses.append(miss)
     return PredictionResult(
-        scenario=getattr(scenario, "name", ""), estimates=tuple(estimates),
+        scenario=scenario.name, estimates=tuple(estimates),
         no_intersection=tuple(misses), box=bx, loops=loops, sources=tuple(sources),
         elapsed=time.perf_counter() - t0, position_unit=unit,
     )
@@ -911,8 +911,8 @@ def predict_cycles(scenario: Any, *, progress: Callable[[str], None] | None = No
         From :func:`predict_scenario`.
     """
     df = predict_scenario(scenario, **df_options)
-    if getattr(scenario, "linear_plant", None) is not None or \
-            getattr(scenario, "nonlinearity", None) is not None:
+    if scenario.linear_plant is not None or \
+            scenario.nonlinearity is not None:
         return CyclePredictions(df=df)
     from lc_monitor.orbit import find_orbit
     from lc_monitor.stickslip import stick_slip_cycle

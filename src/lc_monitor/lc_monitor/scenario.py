@@ -236,8 +236,8 @@ def config_dir() -> Path:
         from ament_index_python.packages import get_package_share_directory
 
         return Path(get_package_share_directory("lc_monitor")) / "config"
-    except Exception:
-        return here
+    except (ImportError, LookupError):  # no ament index, or lc_monitor not in it (PackageNotFound
+        return here  # is a KeyError): the source tree's folder, whose absence the caller reports
 
 
 def available_scenarios() -> list[str]:
