@@ -1,13 +1,16 @@
 """pid_controller keeps copies of friction_plant's transport code (it depends on nothing of ours).
 
-``cdr.py`` is copied whole: the two files must be identical. ``pid_controller/transport.py``
-holds only the definitions the controller uses: each must be identical to friction_plant's.
+``cdr.py`` and ``lifecycle.py`` are copied whole: the files must be identical.
+``pid_controller/transport.py`` holds only the definitions the controller uses: each must be
+identical to friction_plant's.
 """
 
 from __future__ import annotations
 
 import ast
 from pathlib import Path
+
+import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 PLANT = SRC / "friction_plant" / "friction_plant"
@@ -26,14 +29,15 @@ def _definitions(path: Path) -> dict[str, str]:
     return out
 
 
-def test_cdr_copies_are_identical_files() -> None:
-    assert (PID / "cdr.py").read_bytes() == (PLANT / "cdr.py").read_bytes(), (
-        "edit src/friction_plant/friction_plant/cdr.py, then copy it to pid_controller")
+@pytest.mark.parametrize("name", ["cdr.py", "lifecycle.py"])
+def test_whole_file_copies_are_identical(name: str) -> None:
+    assert (PID / name).read_bytes() == (PLANT / name).read_bytes(), (
+        f"edit src/friction_plant/friction_plant/{name}, then copy it to pid_controller")
 
 
 def test_transport_copy_definitions_are_identical() -> None:
     plant, pid = _definitions(PLANT / "transport.py"), _definitions(PID / "transport.py")
-    assert set(pid) == {"FastPath", "ignore_stop_signals", "spin_fast"}
+    assert set(pid) == {"FastPath", "spin_fast"}
     for name, text in pid.items():
         assert text == plant[name], f"pid_controller/transport.py: {name} differs"
 

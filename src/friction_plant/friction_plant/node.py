@@ -36,19 +36,10 @@ the sample at ``end_time`` (what ``lcsim run`` uses to end a run of known length
 
 from __future__ import annotations
 
-import signal
-import sys
+from friction_plant.lifecycle import run_node, stop_quietly_while_importing
 
-
-def _stop_while_importing(signum: int, frame: object) -> None:
-    # A SIGINT or SIGTERM while the imports below run (rclpy, numba: seconds on a loaded
-    # machine) ends the process quietly with status 0, as one during spin does; main() gives
-    # the signals back to their defaults just before rclpy.init() installs its handlers.
-    sys.exit(0)
-
-
-signal.signal(signal.SIGINT, _stop_while_importing)
-signal.signal(signal.SIGTERM, _stop_while_importing)
+# before the heavy imports below (rclpy, numba): a stop while they run ends the process quietly
+stop_quietly_while_importing()
 
 import math
 import re
@@ -65,7 +56,6 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -85,7 +75,6 @@ from friction_plant.plant import (
 from friction_plant.transport import (
     FastPath,
     RCLError,
-    ignore_stop_signals,
     parameter_overrides,
     spin_fast,
 )
@@ -385,43 +374,17 @@ class PlantNode(Node):
             self._log(st.notices)
 
 
+def _spin(node: PlantNode) -> None:
+    if node.config.clock_mode == "lockstep":
+        spin_fast(node, FastPath(node, node._sub_cmd, node._on_command_raw))
+    else:
+        rclpy.spin(node)  # real time: the wall timer paces the loop, not the commands
+
+
 def main(args: list[str] | None = None) -> None:
     """Console entry point ``plant``."""
-    try:
-        _run(args)
-    except KeyboardInterrupt:
-        # A second SIGINT that lands after the first one's handling began but before the
-        # cleanup ignores further signals: the stop was asked for twice, nothing failed.
-        pass
+    run_node("plant", args, PlantNode, _spin)
 
-
-def _run(args: list[str] | None) -> None:
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    rclpy.init(args=args)
-    node: PlantNode | None = None
-    try:
-        node = PlantNode()
-        if node.config.clock_mode == "lockstep":
-            spin_fast(node, FastPath(node, node._sub_cmd, node._on_command_raw))
-        else:
-            rclpy.spin(node)  # real time: the wall timer paces the loop, not the commands
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RCLError:
-        # A SIGINT/SIGTERM shut the context down under a call (construction, wait, publish):
-        # a stop request, not a failure.
-        if rclpy.ok():
-            raise
-    except ValueError as err:
-        # A bad parameters file: one line with the core's reason, non-zero exit.
-        print(f"plant: error: {err}", flush=True)
-        raise SystemExit(2) from None
-    finally:
-        ignore_stop_signals()  # a second SIGINT during cleanup must not raise
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
 
 
 if __name__ == "__main__":

@@ -13,7 +13,6 @@ definitions the controller needs (``test/test_transport_copies.py`` keeps them i
 
 from __future__ import annotations
 
-import signal
 import time
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -25,7 +24,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-__all__ = ["FastPath", "RCLError", "ignore_stop_signals", "parameter_overrides", "spin_fast",
+__all__ = ["FastPath", "RCLError", "parameter_overrides", "spin_fast",
            "take_raw"]
 
 
@@ -105,16 +104,6 @@ def spin_fast(node: Node, fast: FastPath, *, turn: float = 0.02, idle: float = 0
     finally:
         executor.remove_node(node)
         executor.shutdown()
-
-
-def ignore_stop_signals() -> None:
-    """Ignore SIGINT and SIGTERM from now on: the node is shutting down.
-
-    A terminal plus a launcher send SIGINT twice; a second one during cleanup must not raise a
-    ``KeyboardInterrupt`` out of ``destroy_node``.
-    """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
 def take_raw(subscription: Any) -> tuple[bytes, Any] | None:

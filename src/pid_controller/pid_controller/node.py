@@ -22,19 +22,10 @@ throttled warning (:class:`pid_controller.pid.JointPid`). Wire format:
 
 from __future__ import annotations
 
-import signal
-import sys
+from pid_controller.lifecycle import run_node, stop_quietly_while_importing
 
-
-def _stop_while_importing(signum: int, frame: object) -> None:
-    # A SIGINT or SIGTERM while the imports below run (rclpy, numba: seconds on a loaded
-    # machine) ends the process quietly with status 0, as one during spin does; main() gives
-    # the signals back to their defaults just before rclpy.init() installs its handlers.
-    sys.exit(0)
-
-
-signal.signal(signal.SIGINT, _stop_while_importing)
-signal.signal(signal.SIGTERM, _stop_while_importing)
+# before the heavy imports below (rclpy, numba): a stop while they run ends the process quietly
+stop_quietly_while_importing()
 
 import math
 import re
@@ -42,9 +33,7 @@ import time
 from collections.abc import Iterable
 from typing import Any
 
-import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -53,7 +42,7 @@ from std_msgs.msg import Float64
 
 from pid_controller.cdr import CdrTemplate, JointStateDecoder
 from pid_controller.pid import MAX_ABS_INPUT, JointPid, Pid, PidGains
-from pid_controller.transport import FastPath, RCLError, ignore_stop_signals, spin_fast
+from pid_controller.transport import FastPath, spin_fast
 
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                  history=HistoryPolicy.KEEP_LAST)
@@ -191,37 +180,9 @@ class PidNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Console entry point ``pid``."""
-    try:
-        _run(args)
-    except KeyboardInterrupt:
-        # A second SIGINT that lands after the first one's handling began but before the
-        # cleanup ignores further signals: the stop was asked for twice, nothing failed.
-        pass
+    run_node("pid", args, PidNode,
+             lambda node: spin_fast(node, FastPath(node, node._sub_state, node._on_state_raw)))
 
-
-def _run(args: list[str] | None) -> None:
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    rclpy.init(args=args)
-    node: PidNode | None = None
-    try:
-        node = PidNode()
-        spin_fast(node, FastPath(node, node._sub_state, node._on_state_raw))
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RCLError:
-        # A SIGINT/SIGTERM shut the context down under a call (construction, wait, publish):
-        # a stop request, not a failure.
-        if rclpy.ok():
-            raise
-    except ValueError as err:
-        print(f"pid: error: {err}", flush=True)
-        raise SystemExit(2) from None
-    finally:
-        ignore_stop_signals()  # a second SIGINT during cleanup must not raise
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
 
 
 if __name__ == "__main__":

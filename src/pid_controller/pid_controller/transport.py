@@ -9,7 +9,6 @@ depends on nothing of ours); ``test/test_transport_copies.py`` keeps them identi
 
 from __future__ import annotations
 
-import signal
 import time
 from collections.abc import Callable
 from typing import Any
@@ -20,7 +19,7 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-__all__ = ["FastPath", "RCLError", "ignore_stop_signals", "spin_fast"]
+__all__ = ["FastPath", "RCLError", "spin_fast"]
 
 
 class FastPath:
@@ -100,12 +99,3 @@ def spin_fast(node: Node, fast: FastPath, *, turn: float = 0.02, idle: float = 0
         executor.remove_node(node)
         executor.shutdown()
 
-
-def ignore_stop_signals() -> None:
-    """Ignore SIGINT and SIGTERM from now on: the node is shutting down.
-
-    A terminal plus a launcher send SIGINT twice; a second one during cleanup must not raise a
-    ``KeyboardInterrupt`` out of ``destroy_node``.
-    """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)

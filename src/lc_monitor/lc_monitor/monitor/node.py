@@ -25,30 +25,21 @@ at low CPU priority so the control loop is not starved, and never block sample p
 
 from __future__ import annotations
 
-import signal
-import sys
+from friction_plant.lifecycle import run_node, stop_quietly_while_importing
 
-
-def _stop_while_importing(signum: int, frame: object) -> None:
-    # A SIGINT or SIGTERM while the imports below run (rclpy, numba: seconds on a loaded
-    # machine) ends the process quietly with status 0, as one during spin does; main() gives
-    # the signals back to their defaults just before rclpy.init() installs its handlers.
-    sys.exit(0)
-
-
-signal.signal(signal.SIGINT, _stop_while_importing)
-signal.signal(signal.SIGTERM, _stop_while_importing)
+# before the heavy imports below (rclpy, numba): a stop while they run ends the process quietly
+stop_quietly_while_importing()
 
 import math
 import multiprocessing
 import os
 import re
+import signal
 import threading
 import time
 from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -57,7 +48,6 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
@@ -66,7 +56,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from friction_plant.cdr import JointStateDecoder
-from friction_plant.transport import FastPath, RCLError, ignore_stop_signals
+from friction_plant.transport import FastPath
 from lc_monitor.measure import LimitCycleDetector
 from lc_monitor.monitor.core import (
     NODE_DETECTOR_DEFAULTS,
@@ -459,38 +449,10 @@ def _spin_batched(node: Node, fast: FastPath, *, every: int = 100, idle: float =
 
 def main(args: list[str] | None = None) -> None:
     """Console entry point ``monitor``."""
-    try:
-        _run(args)
-    except KeyboardInterrupt:
-        # A second SIGINT that lands after the first one's handling began but before the
-        # cleanup ignores further signals: the stop was asked for twice, nothing failed.
-        pass
+    run_node("monitor", args, MonitorNode,
+             lambda node: _spin_batched(node, FastPath(node, node._sub_state, node._on_state_raw)),
+             cleanup=MonitorNode.shutdown_worker)
 
-
-def _run(args: list[str] | None) -> None:
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    rclpy.init(args=args)
-    node: MonitorNode | None = None
-    try:
-        node = MonitorNode()
-        _spin_batched(node, FastPath(node, node._sub_state, node._on_state_raw))
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RCLError:
-        # A SIGINT/SIGTERM shut the context down under a call (construction, wait, publish):
-        # a stop request, not a failure.
-        if rclpy.ok():
-            raise
-    except ValueError as err:
-        print(f"monitor: error: {err}", flush=True)
-        raise SystemExit(2) from None
-    finally:
-        ignore_stop_signals()  # a second SIGINT during cleanup must not raise
-        if node is not None:
-            node.shutdown_worker()
-            node.destroy_node()
-        rclpy.try_shutdown()
 
 
 if __name__ == "__main__":

@@ -29,23 +29,15 @@ loop until it caught up (reader budgets: :data:`PACED`, written as a Fast DDS XM
 
 from __future__ import annotations
 
-import signal
-import sys
+from friction_plant.lifecycle import run_node, stop_quietly_while_importing
 
-
-def _stop_while_importing(signum: int, frame: object) -> None:
-    # A SIGINT or SIGTERM while the imports below run (rclpy, numba: seconds on a loaded
-    # machine) ends the process quietly with status 0, as one during spin does; main() gives
-    # the signals back to their defaults just before rclpy.init() installs its handlers.
-    sys.exit(0)
-
-
-signal.signal(signal.SIGINT, _stop_while_importing)
-signal.signal(signal.SIGTERM, _stop_while_importing)
+# before the heavy imports below (rclpy, numba): a stop while they run ends the process quietly
+stop_quietly_while_importing()
 
 import importlib
 import os
 import struct
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -53,7 +45,6 @@ from typing import Any
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
@@ -63,7 +54,7 @@ from rclpy.qos import (
 )
 from std_msgs.msg import Int64
 
-from friction_plant.transport import RCLError, take_raw
+from friction_plant.transport import take_raw
 from lc_monitor.recording.writer import (
     DEFAULT_CHUNK_SIZE,
     BagRecorder,
@@ -331,44 +322,13 @@ class RecorderNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Console entry point ``recorder``."""
-    try:
-        _run(args)
-    except KeyboardInterrupt:
-        # A second SIGINT that lands after the first one's handling began but before the
-        # cleanup ignores further signals: the stop was asked for twice, nothing failed.
-        pass
-
-
-def _run(args: list[str] | None) -> None:
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     profiles = tempfile.TemporaryDirectory(prefix="lcsim-recorder-")
-    use_reader_profiles(Path(profiles.name))
-    rclpy.init(args=args)
-    node: RecorderNode | None = None
     try:
-        node = RecorderNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as err:
-        print(f"recorder: error: {err}", file=sys.stderr)
-        sys.exit(2)
-    except RCLError:
-        # A SIGINT/SIGTERM between construction and spin shuts the context down first: that is
-        # a stop request, not a failure (the bag is still finished below).
-        if rclpy.ok():
-            raise
+        use_reader_profiles(Path(profiles.name))
+        run_node("recorder", args, RecorderNode, rclpy.spin, cleanup=RecorderNode.finish)
     finally:
-        # Ignore further signals while the summary is written: a second SIGINT must not leave
-        # a file without its index.
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        if node is not None:
-            node.finish()
-            node.destroy_node()
-        rclpy.try_shutdown()
         profiles.cleanup()
+
 
 
 if __name__ == "__main__":
