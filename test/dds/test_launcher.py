@@ -83,10 +83,15 @@ def test_stop_escalates_and_leaves_no_orphans(tmp_path):
 
 def test_sigint_stops_a_well_behaved_child_cleanly(tmp_path):
     group = ProcessGroup(42, log_dir=tmp_path)
-    group.start_python("sleeper", ["-c", "import time\ntry:\n time.sleep(60)\n"
-                                   "except KeyboardInterrupt:\n pass\n"])
-    time.sleep(0.5)
-    assert group.stop(grace=5.0) == {"sleeper": 0}
+    group.start_python("sleeper", ["-c", "import time\ntry:\n print('ready', flush=True)\n"
+                                   " time.sleep(60)\nexcept KeyboardInterrupt:\n pass\n"])
+    # signal it only once it handles SIGINT (interpreter start-up is slow on a loaded machine)
+    log = tmp_path / "sleeper.log"
+    deadline = time.monotonic() + 60.0
+    while not (log.exists() and "ready" in log.read_text()):
+        assert time.monotonic() < deadline, "sleeper never started"
+        time.sleep(0.05)
+    assert group.stop(grace=30.0) == {"sleeper": 0}
 
 
 def test_params_file_round_trips_node_sections(tmp_path):

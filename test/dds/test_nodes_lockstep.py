@@ -36,8 +36,9 @@ def _collect_friction(dds):
         ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         got.append((ns, msg.wrench.force.x))
 
-    obs.create_subscription(WrenchStamped, "friction_force", on_friction, STATE_QOS_DEPTH)
-    return got
+    sub = obs.create_subscription(WrenchStamped, "friction_force", on_friction,
+                                  STATE_QOS_DEPTH)
+    return got, sub
 
 
 def test_lockstep_paper_lugre_equals_in_process_simulation(dds):
@@ -51,8 +52,11 @@ def test_lockstep_paper_lugre_equals_in_process_simulation(dds):
     got = _collect(dds, n)
     # The plant skips friction_force while nobody reads it; a reader matched before t = 0
     # must still get every sample.
-    fric = _collect_friction(dds)
+    fric, fric_sub = _collect_friction(dds)
     plant = dds.start("plant", "friction_plant", "plant", params)
+    # t = 0 comes once the PID subscribes too: start it only after friction_force is matched,
+    # or on a loaded machine the first samples can go out before this reader is known
+    assert dds.spin_until(lambda: fric_sub.get_publisher_count() >= 1, 120.0), dds.logs()
     dds.start("pid", "pid_controller", "pid", params)
     # The plant logs end_time once it has published its last sample and stopped stepping.
     ok = dds.spin_until(lambda: len(got) >= n and "end_time" in dds.log_of(plant), 120.0)

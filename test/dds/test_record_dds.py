@@ -166,8 +166,10 @@ def test_recorder_records_a_live_publisher_in_sim_time(tmp_path: Path) -> None:
     # arrive the other way round).
     sent_t = [m.log_time_ns for m in original.messages(["/joint_states"])]
     got_t = [m.log_time_ns for m in live.messages(["/joint_states"])]
+    # A message DDS delivers late (a reliable resend on a loaded machine) is logged later, at
+    # its real reception (negative lag); none is logged before the clock published before it.
     lag = [s - g for s, g in zip(sent_t, got_t, strict=True)]
-    assert all(0 <= d <= 2 * PERIOD_NS for d in lag), sorted(set(lag))
+    assert all(d <= 2 * PERIOD_NS for d in lag), sorted(set(lag))
     assert sum(d == 0 for d in lag) >= 0.95 * len(lag)
     assert got_t == sorted(got_t)
     assert live.topics["/clock"].message_count >= len(sent_t)

@@ -96,7 +96,7 @@ def _worker_init() -> None:
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     # The spawned worker re-imports this module, whose import-time SIGTERM handler raises
     # SystemExit: the pool would catch that inside a running prediction and keep the worker
-    # alive (and the node's exit would wait for it for ever). terminate() must kill it.
+    # alive. A SIGTERM from outside (a launcher) must end it.
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     try:
         os.nice(10)  # predictions must not starve the lock-step loop on a small machine
@@ -373,15 +373,14 @@ class MonitorNode(Node):
             return
         # concurrent.futures has no public handle on its worker processes, and waiting for a
         # running prediction (minutes for a new DF table) is what must not happen here.
+        # SIGKILL, not SIGTERM: a worker still importing would run the node module's quiet-stop
+        # handler and print its SystemExit into our log; the prediction is abandoned anyway.
         procs = list(self._pool._processes.values())
         for proc in procs:
             if proc.is_alive():
-                proc.terminate()
-        for proc in procs:
-            proc.join(timeout=2.0)
-            if proc.is_alive():  # SIGTERM not honoured (still starting up): no more waiting
                 proc.kill()
-                proc.join()
+        for proc in procs:
+            proc.join()
         # With the worker gone the pool's manager thread ends at once; waiting for it here
         # leaves nothing for concurrent.futures' exit hook (which would otherwise write to the
         # closed wake-up pipe and print a traceback at interpreter exit).
