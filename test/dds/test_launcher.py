@@ -83,7 +83,10 @@ def test_stop_escalates_and_leaves_no_orphans(tmp_path):
 
 def test_sigint_stops_a_well_behaved_child_cleanly(tmp_path):
     group = ProcessGroup(42, log_dir=tmp_path)
-    group.start_python("sleeper", ["-c", "import time\ntry:\n print('ready', flush=True)\n"
+    # (its own SIGINT handler: a child of a shell's background job starts with SIGINT ignored)
+    group.start_python("sleeper", ["-c", "import signal, time\n"
+                                   "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
+                                   "try:\n print('ready', flush=True)\n"
                                    " time.sleep(60)\nexcept KeyboardInterrupt:\n pass\n"])
     # signal it only once it handles SIGINT (interpreter start-up is slow on a loaded machine)
     log = tmp_path / "sleeper.log"

@@ -210,6 +210,9 @@ def run(args: argparse.Namespace) -> int:
                          env={"ROS_LOG_DIR": str(run_dir / "ros")})
     watcher: _Watcher | None = None
     old_term = signal.signal(signal.SIGTERM, _on_sigterm)
+    # SIGINT stops the run also when it was started as a shell's background job, which starts
+    # with SIGINT ignored (the nodes do the same, see friction_plant.lifecycle)
+    old_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     interrupted = False
     died: list[Any] = []  # the node processes found dead during the run
     wall0 = time.monotonic()
@@ -269,6 +272,7 @@ def run(args: argparse.Namespace) -> int:
         interrupted = True
     finally:
         signal.signal(signal.SIGTERM, old_term)
+        signal.signal(signal.SIGINT, old_int)
         codes = group.stop(grace=5.0)
         raw = dict(watcher.values) if watcher is not None else {}
         rate = watcher.rate() if watcher is not None else math.nan
