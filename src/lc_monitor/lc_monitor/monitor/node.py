@@ -30,6 +30,7 @@ from friction_plant.lifecycle import run_node, stop_quietly_while_importing
 # before the heavy imports below (rclpy, numba): a stop while they run ends the process quietly
 stop_quietly_while_importing()
 
+import ctypes
 import math
 import multiprocessing
 import os
@@ -98,6 +99,15 @@ def _worker_init() -> None:
     # SystemExit: the pool would catch that inside a running prediction and keep the worker
     # alive. A SIGTERM from outside (a launcher) must end it.
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    # Die with the node: a node killed with SIGKILL (a launcher's last resort) cannot stop its
+    # worker, which would otherwise run on as an orphan. Linux only (prctl PR_SET_PDEATHSIG).
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)
+    except (OSError, AttributeError):
+        pass  # no prctl here: an orphaned worker then ends when its call queue closes
+    parent = multiprocessing.parent_process()
+    if parent is not None and os.getppid() != parent.pid:  # died before the request took effect
+        os._exit(0)
     try:
         os.nice(10)  # predictions must not starve the lock-step loop on a small machine
     except OSError:
