@@ -1,4 +1,6 @@
-"""How a node executable starts and stops: quietly, whenever SIGINT or SIGTERM arrives.
+"""What every node executable shares: a quiet start and stop, and throttled warnings.
+
+Start and stop: quietly, whenever SIGINT or SIGTERM arrives.
 
 A terminal's Ctrl-C under a launcher reaches a node twice, and a signal can land while the node
 is still importing (rclpy, numba: seconds on a loaded machine), while it is built, while it spins
@@ -7,16 +9,51 @@ node module of the project (``pid_controller`` keeps an identical copy of this f
 depends on nothing of ours) calls :func:`stop_quietly_while_importing` before its heavy imports
 and uses :func:`run_node` as its ``main``. rclpy is imported inside the functions, so the module
 itself is light.
+
+Warnings: rclpy throttles per call site, but one call site logs texts that carry changing values
+(stamps, times, efforts); :class:`WarningThrottle` throttles per kind of text instead.
 """
 
 from __future__ import annotations
 
+import math
+import re
 import signal
 import sys
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["ignore_stop_signals", "run_node", "stop_quietly_while_importing"]
+__all__ = ["WarningThrottle", "ignore_stop_signals", "run_node", "stop_quietly_while_importing"]
+
+_NUMBER = re.compile(r"[-+]?(?:\d[\d_]*\.?\d*(?:e[-+]?\d+)?|nan|inf)\b")
+
+
+class WarningThrottle:
+    """Let a warning through at most once per ``period`` seconds per kind of text.
+
+    The kind is the text with its numbers taken out, so ``"t = 1.5 s"`` and ``"t = 2.0 s"`` are
+    one kind.
+
+    Examples
+    --------
+    >>> w = WarningThrottle(2.0)
+    >>> w.due("stamp 5 ignored", now=10.0), w.due("stamp 6 ignored", now=11.0)
+    (True, False)
+    >>> w.due("stamp 7 ignored", now=12.0), w.due("another text", now=12.0)
+    (True, True)
+    """
+
+    def __init__(self, period: float) -> None:
+        self.period = float(period)
+        self._last: dict[str, float] = {}
+
+    def due(self, text: str, *, now: float) -> bool:
+        """Whether ``text`` may be logged at time ``now`` (s); if so, its kind's time is reset."""
+        kind = _NUMBER.sub("#", text)
+        if now - self._last.get(kind, -math.inf) < self.period:
+            return False
+        self._last[kind] = now
+        return True
 
 
 def _exit_quietly(signum: int, frame: object) -> None:

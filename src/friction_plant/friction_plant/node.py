@@ -36,13 +36,12 @@ the sample at ``end_time`` (what ``lcsim run`` uses to end a run of known length
 
 from __future__ import annotations
 
-from friction_plant.lifecycle import run_node, stop_quietly_while_importing
+from friction_plant.lifecycle import WarningThrottle, run_node, stop_quietly_while_importing
 
 # before the heavy imports below (rclpy, numba): a stop while they run ends the process quietly
 stop_quietly_while_importing()
 
 import math
-import re
 import time
 from collections.abc import Iterable, Mapping
 from typing import Any
@@ -93,7 +92,6 @@ COMMAND_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST)
 WARN_THROTTLE = 2.0  # s between repeated warnings of one kind
 MAX_SUBSTEPS = 1e5  # physics substeps per control period (~ms of CPU per step at most)
-_NUMBER = re.compile(r"[-+]?(?:\d[\d_]*\.?\d*(?:e[-+]?\d+)?|nan|inf)\b")
 
 
 def _f(lo: float, hi: float) -> list[FloatingPointRange]:
@@ -115,10 +113,6 @@ def _friction_defaults() -> dict[str, float]:
             out.setdefault(key, float(val))
     return out
 
-
-def _kind(text: str) -> str:
-    """The kind of a warning: its text with the numbers taken out (throttled per kind)."""
-    return _NUMBER.sub("#", text)
 
 
 def _model_keys(model: str) -> set[str]:
@@ -187,7 +181,7 @@ class PlantNode(Node):
         self._friction_cdr = CdrTemplate(friction_msg, [
             ("i", "header.stamp.sec"), ("I", "header.stamp.nanosec"), ("d", "wrench.force.x")])
         self._cmd_decode = JointStateDecoder()
-        self._warned: dict[str, float] = {}  # last time each throttled notice was logged
+        self._warned = WarningThrottle(WARN_THROTTLE)  # throttled notices, per kind
         lockstep = cfg.clock_mode == "lockstep"
         state_qos = LOCKSTEP_QOS if lockstep else STATE_QOS
         self._pub_state = self.create_publisher(JointState, "joint_states", state_qos)
@@ -322,15 +316,11 @@ class PlantNode(Node):
         return self._friction_readers > 0
 
     def _log(self, notices: list[Notice]) -> None:
-        # Throttled per kind (rclpy throttles per call site, and all notices share this one).
         log = self.get_logger()
         now = time.monotonic()
         for level, text, throttled in notices:
-            if throttled:
-                kind = _kind(text)
-                if now - self._warned.get(kind, -math.inf) < WARN_THROTTLE:
-                    continue
-                self._warned[kind] = now
+            if throttled and not self._warned.due(text, now=now):
+                continue
             # Two call sites: rclpy refuses one call site logging at two severities.
             if level == "warning":
                 log.warning(text)

@@ -22,13 +22,12 @@ throttled warning (:class:`pid_controller.pid.JointPid`). Wire format:
 
 from __future__ import annotations
 
-from pid_controller.lifecycle import run_node, stop_quietly_while_importing
+from pid_controller.lifecycle import WarningThrottle, run_node, stop_quietly_while_importing
 
 # before the heavy imports below (rclpy, numba): a stop while they run ends the process quietly
 stop_quietly_while_importing()
 
 import math
-import re
 import time
 from collections.abc import Iterable
 from typing import Any
@@ -47,14 +46,9 @@ from pid_controller.transport import FastPath, spin_fast
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                  history=HistoryPolicy.KEEP_LAST)
 WARN_THROTTLE = 2.0
-_NUMBER = re.compile(r"[-+]?(?:\d[\d_]*\.?\d*(?:e[-+]?\d+)?|nan|inf)\b")
 GAIN_NAMES = ("p", "i", "d", "u_clamp_min", "u_clamp_max", "antiwindup_strategy",
               "tracking_time_constant", "derivative_on", "derivative_filter_time_constant")
 
-
-def _kind(text: str) -> str:
-    """The kind of a warning: its text with the numbers taken out (throttled per kind)."""
-    return _NUMBER.sub("#", text)
 
 
 def _desc(text: str, lo: float | None = None) -> ParameterDescriptor:
@@ -96,7 +90,7 @@ class PidNode(Node):
         joint = str(self.get_parameter("joint_name").value)
         self._loop = JointPid(Pid(self._gains()), joint, setpoint)
         self._cmd = _command_template(joint)
-        self._warned: dict[str, float] = {}  # last time each warning was logged
+        self._warned = WarningThrottle(WARN_THROTTLE)
         self._state_decode = JointStateDecoder()
         self._pub = self.create_publisher(JointState, "joint_commands", QOS)
         self._sub_state = self.create_subscription(JointState, "joint_states",
@@ -168,12 +162,9 @@ class PidNode(Node):
             self._warn(loop.notices)
 
     def _warn(self, notices: list[str]) -> None:
-        # Throttled per kind (rclpy throttles per call site, and all notices share this one).
         now = time.monotonic()
         for text in notices:
-            kind = _kind(text)
-            if now - self._warned.get(kind, -math.inf) >= WARN_THROTTLE:
-                self._warned[kind] = now
+            if self._warned.due(text, now=now):
                 self.get_logger().warning(text)
         notices.clear()
 

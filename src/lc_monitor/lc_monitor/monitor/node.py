@@ -25,7 +25,7 @@ at low CPU priority so the control loop is not starved, and never block sample p
 
 from __future__ import annotations
 
-from friction_plant.lifecycle import run_node, stop_quietly_while_importing
+from friction_plant.lifecycle import WarningThrottle, run_node, stop_quietly_while_importing
 
 # before the heavy imports below (rclpy, numba): a stop while they run ends the process quietly
 stop_quietly_while_importing()
@@ -34,7 +34,6 @@ import ctypes
 import math
 import multiprocessing
 import os
-import re
 import signal
 import threading
 import time
@@ -81,12 +80,7 @@ BATCH_SLEEP = 0.01  # s between drains of joint_states (see _spin_batched)
 EXECUTOR_TURN = 0.05  # s of wall time between executor turns while samples flow
 LEVEL_CHECK_EVERY = 10  # samples between checks for a change of level (cheap, O(cycles))
 WARN_THROTTLE = 2.0
-_NUMBER = re.compile(r"[-+]?(?:\d[\d_]*\.?\d*(?:e[-+]?\d+)?|nan|inf)\b")
 
-
-def _kind(text: str) -> str:
-    """The kind of a warning: its text with the numbers taken out (throttled per kind)."""
-    return _NUMBER.sub("#", text)
 
 
 def _worker_init() -> None:
@@ -152,7 +146,7 @@ class MonitorNode(Node):
         self._level_detected = False
         self._fetched: set[str] = set()
         self._fetching: set[str] = set()
-        self._warned: dict[str, float] = {}  # last time each kind of warning was logged
+        self._warned = WarningThrottle(WARN_THROTTLE)
 
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", OUT_QOS)
         self._plots = {name: self.create_publisher(Float64, f"~/{name}", OUT_QOS) for name in (
@@ -348,11 +342,7 @@ class MonitorNode(Node):
                 self.publish_status()
 
     def _warn(self, text: str) -> None:
-        # Throttled per kind of text (rclpy throttles per call site; texts carry values).
-        key = _kind(text)
-        now = time.monotonic()
-        if now - self._warned.get(key, -1e9) >= WARN_THROTTLE:
-            self._warned[key] = now
+        if self._warned.due(text, now=time.monotonic()):
             self.get_logger().warning(text)
 
     def publish_status(self) -> MonitorStatus:
