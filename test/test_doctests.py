@@ -10,7 +10,7 @@ import pytest
 
 import friction_plant
 import lc_monitor
-import pid_controller
+import lc_pid
 
 # Node modules import rclpy and do ROS plumbing; their examples are the DDS tests.
 SKIP = {"node", "__main__"}
@@ -19,7 +19,7 @@ SKIP = {"node", "__main__"}
 def _modules_with_examples() -> list[str]:
     names = []
     finder = doctest.DocTestFinder()
-    for pkg in (friction_plant, pid_controller, lc_monitor):
+    for pkg in (friction_plant, lc_pid, lc_monitor):
         for info in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + "."):
             if info.name.rsplit(".", 1)[-1] in SKIP:
                 continue

@@ -15,19 +15,19 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "src"
-PACKAGES = ("friction_plant", "pid_controller", "lc_monitor")
+PACKAGES = ("friction_plant", "lc_pid", "lc_monitor")
 
 # Modules that may import rclpy when they are imported: the nodes, the transport modules, and the
 # parts of the app that start or talk to ROS graphs.
 RCLPY_AT_IMPORT = {
     "friction_plant.node", "friction_plant.transport",
-    "pid_controller.node", "pid_controller.transport",
+    "lc_pid.node", "lc_pid.transport",
     "lc_monitor.monitor.node", "lc_monitor.recording.node",
 }
 # Private rclpy API (needed for speed on the hot path) is confined to one module per package.
 PRIVATE_RCLPY = re.compile(r"rclpy\._|rclpy\.impl\b|implementation_singleton|_parameter_overrides"
                            r"|_rclpy_pybind11|take_message|\._parameters\b")
-PRIVATE_RCLPY_ALLOWED = {"friction_plant.transport", "pid_controller.transport"}
+PRIVATE_RCLPY_ALLOWED = {"friction_plant.transport", "lc_pid.transport"}
 
 
 def _modules() -> dict[str, Path]:

@@ -46,9 +46,9 @@ def test_sampled_tends_to_continuous_at_first_order():
 
 @pytest.mark.parametrize("tf_", [0.0, 0.05])
 def test_sampled_loop_matches_a_simulation_with_the_real_pid(tf_):
-    """Drive the sampled loop (pid_controller.Pid + exact ZOH mass) with a held sinusoidal force
+    """Drive the sampled loop (lc_pid.Pid + exact ZOH mass) with a held sinusoidal force
     and compare the steady x_k phasor with -G(e^{jwT})."""
-    from pid_controller.pid import Pid, PidGains
+    from lc_pid.pid import Pid, PidGains
 
     m, T, w = 1.0, 0.05, 1.3
     pid = Pid(PidGains(p=3.0, i=4.0, d=6.0, derivative_filter_time_constant=tf_))

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pid_controller.pid import STATE_FIELDS, Pid, PidGains
+from lc_pid.pid import STATE_FIELDS, Pid, PidGains
 
 
 def _run(pid: Pid, errs: list[float], dt: float) -> list[float]:
@@ -340,7 +340,7 @@ def test_first_call_with_positive_dt_has_no_kick_and_no_integral() -> None:
 
 
 def test_joint_pid_dt_from_integer_stamps_joint_by_name_and_reset_on_backwards_stamp() -> None:
-    from pid_controller.pid import JointPid
+    from lc_pid.pid import JointPid
 
     gains = PidGains(p=3.0, i=4.0, d=0.5)
     jp = JointPid(Pid(gains), "j2", setpoint=1.0)
@@ -371,7 +371,7 @@ def test_joint_pid_dt_from_integer_stamps_joint_by_name_and_reset_on_backwards_s
 
 
 def test_joint_pid_holds_the_command_for_bad_inputs_and_never_integrates_them() -> None:
-    from pid_controller.pid import JointPid
+    from lc_pid.pid import JointPid
 
     gains = PidGains(p=3.0, i=4.0, d=0.5)
     jp = JointPid(Pid(gains), "j", setpoint=1.0)
@@ -396,7 +396,7 @@ def test_joint_pid_holds_the_command_for_bad_inputs_and_never_integrates_them() 
 
 
 def test_joint_pid_a_stray_old_stamp_is_undone_when_the_old_timeline_goes_on() -> None:
-    from pid_controller.pid import JointPid
+    from lc_pid.pid import JointPid
 
     gains = PidGains(p=3.0, i=4.0, d=0.5)
     jp, ref = JointPid(Pid(gains), "j", setpoint=1.0), Pid(gains)

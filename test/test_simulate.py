@@ -129,7 +129,7 @@ def _lugre_sampled_loop_with_solve_ivp(s, duration: float, rtol: float) -> np.nd
     integral, u = 0.0, 0.0
     for k in range(n):
         xs[k] = y[0]
-        if k > 0:  # the PID law as documented in pid_controller.pid (left-rectangle integral)
+        if k > 0:  # the PID law as documented in lc_pid.pid (left-rectangle integral)
             integral += i * (r - xs[k - 1]) * T
             u = p * (r - y[0]) + integral - d * y[1]
         if k < n - 1:

@@ -1,7 +1,7 @@
-"""pid_controller keeps copies of friction_plant's transport code (it depends on nothing of ours).
+"""lc_pid keeps copies of friction_plant's transport code (it depends on nothing of ours).
 
 ``cdr.py`` and ``lifecycle.py`` are copied whole: the files must be identical.
-``pid_controller/transport.py`` holds only the definitions the controller uses: each must be
+``lc_pid/transport.py`` holds only the definitions the controller uses: each must be
 identical to friction_plant's.
 """
 
@@ -14,7 +14,7 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 PLANT = SRC / "friction_plant" / "friction_plant"
-PID = SRC / "pid_controller" / "pid_controller"
+PID = SRC / "pid_controller" / "lc_pid"
 
 
 def _definitions(path: Path) -> dict[str, str]:
@@ -32,12 +32,12 @@ def _definitions(path: Path) -> dict[str, str]:
 @pytest.mark.parametrize("name", ["cdr.py", "lifecycle.py"])
 def test_whole_file_copies_are_identical(name: str) -> None:
     assert (PID / name).read_bytes() == (PLANT / name).read_bytes(), (
-        f"edit src/friction_plant/friction_plant/{name}, then copy it to pid_controller")
+        f"edit src/friction_plant/friction_plant/{name}, then copy it to lc_pid")
 
 
 def test_transport_copy_definitions_are_identical() -> None:
     plant, pid = _definitions(PLANT / "transport.py"), _definitions(PID / "transport.py")
     assert set(pid) == {"FastPath", "spin_fast"}
     for name, text in pid.items():
-        assert text == plant[name], f"pid_controller/transport.py: {name} differs"
+        assert text == plant[name], f"lc_pid/transport.py: {name} differs"
 

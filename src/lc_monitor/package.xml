@@ -8,7 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>friction_plant</exec_depend>
-  <exec_depend>pid_controller</exec_depend>
+  <exec_depend>lc_pid</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
-  <name>pid_controller</name>
+  <name>lc_pid</name>
   <version>0.1.0</version>
   <description>A PID position controller with control_toolbox semantics (clamps, anti-windup, derivative on measurement or error) closing the loop over ROS 2 topics.</description>
   <maintainer email="maintainers@example.org">lcsim maintainers</maintainer>

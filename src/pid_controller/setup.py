@@ -1,6 +1,6 @@
 from setuptools import find_packages, setup
 
-package_name = "pid_controller"
+package_name = "lc_pid"
 
 setup(
     name=package_name,
@@ -18,7 +18,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "pid = pid_controller.node:main",
+            "pid = lc_pid.node:main",
         ],
     },
 )

@@ -20,7 +20,8 @@ def _entry_points() -> list[tuple[str, str]]:
     """(package, executable) for every console script declared in the setup.py files."""
     out = []
     for setup in sorted(ROOT.glob("src/*/setup.py")):
-        pkg = setup.parent.name
+        # the ament name is package.xml's, not the folder's (src/pid_controller holds lc_pid)
+        pkg = re.search(r"<name>(\w+)</name>", (setup.parent / "package.xml").read_text())[1]
         for exe in re.findall(r'"(\w+)\s*=\s*[\w.]+:\w+"', setup.read_text()):
             out.append((pkg, exe))
     return out
@@ -61,7 +62,7 @@ def test_launch_file_is_installed_and_starts_resolvable_executables():
     assert "loop_node_specs" in path.read_text()
     specs = loop_node_specs(share / "config" / "paper.yaml", record=True)
     assert {(s.package, s.executable) for s in specs} == {
-        ("friction_plant", "plant"), ("pid_controller", "pid"), ("lc_monitor", "monitor"),
+        ("friction_plant", "plant"), ("lc_pid", "pid"), ("lc_monitor", "monitor"),
         ("lc_monitor", "recorder")}
     for s in specs:
         resolve_executable(s.package, s.executable)

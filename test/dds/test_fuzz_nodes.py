@@ -121,7 +121,7 @@ def test_fuzz_parameters_and_messages_no_node_dies(dds):
     pub_ref = obs.create_publisher(Float64, "reference", qos)
     procs = {
         "monitor": dds.start("monitor", "lc_monitor", "monitor", params),
-        "pid": dds.start("pid", "pid_controller", "pid", params),
+        "pid": dds.start("pid", "lc_pid", "pid", params),
         "plant": dds.start("plant", "friction_plant", "plant", params),
     }
     clients = {n: AsyncParameterClient(obs, n) for n in NODES}

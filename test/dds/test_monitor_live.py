@@ -37,7 +37,7 @@ def test_live_p_change_changes_published_prediction(dds):
 
     obs.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 100)
     dds.start("monitor", "lc_monitor", "monitor", params)
-    dds.start("pid", "pid_controller", "pid", params)
+    dds.start("pid", "lc_pid", "pid", params)
     dds.start("plant", "friction_plant", "plant", params)
 
     def ready() -> bool:

@@ -23,7 +23,7 @@ from lc_monitor.scenario import load_scenario
 
 pytestmark = pytest.mark.dds
 
-NODES = (("plant", "friction_plant"), ("pid", "pid_controller"), ("monitor", "lc_monitor"),
+NODES = (("plant", "friction_plant"), ("pid", "lc_pid"), ("monitor", "lc_monitor"),
          ("recorder", "lc_monitor"))
 
 

@@ -57,7 +57,7 @@ def test_lockstep_paper_lugre_equals_in_process_simulation(dds):
     # t = 0 comes once the PID subscribes too: start it only after friction_force is matched,
     # or on a loaded machine the first samples can go out before this reader is known
     assert dds.spin_until(lambda: fric_sub.get_publisher_count() >= 1, 120.0), dds.logs()
-    dds.start("pid", "pid_controller", "pid", params)
+    dds.start("pid", "lc_pid", "pid", params)
     # The plant logs end_time once it has published its last sample and stopped stepping.
     ok = dds.spin_until(lambda: len(got) >= n and "end_time" in dds.log_of(plant), 120.0)
     assert ok, f"received {len(got)} of {n} samples\n{dds.logs()}"

@@ -46,7 +46,7 @@ def test_invalid_parameter_sets_rejected_with_reason_node_keeps_running(dds):
     obs = dds.node("observer")
     obs.create_subscription(JointState, "joint_states", states.append, STATE_QOS_DEPTH)
     dds.start("plant", "friction_plant", "plant", params)
-    dds.start("pid", "pid_controller", "pid", params, extra=("-r", "joint_states:=unused"))
+    dds.start("pid", "lc_pid", "pid", params, extra=("-r", "joint_states:=unused"))
     plant = AsyncParameterClient(obs, "plant")
     pid = AsyncParameterClient(obs, "pid")
     assert dds.spin_until(lambda: plant.services_are_ready() and pid.services_are_ready()
@@ -139,7 +139,7 @@ def test_watchdog_zeroes_effort_when_pid_dies_and_restart_resumes(dds):
     obs = dds.node("observer")
     obs.create_subscription(JointState, "joint_states", states.append, STATE_QOS_DEPTH)
     plant = dds.start("plant", "friction_plant", "plant", params)
-    pid = dds.start("pid", "pid_controller", "pid", params)
+    pid = dds.start("pid", "lc_pid", "pid", params)
 
     def pushing(since: int = 0) -> bool:
         return any(s.effort[0] != 0.0 for s in states[since:])
@@ -158,7 +158,7 @@ def test_watchdog_zeroes_effort_when_pid_dies_and_restart_resumes(dds):
     assert held == [effort[z - 1]] * 10 and effort[z - 11] != effort[z - 1], effort[z - 12:z + 1]
     assert "effort 0" in dds.log_of(plant)
     k_restart = len(states)
-    dds.start("pid2", "pid_controller", "pid", params)
+    dds.start("pid2", "lc_pid", "pid", params)
     assert dds.spin_until(lambda: "commands resumed" in dds.log_of(plant), 120.0), dds.logs()
     assert dds.spin_until(lambda: pushing(k_restart), 60.0), (
         f"effort did not resume after the PID restarted\n{dds.logs()}")
@@ -175,7 +175,7 @@ def test_pid_setpoint_from_parameter_then_reference_topic(dds):
     pub_ref = obs.create_publisher(Float64, "reference", 10)
     cmds: list[JointState] = []
     sub_cmds = obs.create_subscription(JointState, "joint_commands", cmds.append, 100)
-    pid = dds.start("pid", "pid_controller", "pid", params)
+    pid = dds.start("pid", "lc_pid", "pid", params)
     assert dds.spin_until(lambda: pub_state.get_subscription_count() >= 1
                           and pub_ref.get_subscription_count() >= 1
                           and sub_cmds.get_publisher_count() >= 1, 60.0), dds.logs()

@@ -6,7 +6,7 @@ Python). The lock-step hot path instead decodes the JointState fields it needs w
 publishes bytes packed into a template that rclpy itself serialised once (:class:`CdrTemplate`).
 What goes on the wire is the standard CDR any subscriber reads.
 
-``friction_plant`` and ``pid_controller`` each hold an identical copy of this file (neither
+``friction_plant`` and ``lc_pid`` each hold an identical copy of this file (neither
 depends on the other); ``test/test_transport_copies.py`` keeps them identical.
 """
 

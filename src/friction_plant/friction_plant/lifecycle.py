@@ -5,7 +5,7 @@ Start and stop: quietly, whenever SIGINT or SIGTERM arrives.
 A terminal's Ctrl-C under a launcher reaches a node twice, and a signal can land while the node
 is still importing (rclpy, numba: seconds on a loaded machine), while it is built, while it spins
 or while it cleans up. Every one of these ends the process with status 0 and no traceback. Every
-node module of the project (``pid_controller`` keeps an identical copy of this file, as it
+node module of the project (``lc_pid`` keeps an identical copy of this file, as it
 depends on nothing of ours) calls :func:`stop_quietly_while_importing` before its heavy imports
 and uses :func:`run_node` as its ``main``. rclpy is imported inside the functions, so the module
 itself is light.

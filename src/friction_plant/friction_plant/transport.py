@@ -7,7 +7,7 @@
 - :data:`RCLError` is what rclpy raises when its context was shut down under a call.
 
 Private rclpy names are used here only, each with the reason; a new rclpy release that moves
-them breaks this module and nothing else. ``pid_controller/transport.py`` holds a copy of the
+them breaks this module and nothing else. ``lc_pid/transport.py`` holds a copy of the
 definitions the controller needs (``test/test_transport_copies.py`` keeps them identical).
 """
 

@@ -18,7 +18,7 @@ nonlinear and ignored (documented limitation: they matter only when the command 
 Sampled controller
 ------------------
 ``sampled=True`` models what :mod:`lc_monitor.simulate` runs: ``x_k, v_k`` sampled every ``T``, the
-PID of :mod:`pid_controller.pid` (integral ``I_k = I_{k-1} + i e_{k-1} T``, derivative ``-d v_k``
+PID of :mod:`lc_pid.pid` (integral ``I_k = I_{k-1} + i e_{k-1} T``, derivative ``-d v_k``
 or its exactly discretised filter), the command held over ``[t_k, t_k+T)``; the friction force is
 approximated as held over the same interval (the DF sees it at the samples). The plant
 ``1/(m s²)`` with input ``u - F`` is discretised exactly (ZOH) and ``G`` is evaluated at
@@ -210,7 +210,7 @@ def _cancel_common_zero_roots(num: NDArray[np.float64], den: NDArray[np.float64]
 
 def sampled_pid_loop(mass: float, p: float, i: float, d: float, control_period: float, *,
                      input: Input = "position", derivative_filter: float = 0.0) -> LoopModel:
-    """Sampled ``G_x(z)`` / ``G_v(z)``: ZOH plant, the discrete PID of :mod:`pid_controller.pid`.
+    """Sampled ``G_x(z)`` / ``G_v(z)``: ZOH plant, the discrete PID of :mod:`lc_pid.pid`.
 
     The state is ``(x_k, v_k, I_k, F_k)`` (``F_k`` the derivative filter state, present when
     ``derivative_filter > 0``), with ``I_{k+1} = I_k - i T x_k`` (the integral of the held error,

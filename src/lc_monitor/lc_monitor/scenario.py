@@ -10,7 +10,7 @@ its own section (``--ros-args --params-file FILE``); the CLI reads all of them. 
     kg·m², see :class:`Units`), and ``friction``:
     ``model`` (one of :data:`friction_plant.models.MODEL_NAMES`) plus that model's parameters
     (names as in :mod:`friction_plant.models`).
-``pid`` (pid_controller ``pid`` node)
+``pid`` (lc_pid ``pid`` node)
     ``p``, ``i``, ``d``, ``u_clamp_min``, ``u_clamp_max``, ``antiwindup_strategy``,
     ``tracking_time_constant``, ``derivative_on``, ``derivative_filter_time_constant``,
     ``setpoint`` [m].
@@ -32,7 +32,7 @@ floats, so ``1e-3`` is a number as in ROS; at most :data:`MAX_YAML_DEPTH` levels
 :func:`scenario_from_sections` accepts a parameter set only if every object it configures can be
 built from it: the plant with its friction model and contact-stability check
 (:func:`friction_plant.plant.plant_from_parameters`), the PID gains
-(:class:`pid_controller.pid.PidGains`) and the monitor's detector
+(:class:`lc_pid.pid.PidGains`) and the monitor's detector
 (:func:`lc_monitor.measure.detector_settings`). Types are checked before any arithmetic; every
 error is one line naming the key (``pid.p``) and the value.
 """
@@ -56,7 +56,7 @@ from friction_plant.plant import Plant, PlantParams, plant_from_parameters
 from lc_monitor.measure import LimitCycleDetector, detector_settings
 from lc_monitor.params import flatten_params, nest_params
 from lc_monitor.units import JOINT_TYPES, Units
-from pid_controller.pid import Pid, PidGains
+from lc_pid.pid import Pid, PidGains
 
 SECTIONS: tuple[str, ...] = ("plant", "pid", "monitor", "lcsim")
 DEFAULT_DURATION = 60.0

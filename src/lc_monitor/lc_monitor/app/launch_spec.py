@@ -81,7 +81,7 @@ def loop_node_specs(params_file: str | Path, *, duration: float = 0.0, record: b
     # the same per-node parameters as `lcsim run` (plant lock-step, followers on sim time)
     sections = node_sections(scenario.sections, duration=duration or None,
                              subscribers=3 if record else 2, extra=extra)
-    packages = {"plant": ("friction_plant", "plant"), "pid": ("pid_controller", "pid"),
+    packages = {"plant": ("friction_plant", "plant"), "pid": ("lc_pid", "pid"),
                 "monitor": ("lc_monitor", "monitor"), "recorder": ("lc_monitor", "recorder")}
     specs = [NodeSpec(*packages[node], node, params) for node, params in sections.items()]
     return specs

@@ -133,7 +133,7 @@ def _lockstep(domain_id: int, log_dir: Path) -> dict[str, float]:
     ros = ["--params-file", str(pfile)]
     with ProcessGroup(domain_id, log_dir=log_dir) as group:
         mon = group.start_node("monitor", "lc_monitor", "monitor", ros)
-        pid = group.start_node("pid", "pid_controller", "pid", ros)
+        pid = group.start_node("pid", "lc_pid", "pid", ros)
         plant = group.start_node("plant", "friction_plant", "plant", ros,
                                  env=plant_profiles_env(log_dir))  # as `lcsim run` starts it
         procs = {"monitor": mon, "pid": pid, "plant": plant}

@@ -186,7 +186,7 @@ def run(args: argparse.Namespace) -> int:
     record = args.record is not None
     if record and not has_executable("lc_monitor", "recorder"):
         raise CliError("--record needs the lc_monitor recorder executable (run `make build`)")
-    for pkg, exe in (("friction_plant", "plant"), ("pid_controller", "pid"),
+    for pkg, exe in (("friction_plant", "plant"), ("lc_pid", "pid"),
                      ("lc_monitor", "monitor")):
         if not has_executable(pkg, exe):
             raise CliError(f"executable {pkg}/{exe} not found in the ament index (`make build`)")
@@ -223,7 +223,7 @@ def run(args: argparse.Namespace) -> int:
         if record:
             group.start_node("recorder", "lc_monitor", "recorder", ros)
         group.start_node("monitor", "lc_monitor", "monitor", ros)
-        group.start_node("pid", "pid_controller", "pid", ros)
+        group.start_node("pid", "lc_pid", "pid", ros)
         group.start_node("plant", "friction_plant", "plant", ros,
                          env=None if args.realtime else plant_profiles_env(run_dir))
         budget = START_TIMEOUT + (duration * 1.5 if args.realtime else duration * 2.0)

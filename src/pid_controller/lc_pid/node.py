@@ -11,18 +11,18 @@ Topics (relative names)
 
 One update per ``joint_states`` message, exactly as the in-process loop of
 ``lc_monitor.simulate``: ``dt = (ns_k - ns_{k-1}) * 1e-9`` from the integer-ns stamps, ``dt_0 = 0``,
-``measurement_rate`` = the message's velocity (:class:`pid_controller.pid.JointPid`). Gains are
+``measurement_rate`` = the message's velocity (:class:`lc_pid.pid.JointPid`). Gains are
 parameters (control_toolbox names); the on-set callback accepts a set only if the whole
 controller it configures builds (:class:`PidGains`, :class:`Pid`, a finite setpoint, a joint
 name) and rejects it otherwise with the reason and the set's names and values; it is swapped in
 whole between two updates. Bad samples are ignored or answered with the held command, with a
-throttled warning (:class:`pid_controller.pid.JointPid`). Wire format:
-:mod:`pid_controller.cdr`; hot-path spinning: :mod:`pid_controller.transport`.
+throttled warning (:class:`lc_pid.pid.JointPid`). Wire format:
+:mod:`lc_pid.cdr`; hot-path spinning: :mod:`lc_pid.transport`.
 """
 
 from __future__ import annotations
 
-from pid_controller.lifecycle import WarningThrottle, run_node, stop_quietly_while_importing
+from lc_pid.lifecycle import WarningThrottle, run_node, stop_quietly_while_importing
 
 # before the heavy imports below (rclpy, numba): a stop while they run ends the process quietly
 stop_quietly_while_importing()
@@ -39,9 +39,9 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from pid_controller.cdr import CdrTemplate, JointStateDecoder
-from pid_controller.pid import MAX_ABS_INPUT, JointPid, Pid, PidGains
-from pid_controller.transport import FastPath, spin_fast
+from lc_pid.cdr import CdrTemplate, JointStateDecoder
+from lc_pid.pid import MAX_ABS_INPUT, JointPid, Pid, PidGains
+from lc_pid.transport import FastPath, spin_fast
 
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                  history=HistoryPolicy.KEEP_LAST)

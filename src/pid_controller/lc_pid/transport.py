@@ -3,7 +3,7 @@
 :class:`FastPath` takes the messages of one hot subscription through a wait set of its own;
 :func:`spin_fast` runs a node with one, giving the executor paced turns for the rest.
 
-These definitions are copies of those in ``friction_plant/transport.py`` (``pid_controller``
+These definitions are copies of those in ``friction_plant/transport.py`` (``lc_pid``
 depends on nothing of ours); ``test/test_transport_copies.py`` keeps them identical.
 """
 
