@@ -29,7 +29,7 @@ def test_every_loop_scenario_starts_its_nodes_with_its_own_parameters(name: str,
     assert set(specs) == {"plant", "pid", "monitor"} | ({"recorder"} if record else set())
     raw = yaml.safe_load(path.read_text())
     for node in ("plant", "pid", "monitor"):
-        for key, value in raw.get(node, {}).get("ros__parameters", {}).items():
+        for key, value in raw[f"/**/{node}"]["ros__parameters"].items():
             assert specs[node].parameters[key] == value, (node, key)
     plant = specs["plant"].parameters
     # the plant starts once every other node subscribes to joint_states
@@ -46,7 +46,7 @@ def test_the_recorder_stores_the_scenario_it_was_started_with() -> None:
     stored = load_scenario(str(path)).to_yaml()
     assert rec.parameters["scenario_yaml"] == stored
     again = yaml.safe_load(stored)
-    assert again["plant"]["ros__parameters"]["friction"]["model"] == "lugre"
+    assert again["/**/plant"]["ros__parameters"]["friction"]["model"] == "lugre"
 
 
 def test_duration_zero_runs_until_stopped() -> None:

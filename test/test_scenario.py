@@ -11,6 +11,7 @@ import yaml
 from lc_monitor.scenario import (
     apply_overrides,
     available_scenarios,
+    config_dir,
     load_scenario,
     load_yaml,
     read_sections,
@@ -41,8 +42,8 @@ def test_scenario_round_trips_through_its_yaml(name: str, tmp_path) -> None:
 def test_numeric_parameters_are_doubles_for_ros(name: str) -> None:
     # rclpy rejects an INTEGER value for a parameter declared DOUBLE.
     data = yaml.safe_load(load_scenario(name, ["pid.p=5"]).to_yaml())
-    assert isinstance(data["pid"]["ros__parameters"]["p"], float)
-    for value in data["plant"]["ros__parameters"]["friction"].values():
+    assert isinstance(data["/**/pid"]["ros__parameters"]["p"], float)
+    for value in data["/**/plant"]["ros__parameters"]["friction"].values():
         assert not isinstance(value, int) or isinstance(value, bool)
 
 
@@ -214,3 +215,33 @@ def test_every_error_names_the_key_and_the_value(overrides: list[str], message: 
         load_scenario("paper", [*base, *overrides])
     assert message in str(err.value)
     assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("key", ["plant", "/plant", "/**/plant"])
+def test_node_keys_with_or_without_wildcard_name_the_same_section(key: str, tmp_path) -> None:
+    text = load_scenario("paper").to_yaml().replace("/**/plant:", f"{key}:")
+    assert f"\n{key}:\n" in text
+    path = tmp_path / "s.yaml"
+    path.write_text(text)
+    assert load_scenario(str(path)).flat_parameters() == load_scenario("paper").flat_parameters()
+
+
+def test_shipped_files_key_every_node_with_the_wildcard() -> None:
+    # a plain `plant:` key matches only /plant: under a namespace the node would get defaults
+    for name in available_scenarios():
+        raw = yaml.safe_load((config_dir() / f"{name}.yaml").read_text())
+        nodes = [k for k in raw if k != "lcsim"]
+        assert nodes and all(k.startswith("/**/") for k in nodes), (name, nodes)
+
+
+@pytest.mark.parametrize(("keys", "match"), [
+    (("plant", "/**/plant"), "section 'plant' given twice"),
+    (("/arm1/plant",), r"unknown section '/arm1/plant'"),
+    (("/**/planter",), r"unknown section '/\*\*/planter'"),
+])
+def test_bad_or_repeated_node_keys_are_refused_by_name(keys, match, tmp_path) -> None:
+    body = "  ros__parameters: {mass: 1.0, friction: {model: coulomb}}\n"
+    path = tmp_path / "s.yaml"
+    path.write_text("".join(f"{k}:\n{body}" for k in keys))
+    with pytest.raises(ValueError, match=match):
+        load_scenario(str(path))

@@ -102,11 +102,11 @@ def test_params_file_round_trips_node_sections(tmp_path):
     sections = node_sections(sc.sections, duration=12.5, subscribers=3)
     path = params_file(sections, tmp_path / "p.yaml")
     doc = yaml.safe_load(path.read_text())
-    plant = doc["plant"]["ros__parameters"]
+    plant = doc["/**/plant"]["ros__parameters"]
     assert plant["end_time"] == 12.5 and plant["wait_for_subscribers"] == 3
     assert plant["clock_mode"] == "lockstep" and plant["friction"]["model"] == "paper"
-    assert doc["pid"]["ros__parameters"]["use_sim_time"] is True
-    assert doc["pid"]["ros__parameters"]["p"] == sc.gains.p
+    assert doc["/**/pid"]["ros__parameters"]["use_sim_time"] is True
+    assert doc["/**/pid"]["ros__parameters"]["p"] == sc.gains.p
     with pytest.raises(ValueError, match="duration"):
         node_sections(sc.sections, duration=-1.0)
 

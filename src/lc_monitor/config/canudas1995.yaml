@@ -1,7 +1,7 @@
 # The classic hunting example of Canudas de Wit, Olsson, Astrom & Lischinsky (1995): LuGre with
 # sigma0 = 1e5 N/m, sigma1 = sqrt(1e5) N s/m, sigma2 = 0.4 N s/m, F_c = 1 N, F_s = 1.5 N,
 # v_s = 0.001 m/s, under the same PID (p=3, i=4, d=6) and a unit mass.
-plant:
+/**/plant:
   ros__parameters:
     mass: 1.0
     control_period: 0.005
@@ -17,7 +17,7 @@ plant:
       F_c: 1.0
       F_s: 1.5
       v_s: 0.001
-pid:
+/**/pid:
   ros__parameters:
     p: 3.0
     i: 4.0
@@ -25,7 +25,7 @@ pid:
     setpoint: 1.0
     antiwindup_strategy: none
     derivative_on: measurement
-monitor:
+/**/monitor:
   ros__parameters:
     joint_name: joint1
 lcsim:

@@ -1,6 +1,6 @@
 # The same PID loop with pure Coulomb friction (F_s = F_c, no Stribeck dip): the integral action
 # overcomes Coulomb friction and the loop converges; no sustained cycle.
-plant:
+/**/plant:
   ros__parameters:
     mass: 1.0
     control_period: 0.005
@@ -11,7 +11,7 @@ plant:
     friction:
       model: coulomb
       F_c: 1.0
-pid:
+/**/pid:
   ros__parameters:
     p: 3.0
     i: 4.0
@@ -19,7 +19,7 @@ pid:
     setpoint: 1.0
     antiwindup_strategy: none
     derivative_on: measurement
-monitor:
+/**/monitor:
   ros__parameters:
     joint_name: joint1
 lcsim:

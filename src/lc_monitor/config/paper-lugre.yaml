@@ -3,7 +3,7 @@
 # model's sine branches, so both models have the same stiffness while stuck; sigma1 = the paper's
 # sigma = 100 N s/m (we read sigma as pre-slide damping, see docs/ARCHITECTURE.md); sigma2 = 0
 # (the paper model has no viscous term in gross sliding).
-plant:
+/**/plant:
   ros__parameters:
     mass: 1.0
     control_period: 0.005
@@ -19,7 +19,7 @@ plant:
       F_c: 0.6
       F_s: 1.0
       v_s: 0.01
-pid:
+/**/pid:
   ros__parameters:
     p: 3.0
     i: 4.0
@@ -27,7 +27,7 @@ pid:
     setpoint: 1.0
     antiwindup_strategy: none
     derivative_on: measurement
-monitor:
+/**/monitor:
   ros__parameters:
     joint_name: joint1
 lcsim:

@@ -3,7 +3,7 @@
 # hysteretic friction model (non-local memory) and its printed parameters.
 # sigma is undefined in the paper; we read it as the pre-slide damping [N s/m] (the analogue of
 # LuGre's sigma1); see docs/ARCHITECTURE.md for why.
-plant:
+/**/plant:
   ros__parameters:
     mass: 1.0
     control_period: 0.005
@@ -19,7 +19,7 @@ plant:
       v_s: 0.01
       sigma: 100.0
       tau: 0.002
-pid:
+/**/pid:
   ros__parameters:
     p: 3.0
     i: 4.0
@@ -27,7 +27,7 @@ pid:
     setpoint: 1.0
     antiwindup_strategy: none
     derivative_on: measurement
-monitor:
+/**/monitor:
   ros__parameters:
     joint_name: joint1
 lcsim:

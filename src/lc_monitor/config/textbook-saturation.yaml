@@ -1,7 +1,7 @@
 # python-control's documented describing-function example: H(s) = 8/(s^3 + 2 s^2 + 2 s + 1) in
 # negative feedback with a unit saturation; the DF predicts a stable limit cycle at
 # A ~ 3.344, omega ~ 1.414 rad/s. No mass/PID loop: only `lcsim predict` uses it.
-plant:
+/**/plant:
   ros__parameters:
     mass: 1.0
     friction:

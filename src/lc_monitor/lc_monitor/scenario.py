@@ -1,7 +1,9 @@
 """Scenarios: one ROS 2 parameters file configures the nodes and the ``lcsim`` CLI.
 
 A scenario file is a ROS 2 parameters file (``node_name: ros__parameters: {...}``). Each node reads
-its own section (``--ros-args --params-file FILE``); the CLI reads all of them. Sections:
+its own section (``--ros-args --params-file FILE``); the CLI reads all of them. The shipped files
+key the nodes' sections with the wildcard ``/**/plant`` (any namespace; ``plant`` alone matches
+only ``/plant``, see :func:`section_of`), and :meth:`Scenario.to_yaml` writes them so. Sections:
 
 ``plant`` (friction_plant ``plant`` node)
     ``mass`` [kg], ``control_period`` [s] (one lock-step period), ``substep`` [s] (internal physics
@@ -59,6 +61,8 @@ from lc_monitor.units import JOINT_TYPES, Units
 from lc_pid.pid import Pid, PidGains
 
 SECTIONS: tuple[str, ...] = ("plant", "pid", "monitor", "lcsim")
+#: Node-key prefix that matches a node name in every namespace (``/**/plant``).
+WILDCARD = "/**/"
 DEFAULT_DURATION = 60.0
 #: Largest scenario file read, bytes (the shipped ones are ~1 KiB).
 MAX_FILE_BYTES = 1 << 20
@@ -312,7 +316,9 @@ class Scenario:
     def to_yaml(self) -> str:
         """The scenario as a ROS 2 parameters file (what the nodes load)."""
         header = f"# lcsim scenario '{self.name}' (ROS 2 parameters file)\n"
-        return header + yaml.safe_dump(_to_plain(self.sections), sort_keys=False)
+        # wildcard node keys: the file configures the nodes in whatever namespace they run
+        keyed = {f"{WILDCARD}{sec}": body for sec, body in _to_plain(self.sections).items()}
+        return header + yaml.safe_dump(keyed, sort_keys=False)
 
 
 def _to_plain(obj: Any) -> Any:
@@ -389,20 +395,39 @@ def read_sections(path: Path) -> dict[str, Any]:
     return check_sections(data, str(path))
 
 
+def section_of(key: Any) -> str | None:
+    """The section a parameters-file node key configures, or None.
+
+    ``plant``, ``/plant`` and the wildcard ``/**/plant`` all mean the section ``plant``. The
+    shipped files use the wildcard: it matches a node named ``plant`` in any namespace (``-r
+    __ns:=/arm1``, ``PushRosNamespace``), where ``plant:`` would match only ``/plant`` and leave a
+    namespaced node with its defaults.
+    """
+    if not isinstance(key, str):
+        return None
+    name = key[len(WILDCARD):] if key.startswith(WILDCARD) else key.removeprefix("/")
+    return name if name in SECTIONS else None
+
+
 def check_sections(data: Any, origin: str) -> dict[str, Any]:
     """Check the ``node: ros__parameters:`` structure; return a deep copy."""
     if not isinstance(data, Mapping) or not data:
         raise ValueError(f"scenario {origin} must map node names to 'ros__parameters', got "
                          f"{type(data).__name__} {show(data)}")
     out: dict[str, Any] = {}
-    for sec, body in data.items():
-        if not isinstance(sec, str) or sec not in SECTIONS:
+    for key, body in data.items():
+        sec = section_of(key)
+        if sec is None:
             raise ValueError(
-                f"scenario {origin}: unknown section {show(sec)} (known: {', '.join(SECTIONS)})"
+                f"scenario {origin}: unknown section {show(key)} (known: {', '.join(SECTIONS)}, "
+                "each also as /**/NAME)"
             )
+        if sec in out:
+            raise ValueError(f"scenario {origin}: section '{sec}' given twice (as {show(key)})")
         if not isinstance(body, Mapping) or not isinstance(body.get("ros__parameters"), Mapping):
-            raise ValueError(f"scenario {origin}: section '{sec}' needs a 'ros__parameters' map")
-        out[str(sec)] = {"ros__parameters": copy.deepcopy(dict(body["ros__parameters"]))}
+            raise ValueError(f"scenario {origin}: section {show(key)} needs a 'ros__parameters' "
+                             "map")
+        out[sec] = {"ros__parameters": copy.deepcopy(dict(body["ros__parameters"]))}
     for sec, body in out.items():
         params = body["ros__parameters"]
         for key in list(params):

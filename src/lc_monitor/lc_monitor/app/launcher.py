@@ -341,10 +341,14 @@ class ProcessGroup:
 
 
 def params_file(sections: Mapping[str, Mapping[str, object]], path: str | Path) -> Path:
-    """Write a ROS 2 ``--params-file`` from ``{node: {param: value}}`` (nested dicts allowed)."""
+    """Write a ROS 2 ``--params-file`` from ``{node: {param: value}}`` (nested dicts allowed).
+
+    A bare node name is written as the wildcard key ``/**/NAME`` (the node in any namespace).
+    """
     import yaml  # local: only the launcher writes parameter files
 
-    doc = {node: {"ros__parameters": dict(values)} for node, values in sections.items()}
+    doc = {(node if node.startswith("/") else f"/**/{node}"): {"ros__parameters": dict(values)}
+           for node, values in sections.items()}
     path = Path(path)
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     return path
