@@ -245,3 +245,68 @@ def test_bad_or_repeated_node_keys_are_refused_by_name(keys, match, tmp_path) ->
     path.write_text("".join(f"{k}:\n{body}" for k in keys))
     with pytest.raises(ValueError, match=match):
         load_scenario(str(path))
+
+
+ARM = """\
+/**/plant:
+  ros__parameters:
+    joints: [shoulder, elbow]
+    control_period: 0.005
+    joint_type: revolute
+    friction: {model: coulomb, F_c: 1.0}
+    shoulder:
+      mass: 2.0
+      friction: {model: lugre, sigma0: 100000.0, sigma1: 316.2, sigma2: 0.4, F_c: 1.0,
+                 F_s: 1.5, v_s: 0.001}
+    elbow:
+      mass: 0.5
+      friction: {F_c: 0.5}
+/**/pid:
+  ros__parameters:
+    joints: [shoulder, elbow]
+    d: 6.0
+    shoulder: {p: 3.0, i: 4.0, setpoint: 1.0}
+    elbow: {p: 10.0, d: 4.0, setpoint: 0.5}
+lcsim:
+  ros__parameters: {duration: 100.0}
+"""
+
+
+def test_a_joint_of_a_multi_joint_file_is_its_own_keys_over_the_shared_ones(tmp_path) -> None:
+    from lc_monitor.scenario import load_joint_scenarios
+
+    path = tmp_path / "arm.yaml"
+    path.write_text(ARM)
+    loops = load_joint_scenarios(str(path), ["pid.elbow.p=12", "plant.shoulder.x0=0.1"])
+    assert list(loops) == ["shoulder", "elbow"]
+    sh, el = loops["shoulder"], loops["elbow"]
+    assert (sh.mass, sh.friction_model, sh.x0, sh.joint_type) == (2.0, "lugre", 0.1, "revolute")
+    assert (sh.gains.p, sh.gains.i, sh.gains.d, sh.setpoint) == (3.0, 4.0, 6.0, 1.0)
+    # a friction map without a model is merged into the shared one; a model replaces it whole
+    assert (el.mass, el.friction_model, dict(el.friction_params)) == (0.5, "coulomb",
+                                                                     {"F_c": 0.5})
+    assert "sigma0" in sh.friction_params and (el.gains.p, el.gains.d) == (12.0, 4.0)
+    assert el.sections["plant"]["ros__parameters"]["joint_name"] == "elbow"
+    with pytest.raises(ValueError, match=r"2 joints \(shoulder, elbow\)"):
+        load_scenario(str(path))
+    with pytest.raises(ValueError, match=r"unknown key 'pid.elbow.q'"):
+        load_joint_scenarios(str(path), ["pid.elbow.q=1"])
+
+
+@pytest.mark.parametrize(("edit", "match"), [
+    (("joints: [shoulder, elbow]", "joints: [shoulder, shoulder]"), "repeats a name"),
+    (("joints: [shoulder, elbow]", "joints: [shoulder, mass]"), "must be a ROS parameter name"),
+    (("joints: [shoulder, elbow]", "joints: [shoulder, 2nd]"), "must be a ROS parameter name"),
+    (("      mass: 0.5\n", "      mass: 0.5\n      masss: 1.0\n"),
+     "unknown key 'plant.elbow.masss'"),
+    (("    elbow:\n      mass: 0.5\n      friction: {F_c: 0.5}\n", "    elbow: 3\n"),
+     "plant.elbow .*must be a map"),
+])
+def test_bad_joint_lists_and_subsections_are_refused_by_name(edit, match, tmp_path) -> None:
+    from lc_monitor.scenario import load_joint_scenarios
+
+    path = tmp_path / "arm.yaml"
+    assert edit[0] in ARM
+    path.write_text(ARM.replace(edit[0], edit[1], 1))
+    with pytest.raises(ValueError, match=match):
+        load_joint_scenarios(str(path))

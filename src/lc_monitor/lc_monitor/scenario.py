@@ -61,6 +61,9 @@ from lc_monitor.units import JOINT_TYPES, Units
 from lc_pid.pid import Pid, PidGains
 
 SECTIONS: tuple[str, ...] = ("plant", "pid", "monitor", "lcsim")
+#: Key of a section's joint list in a multi-joint scenario (see :func:`joint_sections`).
+JOINTS_KEY = "joints"
+_JOINT_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
 #: Node-key prefix that matches a node name in every namespace (``/**/plant``).
 WILDCARD = "/**/"
 DEFAULT_DURATION = 60.0
@@ -115,9 +118,10 @@ _KNOWN: dict[str, frozenset[str]] = {
             "command_timeout",
             "lockstep_timeout",
             "publish_friction",
+            "joints",
         }
     ),
-    "pid": frozenset({*_PID_FIELDS, "setpoint", "joint_name"}),
+    "pid": frozenset({*_PID_FIELDS, "setpoint", "joint_name", "joints"}),
     "monitor": frozenset(),  # the monitor node owns its keys; any are passed through
     "lcsim": frozenset({"duration", "description", "linear_plant", "nonlinearity", "box"}),
 }
@@ -430,15 +434,104 @@ def check_sections(data: Any, origin: str) -> dict[str, Any]:
         out[sec] = {"ros__parameters": copy.deepcopy(dict(body["ros__parameters"]))}
     for sec, body in out.items():
         params = body["ros__parameters"]
-        for key in list(params):
-            if sec == "plant" and key == "friction":
-                if not isinstance(params[key], Mapping):
-                    raise ValueError(f"scenario {origin}: plant.friction must be a map")
-                continue
-            if not isinstance(key, str):
-                raise ValueError(f"scenario {origin}: keys must be names, got {sec}.{show(key)}")
-            if _KNOWN[sec] and key not in _KNOWN[sec]:
-                raise ValueError(f"scenario {origin}: unknown key '{sec}.{key}'")
+        joints = _joint_list(params, sec, origin)
+        _check_keys(params, sec, sec, origin)
+        for joint in joints:
+            own = params.get(joint, {})
+            if not isinstance(own, Mapping):
+                raise ValueError(f"scenario {origin}: {sec}.{joint} (a joint of {sec}.joints) "
+                                 f"must be a map, got {show(own)}")
+            if sec in ("plant", "pid") and ({"joint_name", JOINTS_KEY} & set(own)):
+                raise ValueError(f"scenario {origin}: {sec}.{joint} may not set joint_name or "
+                                 "joints (the subsection's name is the joint's name)")
+            _check_keys(own, sec, f"{sec}.{joint}", origin)
+    return out
+
+
+def _joint_list(params: Mapping[str, Any], sec: str, origin: str) -> tuple[str, ...]:
+    """``params["joints"]`` checked: distinct joint names usable as ROS parameter names."""
+    if JOINTS_KEY not in params:
+        return ()
+    joints = params[JOINTS_KEY]
+    if not isinstance(joints, list | tuple) or not all(isinstance(j, str) for j in joints):
+        raise ValueError(f"scenario {origin}: {sec}.joints must be a list of joint names, got "
+                         f"{show(joints)}")
+    for j in joints:
+        if not _JOINT_NAME.fullmatch(j) or j in _KNOWN.get(sec, ()) or j == "friction":
+            raise ValueError(f"scenario {origin}: {sec}.joints has {show(j)}: a joint name here "
+                             "must be a ROS parameter name (letters, digits, _; starting with a "
+                             "letter) and not a parameter of the section")
+    if len(set(joints)) != len(joints):
+        raise ValueError(f"scenario {origin}: {sec}.joints repeats a name: {show(joints)}")
+    if sec == "monitor":
+        return ()  # the monitor's joints only say which to watch; its keys are its own
+    return tuple(joints)
+
+
+def _check_keys(params: Mapping[str, Any], sec: str, where: str, origin: str) -> None:
+    joints = set(params.get(JOINTS_KEY, ())) if where == sec and sec != "monitor" else set()
+    for key in list(params):
+        if sec == "plant" and key == "friction":
+            if not isinstance(params[key], Mapping):
+                raise ValueError(f"scenario {origin}: {where}.friction must be a map")
+            continue
+        if not isinstance(key, str):
+            raise ValueError(f"scenario {origin}: keys must be names, got {where}.{show(key)}")
+        if key in joints:
+            continue
+        if _KNOWN[sec] and key not in _KNOWN[sec]:
+            raise ValueError(f"scenario {origin}: unknown key '{where}.{key}'")
+
+
+def joint_names(sections: Mapping[str, Any]) -> tuple[str, ...]:
+    """The joints of a multi-joint scenario (``plant.joints``, JointState order); ``()`` for a
+    single-joint one.
+
+    Parameters
+    ----------
+    sections : mapping
+        Checked sections (:func:`check_sections`, ``Scenario.sections``).
+    """
+    plant = sections.get("plant", {}).get("ros__parameters", {})
+    return tuple(plant.get(JOINTS_KEY, ()))
+
+
+def joint_sections(sections: Mapping[str, Any], joint: str) -> dict[str, Any]:
+    """The single-joint sections of one joint of a multi-joint scenario.
+
+    In each section with a ``joints`` list, the keys shared by all joints are overlaid with the
+    joint's own subsection (``plant.elbow.mass`` over ``plant.mass``; a subsection's
+    ``friction`` map replaces the shared one whole when it names a ``model``, else it is
+    merged in), the other joints' subsections are dropped, and ``joint_name`` is the joint.
+    Sections without ``joints`` are copied unchanged. The result is a single-joint scenario's
+    sections (:func:`scenario_from_sections` builds and checks it).
+
+    Raises
+    ------
+    ValueError
+        If ``joint`` is not in ``plant.joints`` (naming the joints there).
+    """
+    joints = joint_names(sections)
+    if joint not in joints:
+        raise ValueError(f"no joint {show(joint)} in this scenario (joints: "
+                         f"{', '.join(joints) or 'none: it is a single-joint scenario'})")
+    out: dict[str, Any] = {}
+    for sec, body in sections.items():
+        params = copy.deepcopy(dict(body.get("ros__parameters", {})))
+        listed = params.pop(JOINTS_KEY, None)
+        if listed is None:
+            out[sec] = {"ros__parameters": params}
+            continue
+        mine = params.get(joint, {}) if sec != "monitor" else {}
+        merged = {k: v for k, v in params.items() if sec == "monitor" or k not in listed}
+        for key, val in mine.items():
+            base = merged.get(key)
+            if key == "friction" and isinstance(base, Mapping) and "model" not in val:
+                merged[key] = {**base, **val}
+            else:
+                merged[key] = copy.deepcopy(val)
+        merged["joint_name"] = joint
+        out[sec] = {"ros__parameters": merged}
     return out
 
 
@@ -467,6 +560,14 @@ def apply_overrides(sections: dict[str, Any], overrides: Sequence[str]) -> dict[
                              f"{', '.join(SECTIONS)}, or friction.KEY)")
         value = load_yaml(rhs, f"override {show(item)}") if rhs.strip() else ""
         params = out.setdefault(sec, {"ros__parameters": {}})["ros__parameters"]
+        if sec != "monitor" and len(parts) >= 3 and parts[1] in params.get(JOINTS_KEY, ()):
+            # SECTION.JOINT.KEY=VALUE: that joint's own value (multi-joint scenarios)
+            own = params.setdefault(parts[1], {})
+            if not isinstance(own, dict):
+                raise ValueError(f"override {show(item)}: {sec}.{parts[1]} is not a map")
+            params, label, parts = own, f"{sec}.{parts[1]}", [sec, *parts[2:]]
+        else:
+            label = sec
         if sec == "plant" and parts[1] == "friction":
             if len(parts) != 3:
                 raise ValueError(f"override {show(item)}: use friction.KEY=VALUE")
@@ -477,7 +578,7 @@ def apply_overrides(sections: dict[str, Any], overrides: Sequence[str]) -> dict[
             continue
         key = ".".join(parts[1:])
         if _KNOWN[sec] and key not in _KNOWN[sec]:
-            raise ValueError(f"override {show(item)}: unknown key '{sec}.{key}' (known: "
+            raise ValueError(f"override {show(item)}: unknown key '{label}.{key}' (known: "
                              f"{', '.join(sorted(_KNOWN[sec]))})")
         params[key] = value
     return out
@@ -611,6 +712,10 @@ def scenario_from_sections(sections: Mapping[str, Any], name: str) -> Scenario:
         flat = {k: _coerce(f"{sec}.{k}", v) for k, v in flatten_params(params).items()}
         secs[sec] = {"ros__parameters": nest_params(flat)}
     secs = check_sections(secs, name)
+    joints = joint_names(secs)
+    if joints:
+        raise ValueError(f"scenario {name} has {len(joints)} joints ({', '.join(joints)}): "
+                         "one joint's loop is joint_sections(sections, joint) (lcsim: --joint)")
     plant = secs.get("plant", {}).get("ros__parameters", {})
     pid = secs.get("pid", {}).get("ros__parameters", {})
     cli = secs.get("lcsim", {}).get("ros__parameters", {})
@@ -713,3 +818,25 @@ def load_scenario(name_or_path: str, overrides: Sequence[str] = ()) -> Scenario:
     path = resolve_scenario_path(name_or_path)
     sections = apply_overrides(read_sections(path), overrides)
     return scenario_from_sections(sections, path.stem)
+
+
+def load_joint_scenarios(name_or_path: str, overrides: Sequence[str] = ()) -> dict[str, Scenario]:
+    """Every joint's loop of a scenario file: ``{joint: Scenario}`` in ``plant.joints`` order.
+
+    A single-joint scenario gives ``{joint_name: scenario}``. Each joint's scenario is built and
+    checked from :func:`joint_sections` (its name is ``<file stem>/<joint>``).
+
+    Raises
+    ------
+    ValueError
+        As :func:`load_scenario`, naming the joint whose values are invalid.
+    """
+    path = resolve_scenario_path(name_or_path)
+    sections = apply_overrides(read_sections(path), overrides)
+    joints = joint_names(sections)
+    if not joints:
+        scen = scenario_from_sections(sections, path.stem)
+        plant = scen.sections.get("plant", {}).get("ros__parameters", {})
+        return {str(plant.get("joint_name", "joint1")): scen}
+    return {j: scenario_from_sections(joint_sections(sections, j), f"{path.stem}/{j}")
+            for j in joints}
