@@ -23,6 +23,8 @@ RCLPY_AT_IMPORT = {
     "friction_plant.node", "friction_plant.transport",
     "lc_pid.node", "lc_pid.transport",
     "lc_monitor.monitor.node", "lc_monitor.recording.node",
+    # the monitor's parameter clients and /parameter_events subscription for its model book
+    "lc_monitor.monitor.model_feed",
 }
 # Private rclpy API (needed for speed on the hot path) is confined to one module per package.
 PRIVATE_RCLPY = re.compile(r"rclpy\._|rclpy\.impl\b|implementation_singleton|_parameter_overrides"

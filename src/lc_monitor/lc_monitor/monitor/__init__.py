@@ -2,6 +2,9 @@
 
 * :mod:`~lc_monitor.monitor.core`: :class:`MonitorCore` (detector + current prediction), the
   status and its diagnostic key/values;
+* :mod:`~lc_monitor.monitor.joint_models`: :class:`ModelBook`, each joint's loop model from a
+  model file, our nodes and ros2_control controllers' gains (:func:`read_model_file`);
+* :mod:`~lc_monitor.monitor.model_feed`: ``ModelFeed``, which feeds the book over ROS;
 * :mod:`~lc_monitor.monitor.node`: the ``monitor`` ROS node (plumbing only);
 * :mod:`~lc_monitor.monitor.offline`: :func:`analyze_bag`, the same core run over a recording.
 """
@@ -16,6 +19,9 @@ _EXPORTS = {
     "Prediction": "lc_monitor.monitor.core",
     "predict_sections": "lc_monitor.monitor.core",
     "status_key_values": "lc_monitor.monitor.core",
+    "JointModel": "lc_monitor.monitor.joint_models",
+    "ModelBook": "lc_monitor.monitor.joint_models",
+    "read_model_file": "lc_monitor.monitor.joint_models",
     "AnalysisResult": "lc_monitor.monitor.offline",
     "analyze_bag": "lc_monitor.monitor.offline",
 }
