@@ -285,6 +285,7 @@ def test_first_listed_controller_that_runs_a_force_loop_wins(tmp_path) -> None:
     (_jtc(["elbow"], elbow__error_deadband=1e-3), "gains.elbow.error_deadband=0.001"),
     (_jtc(["elbow"], elbow__p=-1.0), "gains.elbow.p must be finite and >= 0"),
     (_jtc(["elbow"], elbow__d="x"), "gains.elbow.d must be a number"),
+    ({"joints": ["elbow"], "interface_name": "effort"}, "forwards effort commands"),
     (_pidc(["elbow"], interface="velocity"), "writes elbow/velocity"),
     (_pidc(["elbow"], refs=["velocity"]), "not a position loop"),
     ({**_pidc(["elbow"], refs=["position"], elbow__feedforward_gain=2.0),

@@ -106,7 +106,7 @@ GAIN_KEYS = tuple(f.name for f in fields(PidGains))
 _CONTROLLER_KEYS = frozenset({
     "joints", "command_joints", "command_interfaces", "open_loop_control", "update_rate",
     "dof_names", "reference_and_state_dof_names", "command_interface",
-    "reference_and_state_interfaces", "enable_feedforward",
+    "reference_and_state_interfaces", "enable_feedforward", "interface_name",
 })
 _NODE_NAME = re.compile(r"/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*")
 Role = Literal["plant", "pid", "controller"]
@@ -638,6 +638,10 @@ def _controller_part(node: str, params: Mapping[str, Any], joint: str) -> _Part 
     the controller does not name the joint."""
     if "dof_names" in params:
         return _pid_controller_part(node, params, joint)
+    if "interface_name" in params and joint in (_names(params.get("joints")) or []):
+        # forward_command_controller (effort_controllers/JointGroupEffortController, ...)
+        return (f"{node} forwards {params['interface_name'] or '?'} commands (interface_name): "
+                f"it runs no PID on {joint}")
     if "joints" in params:
         return _jtc_part(node, params, joint)
     return None
