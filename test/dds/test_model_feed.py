@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import textwrap
+import time
 
 import pytest
 from rclpy.parameter import Parameter
@@ -105,9 +106,11 @@ def test_feed_reads_controller_stand_ins_and_follows_a_live_gain_change(dds):
 
     want = {"shoulder": "/joint_trajectory_controller", "elbow": "/joint_trajectory_controller",
             "wrist": "/pid_controller"}
+    t_start = time.monotonic()
     assert dds.spin_until(lambda: models_from(want), 60.0), (
         f"{[book.model(j).line for j in want]}\n"
         f"{[feed.state(n) for n in book.sources]}\n{dds.log_of(proc)}")
+    t_read = time.monotonic() - t_start
     assert changed == set(want)
     elbow = book.model("elbow")
     assert elbow.sections["pid"]["p"] == 30.0 and elbow.sections["plant"]["control_period"] == 0.002
@@ -117,12 +120,16 @@ def test_feed_reads_controller_stand_ins_and_follows_a_live_gain_change(dds):
     # a live `ros2 param set /joint_trajectory_controller gains.elbow.p 45.0`, from another node
     cli = AsyncParameterClient(dds.node("cli"), "/joint_trajectory_controller")
     assert dds.spin_until(cli.services_are_ready, 60.0)
+    t_set = time.monotonic()
     fut = cli.set_parameters([Parameter("gains.elbow.p", value=45.0)])
     assert dds.spin_until(fut.done, 60.0) and fut.result().results[0].successful
     changed.clear()
     assert dds.spin_until(
         lambda: models_from(want) and book.model("elbow").sections["pid"]["p"] == 45.0, 60.0), (
         book.model("elbow").line)
+    # reported, not asserted (speed lives in benchmarks)
+    print(f"\nmodels of 3 joints from 2 stand-ins {t_read:.3f} s after the feed was made; live p "
+          f"change in the book {time.monotonic() - t_set:.3f} s after set_parameters")
     assert changed == {"elbow"}  # the other joints' models did not change
     assert feed.state("/joint_trajectory_controller") == "read"
 

@@ -770,6 +770,6 @@ def _ros2_control_gains(node: str, params: Mapping[str, Any], dof: str, *,
             values[key] = num[key]
     try:
         PidGains(**values)
-    except (ValueError, TypeError) as err:
+    except ValueError as err:
         return f"{node}: {pre}{str(err).splitlines()[0]}"
     return values, notes
