@@ -28,14 +28,22 @@ def _sine(duration: float, amp: float, period: float, mean: float = 1.0):
     return ns, mean + amp * np.sin(2 * np.pi * t / period)
 
 
+def _stick_slip(duration: float, amp: float, period: float, mean: float = 1.0):
+    """A stick-slip wave: flat at mean - amp, slip up in 10 % of the period, flat at mean + amp,
+    slip down (the stick plateaus take 80 % of the period)."""
+    ns = np.arange(int(duration / 0.005) + 1, dtype=np.int64) * PERIOD_NS
+    ph = np.mod(ns * 1e-9 / period, 1.0)
+    return ns, mean + np.interp(ph, [0.0, 0.1, 0.5, 0.6, 1.0], [-amp, amp, amp, -amp, -amp])
+
+
 def _flat(scenario_name: str, overrides=()) -> dict[str, dict]:
     sc = load_scenario(scenario_name, list(overrides))
     return {sec: flatten_params(body["ros__parameters"])
             for sec, body in sc.sections.items()}
 
 
-def test_sine_detected_as_warn_with_its_amplitude_and_period():
-    ns, x = _sine(40.0, 0.05, 2.5)
+def test_stick_slip_wave_detected_as_warn_with_its_amplitude_and_period():
+    ns, x = _stick_slip(40.0, 0.05, 2.5)
     core = MonitorCore(auto_predict=False)
     for k, xk in zip(ns, x, strict=True):
         core.on_sample(int(k), float(xk))
@@ -44,7 +52,66 @@ def test_sine_detected_as_warn_with_its_amplitude_and_period():
     assert st.samples == len(ns) and st.last_stamp_ns == int(ns[-1])
     assert st.measured.amplitude == pytest.approx(0.05, rel=1e-3)
     assert st.measured.period == pytest.approx(2.5, rel=1e-3)
-    assert st.message.startswith("limit cycle") and "\n" not in st.message
+    assert st.message.startswith("limit cycle: amplitude 0.05 m, period 2.5 s")
+    assert "\n" not in st.message
+    # the plateaus: 80 % of the period at zero speed, two stick phases per cycle
+    assert st.hunting is not None and st.hunting.verdict == "hunting"
+    assert st.hunting.dwell_fraction == pytest.approx(0.8, abs=0.05)  # reads low: smoothing
+    assert st.hunting.dwell_count == 2
+
+
+def test_sine_is_periodic_motion_not_hunting_ok_with_the_cycle_detected():
+    """A smoothly commanded sinusoid is a sustained cycle, reported OK: its velocity is zero only
+    at the turning points ((2/pi) asin(0.025) = 1.6 % of the period below the dwell speed)."""
+    ns, x = _sine(40.0, 0.05, 2.5)
+    v = 0.05 * 2 * np.pi / 2.5 * np.cos(2 * np.pi * ns * 1e-9 / 2.5)
+    for with_v in (False, True):
+        core = MonitorCore(auto_predict=False)
+        for k, xk, vk in zip(ns, x, v, strict=True):
+            if with_v:
+                core.on_sample(int(k), float(xk), float(vk))
+            else:
+                core.on_sample(int(k), float(xk))
+        st = core.status()
+        assert st.level == "OK" and st.detected and core.cycle_detected()
+        assert st.measured.amplitude == pytest.approx(0.05, rel=1e-3)
+        assert st.hunting is not None and st.hunting.verdict == "commanded"
+        assert st.hunting.velocity_source == ("joint_states" if with_v else "position")
+        assert st.hunting.dwell_fraction == pytest.approx(2 / np.pi * np.arcsin(0.025),
+                                                          abs=0.02)
+        assert st.message.startswith("periodic motion, not hunting (dwell 2% of the period): "
+                                     "amplitude 0.05 m, period 2.5 s"), st.message
+
+
+def test_simulated_hunting_warns_and_a_constant_reference_confirms_it():
+    """The shipped LuGre hunting loop (Canudas de Wit 1995) gives WARN, from its stick phases
+    alone and with the constant setpoint given as the reference; the same samples with a
+    reference that moves with them are commanded motion (OK)."""
+    from lc_monitor.simulate import simulate
+
+    sim = simulate(load_scenario("canudas1995"), 120.0)
+    ref_moving = sim.x[::-1].copy()
+    for ref in (None, sim.reference, ref_moving):
+        core = MonitorCore(auto_predict=False)
+        for k, (ns, xk, vk) in enumerate(zip(sim.stamp_ns.tolist(), sim.x.tolist(),
+                                             sim.v.tolist(), strict=True)):
+            if ref is not None:
+                core.on_reference(ns, float(ref[k]))
+            core.on_sample(ns, xk, vk)
+        st = core.status()
+        assert st.detected and st.hunting is not None
+        if ref is ref_moving:
+            assert st.level == "OK" and st.hunting.verdict == "commanded"
+            assert st.hunting.reason.startswith("follows the reference")
+            continue
+        assert st.level == "WARN" and st.hunting.verdict == "hunting"
+        assert st.message.startswith("limit cycle: amplitude ")
+        if ref is None:
+            assert st.hunting.reason.startswith("stick-slip: 2 stick phases per cycle")
+            assert math.isnan(st.hunting.reference_motion)
+        else:
+            assert st.hunting.reason.startswith("oscillation around a constant reference")
+            assert st.hunting.reference_motion == 0.0
 
 
 def test_incremental_core_equals_batch_measurement():
@@ -282,7 +349,7 @@ def test_key_values_parse_back_to_typed_values():
 
 
 def test_status_message_units_follow_the_joint_type():
-    ns, x = _sine(40.0, 0.05, 2.5)
+    ns, x = _stick_slip(40.0, 0.05, 2.5)
     core = MonitorCore(auto_predict=False)
     core.on_parameters("/plant", {"joint_type": "revolute", "mass": 1.0})
     for k, xk in zip(ns, x, strict=True):

@@ -1,11 +1,20 @@
 """The online limit-cycle monitor's core, shared by the ``monitor`` node and ``lcsim analyze``.
 
-:class:`MonitorCore` (no rclpy) consumes position samples (:meth:`MonitorCore.on_sample`, O(1)
-amortised: one :class:`~lc_monitor.measure.LimitCycleDetector` update) and node parameters
-(:meth:`MonitorCore.on_parameters`, from the parameter services at start-up and from
+:class:`MonitorCore` (no rclpy) consumes position samples with their velocity when the
+``joint_states`` carry one (:meth:`MonitorCore.on_sample`, O(1) amortised: one
+:class:`~lc_monitor.measure.LimitCycleDetector` update and one
+:class:`~lc_monitor.hunting.HuntingClassifier` update), optionally the joint's reference
+(:meth:`MonitorCore.on_reference`, e.g. from a controller's reference or state topic) and node
+parameters (:meth:`MonitorCore.on_parameters`, from the parameter services at start-up and from
 ``/parameter_events``), and reports a :class:`MonitorStatus`: level OK/WARN, a one-line message,
-what was measured, what the loop built from the parameters is predicted to do, and ``samples`` /
-``last_stamp_ns`` so an offline replay can be matched to what was published online.
+what was measured, whether a cycle is hunting or commanded motion, what the loop built from the
+parameters is predicted to do, and ``samples`` / ``last_stamp_ns`` so an offline replay can be
+matched to what was published online.
+
+The level is WARN only for hunting: a sustained cycle (the detector) that the classifier finds
+hunting (stick phases alternating with slips, or an oscillation around a constant reference).
+A sustained cycle classified as commanded motion, or not classified, is reported with level OK
+("periodic motion, not hunting (...)").
 :func:`status_key_values` is the one conversion to the diagnostic key/values and
 :func:`parse_key_values` the one conversion back to typed values (:data:`KEY_TYPES`).
 
@@ -37,6 +46,7 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
+from lc_monitor.hunting import CycleVerdict, HuntingClassifier
 from lc_monitor.measure import DETECTOR_KEYS as _DETECTOR_KEYS
 from lc_monitor.measure import LimitCycleDetector, LimitCycleMeasurement, detector_settings
 from lc_monitor.params import flatten_params, nest_params
@@ -141,12 +151,18 @@ class MonitorStatus:
     predicted: Prediction
     revision: int = 0
     """Revision of the loop parameters; ``predicted.revision`` lags it while re-predicting."""
+    hunting: CycleVerdict | None = None
+    """The classification of the last completed cycle (None before the first)."""
+    hunting_cycles: int = 0
+    """Cycles classified so far."""
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe dictionary."""
         return {"level": self.level, "message": self.message, "samples": self.samples,
                 "last_stamp_ns": self.last_stamp_ns, "detected": self.detected,
-                "measured": self.measured.to_dict(), "predicted": self.predicted.to_dict()}
+                "measured": self.measured.to_dict(), "predicted": self.predicted.to_dict(),
+                "hunting": None if self.hunting is None else self.hunting.to_dict(),
+                "hunting_cycles": self.hunting_cycles}
 
 
 NODE_DETECTOR_DEFAULTS: dict[str, Any] = {
@@ -308,6 +324,9 @@ class MonitorCore:
     ----------
     detector : mapping or None
         :class:`LimitCycleDetector` keyword arguments (``ValueError`` on a bad one).
+    hunting : mapping or None
+        :class:`~lc_monitor.hunting.HuntingClassifier` keyword arguments (``ValueError`` on a
+        bad one; :func:`lc_monitor.hunting.hunting_settings` reads them from ``hunting.*``).
     auto_predict : bool
         Compute an out-of-date prediction inside :meth:`status` (offline use). The node passes
         False and computes predictions elsewhere (:meth:`prediction_request`).
@@ -317,13 +336,16 @@ class MonitorCore:
     Raises
     ------
     ValueError
-        Bad detector configuration.
+        Bad detector or classifier configuration.
     """
 
-    def __init__(self, *, detector: Mapping[str, Any] | None = None, auto_predict: bool = True,
+    def __init__(self, *, detector: Mapping[str, Any] | None = None,
+                 hunting: Mapping[str, float] | None = None, auto_predict: bool = True,
                  name: str = "online") -> None:
         self._det_config = dict(detector or {})
         self._det = LimitCycleDetector(**self._det_config)
+        self._hunt = HuntingClassifier(**dict(hunting or {}))
+        self._cycles_seen = 0       # detector cycles handed to the classifier
         self.auto_predict = bool(auto_predict)
         self.name = name
         self._sections: dict[str, dict[str, Any]] = {}
@@ -349,8 +371,19 @@ class MonitorCore:
             return f"{kind} stamp {stamp_ns} ns (last {last} ns): sample ignored"
         return None
 
-    def on_sample(self, stamp_ns: int, position: float) -> None:
-        """Consume one sample (stamp in integer ns, position in m); non-finite ones are skipped.
+    def on_sample(self, stamp_ns: int, position: float, velocity: float = math.nan) -> None:
+        """Consume one sample; a non-finite position is skipped.
+
+        Parameters
+        ----------
+        stamp_ns : int
+            Sample stamp [ns].
+        position : float
+            Joint position [m or rad].
+        velocity : float
+            Joint velocity from the same ``joint_states`` [m/s or rad/s]; NaN (the default)
+            when the message has none. The classifier uses it when it agrees with the
+            positions, and estimates the velocity from the positions otherwise.
 
         Raises
         ------
@@ -359,9 +392,34 @@ class MonitorCore:
         """
         if not math.isfinite(position):
             return
-        self._det.update(stamp_ns * 1e-9, position)
+        det = self._det
+        before = det.samples
+        t = stamp_ns * 1e-9
+        det.update(t, position)
         self._samples += 1
         self._last_ns = int(stamp_ns)
+        if det.samples != before:  # the classifier takes exactly the samples the detector took
+            self._hunt.update(t, position, velocity)
+            if det.total_cycles != self._cycles_seen:
+                self._cycles_seen = det.total_cycles
+                self._hunt.end_cycle(det.history[-1])
+
+    def on_reference(self, stamp_ns: int, value: float) -> None:
+        """The joint's reference (setpoint) from now on; held until the next one.
+
+        For a controller's reference or state topic (the node plumbing subscribes it). The
+        reference applies to the position samples that come after it, so a topic that publishes
+        only on change works as well as one that publishes with every sample. With a reference
+        known over a whole cycle, a cycle around a constant reference is hunting and one that
+        follows a moving reference is commanded, whatever its shape. A non-finite value makes
+        the reference unknown again.
+
+        Raises
+        ------
+        ValueError
+            If the stamp is earlier than the previous reference's.
+        """
+        self._hunt.on_reference(stamp_ns * 1e-9, value)
 
     def on_parameters(self, node: str, params: Mapping[str, Any]) -> None:
         """Merge parameters of ``node`` (flat dotted or nested names); re-predict if they matter.
@@ -434,18 +492,25 @@ class MonitorCore:
         meas = self._det.result()
         detected = bool(meas.detected or self._det.sustained)
         pred = self._prediction
+        hunt = self._hunt.verdict
+        level: Literal["OK", "WARN"] = "OK"
         if detected:
             amp = meas.amplitude if math.isfinite(meas.amplitude) else math.nan
             per = meas.period
             if not math.isfinite(amp) and self._det.history:
                 last = self._det.history[-1]
                 amp, per = last.amplitude, last.period
-            msg = f"limit cycle: amplitude {amp:.4g}{self.units.suffix('position')}, period " \
-                f"{per:.4g} s"
-            level: Literal["OK", "WARN"] = "WARN"
+            size = f"amplitude {amp:.4g}{self.units.suffix('position')}, period {per:.4g} s"
+            if hunt is not None and hunt.verdict == "hunting":
+                msg = f"limit cycle: {size}"
+                level = "WARN"
+            else:
+                why = "not classified yet" if hunt is None else hunt.reason
+                what = "not hunting" if hunt is not None and hunt.verdict == "commanded" \
+                    else "hunting not established"
+                msg = f"periodic motion, {what} ({why}): {size}"
         else:
             msg = "no limit cycle"
-            level = "OK"
         if pred.state == "ok":
             msg += (f"; predicted {pred.amplitude:.4g}{self.units.suffix('position')}, "
                     f"{pred.period:.4g} s "
@@ -454,7 +519,8 @@ class MonitorCore:
             msg += "; none predicted"
         return MonitorStatus(level=level, message=msg, samples=self._samples,
                              last_stamp_ns=self._last_ns, detected=detected, measured=meas,
-                             predicted=pred, revision=self._revision)
+                             predicted=pred, revision=self._revision, hunting=hunt,
+                             hunting_cycles=self._hunt.total_cycles)
 
 
 _MISSING = object()
@@ -519,6 +585,17 @@ KEY_TYPES: dict[str, str] = {
     "predicted_df_reliability": "str?",
     "predicted_df_count": "int",
     "predicted_df_reason": "str",
+    "hunting_verdict": "str?",
+    "hunting_reason": "str",
+    "hunting_cycles": "int",
+    "hunting_dwell_fraction": "float",
+    "hunting_dwell_count": "int",
+    "hunting_longest_dwell": "float",
+    "hunting_peak_speed": "float",
+    "hunting_speed_threshold": "float",
+    "hunting_noise_ratio": "float",
+    "hunting_velocity_source": "str?",
+    "hunting_reference_motion": "float",
 }
 """Every diagnostic key the monitor publishes and its type: ``int``, ``float`` (``nan`` for a
 non-finite value), ``bool`` (``true``/``false``), ``str``; a ``?`` marks one that may be empty
@@ -532,7 +609,7 @@ def status_key_values(status: MonitorStatus) -> dict[str, str]:
     Floats are written with ``repr`` (round-trip exact), NaN as ``nan``, booleans as
     ``true``/``false``; the keys are those of :data:`KEY_TYPES`, in its order.
     """
-    m, p = status.measured, status.predicted
+    m, p, h = status.measured, status.predicted, status.hunting
     kv: dict[str, Any] = {
         "samples": status.samples,
         "last_stamp_ns": status.last_stamp_ns if status.last_stamp_ns is not None else "",
@@ -574,6 +651,18 @@ def status_key_values(status: MonitorStatus) -> dict[str, str]:
         "predicted_df_reliability": _reliability(p.df_reliable),
         "predicted_df_count": p.df_count,
         "predicted_df_reason": p.df_reason,
+        # the last classified cycle (empty / NaN before the first)
+        "hunting_verdict": "" if h is None else h.verdict,
+        "hunting_reason": "" if h is None else h.reason,
+        "hunting_cycles": status.hunting_cycles,
+        "hunting_dwell_fraction": math.nan if h is None else h.dwell_fraction,
+        "hunting_dwell_count": 0 if h is None else h.dwell_count,
+        "hunting_longest_dwell": math.nan if h is None else h.longest_dwell,
+        "hunting_peak_speed": math.nan if h is None else h.peak_speed,
+        "hunting_speed_threshold": math.nan if h is None else h.speed_threshold,
+        "hunting_noise_ratio": math.nan if h is None else h.noise_ratio,
+        "hunting_velocity_source": "" if h is None else h.velocity_source,
+        "hunting_reference_motion": math.nan if h is None else h.reference_motion,
     }
     # (No revision numbers here: online and offline cores count parameter updates differently,
     # and lcsim analyze compares every key both sides publish.)

@@ -307,13 +307,13 @@ class MonitorNode(Node):
         # Raw CDR and a learnt fixed-layout decoder: no message object per sample (the loop's
         # CPU budget: this process shares two cores with the plant and the controller).
         try:
-            sec, nsec, names, position, _, _ = self._decode(data)
+            sec, nsec, names, position, velocity, _ = self._decode(data)
         except ValueError as err:
             self._warn(f"sample ignored: {err}")
             return
-        self._sample(sec * 1_000_000_000 + nsec, names, position)
+        self._sample(sec * 1_000_000_000 + nsec, names, position, velocity)
 
-    def _sample(self, ns: int, names: tuple[str, ...], position: Any) -> None:
+    def _sample(self, ns: int, names: tuple[str, ...], position: Any, velocity: Any) -> None:
         if names != self._names:
             self._names = names
             self._idx = names.index(self._joint) if self._joint in names else -1
@@ -331,7 +331,8 @@ class MonitorNode(Node):
             self._warn(why)
             return
         try:
-            self._core.on_sample(ns, x)
+            # the velocity when the message has one for our joint (offline.py takes the same)
+            self._core.on_sample(ns, x, float(velocity[i]) if i < len(velocity) else math.nan)
         except ValueError as err:
             self._warn(f"sample ignored: {err}")
             return

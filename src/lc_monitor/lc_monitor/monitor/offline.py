@@ -531,7 +531,8 @@ def analyze_bag(
         if not math.isfinite(x):
             continue  # the core skips it too; keep the sample counts aligned
         try:
-            core.on_sample(stamp, x)
+            # the velocity as the node takes it (NaN when the message has none for the joint)
+            core.on_sample(stamp, x, float(velocity[index]) if index < len(velocity) else math.nan)
         except ValueError:
             continue  # a stamp going back: the node logs and ignores it, so do we
         ts.append(stamp)
