@@ -552,18 +552,21 @@ class HuntingClassifier:
         idx = np.arange(lo, hi)
         left = np.maximum(idx - 1, 0)
         right = np.minimum(idx + 1, len(tmf) - 1)
-        span = tmf[right] - tmf[left]
-        v_pos = (xmf[right] - xmf[left]) / span
         d = 0.5 * (tmf[np.minimum(idx + 1, hi - 1)] - tmf[np.maximum(idx - 1, lo)])
         d[0] *= 2.0  # one-sided at the cycle's ends: a full spacing
         d[-1] *= 2.0
         nf = np.asarray(cols[_N])
-        var_x = _residual_variance(np.asarray(cols[_CTT][lo:hi]), np.asarray(cols[_CTX][lo:hi]),
-                                   np.asarray(cols[_CXX][lo:hi]), n)
-        sig_v_pos = math.sqrt(var_x) * np.sqrt(1.0 / nf[left] + 1.0 / nf[right]) / span
+        sig_x = math.sqrt(_residual_variance(np.asarray(cols[_CTT][lo:hi]),
+                                             np.asarray(cols[_CTX][lo:hi]),
+                                             np.asarray(cols[_CXX][lo:hi]), n))
+        # Central difference over the two neighbours: smooth, and zero only where the motion
+        # is (a one-sided difference would also call the bins next to a turning point still,
+        # doubling a sinusoid's dwell). A stick-slip transition loses about one bin to it.
+        span = tmf[right] - tmf[left]
+        v = (xmf[right] - xmf[left]) / span
+        sig_v = sig_x * np.sqrt(1.0 / nf[left] + 1.0 / nf[right]) / span
         # the joint_states velocity, when every sample has one and it agrees with the positions
         source: Literal["joint_states", "position"] = "position"
-        v, sig_v = v_pos, sig_v_pos
         nv = np.asarray(cols[_NV][lo:hi])
         if np.all(nv == n):
             v_js = np.asarray(cols[_VM][lo:hi])
