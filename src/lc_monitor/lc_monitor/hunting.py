@@ -31,8 +31,8 @@ takes the detector's :class:`~lc_monitor.measure.CycleSummary` when it completes
    neighbouring bins' mean positions over their mean times. Averaging over whole bins is what
    keeps quantization (a flat stick phase reads exactly zero; a slow motion crossing encoder
    counts reads its mean speed) and white noise (``σ/√S``) from creating motion; the window, two
-   bins (about 1/100 of the period), scales with the cycle, so a 30 s cycle is smoothed over
-   0.3 s and a 1 s cycle over 10 ms (or ``2 MIN_SAMPLES_PER_BIN`` samples).
+   bins (about 1/64 of the period), scales with the cycle: a 30 s cycle is smoothed over
+   0.47 s, a 1 s cycle at 200 Hz over its 2 ``MIN_SAMPLES_PER_BIN`` = 8 samples (40 ms).
 3. **Noise floor.** The position noise ``σ_x`` is the median over the cycle's bins of the
    residual variance of a straight-line fit inside each bin (flat stick phases read the noise
    exactly; a moving bin adds its curvature, about ``1e-4 A`` for 100 bins per cycle), and the
@@ -52,32 +52,43 @@ takes the detector's :class:`~lc_monitor.measure.CycleSummary` when it completes
    ``dwell_fraction >= hunting_dwell`` and ``dwell_count >= 1``; ``commanded`` when
    ``dwell_fraction < commanded_dwell``; else ``unknown``.
 
-Defaults and why (measured on the streams of ``test/test_hunting.py``: the shipped hunting
-scenarios and a family of gains and friction levels around them, sampled at 200 Hz to 1 kHz,
-with noise up to 1e-4 and quantization to 1e-4 or 2^-16 rev; commanded sinusoids, sums of
-sinusoids and trapezoidal and minimum-jerk back-and-forth cycles of 0.01-1 rad and 1-30 s):
+Defaults and why, from the cycles of ``test/test_hunting.py`` (its rate test prints the
+extremes): the shipped hunting loops and a seeded family of PID gains around them, sampled at
+200 Hz to 1 kHz and on a jittered wall clock, noise up to 1e-4 rad and quantization to 1e-4 rad
+or 2^-16 rev, with and without velocity; commanded sinusoids, sums of sinusoids, trapezoidal and
+minimum-jerk back-and-forth cycles of 0.01-1 rad and 1-30 s through the same sensors:
 
-* ``dwell_speed = 0.025``: the hunting models' stick phases creep below 1 % of the slip speed
-  (LuGre's presliding about 1e-3, the paper model's about 1e-2 of it), a sinusoid is below
-  2.5 % of its peak for 1.6 % of the period, a minimum-jerk reversal for about 8 %.
-* ``hunting_dwell = 0.3``, ``commanded_dwell = 0.2``: hunting cycles dwell 40-90 % of their
-  period (the shipped scenarios 72-80 %), commanded cycles without dwells at most about 12 %
-  (minimum-jerk with noise); the gap between is left ``unknown``.
-* ``min_dwell = 0.05``: a stick phase lasts 15-45 % of the period; a turning point of a
-  commanded motion stays below the dwell speed for at most a few percent.
+* ``dwell_speed = 0.025``: the friction models' stick phases creep far below it (LuGre's
+  presliding at about 1e-3 of the peak slip speed, the paper model's below 1e-2), while a
+  sinusoid is below 2.5 % of its peak speed for 1.6 % of its period and minimum-jerk
+  back-and-forth, whose speed rises with the square of time from each end, for 7-8 %.
+* ``hunting_dwell = 0.3``, ``commanded_dwell = 0.2``: steady hunting cycles dwelled 72-78 %
+  (shipped loops) and 48-95 % (gain family) of their period; commanded cycles whose speed is
+  resolved at most 12 % (sinusoids, sums, trapezoids) and 21 % (minimum-jerk with pauses of up
+  to 2 % of the period at each end). Between the two, ``unknown``.
+* ``min_dwell = 0.05``: the longest stick phase of a steady hunting cycle lasted 25-58 % of the
+  period (some cycles stick three to five times, for less each); a commanded turning point
+  stayed below the dwell speed for at most 6 % (10 % for minimum-jerk with pauses). The count
+  is evidence that the dwell is one phase, not scattered bins; the dwell fraction decides.
 * ``speed_noise_factor = 3`` (a still bin reads below 3 σ 99.7 % of the time) and
-  ``max_noise_ratio = 0.2`` (above it, a sinusoid's dwell from noise alone would reach about
-  0.64 · 0.2 ≈ 13 % of its period and approach ``commanded_dwell``).
+  ``max_noise_ratio = 0.2``: beyond it noise alone makes a small sinusoid dwell 20-30 % of its
+  period (26 % at a noise ratio of 0.3), too close to ``hunting_dwell``.
 * ``reference_tolerance = 0.1``: a reference moving by less than a tenth of the oscillation did
-  not command it; ``velocity_tolerance = 2``.
+  not command it; ``velocity_tolerance = 2``: a gross disagreement only (zeros, degrees).
+
+The dwell fraction reads one to two bins low at each sharp stick-slip transition (the central
+difference; about 3 % of the period for four transitions) and is otherwise the one of the true
+velocity (test: against the simulator's own, within 0.05).
 
 What cannot be told apart without the reference: a commanded motion that *dwells* (pick and
 place: move, wait, move back, wait; a trajectory that pauses at its ends) has stick phases and
 slips exactly like hunting, and a trapezoidal move even starts and stops as abruptly as a slip.
 Without a reference such a cycle is classified ``hunting``; with its reference it is
 ``commanded`` (the reference moves with it). Conversely a limit cycle without stick phases (a
-smooth oscillation from backlash, saturation or a creeping friction) is ``commanded`` or
-``unknown`` without the reference, and ``hunting`` with a constant one.
+smooth oscillation from backlash, saturation or a creeping friction), or with short ones, is
+``commanded`` or ``unknown`` without the reference and ``hunting`` with a constant one: slow,
+heavily damped tunings (unit mass, p about 1, d about 9-12) settle into large friction cycles
+that stick for only 17-31 % of the period, like a commanded motion pausing at its ends.
 """
 
 from __future__ import annotations

@@ -5,6 +5,11 @@ one :class:`~lc_monitor.measure.LimitCycleDetector`, one ``update`` call per sam
 online monitor makes them, and reports the CPU time per sample against a target of 10 µs (a
 1 kHz ``joint_states`` stream then costs the monitor at most 1 % of a core), plus the
 detector's reachable memory after 10^5 and after 10^6 samples (it must not grow).
+``hunting_per_sample`` does the same for the :class:`~lc_monitor.hunting.HuntingClassifier`
+beside the detector it follows (the monitor core runs both for every sample): the detector's
+``update`` calls are timed over the samples (noting where it completes a cycle), then the
+classifier's ``update`` calls and its ``end_cycle`` calls at those cycles, alone, side by side;
+plus the classifier's memory after 300 and after 2500 cycle ends (it must not grow).
 ``batch_200s`` times ``measure_limit_cycle`` on a 200 s run sampled at 200 Hz.
 """
 
@@ -18,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from lc_monitor.hunting import HuntingClassifier
 from lc_monitor.measure import LimitCycleDetector, measure_limit_cycle
 
 N_SAMPLES = 1_000_000
@@ -83,6 +89,51 @@ def detector_per_sample(n: int = N_SAMPLES) -> dict[str, Any]:
     }
 
 
+def hunting_per_sample(n: int = N_SAMPLES) -> dict[str, Any]:
+    """CPU time per sample of the hunting classifier, beside the detector's, and its memory."""
+    t, x = _signal(n, 0.001)
+    det = LimitCycleDetector()
+    update = det.update
+    at: dict[int, Any] = {}  # sample index -> the cycle it completed
+    start = time.process_time()
+    for k in range(n):
+        update(t[k], x[k])
+        if det.total_cycles != len(at):
+            at[k] = det.history[-1]
+    det_cpu = time.process_time() - start
+    clf = HuntingClassifier()
+    up, end = clf.update, clf.end_cycle
+    mem: list[int] = []
+    start = time.process_time()
+    for k in range(n):
+        up(t[k], x[k])
+        c = at.get(k)
+        if c is not None:
+            end(c)
+            if len(mem) < 2 and clf.total_cycles in (300, 2500):
+                pause = time.process_time()
+                mem.append(deep_size(clf))
+                start += time.process_time() - pause  # not the classifier's time
+    cpu = time.process_time() - start
+    us, det_us = cpu / n * 1e6, det_cpu / n * 1e6
+    verdicts = [v.verdict for v in clf.history]
+    return {
+        "name": "hunting_per_sample",
+        "target": f"classifier <= {TARGET_US_PER_SAMPLE:g} us CPU per sample (with its "
+                  "per-cycle work), memory not growing",
+        "samples": n,
+        "cycles": clf.total_cycles,
+        "hunting_us_per_sample": us,
+        "detector_us_per_sample": det_us,
+        "hunting_over_detector": us / det_us,
+        "ratio": us / TARGET_US_PER_SAMPLE,
+        "memory_bytes_after_300_cycles": mem[0],
+        "memory_bytes_after_2500_cycles": mem[1],
+        "verdict": verdicts[-1],
+        "met": us <= TARGET_US_PER_SAMPLE and mem[1] <= mem[0] + 1024,
+    }
+
+
 def batch_200s() -> dict[str, Any]:
     """``measure_limit_cycle`` on 200 s at 200 Hz (what ``lcsim simulate`` measures)."""
     n = 40_001
@@ -100,4 +151,5 @@ def batch_200s() -> dict[str, Any]:
     }
 
 
-BENCHMARKS: list[Callable[[], dict[str, Any]]] = [detector_per_sample, batch_200s]
+BENCHMARKS: list[Callable[[], dict[str, Any]]] = [detector_per_sample, hunting_per_sample,
+                                                  batch_200s]
