@@ -3,7 +3,8 @@
 Where things live (``docs/ARCHITECTURE.md`` lists every module):
 
 * science, no rclpy: :mod:`~lc_monitor.scenario` (scenario files), :mod:`~lc_monitor.simulate`
-  (the in-process loop), :mod:`~lc_monitor.measure` (cycle measurement), :mod:`~lc_monitor.loop`
+  (the in-process loop), :mod:`~lc_monitor.measure` (cycle measurement),
+  :mod:`~lc_monitor.hunting` (hunting or commanded motion, cycle by cycle), :mod:`~lc_monitor.loop`
   (the linear part G), :mod:`~lc_monitor.describing` (describing functions),
   :mod:`~lc_monitor.predict` (``1 + G N = 0``), :mod:`~lc_monitor.stickslip` (the stick-slip event
   map), :mod:`~lc_monitor.orbit` (exact periodic orbits), :mod:`~lc_monitor.paper_audit` (the
@@ -28,6 +29,8 @@ _EXPORTS = {
     "measure_limit_cycle": "lc_monitor.measure",
     "LimitCycleDetector": "lc_monitor.measure",
     "LimitCycleMeasurement": "lc_monitor.measure",
+    "HuntingClassifier": "lc_monitor.hunting",
+    "classify_stream": "lc_monitor.hunting",
     "numerical_df": "lc_monitor.describing",
     "predict_scenario": "lc_monitor.predict",
     "find_limit_cycles": "lc_monitor.predict",
