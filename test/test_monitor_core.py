@@ -83,6 +83,28 @@ def test_sine_is_periodic_motion_not_hunting_ok_with_the_cycle_detected():
                                      "amplitude 0.05 m, period 2.5 s"), st.message
 
 
+def test_commanded_shoulder_sinusoid_on_a_wall_clock_is_ok():
+    """The case of the issue: a shoulder joint commanded along 0.3 rad, 20 s sinusoids, its
+    200 Hz JointStates stamped by a jittery wall clock and a 16-bit encoder, with a velocity
+    field: a cycle is detected, and the monitor says OK, not hunting."""
+    rng = np.random.default_rng(13)
+    t = np.arange(0.0, 120.0, 0.005) + 2e-4 * rng.standard_normal(24_000)
+    t = np.maximum.accumulate(t)
+    ns = (1_700_000_000_000_000_000 + np.round(t * 1e9)).astype(np.int64)
+    q = 2 * np.pi / 2**16
+    x = np.round((0.4 + 0.3 * np.sin(2 * np.pi * t / 20.0)) / q) * q
+    v = 0.3 * 2 * np.pi / 20.0 * np.cos(2 * np.pi * t / 20.0) + 1e-3 * rng.normal(size=t.size)
+    core = MonitorCore(auto_predict=False)
+    core.on_parameters("/plant", {"joint_type": "revolute"})
+    for k, xk, vk in zip(ns.tolist(), x.tolist(), v.tolist(), strict=True):
+        core.on_sample(k, xk, vk)
+    st = core.status()
+    assert st.detected and st.level == "OK" and st.hunting.verdict == "commanded"
+    assert st.measured.period == pytest.approx(20.0, rel=1e-3)
+    assert st.message.startswith("periodic motion, not hunting (dwell 2% of the period): "
+                                 "amplitude 0.3 rad, period 20 s"), st.message
+
+
 def test_simulated_hunting_warns_and_a_constant_reference_confirms_it():
     """The shipped LuGre hunting loop (Canudas de Wit 1995) gives WARN, from its stick phases
     alone and with the constant setpoint given as the reference; the same samples with a
