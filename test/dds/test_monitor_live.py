@@ -32,7 +32,7 @@ def test_live_p_change_changes_published_prediction(dds):
 
     def on_diag(msg: DiagnosticArray) -> None:
         for st in msg.status:
-            if st.name.startswith("lc_monitor"):
+            if st.name == "/monitor: joint1":
                 statuses.append({kv.key: kv.value for kv in st.values})
 
     obs.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 100)

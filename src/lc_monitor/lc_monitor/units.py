@@ -1,16 +1,33 @@
 """Unit strings of a loop's quantities (light: no numerics, importable by the monitor node).
 
 A prismatic joint is in m, N, kg; a revolute one in rad, N·m, kg·m² (the plant's equations are
-the same); a textbook ``lcsim.linear_plant`` loop is dimensionless.
+the same); a textbook ``lcsim.linear_plant`` loop is dimensionless. A joint whose type nobody
+told the monitor has unknown units (:meth:`Units.unknown`): it says so rather than guess metres.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["JOINT_TYPES", "Units"]
+__all__ = ["JOINT_TYPES", "Units", "joint_type_of"]
 
 JOINT_TYPES: tuple[str, ...] = ("prismatic", "revolute")
+#: Joint types as URDF (and the monitor's ``joint_types`` parameter) name them, by their units.
+_UNITS_OF_TYPE = {"prismatic": "prismatic", "revolute": "revolute", "continuous": "revolute"}
+
+
+def joint_type_of(text: str) -> str | None:
+    """The units-bearing joint type (``prismatic`` or ``revolute``) of a URDF joint type.
+
+    ``continuous`` is a revolute joint without limits; ``fixed``, ``floating``, ``planar`` (and
+    anything else) have no single position unit: None.
+
+    Examples
+    --------
+    >>> joint_type_of("continuous"), joint_type_of("fixed")
+    ('revolute', None)
+    """
+    return _UNITS_OF_TYPE.get(text)
 
 
 @dataclass(frozen=True)
@@ -21,6 +38,13 @@ class Units:
     velocity: str
     force: str
     mass: str
+    known: bool = True
+    """False: a joint of unknown type (:meth:`unknown`); :meth:`suffix` says so."""
+
+    @staticmethod
+    def unknown() -> Units:
+        """The units of a joint whose type is not known (printed as "units unknown")."""
+        return Units("", "", "", "", known=False)
 
     @staticmethod
     def of(joint_type: str | None) -> Units:
@@ -38,7 +62,15 @@ class Units:
         return Units("m", "m/s", "N", "kg")
 
     def suffix(self, quantity: str) -> str:
-        """``" <unit>"`` of ``quantity`` (``position``, ``velocity``, ``force``, ``mass``), or
-        ``""`` when dimensionless: append it to a number."""
+        """``" <unit>"`` of ``quantity`` (``position``, ``velocity``, ``force``, ``mass``),
+        ``""`` when dimensionless, ``" (units unknown)"`` when unknown: append it to a number.
+
+        Examples
+        --------
+        >>> "0.5" + Units.of("revolute").suffix("force"), "0.5" + Units.unknown().suffix("force")
+        ('0.5 N·m', '0.5 (units unknown)')
+        """
+        if not self.known:
+            return " (units unknown)"
         u = str(getattr(self, quantity))
         return f" {u}" if u else ""

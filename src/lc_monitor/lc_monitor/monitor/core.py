@@ -40,7 +40,7 @@ from typing import Any, Literal
 from lc_monitor.measure import DETECTOR_KEYS as _DETECTOR_KEYS
 from lc_monitor.measure import LimitCycleDetector, LimitCycleMeasurement, detector_settings
 from lc_monitor.params import flatten_params, nest_params
-from lc_monitor.units import Units
+from lc_monitor.units import Units, joint_type_of
 
 __all__ = [
     "KEY_TYPES",
@@ -141,11 +141,14 @@ class MonitorStatus:
     predicted: Prediction
     revision: int = 0
     """Revision of the loop parameters; ``predicted.revision`` lags it while re-predicting."""
+    joint_type: str | None = None
+    """``prismatic`` or ``revolute`` (the units of the values), None when not known."""
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe dictionary."""
         return {"level": self.level, "message": self.message, "samples": self.samples,
                 "last_stamp_ns": self.last_stamp_ns, "detected": self.detected,
+                "joint_type": self.joint_type,
                 "measured": self.measured.to_dict(), "predicted": self.predicted.to_dict()}
 
 
@@ -331,6 +334,7 @@ class MonitorCore:
         self._prediction = Prediction(state="pending", reason="no parameters yet", revision=-1)
         self._samples = 0
         self._last_ns: int | None = None
+        self._joint_type: tuple[str, str] | None = None  # (type, source) given from outside
 
     # ---------------------------------------------------------------- inputs
     def check_sample(self, stamp_ns: int, position: float) -> str | None:
@@ -391,6 +395,46 @@ class MonitorCore:
         if changed:
             self._revision += 1
 
+    def forget_parameters(self, node: str) -> None:
+        """Drop what :meth:`on_parameters` learnt from ``node`` (it no longer describes this
+        joint: e.g. a single-joint plant now names another joint); re-predicts if it mattered."""
+        sec = str(node).rstrip("/").rsplit("/", 1)[-1]
+        if self._sections.pop(sec, None):
+            self._revision += 1
+
+    def set_joint_type(self, joint_type: str | None, source: str = "") -> None:
+        """Set the joint's type from outside the loop model (a parameter, the URDF), which
+        overrides ``plant.joint_type``; None returns to the plant's.
+
+        Raises
+        ------
+        ValueError
+            For a type that has no units (not ``prismatic``, ``revolute`` or ``continuous``).
+        """
+        if joint_type is None:
+            self._joint_type = None
+            return
+        kind = joint_type_of(joint_type)
+        if kind is None:
+            raise ValueError(f"joint type must be prismatic, revolute or continuous, got "
+                             f"{joint_type!r}")
+        self._joint_type = (kind, source)
+
+    @property
+    def joint_type(self) -> tuple[str | None, str]:
+        """``(type, source)``: the type given by :meth:`set_joint_type` (its source), else the
+        plant's ``joint_type`` (``"plant"``), else ``(None, "")``: unknown."""
+        if self._joint_type is not None:
+            return self._joint_type
+        kind = self._sections.get("plant", {}).get("joint_type")
+        kind = joint_type_of(kind) if isinstance(kind, str) else None
+        return (kind, "plant") if kind is not None else (None, "")
+
+    @property
+    def samples(self) -> int:
+        """Samples consumed so far (O(1); :meth:`status` reports the same count)."""
+        return self._samples
+
     # ---------------------------------------------------------------- prediction plumbing
     @property
     def revision(self) -> int:
@@ -418,8 +462,9 @@ class MonitorCore:
     # ---------------------------------------------------------------- output
     @property
     def units(self) -> Units:
-        """Units of the loop (``plant.joint_type``; prismatic until the plant says otherwise)."""
-        return Units.of(str(self._sections.get("plant", {}).get("joint_type", "prismatic")))
+        """Units of the joint (:attr:`joint_type`; unknown when nobody says)."""
+        kind = self.joint_type[0]
+        return Units.unknown() if kind is None else Units.of(kind)
 
     def cycle_detected(self) -> bool:
         """Whether a sustained cycle is under way (the detector's early flag or full verdict)."""
@@ -454,7 +499,8 @@ class MonitorCore:
             msg += "; none predicted"
         return MonitorStatus(level=level, message=msg, samples=self._samples,
                              last_stamp_ns=self._last_ns, detected=detected, measured=meas,
-                             predicted=pred, revision=self._revision)
+                             predicted=pred, revision=self._revision,
+                             joint_type=self.joint_type[0])
 
 
 _MISSING = object()
@@ -482,6 +528,7 @@ KEY_TYPES: dict[str, str] = {
     "samples": "int",
     "last_stamp_ns": "int?",
     "detected": "bool",
+    "joint_type": "str?",
     "measured_amplitude": "float",
     "measured_period": "float",
     "measured_omega": "float",
@@ -537,6 +584,7 @@ def status_key_values(status: MonitorStatus) -> dict[str, str]:
         "samples": status.samples,
         "last_stamp_ns": status.last_stamp_ns if status.last_stamp_ns is not None else "",
         "detected": status.detected,
+        "joint_type": status.joint_type or "",
         "measured_amplitude": m.amplitude,
         "measured_period": m.period,
         "measured_omega": m.omega,

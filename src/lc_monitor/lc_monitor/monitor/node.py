@@ -1,26 +1,61 @@
 """The ``monitor`` node: online limit-cycle detection and prediction (ROS plumbing only).
 
-Subscribes ``joint_states`` (our joint chosen by ``joint_name``) and ``/parameter_events``;
-fetches the plant's and the controller's parameters over their parameter services at start-up;
-runs :class:`lc_monitor.monitor.core.MonitorCore`. Publishes
+Subscribes ``joint_states`` (sensor_msgs/JointState, decoded once per message),
+``robot_description`` (std_msgs/String, transient local, as robot_state_publisher publishes it)
+and ``/parameter_events``; fetches the plant's and the controller's parameters over their
+parameter services; runs :class:`lc_monitor.monitor.joints.JointMonitors`, one
+:class:`~lc_monitor.monitor.core.MonitorCore` per watched joint.
 
-- ``/diagnostics`` (diagnostic_msgs/DiagnosticArray): level OK (no cycle) or WARN (a sustained
-  cycle, one-line message), key/values from :func:`~lc_monitor.monitor.core.status_key_values`
-  (measured and predicted amplitude, period, frequency, stability, method, reliability, and
-  ``samples`` / ``last_stamp_ns`` for matching with offline analysis). Stamped with the last
-  sample's stamp. Sent every ``1 / publish_rate`` s of wall time, and at once when the level
-  changes or a new prediction arrives.
-- plottable std_msgs/Float64 topics ``~/measured/{amplitude,period,omega}``,
-  ``~/predicted/{amplitude,period,omega}`` and ``~/cycle_detected`` (0/1), at the same moments.
+Which joints
+    ``joints`` (string array): the joints to watch, in this order. Empty: ``joint_name`` if it
+    is set (the one-joint shorthand), else every joint the JointState messages carry, followed
+    as they appear (at most ``max_joints``). A non-empty ``joints`` wins over ``joint_name``.
 
-Bad samples (undecodable, without our joint, arrays of mismatched lengths, a non-finite or huge
-position, a duplicate, backwards or zero stamp: :meth:`MonitorCore.check_sample`) are ignored
-with a warning throttled per kind; the on-set callback builds the detector config and the publish
-period before accepting a set and rejects it with the reason and the set's values otherwise.
+Publishes, every ``1 / publish_rate`` s of wall time and at once when a joint's cycle verdict
+changes or a new prediction arrives:
+
+- ``/diagnostics`` (diagnostic_msgs/DiagnosticArray): one DiagnosticStatus per watched joint,
+  named ``<fully qualified node name>: <joint>`` (``/arm1/monitor: elbow``), ``hardware_id``
+  from the ``hardware_id`` parameter (``{joint}`` replaced by the joint's name; default: the
+  joint's name), key/values from :func:`~lc_monitor.monitor.core.status_key_values` (measured
+  and predicted values, ``joint_type``, and ``samples`` / ``last_stamp_ns`` for matching with
+  offline analysis). Stamped with the newest sample's stamp. Levels:
+
+  - OK (no cycle) / WARN (a sustained cycle): only while the joint's samples arrive;
+  - ERROR: JointStates arrive but none carries the joint ("joint 'elbow' not in joint_states
+    (present: ...; did you mean 'elbow_joint'?)");
+  - STALE: nothing received yet (saying whether anybody publishes), or no sample of the joint
+    for more than ``stale_timeout`` s of receipt (wall) time: "no sample for X s", its last
+    measured values still in the key/values. Watching every joint before any is known, one
+    STALE status named ``<node>: (all joints)`` says what arrived.
+- plottable std_msgs/Float64 topics per joint, ``~/<joint>/measured/{amplitude,period,omega}``,
+  ``~/<joint>/predicted/{amplitude,period,omega}`` and ``~/<joint>/cycle_detected`` (0/1). A
+  joint name that is not a topic token is mapped by
+  :func:`~lc_monitor.monitor.joints.topic_tokens` (other characters -> ``_``, ``_`` before a
+  leading digit, ``_2``... on a clash); the log says where such a joint publishes.
+
+Units per joint (m/N prismatic, rad/N·m revolute and continuous): ``joint_types``
+(``JOINT=TYPE`` entries), else the URDF on ``robot_description`` (a URDF that does not parse is
+a warning; the previous types stay), else the plant node's ``joint_type`` (``<joint>.joint_type``
+for a multi-joint plant), else "units unknown".
+
+Models: the plant's and the controller's parameters (``plant_node``, ``controller_node``); a
+multi-joint node (``joints``, ``<joint>.<key>``) gives each of its joints its own model, a
+single-joint node applies to its ``joint_name`` only
+(:class:`~lc_monitor.monitor.node_models.NodeModels`).
+
+Other parameters: ``publish_rate`` (Hz), ``stale_timeout`` (s, > 0), ``predict``,
+``max_joints`` and ``detector.*`` (read-only). The on-set callback checks every value before a
+set is accepted and rejects it with the reason and the set's values otherwise.
+
+Bad samples (undecodable, arrays of mismatched lengths, a non-finite or huge position, a
+duplicate, backwards or zero stamp: :meth:`MonitorCore.check_sample`) are ignored with a
+warning throttled per kind; a joint whose level becomes ERROR or STALE is logged once.
 
 Predictions run in a worker process (a DF table for a new friction model can take seconds to
 minutes; the worker keeps its tables, so a gain change is re-predicted in well under a second),
-at low CPU priority so the control loop is not starved, and never block sample processing.
+one joint at a time, at low CPU priority so the control loop is not starved, and never block
+sample processing.
 """
 
 from __future__ import annotations
@@ -48,23 +83,31 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, String
 
 from friction_plant.cdr import JointStateDecoder
 from friction_plant.transport import FastPath
 from lc_monitor.measure import LimitCycleDetector
-from lc_monitor.monitor.core import (
-    NODE_DETECTOR_DEFAULTS,
-    MonitorCore,
-    MonitorStatus,
-    Prediction,
-    predict_sections,
-    status_key_values,
+from lc_monitor.monitor.core import NODE_DETECTOR_DEFAULTS, Prediction, predict_sections
+from lc_monitor.monitor.joints import (
+    DEFAULT_STALE_TIMEOUT,
+    ERROR,
+    LEVEL_NAMES,
+    MAX_JOINTS,
+    OK,
+    STALE,
+    WARN,
+    JointMonitors,
+    JointStatus,
+    parse_joint_types,
+    topic_tokens,
+    watched_joints,
 )
 
 STATE_QOS = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE,
@@ -76,10 +119,19 @@ OUT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                      history=HistoryPolicy.KEEP_LAST)
 EVENTS_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                         history=HistoryPolicy.KEEP_LAST)
+# As robot_state_publisher offers it: the last description is kept for late joiners.
+DESCRIPTION_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                             history=HistoryPolicy.KEEP_LAST)
 BATCH_SLEEP = 0.01  # s between drains of joint_states (see _spin_batched)
 EXECUTOR_TURN = 0.05  # s of wall time between executor turns while samples flow
 LEVEL_CHECK_EVERY = 10  # samples between checks for a change of level (cheap, O(cycles))
 WARN_THROTTLE = 2.0
+PLOTS = ("measured/amplitude", "measured/period", "measured/omega", "predicted/amplitude",
+         "predicted/period", "predicted/omega", "cycle_detected")
+# diagnostic_msgs/DiagnosticStatus level bytes, by JointMonitors level
+LEVEL_BYTES = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR,
+               DiagnosticStatus.STALE)
 
 
 
@@ -118,7 +170,18 @@ class MonitorNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("monitor", **kwargs)
         d = self.declare_parameter
-        d("joint_name", "joint1", ParameterDescriptor(description="joint to watch"))
+        self._declare_string_array("joints", "joints to watch, in this order (empty: "
+                                   "joint_name if set, else every joint of joint_states)")
+        d("joint_name", "", ParameterDescriptor(
+            description="one joint to watch when joints is empty (empty: every joint)"))
+        self._declare_string_array("joint_types", "JOINT=TYPE entries (prismatic, revolute, "
+                                   "continuous): units of those joints, over the URDF's")
+        d("hardware_id", "{joint}", ParameterDescriptor(
+            description="hardware_id of each joint's DiagnosticStatus ({joint}: its name)"))
+        d("stale_timeout", DEFAULT_STALE_TIMEOUT, ParameterDescriptor(
+            description="s of receipt (wall) time without a sample before a joint is STALE"))
+        d("max_joints", MAX_JOINTS, ParameterDescriptor(
+            description="most joints followed when watching every joint", read_only=True))
         d("plant_node", "plant", ParameterDescriptor(
             description="node whose parameters describe the plant (parameter services)"))
         d("controller_node", "pid", ParameterDescriptor(
@@ -132,28 +195,33 @@ class MonitorNode(Node):
             d(f"detector.{key}", val, ParameterDescriptor(
                 description=f"LimitCycleDetector {key} (fixed after start-up)", read_only=True))
         det = {k: self.get_parameter(f"detector.{k}").value for k in NODE_DETECTOR_DEFAULTS}
-        LimitCycleDetector(**det)  # validate: a bad file stops the node with the reason
-        self._core = MonitorCore(detector=det, auto_predict=False)
+        self._warned = WarningThrottle(WARN_THROTTLE)
+        # a bad file stops the node with the reason (ValueError from the container)
+        self._mon = JointMonitors(
+            self._watch_list(), detector=det, auto_predict=False,
+            stale_timeout=self.get_parameter("stale_timeout").value,
+            joint_types=parse_joint_types(self.get_parameter("joint_types").value),
+            max_joints=int(self.get_parameter("max_joints").value), warn=self._warn)
+        self._fq = self.get_fully_qualified_name()
         self._lock = threading.Lock()   # guards _done (set from the pool's callback thread)
-        self._done: list[Prediction] = []
+        self._done: list[tuple[str, Prediction]] = []
         self._inflight: Future[Prediction] | None = None
         self._pool: ProcessPoolExecutor | None = None
-        self._joint = str(self.get_parameter("joint_name").value)
-        self._names: tuple[str, ...] | None = None
-        self._idx = -1
         self._since_check = 0
         self._decode = JointStateDecoder()
-        self._level_detected = False
+        self._flags: list[bool] = []
+        self._levels: dict[str, int] = {}
+        self._types_logged: dict[str, tuple[str | None, str]] = {}
         self._fetched: set[str] = set()
         self._fetching: set[str] = set()
-        self._warned = WarningThrottle(WARN_THROTTLE)
+        self._tokens: dict[str, str] = {}
+        self._plots: dict[str, dict[str, Any]] = {}
 
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", OUT_QOS)
-        self._plots = {name: self.create_publisher(Float64, f"~/{name}", OUT_QOS) for name in (
-            "measured/amplitude", "measured/period", "measured/omega", "predicted/amplitude",
-            "predicted/period", "predicted/omega", "cycle_detected")}
         self._sub_state = self.create_subscription(JointState, "joint_states",
                                                    self._on_state_raw, STATE_QOS, raw=True)
+        self.create_subscription(String, "robot_description", self._on_description,
+                                 DESCRIPTION_QOS)
         self.create_subscription(ParameterEvent, "/parameter_events", self._on_param_event,
                                  EVENTS_QOS)
         self._param_clients = {
@@ -165,15 +233,30 @@ class MonitorNode(Node):
         self._work_timer = self.create_timer(0.05, self._on_work, clock=steady)
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._post_set)
+        watched = self._mon.joints
+        self.get_logger().info(f"watching joints {', '.join(watched)}" if watched else
+                               "watching every joint of joint_states")
+
+    def _declare_string_array(self, name: str, description: str) -> None:
+        # A parameters file's empty list ([]) leaves a typed parameter unset: make it [].
+        self.declare_parameter(name, Parameter.Type.STRING_ARRAY,
+                               ParameterDescriptor(description=description))
+        try:
+            self.get_parameter(name)
+        except ParameterUninitializedException:
+            self.set_parameters([Parameter(name, Parameter.Type.STRING_ARRAY, [])])
+
+    def _watch_list(self, changes: dict[str, Any] | None = None) -> tuple[str, ...]:
+        cur = {n: self.get_parameter(n).value for n in ("joints", "joint_name")}
+        cur.update(changes or {})
+        return watched_joints(list(cur["joints"]), str(cur["joint_name"]))
 
     # ---------------------------------------------------------------- parameters of this node
     def _on_set(self, changes: list[Parameter]) -> SetParametersResult:
-        # Build what the set configures (the detector config, the publish period) before
-        # accepting it: nothing may fail after acceptance.
+        # Build what the set configures (the detector config, the publish period, the joint
+        # types, the timeout) before accepting it: nothing may fail after acceptance.
         try:
             for p in changes:
-                if p.name == "joint_name" and not p.value:
-                    raise ValueError(f"joint_name must be non-empty, got joint_name={p.value!r}")
                 if p.name in ("plant_node", "controller_node") \
                         and p.value != self.get_parameter(p.name).value:
                     raise ValueError(f"{p.name} cannot change while running, "
@@ -184,6 +267,12 @@ class MonitorNode(Node):
                         raise ValueError(f"publish_rate must be finite and > 0, "
                                          f"got publish_rate={p.value!r}")
                     int(1e9 / rate)
+                if p.name == "stale_timeout":
+                    JointMonitors.check_timeout(p.value)
+                if p.name == "joint_types":
+                    parse_joint_types(p.value)
+                if p.name == "hardware_id" and not isinstance(p.value, str):
+                    raise ValueError(f"hardware_id must be a string, got {p.value!r}")
             det = {k: self.get_parameter(f"detector.{k}").value for k in NODE_DETECTOR_DEFAULTS}
             det.update({p.name.split(".", 1)[1]: p.value for p in changes
                         if p.name.startswith("detector.")})
@@ -194,11 +283,28 @@ class MonitorNode(Node):
         return SetParametersResult(successful=True)
 
     def _post_set(self, changes: list[Parameter]) -> None:
+        names = {p.name for p in changes}
+        if names & {"joints", "joint_name"}:
+            self._mon.set_joints(self._watch_list())
+            self._flags = []
+            watched = self._mon.joints
+            self.get_logger().info(f"watching joints {', '.join(watched)}" if watched else
+                                   "watching every joint of joint_states")
         for p in changes:
-            if p.name == "joint_name":
-                self._joint, self._names, self._idx = str(p.value), None, -1
             if p.name == "publish_rate":
                 self._pub_timer.timer_period_ns = int(1e9 / float(p.value))
+            if p.name == "stale_timeout":
+                self._mon.stale_timeout = JointMonitors.check_timeout(p.value)
+            if p.name == "joint_types":
+                self._mon.set_joint_types(parse_joint_types(p.value))
+
+    def _on_description(self, msg: String) -> None:
+        try:
+            types = self._mon.set_urdf(msg.data)
+        except ValueError as err:
+            self.get_logger().warning(f"robot_description ignored: {err}")
+            return
+        self.get_logger().info(f"robot_description: {len(types)} joints")
 
     # ---------------------------------------------------------------- the loop's parameters
     def _role_of(self, fq_node: str) -> str | None:
@@ -217,7 +323,7 @@ class MonitorNode(Node):
         params = {p.name: parameter_value_to_python(p.value)
                   for p in [*msg.new_parameters, *msg.changed_parameters]}
         if params:
-            self._core.on_parameters(role, params)
+            self._mon.on_parameters(role, params)
             self._schedule()
 
     def _fetch(self, role: str) -> None:
@@ -231,9 +337,11 @@ class MonitorNode(Node):
                 return
             values = {n: parameter_value_to_python(v) for n, v in zip(names, res.values,
                                                                        strict=False)}
-            self._core.on_parameters(role, values)
+            self._mon.on_parameters(role, values)
             self._fetched.add(role)
-            self.get_logger().info(f"fetched {len(values)} parameters of {client.remote_node_name}")
+            described = self._mon.models.joints_of(role)
+            self.get_logger().info(f"fetched {len(values)} parameters of "
+                                   f"{client.remote_node_name} (joints {', '.join(described)})")
             self._schedule()
 
         def got_names(fut: Future) -> None:
@@ -252,8 +360,12 @@ class MonitorNode(Node):
             return
         if len(self._fetched) < len(self._param_clients):
             return  # a loop model needs both nodes' parameters
-        req = self._core.prediction_request()
-        if req is None:
+        for joint in self._mon.joints:
+            core = self._mon.core(joint)
+            req = core.prediction_request()
+            if req is not None:
+                break
+        else:
             return
         if self._pool is None:
             self._pool = ProcessPoolExecutor(
@@ -269,9 +381,9 @@ class MonitorNode(Node):
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
         self._inflight = fut
-        cur = self._core.prediction
+        cur = core.prediction
         if cur.state == "pending":  # say what we wait for; a real old prediction stays shown
-            self._core.set_prediction(Prediction(
+            core.set_prediction(Prediction(
                 state="pending", revision=cur.revision,
                 reason="computing (a new friction model's DF table can take minutes)"))
 
@@ -282,7 +394,7 @@ class MonitorNode(Node):
                 pred = Prediction(state="error", reason=f"prediction failed: {err}",
                                   revision=revision)
             with self._lock:
-                self._done.append(pred)
+                self._done.append((joint, pred))
 
         fut.add_done_callback(done)
 
@@ -296,11 +408,12 @@ class MonitorNode(Node):
         if done:
             self._inflight = None
             new = False
-            for pred in done:
-                new |= self._core.set_prediction(pred)
+            for joint, pred in done:
+                if joint in self._mon.joints:  # not dropped from the list meanwhile
+                    new |= self._mon.core(joint).set_prediction(pred)
             if new:
                 self.publish_status()
-            self._schedule()
+        self._schedule()
 
     # ---------------------------------------------------------------- samples and output
     def _on_state_raw(self, data: bytes) -> None:
@@ -311,61 +424,75 @@ class MonitorNode(Node):
         except ValueError as err:
             self._warn(f"sample ignored: {err}")
             return
-        self._sample(sec * 1_000_000_000 + nsec, names, position)
-
-    def _sample(self, ns: int, names: tuple[str, ...], position: Any) -> None:
-        if names != self._names:
-            self._names = names
-            self._idx = names.index(self._joint) if self._joint in names else -1
-        i = self._idx
-        if i < 0:
-            self._warn(f"joint_states without joint {self._joint!r}: sample ignored")
-            return
-        if len(position) != len(names):
-            self._warn(f"joint_states with {len(names)} names and {len(position)} positions: "
-                       "sample ignored")
-            return
-        x = position[i]
-        why = self._core.check_sample(ns, x)
-        if why is not None:
-            self._warn(why)
-            return
-        try:
-            self._core.on_sample(ns, x)
-        except ValueError as err:
-            self._warn(f"sample ignored: {err}")
-            return
+        self._mon.on_message(sec * 1_000_000_000 + nsec, names, position, time.monotonic())
         self._since_check += 1
         if self._since_check >= LEVEL_CHECK_EVERY:
             self._since_check = 0
-            if self._core.cycle_detected() != self._level_detected:
+            if self._mon.cycle_flags() != self._flags:
                 self.publish_status()
 
     def _warn(self, text: str) -> None:
         if self._warned.due(text, now=time.monotonic()):
             self.get_logger().warning(text)
 
-    def publish_status(self) -> MonitorStatus:
-        """Publish the current status on /diagnostics and the plot topics; return it."""
-        st = self._core.status()
-        self._level_detected = st.detected
+    def _plot_publishers(self, joint: str) -> dict[str, Any]:
+        pubs = self._plots.get(joint)
+        if pubs is None:
+            self._tokens = topic_tokens([*self._tokens, joint])
+            tok = self._tokens[joint]
+            if tok != joint:
+                self.get_logger().info(f"joint {joint!r} is not a topic name token: its values "
+                                       f"are published on ~/{tok}/...")
+            pubs = self._plots[joint] = {
+                name: self.create_publisher(Float64, f"~/{tok}/{name}", OUT_QOS)
+                for name in PLOTS}
+        return pubs
+
+    def _log_changes(self, joint: str, level: int, message: str) -> None:
+        old = self._levels.get(joint)
+        self._levels[joint] = level
+        if level != old and level in (ERROR, STALE):
+            self.get_logger().warning(f"{joint or 'joint_states'}: {LEVEL_NAMES[level]} "
+                                      f"{message}")
+        elif joint and old in (ERROR, STALE) and level in (OK, WARN):
+            self.get_logger().info(f"{joint}: samples arrive")
+        if joint:
+            kind = self._mon.joint_type(joint)
+            if self._types_logged.get(joint) != kind:
+                self._types_logged[joint] = kind
+                self.get_logger().info(f"joint {joint}: {kind[0] or 'units unknown'}"
+                                       f"{f' (from {kind[1]})' if kind[0] else ''}")
+
+    def publish_status(self) -> list[JointStatus]:
+        """Publish every joint's status on /diagnostics and the plot topics; return them."""
+        now = time.monotonic()
+        publishers = None if self._mon.received else self._sub_state.get_publisher_count()
+        statuses = self._mon.statuses(now, publishers=publishers,
+                                      topic=self._sub_state.topic_name)
+        self._flags = self._mon.cycle_flags()
         arr = DiagnosticArray()
-        if st.last_stamp_ns is not None:
-            arr.header.stamp.sec, arr.header.stamp.nanosec = divmod(st.last_stamp_ns,
-                                                                    1_000_000_000)
-        ds = DiagnosticStatus(
-            level=DiagnosticStatus.WARN if st.level == "WARN" else DiagnosticStatus.OK,
-            name=f"lc_monitor: {self._joint}", message=st.message, hardware_id=self._joint)
-        ds.values = [KeyValue(key=k, value=v) for k, v in status_key_values(st).items()]
-        arr.status = [ds]
+        stamps = [s.status.last_stamp_ns for s in statuses if s.status.last_stamp_ns is not None]
+        if stamps:
+            arr.header.stamp.sec, arr.header.stamp.nanosec = divmod(max(stamps), 1_000_000_000)
+        hw = str(self.get_parameter("hardware_id").value)
+        for js in statuses:
+            self._log_changes(js.joint, js.level, js.message)
+            name = f"{self._fq}: {js.joint or '(all joints)'}"
+            ds = DiagnosticStatus(level=LEVEL_BYTES[js.level], name=name, message=js.message,
+                                  hardware_id=hw.replace("{joint}", js.joint))
+            ds.values = [KeyValue(key=k, value=v) for k, v in js.key_values().items()]
+            arr.status.append(ds)
+            if not js.joint:
+                continue
+            m, p = js.status.measured, js.status.predicted
+            pubs = self._plot_publishers(js.joint)
+            for key, val in (("measured/amplitude", m.amplitude), ("measured/period", m.period),
+                             ("measured/omega", m.omega), ("predicted/amplitude", p.amplitude),
+                             ("predicted/period", p.period), ("predicted/omega", p.omega),
+                             ("cycle_detected", 1.0 if js.status.detected else 0.0)):
+                pubs[key].publish(Float64(data=float(val)))
         self._pub_diag.publish(arr)
-        m, p = st.measured, st.predicted
-        for name, val in (("measured/amplitude", m.amplitude), ("measured/period", m.period),
-                          ("measured/omega", m.omega), ("predicted/amplitude", p.amplitude),
-                          ("predicted/period", p.period), ("predicted/omega", p.omega),
-                          ("cycle_detected", 1.0 if st.detected else 0.0)):
-            self._plots[name].publish(Float64(data=float(val)))
-        return st
+        return statuses
 
     def shutdown_worker(self) -> None:
         """Stop the prediction worker (a running prediction is abandoned)."""

@@ -84,9 +84,13 @@ def _run_dir(args: argparse.Namespace, scenario: str) -> Path:
 
 
 class _Watcher:
-    """The CLI's own node: reads the monitor's /diagnostics (no hot topics: no load added)."""
+    """The CLI's own node: reads the monitor's /diagnostics (no hot topics: no load added).
 
-    def __init__(self, domain_id: int) -> None:
+    It follows one status, ``status_name`` (the monitor names each joint's status
+    ``<fully qualified node name>: <joint>``).
+    """
+
+    def __init__(self, domain_id: int, status_name: str) -> None:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.context import Context
@@ -96,6 +100,7 @@ class _Watcher:
         from std_msgs.msg import Int64
 
         self._rclpy = rclpy
+        self.status_name = status_name
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
@@ -118,7 +123,7 @@ class _Watcher:
 
     def _on_diag(self, msg: Any) -> None:
         for st in msg.status:
-            if not st.name.startswith("lc_monitor"):
+            if st.name != self.status_name:
                 continue
             self.values = {kv.key: kv.value for kv in st.values}
             self.level = int.from_bytes(st.level, "little") if isinstance(st.level, bytes) \
@@ -161,6 +166,15 @@ class _Watcher:
         self.node.destroy_node()
         self.executor.shutdown()
         self._rclpy.try_shutdown(context=self.context)
+
+
+def _monitored_joint(scenario: Any) -> str:
+    """The joint the run's monitor watches (its ``joint_name``, else the plant's)."""
+    for sec in ("monitor", "plant"):
+        name = scenario.sections.get(sec, {}).get("ros__parameters", {}).get("joint_name")
+        if name:
+            return str(name)
+    return "joint1"
 
 
 def run(args: argparse.Namespace) -> int:
@@ -218,7 +232,7 @@ def run(args: argparse.Namespace) -> int:
     wall0 = time.monotonic()
     codes: dict[str, int | None] = {}
     try:
-        watcher = _Watcher(lease.domain_id)
+        watcher = _Watcher(lease.domain_id, f"/monitor: {_monitored_joint(scenario)}")
         ros = ["--params-file", str(pfile)]
         if record:
             group.start_node("recorder", "lc_monitor", "recorder", ros)
