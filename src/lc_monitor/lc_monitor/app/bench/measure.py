@@ -6,6 +6,9 @@ online monitor makes them, and reports the CPU time per sample against a target 
 1 kHz ``joint_states`` stream then costs the monitor at most 1 % of a core), plus the
 detector's reachable memory after 10^5 and after 10^6 samples (it must not grow).
 ``batch_200s`` times ``measure_limit_cycle`` on a 200 s run sampled at 200 Hz.
+``joints_memory`` streams 10^6 messages of 6 joints through
+:class:`~lc_monitor.monitor.joints.JointMonitors` (the monitor node's per-joint container) and
+reports its reachable memory along the way (it must not grow).
 """
 
 from __future__ import annotations
@@ -100,4 +103,49 @@ def batch_200s() -> dict[str, Any]:
     }
 
 
-BENCHMARKS: list[Callable[[], dict[str, Any]]] = [detector_per_sample, batch_200s]
+JOINTS_MESSAGES = 1_000_000
+JOINTS = 6
+
+
+def joints_memory(messages: int = JOINTS_MESSAGES) -> dict[str, Any]:
+    """Reachable memory of JointMonitors over a long 6-joint stream (seeded noisy cycles)."""
+    from lc_monitor.monitor.core import NODE_DETECTOR_DEFAULTS
+    from lc_monitor.monitor.joints import JointMonitors
+
+    names = tuple(f"joint_{i}" for i in range(JOINTS))
+    mon = JointMonitors(list(names), detector=NODE_DETECTOR_DEFAULTS)
+    rng = np.random.default_rng(7)
+    noise = rng.normal(scale=2e-5, size=(4096, JOINTS))
+    phase = rng.uniform(0, 1, size=JOINTS)
+    on_message = mon.on_message
+    sizes: dict[int, int] = {}
+    checkpoints = {messages // 10 * i for i in range(1, 11)}
+    batch = 10_000
+    start = time.process_time()
+    for b0 in range(0, messages, batch):
+        k = np.arange(b0, min(b0 + batch, messages))
+        ph = np.mod(k[:, None] * 0.005 / 0.37 + phase[None, :], 1.0)
+        x = (1.0 + np.interp(ph, [0.0, 0.1, 0.5, 0.6, 1.0], [-0.01, 0.01, 0.01, -0.01, -0.01])
+             + noise[k % 4096]).tolist()
+        for kk, row in zip(k.tolist(), x, strict=True):
+            on_message(kk * 5_000_000, names, row, kk * 0.005)
+        done = b0 + len(k)
+        if done in checkpoints:
+            sizes[done] = deep_size(mon)
+    cpu = time.process_time() - start
+    first = sizes[min(sizes)]
+    return {
+        "name": "joints_memory",
+        "target": f"memory of {JOINTS} joints' monitors not growing over {messages:g} messages",
+        "messages": messages,
+        "joint_samples": messages * JOINTS,
+        "memory_bytes_first": first,
+        "memory_bytes_max": max(sizes.values()),
+        "memory_bytes_last": sizes[max(sizes)],
+        "memory_bytes_at": sizes,
+        "us_per_joint_sample": cpu / (messages * JOINTS) * 1e6,
+        "met": max(sizes.values()) <= 1.1 * first,
+    }
+
+
+BENCHMARKS: list[Callable[[], dict[str, Any]]] = [detector_per_sample, batch_200s, joints_memory]

@@ -11,7 +11,10 @@
 3. the monitor process's CPU time per sample over that run (``/proc/<pid>/stat``).
 
 Target: loop rate >= 0.8 x the fast-path ping-pong rate. ``monitor_core_per_sample`` is the pure
-core cost (no DDS). Run as ``python -m lc_monitor.app.bench.ros echo`` it is the echo side.
+core cost (no DDS). ``monitor_joints_per_sample`` is what the monitor node does per JointState
+of 1, 6 and 20 joints (one decode of the rclpy-serialised bytes, then one detector update per
+joint, :class:`~lc_monitor.monitor.joints.JointMonitors`), per joint-sample, against 20 us.
+Run as ``python -m lc_monitor.app.bench.ros echo`` it is the echo side.
 """
 
 from __future__ import annotations
@@ -219,7 +222,67 @@ def monitor_core_per_sample(n: int = 200_000) -> dict[str, Any]:
             "ratio_vs_target": target / us}
 
 
-BENCHMARKS: list[Callable[[], dict[str, Any]]] = [lockstep_vs_pingpong, monitor_core_per_sample]
+JOINTS_TARGET_US = 20.0
+JOINT_COUNTS = (1, 6, 20)
+JOINT_SAMPLES = 600_000  # joint-samples per joint count (messages = this / joints)
+
+
+def monitor_joints_per_sample(samples: int = JOINT_SAMPLES) -> dict[str, Any]:
+    """CPU per joint-sample of decode + JointMonitors.on_message, for 1, 6 and 20 joints.
+
+    The messages are what rclpy serialises (a :class:`~friction_plant.cdr.CdrTemplate` of a
+    JointState with every array filled), packed in batches outside the timed part; each joint
+    moves along a seeded noisy stick-slip-like wave of its own phase.
+    """
+    import numpy as np
+    from sensor_msgs.msg import JointState
+
+    from friction_plant.cdr import CdrTemplate, JointStateDecoder
+    from lc_monitor.monitor.core import NODE_DETECTOR_DEFAULTS
+    from lc_monitor.monitor.joints import JointMonitors
+
+    out: dict[str, Any] = {"name": "ros.monitor_joints_per_sample",
+                           "target": f"<= {JOINTS_TARGET_US:g} us CPU per joint-sample "
+                                     "(decode + detector updates)"}
+    worst = 0.0
+    rng = np.random.default_rng(11)
+    for n in JOINT_COUNTS:
+        names = [f"joint_{i}" for i in range(n)]
+        msg = JointState(name=names, position=[0.0] * n, velocity=[0.0] * n, effort=[0.0] * n)
+        fields = [("i", "header.stamp.sec"), ("I", "header.stamp.nanosec"),
+                  *[("d", f"position[{i}]") for i in range(n)]]
+        tpl = CdrTemplate(msg, fields)
+        messages = max(1, samples // n)
+        phase = rng.uniform(0, 1, size=n)
+        noise = rng.normal(scale=2e-5, size=(4096, n))
+        decode = JointStateDecoder()
+        mon = JointMonitors(names, detector=NODE_DETECTOR_DEFAULTS)
+        on_message = mon.on_message
+        cpu = 0.0
+        batch = 2000
+        for b0 in range(0, messages, batch):
+            k = np.arange(b0, min(b0 + batch, messages))
+            ph = np.mod(k[:, None] * 0.005 / 0.37 + phase[None, :], 1.0)
+            x = 1.0 + np.interp(ph, [0.0, 0.1, 0.5, 0.6, 1.0],
+                                [-0.01, 0.01, 0.01, -0.01, -0.01]) + noise[k % 4096]
+            packed = [tpl.pack(int(kk) // 200, (int(kk) % 200) * 5_000_000, *row)
+                      for kk, row in zip(k.tolist(), x.tolist(), strict=True)]
+            t0 = time.process_time()
+            for kk, data in enumerate(packed, start=b0):
+                sec, nsec, nm, pos, _, _ = decode(data)
+                on_message(sec * 1_000_000_000 + nsec, nm, pos, kk * 0.005)
+            cpu += time.process_time() - t0
+        us = cpu / (messages * n) * 1e6
+        worst = max(worst, us)
+        out[f"us_per_joint_sample_{n}_joints"] = us
+        out[f"us_per_message_{n}_joints"] = cpu / messages * 1e6
+        out[f"cycles_detected_{n}_joints"] = sum(mon.cycle_flags())
+    out.update(ratio=worst / JOINTS_TARGET_US, met=worst <= JOINTS_TARGET_US)
+    return out
+
+
+BENCHMARKS: list[Callable[[], dict[str, Any]]] = [lockstep_vs_pingpong, monitor_core_per_sample,
+                                                  monitor_joints_per_sample]
 
 
 if __name__ == "__main__":
