@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from mcap.reader import make_reader
@@ -210,12 +211,14 @@ def test_real_entry_point_no_traceback_no_hang(tmp_path: Path) -> None:
 def _diag(core, stamp_ns: int, tamper: bool = False, shift_ns: int = 0) -> DiagnosticArray:
     from lc_monitor.monitor.core import status_key_values
 
-    values = status_key_values(core.status())
+    status = core.status()
+    values = status_key_values(status)
+    level = DiagnosticStatus.WARN if status.level == "WARN" else DiagnosticStatus.OK  # as the node
     if tamper:  # change one published measured value
         values["measured_mean"] = "12345.0"
     if shift_ns:  # the status says another sample was the last
         values["last_stamp_ns"] = str(int(values["last_stamp_ns"]) + shift_ns)
-    st = DiagnosticStatus(name="lc_monitor: joint1", message="x", hardware_id="joint1",
+    st = DiagnosticStatus(name="lc_monitor: joint1", message="x", hardware_id="joint1", level=level,
                           values=[KeyValue(key=k, value=v) for k, v in values.items()])
     # A second monitor, watching another joint, publishes in the same array: not ours.
     other = dict(values, measured_mean="999.0", detected="true")
@@ -248,6 +251,7 @@ def _bag_with_online_statuses(folder: Path, tamper: bool = False,
     core = MonitorCore(detector=NODE_DETECTOR_DEFAULTS, auto_predict=False)
     for sec in ("plant", "pid"):
         core.on_parameters(sec, flatten_params(scen.sections[sec]["ros__parameters"]))
+    core.on_parameters("plant", {"joint_type": "prismatic"})  # the plant node declares it
     x = 1.0 + 0.01 * np.sin(2 * np.pi * 1.3 * np.arange(0, 12.0, 0.005))
     published = 0
     asked: tuple[int, tuple] | None = None
@@ -411,3 +415,148 @@ def test_report_onto_a_file_exits_2(tmp_path: Path, capsys) -> None:
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--report" in err[0] and "not a folder" in err[0]
     assert lcsim(["analyze", str(folder)]) == 0  # complete, nothing online to compare
+
+
+# -- every joint of a bag (issue 13)
+ARM = ("joint1", "joint2", "joint3")
+
+
+def _arm_sections() -> dict:
+    """A multi-joint scenario (the shared format) from the paper scenario: joint2 heavier and
+    with its own p."""
+    from lc_monitor.scenario import load_scenario
+
+    paper = load_scenario("paper").sections
+    plant = dict(paper["plant"]["ros__parameters"], joints=list(ARM[:2]))
+    plant.pop("joint_name", None)
+    plant["joint2"] = {"mass": 2.0}
+    pid = dict(paper["pid"]["ros__parameters"], joints=list(ARM[:2]))
+    pid.pop("joint_name", None)
+    pid["joint2"] = {"p": 9.0}
+    return {"plant": {"ros__parameters": plant}, "pid": {"ros__parameters": pid},
+            "monitor": {"ros__parameters": {"joints": []}},
+            "lcsim": {"ros__parameters": {"duration": 10.0}}}
+
+
+def _arm_bag(folder: Path, *, tamper_joint: str | None = None, topic: str = "/joint_states",
+             node: str = "/monitor") -> tuple[Path, dict[str, int]]:
+    """A recording of a multi-joint monitor as the node runs it: JointMonitors over a 3-joint
+    JointState (joint1 hunting, joint2 still, joint3 slow), watching joint1, joint2 and a
+    misspelled 'joint_3'; statuses per joint every 100 messages with their receipt-time levels,
+    the last ones after the stream stopped (STALE); the multi-joint scenario stored."""
+    from lc_monitor.monitor.core import NODE_DETECTOR_DEFAULTS
+    from lc_monitor.monitor.joints import JointMonitors
+
+    sections = _arm_sections()
+    mon = JointMonitors(["joint1", "joint2", "joint_3"], detector=NODE_DETECTOR_DEFAULTS,
+                        stale_timeout=1.0)
+    for sec in ("plant", "pid"):
+        params = flatten_params(sections[sec]["ros__parameters"])
+        if sec == "plant":
+            params["joint_type"] = "prismatic"  # the plant node declares it
+        mon.on_parameters(sec, params)
+    published: dict[str, int] = {}
+    levels = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR,
+              DiagnosticStatus.STALE)
+
+    def publish(rec, dg, now_ns: int) -> None:
+        for j in mon.joints:  # the node's worker: predictions arrive at once here
+            req = mon.core(j).prediction_request()
+            if req is not None:
+                mon.core(j).set_prediction(fake_predict(req[1], revision=req[0]))
+        arr = DiagnosticArray()
+        for st in mon.statuses(now_ns * 1e-9):
+            values = st.key_values()
+            if st.joint == tamper_joint and published.get(st.joint, 0) == 3:
+                values["measured_mean"] = "12345.0"
+            arr.status.append(DiagnosticStatus(
+                level=levels[st.level], name=f"{node}: {st.joint}", message=st.message,
+                hardware_id=st.joint, values=[KeyValue(key=k, value=v)
+                                              for k, v in values.items()]))
+            published[st.joint] = published.get(st.joint, 0) + 1
+        rec.write(dg, serialize_message(arr), now_ns)
+
+    text = yaml.safe_dump(sections)
+    with BagRecorder(folder, scenario_yaml=text) as rec:
+        js = rec.add_topic(topic, "sensor_msgs/msg/JointState")
+        cmd = rec.add_topic(topic.replace("joint_states", "joint_commands"),
+                            "sensor_msgs/msg/JointState")
+        dg = rec.add_topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray")
+        for k in range(2400):
+            ns = 1_000_000_000 + k * 5_000_000
+            t = k * 0.005
+            pos = [1.0 + 0.01 * math.sin(2 * math.pi * 1.3 * t), 0.5, 0.1 * t]
+            m = JointState(name=list(ARM), position=pos, velocity=[0.0] * 3, effort=[0.0] * 3)
+            m.header.stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
+            rec.write(js, serialize_message(m), ns)
+            rec.write(cmd, serialize_message(m), ns + 1)
+            mon.on_message(ns, tuple(ARM), pos, ns * 1e-9)
+            if k % 100 == 99:
+                publish(rec, dg, ns + 2)
+        for extra in (2, 3):  # the robot stopped: STALE statuses, values of the last samples
+            publish(rec, dg, ns + extra * 1_000_000_000)
+    return folder, published
+
+
+def test_every_joint_analysed_against_its_own_statuses(tmp_path: Path, capsys,
+                                                       monkeypatch) -> None:
+    from lc_monitor.monitor import core as monitor_core
+
+    monkeypatch.setattr(monitor_core, "predict_sections", fake_predict)
+    folder, published = _arm_bag(tmp_path / "arm")
+    assert lcsim(["analyze", str(folder), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["topic"] == "/joint_states"  # /joint_commands is a JointState too
+    assert set(d["joints"]) == set(ARM) and d["joints_equal"] is True
+    for j in ("joint1", "joint2"):
+        r = d["joints"][j]
+        assert r["compared"] == published[j] and r["offline_equals_online"] is True
+        assert r["online_levels"]["STALE"] == 2 and r["online_levels_not_compared"] == 2
+    # each joint's model is its own (the multi-joint scenario split as the node splits it)
+    assert d["joints"]["joint1"]["offline"]["predicted"]["amplitude"] == pytest.approx(3e-3)
+    assert d["joints"]["joint2"]["offline"]["predicted"]["amplitude"] == pytest.approx(9e-3)
+    assert d["joints"]["joint1"]["offline"]["level"] == "WARN"
+    assert d["joints"]["joint2"]["offline"]["level"] == "OK"
+    # joint3 was not watched online; the misspelled joint only has (ERROR) statuses online
+    assert d["joints"]["joint3"]["online_statuses"] == 0
+    miss = d["online_only_joints"]["joint_3"]
+    assert miss["statuses"] == published["joint_3"] and miss["level"] == "STALE"
+    assert lcsim(["analyze", str(folder)]) == 0
+    out = capsys.readouterr().out
+    rows = {line.split()[0]: line for line in out.splitlines() if line.startswith("  joint")}
+    assert set(rows) == {"joint", "joint1", "joint2", "joint3", "joint_3"}
+    assert "WARN" in rows["joint1"] and " m, " in rows["joint1"] and "yes" in rows["joint1"]
+    assert "not in /joint_states" in rows["joint_3"]
+
+
+def test_a_difference_in_one_joint_fails_the_bag(tmp_path: Path, capsys, monkeypatch) -> None:
+    from lc_monitor.monitor import core as monitor_core
+
+    monkeypatch.setattr(monitor_core, "predict_sections", fake_predict)
+    folder, _ = _arm_bag(tmp_path / "arm", tamper_joint="joint2")
+    assert lcsim(["analyze", str(folder)]) == 1
+    out = capsys.readouterr().out
+    assert "online monitor, joint2: 1 differences" in out and "measured_mean" in out
+    assert lcsim(["analyze", str(folder), "--joint", "joint1"]) == 0  # that joint is equal
+    capsys.readouterr()
+
+
+def test_namespaced_topic_found_and_several_listed(tmp_path: Path, capsys,
+                                                   monkeypatch) -> None:
+    from lc_monitor.monitor import core as monitor_core
+
+    monkeypatch.setattr(monitor_core, "predict_sections", fake_predict)
+    folder, _ = _arm_bag(tmp_path / "ns", topic="/arm1/joint_states", node="/arm1/monitor")
+    assert lcsim(["analyze", str(folder), "--json", "--no-predict"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["topic"] == "/arm1/joint_states" and d["joints_equal"] is True
+    two = tmp_path / "two"
+    with BagRecorder(two) as rec:
+        for name in ("/arm1/joint_states", "/arm2/joint_states"):
+            cid = rec.add_topic(name, "sensor_msgs/msg/JointState")
+            rec.write(cid, serialize_message(JointState(name=["a"], position=[0.0],
+                                                        velocity=[0.0], effort=[0.0])), 1)
+    assert lcsim(["analyze", str(two)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "/arm1/joint_states, /arm2/joint_states" in err
+    assert "--topic" in err

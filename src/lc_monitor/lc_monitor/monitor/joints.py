@@ -280,6 +280,7 @@ class JointMonitors:
         self._warn = warn
         self.stale_timeout = self.check_timeout(stale_timeout)
         self.models = NodeModels()
+        self._modelled: dict[str, set[str]] = {role: set() for role in ROLES}
         self._params: dict[str, str] = {}
         self._urdf: dict[str, str] = {}
         self._joints: dict[str, _Joint] = {}
@@ -366,6 +367,12 @@ class JointMonitors:
             self._apply_model(j, role)
 
     # ---------------------------------------------------------------- samples
+    def follow(self, names: tuple[str, ...]) -> None:
+        """Learn a names tuple now (watching every joint: cores for its new joints), before
+        its first message; :meth:`on_message` does it by itself otherwise."""
+        if names not in self._layouts:
+            self._learn(names)
+
     def on_message(self, stamp_ns: int, names: tuple[str, ...], positions: Sequence[float],
                    now: float) -> None:
         """One decoded JointState received at ``now`` (s): a sample for each watched joint."""
@@ -438,10 +445,14 @@ class JointMonitors:
 
     def _apply_model(self, j: _Joint, role: str) -> None:
         params = self.models.for_joint(role, j.name)
+        given = self._modelled[role]
         if params is None:
-            j.core.forget_parameters(role)
+            if j.name in given:  # what the node gave before no longer describes the joint
+                j.core.forget_parameters(role)
+                given.discard(j.name)
         else:
             j.core.on_parameters(role, params)
+            given.add(j.name)
 
     # ---------------------------------------------------------------- output
     @property

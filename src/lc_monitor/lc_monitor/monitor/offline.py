@@ -1,18 +1,29 @@
 """Offline analysis of a recorded bag: the online monitor's measurement and prediction, again.
 
-:func:`analyze_bag` reads a rosbag2 MCAP bag without ROS (:mod:`lc_monitor.recording.reader`),
-picks a ``sensor_msgs/msg/JointState`` topic and one joint, and feeds the joint's positions —
-stamped by their header stamps (the receive time when a stamp is zero) — into the same
-:class:`lc_monitor.monitor.core.MonitorCore` the monitor node runs, together with the loop
-parameters: the scenario stored in the bag (``lcsim_scenario``) or given by the caller, and every
-parameter change recorded on ``/parameter_events``, applied at its place in the log-time order.
-The monitor's own statuses (``/diagnostics``, key/values ``samples`` and ``last_stamp_ns``) are
-read first; whenever the offline core has consumed the same samples up to the same stamp, its
-status is compared with the published one, so for our own bags the result says
-"offline == online" or lists the differences.
+:func:`analyze_joints` reads a rosbag2 MCAP bag without ROS (:mod:`lc_monitor.recording.reader`),
+picks a ``sensor_msgs/msg/JointState`` topic and replays every joint (or the ones asked for)
+through the container the monitor node runs, :class:`lc_monitor.monitor.joints.JointMonitors`:
+one decode per message, one :class:`~lc_monitor.monitor.core.MonitorCore` per joint, positions
+stamped by their header stamps (the receive time when a stamp is zero). The loop parameters are
+the scenario stored in the bag (``lcsim_scenario``; single- or multi-joint, each joint's model
+split as the node splits its plant's and controller's parameters) or given by the caller, and
+every parameter change recorded on ``/parameter_events``, applied at its place in the log-time
+order (a recorded ``robot_description`` and the monitor's ``joint_types`` give the units).
 
-A bag from elsewhere (a robot) works the same: choose the topic and joint; without a scenario
-the analysis is measurement only. The HTML report of a result is
+The monitor's own statuses (``/diagnostics``, one per joint, named ``<node>: <joint>``, with the
+key/values ``samples`` and ``last_stamp_ns``) are read first; whenever a joint's offline core has
+consumed the same samples up to the same stamp, its status is compared with the published one,
+so for our own bags the result says "offline == online" or lists the differences.
+
+What is compared is what the data and the parameters determine: every key/value, and the level
+when the online one is OK or WARN (the data's verdict). ERROR and STALE depend on when messages
+arrived at the monitor, which a recording does not reproduce: such statuses are counted
+(``online_levels``) and their key/values compared, their level is not. A ``joint_type`` the
+offline side cannot know (no URDF or parameter recorded) is not a difference either.
+
+:func:`analyze_bag` is the one-joint view (the joint asked for, else the scenario's
+``monitor.joint_name``, else the first joint). A bag from elsewhere (a robot) works the same:
+without a scenario the analysis is measurement only. The HTML report of a result is
 :func:`lc_monitor.app.bag_report.write_report`.
 """
 
@@ -21,7 +32,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -37,20 +48,28 @@ from lc_monitor.recording.reader import Bag, BagError, open_bag
 __all__ = [
     "JOINT_STATE",
     "AnalysisResult",
+    "BagAnalysis",
     "OnlineStatus",
     "analyze_bag",
+    "analyze_joints",
     "iter_offline_statuses",
     "parameter_value",
     "scenario_from_bag",
 ]
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
+STRING = "std_msgs/msg/String"
 DIAGNOSTICS = "/diagnostics"
 PARAMETER_EVENTS = "/parameter_events"
 # Relative tolerance for comparing numbers the monitor published as text.
 TEXT_RTOL = 1e-9
 # A gap in the samples: consecutive stamps further apart than this many median intervals.
 GAP_FACTOR = 1.5
+LEVEL_NAMES = ("OK", "WARN", "ERROR", "STALE")  # diagnostic_msgs levels 0..3
+# The monitor's status of the stream while it watches every joint and knows none yet.
+ALL_JOINTS = "(all joints)"
+# Keys the offline side compares only when it knows them (configuration, not data).
+_KNOWN_ONLY = frozenset({"joint_type"})
 
 
 @dataclass(frozen=True)
@@ -62,7 +81,20 @@ class OnlineStatus:
     level: int
     message: str
     values: dict[str, str]
-    hardware_id: str = ""  # the monitor node puts its joint name here
+    hardware_id: str = ""
+
+    @property
+    def joint(self) -> str:
+        """The joint: the status name after ``": "`` (``/arm1/monitor: elbow``; older monitors
+        named it ``lc_monitor: <joint>``), else the hardware_id (a node name has no ``:``)."""
+        _node, sep, joint = self.name.partition(": ")
+        return joint if sep else self.hardware_id
+
+    @property
+    def node(self) -> str:
+        """The monitor node that published it (the status name before ``": "``)."""
+        node, sep, _ = self.name.partition(": ")
+        return node if sep else ""
 
     @property
     def samples(self) -> int | None:
@@ -74,10 +106,15 @@ class OnlineStatus:
         """``last_stamp_ns`` key/value (stamp of the last sample consumed)."""
         return _int_or_none(self.values.get("last_stamp_ns"))
 
+    @property
+    def level_name(self) -> str:
+        """``OK``, ``WARN``, ``ERROR``, ``STALE`` (or the number of an unknown level)."""
+        return LEVEL_NAMES[self.level] if 0 <= self.level < len(LEVEL_NAMES) else str(self.level)
+
 
 @dataclass
 class AnalysisResult:
-    """What :func:`analyze_bag` found. ``offline`` is the final status of the offline core."""
+    """What the analysis found for one joint. ``offline`` is the final status of its core."""
 
     bag: str
     topic: str
@@ -103,6 +140,8 @@ class AnalysisResult:
     gap_after: NDArray[np.int64] = field(repr=False,
                                          default_factory=lambda: np.empty(0, dtype=np.int64))
     stale_predictions: int = 0  # ... or still that of the parameters before a change
+    online_levels: dict[str, int] = field(default_factory=dict)  # statuses per online level
+    levels_not_compared: int = 0  # compared statuses whose level was ERROR/STALE (receipt time)
     t: NDArray[np.float64] = field(repr=False, default_factory=lambda: np.empty(0))
     x: NDArray[np.float64] = field(repr=False, default_factory=lambda: np.empty(0))
     v: NDArray[np.float64] | None = field(repr=False, default=None)
@@ -143,10 +182,66 @@ class AnalysisResult:
             "unmatched_online_statuses": self.unmatched,
             "online_predictions_pending": self.pending_predictions,
             "online_predictions_stale": self.stale_predictions,
+            "online_levels": dict(self.online_levels),
+            "online_levels_not_compared": self.levels_not_compared,
             "gaps": self.gaps, "longest_gap_s": self.longest_gap_s,
             "recording_drops": self.recording, "complete": self.complete,
             "truncated": self.truncated,
         }
+
+
+@dataclass
+class BagAnalysis:
+    """What :func:`analyze_joints` found: one :class:`AnalysisResult` per joint with samples.
+
+    ``primary`` is the joint of the one-joint view (:func:`analyze_bag`'s choice);
+    ``without_samples`` the joints watched or published that yielded no sample;
+    ``online_only`` the joints the monitor published statuses of that the topic never carried
+    (a misspelled joint: online ERROR), by joint.
+    """
+
+    bag: str
+    topic: str
+    primary: str
+    joints: dict[str, AnalysisResult]
+    without_samples: list[str] = field(default_factory=list)
+    online_only: dict[str, list[OnlineStatus]] = field(default_factory=dict)
+    not_followed: int = 0  # joints beyond JointMonitors' max_joints
+    truncated: bool = False
+    recording: dict[str, Any] | None = None
+
+    @property
+    def result(self) -> AnalysisResult:
+        """The primary joint's result."""
+        return self.joints[self.primary]
+
+    @property
+    def equal(self) -> bool | None:
+        """False when any joint differs; True when some were compared and none differs."""
+        verdicts = [r.equal for r in self.joints.values() if r.equal is not None]
+        return None if not verdicts else all(verdicts)
+
+    @property
+    def complete(self) -> bool:
+        """Every joint complete (no gap, no recorder drop)."""
+        return all(r.complete for r in self.joints.values())
+
+    def to_dict(self) -> dict[str, Any]:
+        """The primary joint's summary (the one-joint JSON) with every joint's under ``joints``."""
+        out = self.result.to_dict()
+        out.update(
+            joints={j: r.to_dict() for j, r in self.joints.items()},
+            joints_without_samples=list(self.without_samples),
+            online_only_joints={j: _online_summary(sts) for j, sts in self.online_only.items()},
+            joints_not_followed=self.not_followed,
+            joints_equal=self.equal, joints_complete=self.complete)
+        return out
+
+
+def _online_summary(statuses: Sequence[OnlineStatus]) -> dict[str, Any]:
+    last = statuses[-1]
+    return {"statuses": len(statuses), "level": last.level_name, "message": last.message,
+            "samples": last.samples}
 
 
 def _int_or_none(text: str | None) -> int | None:
@@ -178,8 +273,8 @@ def parameter_value(value: Any) -> Any:
     return out
 
 
-def scenario_from_bag(bag: Bag) -> tuple[Any, str] | None:
-    """The scenario stored in the bag, as ``(Scenario, name)``, or None when it has none.
+def _stored_sections(bag: Bag) -> tuple[dict[str, Any], str] | None:
+    """The checked sections of the scenario stored in the bag and its name, or None.
 
     Raises
     ------
@@ -189,17 +284,53 @@ def scenario_from_bag(bag: Bag) -> tuple[Any, str] | None:
     text = bag.scenario_yaml
     if not text:
         return None
-    from lc_monitor.scenario import scenario_from_sections
+    from lc_monitor.scenario import check_sections
 
     m = re.search(r"lcsim scenario '([^']+)'", text)
     name = m.group(1) if m else Path(str(bag.path)).name
     try:
-        sections = yaml.safe_load(text)
-        scenario = scenario_from_sections(sections, name)
+        sections = check_sections(yaml.safe_load(text), name)
     except (yaml.YAMLError, ValueError, TypeError, AttributeError) as err:
         raise BagError(f"bag {bag.path}: stored scenario is invalid: {err}") from None
-    return scenario, name
+    return sections, name
 
+
+def _joint_scenarios(sections: Mapping[str, Any], name: str, origin: str) -> dict[str, Any]:
+    """``{joint: Scenario}`` of checked sections: each joint of a multi-joint scenario, or the
+    single joint's (its ``plant.joint_name``)."""
+    from lc_monitor.scenario import joint_names, joint_sections, scenario_from_sections
+
+    try:
+        joints = joint_names(sections)
+        if not joints:
+            scen = scenario_from_sections(sections, name)
+            plant = scen.sections.get("plant", {}).get("ros__parameters", {})
+            return {str(plant.get("joint_name", "joint1")): scen}
+        return {j: scenario_from_sections(joint_sections(sections, j), f"{name}/{j}")
+                for j in joints}
+    except (ValueError, TypeError, AttributeError) as err:
+        raise BagError(f"{origin}: stored scenario is invalid: {err}") from None
+
+
+def scenario_from_bag(bag: Bag) -> tuple[Any, str] | None:
+    """The single-joint scenario stored in the bag, as ``(Scenario, name)``, or None when it has
+    none (a multi-joint one: :func:`analyze_joints` splits it per joint).
+
+    Raises
+    ------
+    BagError
+        When the stored text is not a valid single-joint scenario.
+    """
+    found = _stored_sections(bag)
+    if found is None:
+        return None
+    from lc_monitor.scenario import scenario_from_sections
+
+    sections, name = found
+    try:
+        return scenario_from_sections(sections, name), name
+    except ValueError as err:
+        raise BagError(f"bag {bag.path}: stored scenario is invalid: {err}") from None
 
 
 # -- the core
@@ -220,31 +351,16 @@ def _as_dict(obj: Any) -> dict[str, Any]:
 _ONLINE_SECTIONS = ("plant", "pid")
 
 
-def _detector(scenario: Any, declared: Mapping[str, Any]) -> dict[str, Any]:
+def _detector(monitor_params: Mapping[str, Any], declared: Mapping[str, Any]) -> dict[str, Any]:
     """Detector settings the online monitor used: its recorded declarations, else the
     scenario's ``monitor.detector.*`` over the node's defaults."""
     from lc_monitor.monitor import core as monitor_core
 
     det = dict(monitor_core.NODE_DETECTOR_DEFAULTS)
-    if scenario is not None:
-        mon = scenario.sections.get("monitor", {}).get("ros__parameters", {})
-        det.update(monitor_core.detector_config(flatten_params(mon)))
-    det.update(monitor_core.detector_config(dict(declared)))
+    det.update(monitor_core.detector_config(flatten_params(monitor_params)))
+    det.update(monitor_core.detector_config(
+        {k: v for k, v in declared.items() if k.startswith("detector.")}))
     return det
-
-
-def _make_core(scenario: Any, source: str | None, declared: Mapping[str, Any],
-               predict: bool) -> tuple[Any, str]:
-    from lc_monitor.monitor import core as monitor_core
-
-    core = monitor_core.MonitorCore(detector=_detector(scenario, declared), auto_predict=predict,
-                                    name=getattr(scenario, "name", "online"))
-    if scenario is not None and predict:
-        sections = scenario.sections if source == "file" else {
-            k: v for k, v in scenario.sections.items() if k in _ONLINE_SECTIONS}
-        for node, body in sections.items():
-            core.on_parameters(node, flatten_params(body.get("ros__parameters", {})))
-    return core, "monitor_core.MonitorCore"
 
 
 def _status_values(status: Any) -> dict[str, str]:
@@ -272,7 +388,9 @@ class _Comparer:
     The node computes predictions in a worker, so an online status may still say ``pending``,
     or carry the prediction of the parameters before a change, while the offline core (which
     predicts on the spot) is already up to date: such predicted values are not differences, they
-    are counted as ``pending`` / ``stale``. Everything else must be equal.
+    are counted as ``pending`` / ``stale``. An online level OK/WARN is the data's verdict and is
+    compared; ERROR/STALE come from receipt times and are counted in ``levels_not_compared``.
+    Everything else must be equal.
     """
 
     def __init__(self, predict: bool = True) -> None:
@@ -280,32 +398,35 @@ class _Comparer:
         self.compared = 0
         self.pending = 0
         self.stale = 0
+        self.levels_not_compared = 0
         self.mismatches: list[str] = []
         self._history: list[dict[str, str]] = []  # offline predicted key/values, per change
 
-    def check(self, online: OnlineStatus, offline: dict[str, str]) -> None:
+    def check(self, online: OnlineStatus, offline: dict[str, str], level: int) -> None:
         self.compared += 1
-        if not self.predict:
-            for key, val in online.values.items():
-                if (not key.startswith("predicted_") and key in offline
-                        and not _same(val, offline[key])):
-                    self.mismatches.append(
-                        f"samples={online.samples}: {key} online={val} offline={offline[key]}")
-            return
-        pred = {k: v for k, v in offline.items() if k.startswith("predicted_")}
-        if not self._history or self._history[-1] != pred:
-            self._history.append(pred)
-        on_pred = {k: v for k, v in online.values.items() if k.startswith("predicted_")}
-        skip_pred = False
-        if on_pred.get("predicted_state") == "pending":
-            self.pending += 1
-            skip_pred = True
-        elif not _all_same(on_pred, pred) and any(_all_same(on_pred, old)
-                                                  for old in self._history[:-1]):
-            self.stale += 1
-            skip_pred = True
+        if online.level in (0, 1):
+            if online.level != level:
+                self.mismatches.append(f"samples={online.samples}: level online="
+                                       f"{online.level_name} offline={LEVEL_NAMES[level]}")
+        else:
+            self.levels_not_compared += 1
+        skip_pred = not self.predict
+        if self.predict:
+            pred = {k: v for k, v in offline.items() if k.startswith("predicted_")}
+            if not self._history or self._history[-1] != pred:
+                self._history.append(pred)
+            on_pred = {k: v for k, v in online.values.items() if k.startswith("predicted_")}
+            if on_pred.get("predicted_state") == "pending":
+                self.pending += 1
+                skip_pred = True
+            elif not _all_same(on_pred, pred) and any(_all_same(on_pred, old)
+                                                      for old in self._history[:-1]):
+                self.stale += 1
+                skip_pred = True
         for key, val in online.values.items():
             if skip_pred and key.startswith("predicted_"):
+                continue
+            if key in _KNOWN_ONLY and not offline.get(key):
                 continue
             if key in offline and not _same(val, offline[key]):
                 self.mismatches.append(
@@ -317,7 +438,13 @@ def _all_same(a: Mapping[str, str], b: Mapping[str, str]) -> bool:
 
 
 # -- reading
+def _namespace(name: str) -> str:
+    return name.rstrip("/").rsplit("/", 1)[0]
+
+
 def _pick_topic(bag: Bag, topic: str | None) -> str:
+    """The JointState topic: ``topic``, else the only one, else the only one named
+    ``joint_states`` in any namespace (our runs also record ``joint_commands``, a JointState)."""
     if topic is not None:
         name = topic if topic.startswith("/") else "/" + topic
         t = bag.require_topic(name)
@@ -329,8 +456,9 @@ def _pick_topic(bag: Bag, topic: str | None) -> str:
         raise BagError(f"bag {bag.path} has no {JOINT_STATE} topic")
     if len(cands) == 1:
         return cands[0]
-    if "/joint_states" in cands:
-        return "/joint_states"
+    states = [c for c in cands if c.rstrip("/").rsplit("/", 1)[-1] == "joint_states"]
+    if len(states) == 1:
+        return states[0]
     raise BagError(f"bag {bag.path} has several {JOINT_STATE} topics ({', '.join(cands)}); "
                    "choose one with --topic")
 
@@ -350,16 +478,34 @@ def _online_statuses(bag: Bag) -> list[OnlineStatus]:
     return out
 
 
+def _statuses_by_joint(online: Iterable[OnlineStatus], topic: str
+                       ) -> dict[str, list[OnlineStatus]]:
+    """The monitor statuses per joint. When several monitor nodes published a joint (two robots
+    in one recording), those in the topic's namespace are taken if there are any."""
+    by_node: dict[str, dict[str, list[OnlineStatus]]] = {}
+    for st in online:
+        if st.joint and st.joint != ALL_JOINTS:
+            by_node.setdefault(st.joint, {}).setdefault(st.node, []).append(st)
+    ns = _namespace(topic)
+    out: dict[str, list[OnlineStatus]] = {}
+    for joint, nodes in by_node.items():
+        mine = {n: sts for n, sts in nodes.items() if _namespace(n) == ns}
+        chosen = mine if len(nodes) > 1 and mine else nodes
+        out[joint] = sorted((st for sts in chosen.values() for st in sts),
+                            key=lambda st: st.log_time_ns)
+    return out
+
+
 def _monitor_declarations(bag: Bag) -> dict[str, Any]:
-    """The ``monitor`` node's own parameters as recorded on /parameter_events (detector.*)."""
+    """The ``monitor`` node's own parameters as recorded on /parameter_events (detector.*,
+    joint_types, ...), the last value of each."""
     out: dict[str, Any] = {}
     if PARAMETER_EVENTS not in bag.topics:
         return out
     for _m, ev in bag.decoded([PARAMETER_EVENTS]):
         if str(ev.node).rstrip("/").rsplit("/", 1)[-1] == "monitor":
             for p in [*ev.new_parameters, *ev.changed_parameters]:
-                if str(p.name).startswith("detector."):
-                    out[str(p.name)] = parameter_value(p.value)
+                out[str(p.name)] = parameter_value(p.value)
     return out
 
 
@@ -376,13 +522,112 @@ def _friction_topic(bag: Bag) -> str | None:
     return None
 
 
-def _friction_sample(m: Any, msg: Any) -> tuple[int, float]:
-    """(stamp ns, force) of a friction message: its header stamp when it has one."""
+def _friction_sample(m: Any, msg: Any) -> tuple[int, float, str]:
+    """(stamp ns, force, frame_id) of a friction message: its header stamp when it has one
+    (the plant puts its joint's name in frame_id)."""
     if hasattr(msg, "wrench"):
         st = msg.header.stamp
         ns = st.sec * 1_000_000_000 + st.nanosec
-        return (ns if ns else m.log_time_ns), float(msg.wrench.force.x)
-    return m.log_time_ns, float(msg.data)
+        return (ns if ns else m.log_time_ns), float(msg.wrench.force.x), str(msg.header.frame_id)
+    return m.log_time_ns, float(msg.data), ""
+
+
+def _description_topic(bag: Bag) -> str | None:
+    for name, t in sorted(bag.topics.items()):
+        if t.type == STRING and name.rstrip("/").rsplit("/", 1)[-1] == "robot_description":
+            return name
+    return None
+
+
+class _Replay:
+    """One joint's offline replay: its samples, the online statuses to compare, the verdicts."""
+
+    def __init__(self, joint: str, core: Any, online: list[OnlineStatus], predict: bool) -> None:
+        self.joint = joint
+        self.core = core
+        self.online = online
+        self.wanted: dict[int, list[OnlineStatus]] = {}
+        for st in online:
+            if st.samples is not None:
+                self.wanted.setdefault(st.samples, []).append(st)
+        self.cmp = _Comparer(predict)
+        self.ts: list[int] = []
+        self.xs: list[float] = []
+        self.vs: list[float] = []
+        self.es: list[float] = []
+        self.have_v = self.have_e = True
+        self.fr_t: list[int] = []
+        self.fr_v: list[float] = []
+        self.scenario: Any = None
+        self.scenario_name: str | None = None
+
+    def compare(self, stamp: int | None) -> None:
+        match = self.wanted.get(len(self.ts))
+        if not match:
+            return
+        status = self.core.status()
+        values = _status_values(status)
+        level = 1 if status.level == "WARN" else 0
+        for st in match:
+            if stamp is not None and st.last_stamp_ns is not None and st.last_stamp_ns != stamp:
+                self.cmp.compared += 1  # compared, and different: at another sample online
+                self.cmp.mismatches.append(f"samples={st.samples}: last_stamp_ns online="
+                                           f"{st.last_stamp_ns} offline={stamp}")
+                continue
+            self.cmp.check(st, values, level)
+
+    def take(self, stamp: int, index: int, position: Sequence[float],
+             velocity: Sequence[float], effort: Sequence[float]) -> None:
+        self.ts.append(stamp)
+        self.xs.append(float(position[index]))
+        if self.have_v and index < len(velocity):
+            self.vs.append(float(velocity[index]))
+        else:
+            self.have_v = False
+        if self.have_e and index < len(effort):
+            self.es.append(float(effort[index]))
+        else:
+            self.have_e = False
+        self.compare(stamp)
+
+    def result(self, *, bag: Bag, path: Any, topic: str, source: str | None, changes: int,
+               core_name: str) -> AnalysisResult:
+        ts = self.ts
+        gap_after = _gaps(ts)
+        status = self.core.status()
+        online = self.online
+        levels: dict[str, int] = {}
+        for st in online:
+            levels[st.level_name] = levels.get(st.level_name, 0) + 1
+        t = ((np.asarray(ts, dtype=np.int64) - ts[0]) * 1e-9).astype(np.float64)
+        friction = None
+        if len(self.fr_t) > 1:
+            order = np.argsort(np.asarray(self.fr_t, dtype=np.int64), kind="stable")
+            f_t = np.asarray(self.fr_t, dtype=np.int64)[order]
+            f_v = np.asarray(self.fr_v, dtype=np.float64)[order]
+            # Same stamps as the samples in our runs: interpolation is then the identity.
+            friction = np.interp(np.asarray(ts, dtype=np.int64) - ts[0], f_t - ts[0], f_v)
+        return AnalysisResult(
+            bag=str(path), topic=topic, joint=self.joint, samples=len(ts),
+            first_stamp_ns=ts[0], last_stamp_ns=ts[-1],
+            scenario_name=self.scenario_name, scenario_source=source if self.scenario_name
+            else None, parameter_changes=changes,
+            offline=status.to_dict(),
+            online=(dict(online[-1].values) | {"level": online[-1].level,
+                                               "message": online[-1].message})
+            if online else None,
+            online_statuses=len(online), compared=self.cmp.compared,
+            mismatches=self.cmp.mismatches, unmatched=len(online) - self.cmp.compared,
+            pending_predictions=self.cmp.pending, stale_predictions=self.cmp.stale,
+            online_levels=levels, levels_not_compared=self.cmp.levels_not_compared,
+            truncated=bag.truncated, core=core_name, gaps=len(gap_after),
+            longest_gap_s=(max(ts[i + 1] - ts[i] for i in gap_after) * 1e-9 if len(gap_after)
+                           else 0.0),
+            recording=bag.recording, gap_after=gap_after,
+            t=t, x=np.asarray(self.xs), v=np.asarray(self.vs) if self.have_v and self.vs
+            else None, effort=np.asarray(self.es) if self.have_e and self.es else None,
+            friction=friction, scenario=self.scenario, status_object=status,
+        )
 
 
 def analyze_bag(
@@ -394,19 +639,19 @@ def analyze_bag(
     recover: bool = False,
     predict: bool = True,
 ) -> AnalysisResult:
-    """Measure (and, with a loop model, predict) the limit cycle recorded in a bag.
+    """Measure (and, with a loop model, predict) the limit cycle of one joint of a bag.
 
     Parameters
     ----------
     path
         Bag folder or ``.mcap`` file.
     topic
-        ``JointState`` topic (default: the only one, or ``/joint_states``).
+        ``JointState`` topic (default: the only one, else the only ``joint_states``).
     joint
         Joint name (default: the scenario's ``monitor.joint_name``, else the first joint).
     scenario
-        A :class:`~lc_monitor.scenario.Scenario` to use instead of the one stored in the bag
-        (needed for a prediction on a foreign bag).
+        A :class:`~lc_monitor.scenario.Scenario` of this joint to use instead of the one stored
+        in the bag (needed for a prediction on a foreign bag).
     recover
         Read a truncated recording up to its last complete chunk.
     predict
@@ -423,20 +668,81 @@ def analyze_bag(
     ValueError
         Invalid scenario parameters in the bag.
     """
+    return analyze_joints(path, topic=topic, joints=None if joint is None else [joint],
+                          primary_only=joint is None, scenario=scenario, recover=recover,
+                          predict=predict).result
+
+
+def analyze_joints(
+    path: str | Path,
+    *,
+    topic: str | None = None,
+    joints: Sequence[str] | None = None,
+    scenario: Any = None,
+    recover: bool = False,
+    predict: bool = True,
+    primary_only: bool = False,
+) -> BagAnalysis:
+    """Replay every joint of a bag (or ``joints``) through the monitor's container and compare
+    each with the statuses the online monitor published for it.
+
+    Parameters
+    ----------
+    path
+        Bag folder or ``.mcap`` file.
+    topic
+        ``JointState`` topic (default: the only one, else the only ``joint_states``).
+    joints
+        Joints to analyse (default: every joint the topic carries, as they appear).
+    scenario
+        The loop model instead of the one stored in the bag: a single-joint
+        :class:`~lc_monitor.scenario.Scenario` (the model of the primary joint) or
+        ``{joint: Scenario}``.
+    recover
+        Read a truncated recording up to its last complete chunk.
+    predict
+        False: measurement only (the loop parameters are not given to the cores).
+    primary_only
+        Analyse only the primary joint (the scenario's ``monitor.joint_name``, else the first
+        joint of the first message): :func:`analyze_bag`'s view.
+
+    Returns
+    -------
+    BagAnalysis
+
+    Raises
+    ------
+    BagError
+        Unreadable bag, missing topic, a joint asked for that the topic never carries, no
+        samples at all.
+    """
+    from lc_monitor.monitor.joints import JointMonitors, parse_joint_types
+
     bag = open_bag(path, recover=recover)
     name = _pick_topic(bag, topic)
-    source = None
-    scen_name = None
+    source: str | None = None
+    scen_name: str | None = None
+    stored = None
+    stored_scenarios: dict[str, Any] = {}
+    file_models: dict[str, Any] = {}
+    monitor_params: dict[str, Any] = {}
     if scenario is not None:
-        source, scen_name = "file", getattr(scenario, "name", "scenario")
+        source = "file"
+        if isinstance(scenario, Mapping):
+            file_models = dict(scenario)
+            first = next(iter(file_models.values()), None)
+            scen_name = str(getattr(first, "name", "scenario")).split("/")[0]
+        else:
+            scen_name = getattr(scenario, "name", "scenario")
+        model_of = next(iter(file_models.values()), scenario)
+        monitor_params = dict(model_of.sections.get("monitor", {}).get("ros__parameters", {}))
     else:
-        found = scenario_from_bag(bag)
-        if found is not None:
-            scenario, scen_name = found
-            source = "bag"
-    if joint is None and scenario is not None:
-        joint = (scenario.sections.get("monitor", {}).get("ros__parameters", {})
-                 .get("joint_name"))
+        stored = _stored_sections(bag)
+        if stored is not None:
+            source, scen_name = "bag", stored[1]
+            monitor_params = dict(stored[0].get("monitor", {}).get("ros__parameters", {}))
+            # each joint's Scenario (reports, Nyquist); also checks the stored text
+            stored_scenarios = _joint_scenarios(stored[0], stored[1], f"bag {bag.path}")
     decode_state = JointStateDecoder()
 
     def decode_sample(data: bytes) -> Any:
@@ -445,42 +751,63 @@ def analyze_bag(
         except ValueError as err:
             raise BagError(f"cannot decode a JointState on {name} in {bag.path}: {err}") from None
 
-    if joint is None:  # the first joint of the first message, as below
-        for m in bag.messages([name], file_order=True):
-            first_names = decode_sample(m.data)[2]
-            if first_names:
-                joint = first_names[0]
-            break
-    online = _online_statuses(bag)
-    # Several monitors (one per joint) may publish: keep ours when they say which is which.
-    if joint is not None and any(st.hardware_id == joint for st in online):
-        online = [st for st in online if st.hardware_id == joint]
-    wanted: dict[int, list[OnlineStatus]] = {}
-    for st in online:
-        if st.samples is not None:
-            wanted.setdefault(st.samples, []).append(st)
+    primary = joints[0] if joints else monitor_params.get("joint_name") or None
+    first_names: tuple[str, ...] | None = None
+    for m in bag.messages([name], file_order=True):
+        first_names = decode_sample(m.data)[2]
+        break
+    if primary is None and first_names:
+        primary = first_names[0]
+    if scenario is not None and not isinstance(scenario, Mapping):
+        file_models = {str(primary): scenario} if primary is not None else {}
+    watch = list(joints) if joints else ([str(primary)] if primary_only and primary else [])
+
+    online_by_joint = _statuses_by_joint(_online_statuses(bag), name)
     declared = _monitor_declarations(bag)
-    core, core_name = _make_core(scenario, source, declared, predict)
+    try:
+        types = parse_joint_types(declared.get("joint_types") or
+                                  monitor_params.get("joint_types") or [])
+    except ValueError:
+        types = {}  # the node refused them too
+    container = JointMonitors(watch, detector=_detector(monitor_params, declared),
+                              auto_predict=predict, joint_types=types,
+                              name=scen_name or "online")
+    if stored is not None and predict:
+        for sec in _ONLINE_SECTIONS:
+            body = flatten_params(stored[0].get(sec, {}).get("ros__parameters", {}))
+            if sec == "plant":
+                body.setdefault("joint_type", "prismatic")  # the plant node's default
+            if body:
+                container.on_parameters(sec, body)
+    replays: dict[str, _Replay] = {}
+
+    def replay_of(joint: str) -> _Replay:
+        r = _Replay(joint, container.core(joint), online_by_joint.get(joint, []), predict)
+        model = file_models.get(joint)
+        if model is not None:
+            r.scenario, r.scenario_name = model, scen_name
+            if predict:
+                for sec, body in model.sections.items():
+                    params = flatten_params(body.get("ros__parameters", {}))
+                    if sec == "plant":
+                        params.setdefault("joint_type", model.joint_type)
+                    r.core.on_parameters(sec, params)
+        elif joint in stored_scenarios:
+            r.scenario, r.scenario_name = stored_scenarios[joint], scen_name
+        r.compare(None)  # statuses published before the first sample
+        replays[joint] = r
+        return r
+
+    for j in container.joints:
+        replay_of(j)
     friction_topic = _friction_topic(bag)
+    desc_topic = _description_topic(bag)
     topics = [name]
     if PARAMETER_EVENTS in bag.topics and predict:
         topics.append(PARAMETER_EVENTS)
-    if friction_topic:
-        topics.append(friction_topic)
-
-    ts: list[int] = []
-    xs: list[float] = []
-    vs: list[float] = []
-    es: list[float] = []
-    fr_t: list[int] = []
-    fr_v: list[float] = []
-    have_v = have_e = True
-    index: int | None = None
-    names_seen: tuple[str, ...] | None = None
-    changes = 0
-    cmp = _Comparer(predict)
-    for st in wanted.get(0, []):  # published before the first sample
-        cmp.check(st, _status_values(core.status()))
+    for extra in (friction_topic, desc_topic):
+        if extra:
+            topics.append(extra)
     decoders: dict[str, Any] = {}
 
     def decode(m: Any) -> Any:
@@ -493,6 +820,11 @@ def analyze_bag(
             raise BagError(f"cannot decode a {m.type} message on {m.topic} in {bag.path}: "
                            f"{type(err).__name__}: {err}") from None
 
+    changes = 0
+    messages = 0
+    carried: set[str] = set()
+    layouts: dict[tuple[str, ...], list[tuple[_Replay, int]]] = {}
+    friction_unassigned: list[tuple[int, float, str]] = []
     for m in bag.messages(topics, file_order=bag.file_order_is_time_order):
         if m.topic == PARAMETER_EVENTS:
             msg = decode(m)
@@ -501,94 +833,72 @@ def analyze_bag(
             # The node takes events of its plant and PID nodes only (by role).
             role = str(msg.node).rstrip("/").rsplit("/", 1)[-1]
             if params and role in _ONLINE_SECTIONS:
-                core.on_parameters(role, params)
+                container.on_parameters(role, params)
                 changes += 1
             continue
         if m.topic == friction_topic:
-            ft, fv = _friction_sample(m, decode(m))
-            fr_t.append(ft)
-            fr_v.append(fv)
+            friction_unassigned.append(_friction_sample(m, decode(m)))
             continue
+        if m.topic == desc_topic:
+            try:
+                container.set_urdf(str(decode(m).data))
+            except ValueError:
+                pass  # the node warns and keeps the previous one; so do we
+            continue
+        messages += 1
         sec, nsec, names, position, velocity, effort = decode_sample(m.data)
         stamp = sec * 1_000_000_000 + nsec
-        if names != names_seen:
-            names_seen = names
-            if not names:
-                index = None  # a JointState of no joint carries nothing to measure
-                continue
-            if joint is None:
-                joint = names[0]
-            if joint not in names:
-                raise BagError(f"joint {joint!r} is not in {name} of {bag.path} "
-                               f"(joints: {', '.join(names)})")
-            index = names.index(joint)
-        if index is None or index >= len(position):
-            continue  # a JointState without positions carries nothing to measure
-        # Header stamp, as the node takes it (a robot that leaves it 0: the receive time).
-        if stamp == 0:
+        if stamp == 0:  # header stamp, as the node takes it; a robot that leaves it 0: receipt
             stamp = m.log_time_ns
-        x = float(position[index])
-        if not math.isfinite(x):
-            continue  # the core skips it too; keep the sample counts aligned
-        try:
-            core.on_sample(stamp, x)
-        except ValueError:
-            continue  # a stamp going back: the node logs and ignores it, so do we
-        ts.append(stamp)
-        xs.append(x)
-        if have_v and index < len(velocity):
-            vs.append(float(velocity[index]))
-        else:
-            have_v = False
-        if have_e and index < len(effort):
-            es.append(float(effort[index]))
-        else:
-            have_e = False
-        match = wanted.get(len(ts))
-        if match:
-            offline_values = _status_values(core.status())
-            for st in match:
-                if st.last_stamp_ns is not None and st.last_stamp_ns != stamp:
-                    cmp.compared += 1  # compared, and different: at another sample online
-                    cmp.mismatches.append(f"samples={st.samples}: last_stamp_ns online="
-                                          f"{st.last_stamp_ns} offline={stamp}")
-                    continue
-                cmp.check(st, offline_values)
-    if not ts:
-        if names_seen is None:
-            raise BagError(f"topic {name} in {bag.path} has no messages")
-        if joint is None:
-            raise BagError(f"topic {name} in {bag.path} has no joint in any message")
-        raise BagError(f"no samples of joint {joint!r} on {name} in {bag.path}")
-    gap_after = _gaps(ts)
-    compared, mismatches = cmp.compared, cmp.mismatches
-    status = core.status()
-    t = ((np.asarray(ts, dtype=np.int64) - ts[0]) * 1e-9).astype(np.float64)
-    friction = None
-    if len(fr_t) > 1:
-        order = np.argsort(np.asarray(fr_t, dtype=np.int64), kind="stable")
-        f_t = np.asarray(fr_t, dtype=np.int64)[order]
-        f_v = np.asarray(fr_v, dtype=np.float64)[order]
-        # Same stamps as the samples in our runs: interpolation is then the identity.
-        friction = np.interp(np.asarray(ts, dtype=np.int64) - ts[0], f_t - ts[0], f_v)
-    return AnalysisResult(
-        bag=str(path), topic=name, joint=str(joint), samples=len(ts),
-        first_stamp_ns=ts[0], last_stamp_ns=ts[-1],
-        scenario_name=scen_name, scenario_source=source, parameter_changes=changes,
-        offline=_as_dict(status) if not hasattr(status, "to_dict") else status.to_dict(),
-        online=(dict(online[-1].values) | {"level": online[-1].level,
-                                           "message": online[-1].message}) if online else None,
-        online_statuses=len(online), compared=compared, mismatches=mismatches,
-        unmatched=len(online) - cmp.compared,
-        pending_predictions=cmp.pending, stale_predictions=cmp.stale,
-        truncated=bag.truncated, core=core_name, gaps=len(gap_after),
-        longest_gap_s=(max(ts[i + 1] - ts[i] for i in gap_after) * 1e-9 if len(gap_after)
-                       else 0.0),
-        recording=bag.recording, gap_after=gap_after,
-        t=t, x=np.asarray(xs), v=np.asarray(vs) if have_v and vs else None,
-        effort=np.asarray(es) if have_e and es else None, friction=friction,
-        scenario=scenario, status_object=status,
-    )
+        pairs = layouts.get(names)
+        if pairs is None:
+            carried.update(names)
+            container.follow(names)
+            for j in container.joints:
+                if j not in replays:
+                    replay_of(j)
+            pairs = []
+            for i, n in enumerate(names):
+                r = replays.get(n)
+                if r is not None and all(r is not q for q, _ in pairs):
+                    pairs.append((r, i))
+            layouts[names] = pairs
+        if not pairs:
+            continue
+        container.on_message(stamp, names, position, m.log_time_ns * 1e-9)
+        for r, i in pairs:
+            if r.core.samples != len(r.ts):  # the container took this joint's sample
+                r.take(stamp, i, position, velocity, effort)
+    if messages == 0:
+        raise BagError(f"topic {name} in {bag.path} has no messages")
+    for j in watch:
+        if j not in carried:
+            raise BagError(f"joint {j!r} is not in {name} of {bag.path} "
+                           f"(joints: {', '.join(sorted(carried)) or 'none'})")
+    if not carried:
+        raise BagError(f"topic {name} in {bag.path} has no joint in any message")
+    for ft, fv, frame in friction_unassigned:
+        r = replays.get(frame) or replays.get(str(primary))
+        if r is not None:
+            r.fr_t.append(ft)
+            r.fr_v.append(fv)
+    with_samples = {j: r for j, r in replays.items() if r.ts}
+    if primary is None or primary not in with_samples:
+        if primary is not None and (primary_only or joints):
+            raise BagError(f"no samples of joint {primary!r} on {name} in {bag.path}")
+        if not with_samples:
+            raise BagError(f"no samples of any joint on {name} in {bag.path}")
+        primary = next(iter(with_samples))
+    core_name = "joints.JointMonitors/core.MonitorCore"
+    results = {j: r.result(bag=bag, path=path, topic=name, source=source, changes=changes,
+                           core_name=core_name) for j, r in with_samples.items()}
+    return BagAnalysis(
+        bag=str(path), topic=name, primary=str(primary), joints=results,
+        without_samples=[j for j in replays if j not in with_samples],
+        online_only={j: sts for j, sts in online_by_joint.items()
+                     if j not in carried and j not in replays},
+        not_followed=container.joints_not_followed, truncated=bag.truncated,
+        recording=bag.recording)
 
 
 def _gaps(ts: list[int]) -> NDArray[np.int64]:
