@@ -147,3 +147,41 @@ def test_one_monitor_six_joints_levels_units_and_stale(dds):
     # smoothly commanded periodic motion is not hunting.
     for j in SMOOTH:
         assert snapshot[j]["level"] == OK, (j, snapshot[j])
+
+
+def test_monitor_parameters_checked_live_and_joints_followed(dds):
+    """Bad stale_timeout / joint_types sets are rejected with the reason (the node keeps its
+    values); a live ``joints`` set changes the statuses; watching every joint before any
+    message is one STALE status."""
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    params = dds.params({"monitor": {"joints": [], "predict": False,
+                                     "hardware_id": "arm-7/{joint}"}})
+    names: list[list[str]] = []
+    hw: list[list[str]] = []
+    obs = dds.node("observer")
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        names.append([st.name for st in msg.status])
+        hw.append([st.hardware_id for st in msg.status])
+
+    obs.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 100)
+    dds.start("monitor", "lc_monitor", "monitor", params)
+    assert dds.spin_until(lambda: bool(names), 90.0), dds.logs()
+    assert names[-1] == ["/monitor: (all joints)"]
+    client = AsyncParameterClient(obs, "monitor")
+    assert dds.spin_until(client.services_are_ready, 60.0)
+    for change, word in (([Parameter("stale_timeout", value=0.0)], "stale_timeout"),
+                         ([Parameter("stale_timeout", value=float("nan"))], "stale_timeout"),
+                         ([Parameter("joint_types", value=["elbow=fixed"])], "fixed"),
+                         ([Parameter("joint_types", value=["elbow"])], "JOINT=TYPE")):
+        fut = client.set_parameters(change)
+        assert dds.spin_until(fut.done, 30.0)
+        (res,) = fut.result().results
+        assert not res.successful and word in res.reason, res.reason
+    fut = client.set_parameters([Parameter("joints", value=["a", "b"])])
+    assert dds.spin_until(fut.done, 30.0) and fut.result().results[0].successful
+    assert dds.spin_until(lambda: names[-1] == ["/monitor: a", "/monitor: b"], 30.0), names[-3:]
+    assert hw[-1] == ["arm-7/a", "arm-7/b"]
+    assert "Traceback" not in dds.logs()

@@ -1,4 +1,5 @@
-"""DDS: the monitor fetches the loop's parameters and re-predicts after a live gain change."""
+"""DDS: the monitor fetches the loop's parameters and re-predicts after a live gain change; our
+single-joint plant and pid describe their joint only."""
 
 from __future__ import annotations
 
@@ -26,14 +27,20 @@ def test_live_p_change_changes_published_prediction(dds):
     sc = load_scenario("coulomb-pid")
     sections = node_sections(sc.sections, duration=None, subscribers=2)
     sections["plant"]["lockstep_timeout"] = 0.05
+    # a second joint the single-joint plant and pid do not describe
+    sections["monitor"]["joints"] = ["joint1", "joint2"]
     params = dds.params(sections)
     statuses: list[dict[str, str]] = []
+    other: list[tuple[int, dict[str, str]]] = []
     obs = dds.node("observer")
 
     def on_diag(msg: DiagnosticArray) -> None:
         for st in msg.status:
+            values = {kv.key: kv.value for kv in st.values}
             if st.name == "/monitor: joint1":
-                statuses.append({kv.key: kv.value for kv in st.values})
+                statuses.append(values)
+            elif st.name == "/monitor: joint2":
+                other.append((int.from_bytes(st.level, "little"), values))
 
     obs.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 100)
     dds.start("monitor", "lc_monitor", "monitor", params)
@@ -61,3 +68,7 @@ def test_live_p_change_changes_published_prediction(dds):
     # reported, not asserted (speed lives in benchmarks): gain change -> new prediction published
     print(f"\nnew prediction published {time.monotonic() - t_set:.3f} s after the p change")
     assert "fetched" in dds.logs()
+    level, values = other[-1]
+    assert level == 2 and values["samples"] == "0"  # ERROR: not in joint_states
+    assert values["predicted_state"] == "pending" and "no parameters" in values[
+        "predicted_reason"], values

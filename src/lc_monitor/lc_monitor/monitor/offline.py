@@ -18,8 +18,9 @@ so for our own bags the result says "offline == online" or lists the differences
 What is compared is what the data and the parameters determine: every key/value, and the level
 when the online one is OK or WARN (the data's verdict). ERROR and STALE depend on when messages
 arrived at the monitor, which a recording does not reproduce: such statuses are counted
-(``online_levels``) and their key/values compared, their level is not. A ``joint_type`` the
-offline side cannot know (no URDF or parameter recorded) is not a difference either.
+(``online_levels``) and their key/values compared, their level is not. A ``joint_type`` one
+side does not know (offline: no URDF or parameter recorded; online: not fetched yet) is not a
+difference either.
 
 :func:`analyze_bag` is the one-joint view (the joint asked for, else the scenario's
 ``monitor.joint_name``, else the first joint). A bag from elsewhere (a robot) works the same:
@@ -68,7 +69,7 @@ GAP_FACTOR = 1.5
 LEVEL_NAMES = ("OK", "WARN", "ERROR", "STALE")  # diagnostic_msgs levels 0..3
 # The monitor's status of the stream while it watches every joint and knows none yet.
 ALL_JOINTS = "(all joints)"
-# Keys the offline side compares only when it knows them (configuration, not data).
+# Keys compared only when both sides know them (configuration learnt at some point, not data).
 _KNOWN_ONLY = frozenset({"joint_type"})
 
 
@@ -426,8 +427,8 @@ class _Comparer:
         for key, val in online.values.items():
             if skip_pred and key.startswith("predicted_"):
                 continue
-            if key in _KNOWN_ONLY and not offline.get(key):
-                continue
+            if key in _KNOWN_ONLY and not (val and offline.get(key)):
+                continue  # one side had not learnt it (yet): not a difference in the data
             if key in offline and not _same(val, offline[key]):
                 self.mismatches.append(
                     f"samples={online.samples}: {key} online={val} offline={offline[key]}")
