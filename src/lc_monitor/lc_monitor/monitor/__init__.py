@@ -2,8 +2,13 @@
 
 * :mod:`~lc_monitor.monitor.core`: :class:`MonitorCore` (detector + current prediction), the
   status and its diagnostic key/values;
+* :mod:`~lc_monitor.monitor.joints`: :class:`JointMonitors`, one core per joint fed from one
+  decoded JointState per message, with the levels OK/WARN/ERROR/STALE and units per joint;
+* :mod:`~lc_monitor.monitor.node_models`: :class:`NodeModels`, the plant/pid nodes' parameters
+  split per joint;
 * :mod:`~lc_monitor.monitor.node`: the ``monitor`` ROS node (plumbing only);
-* :mod:`~lc_monitor.monitor.offline`: :func:`analyze_bag`, the same core run over a recording.
+* :mod:`~lc_monitor.monitor.offline`: :func:`analyze_joints` / :func:`analyze_bag`, the same
+  container run over a recording.
 """
 
 from __future__ import annotations
@@ -16,8 +21,13 @@ _EXPORTS = {
     "Prediction": "lc_monitor.monitor.core",
     "predict_sections": "lc_monitor.monitor.core",
     "status_key_values": "lc_monitor.monitor.core",
+    "JointMonitors": "lc_monitor.monitor.joints",
+    "JointStatus": "lc_monitor.monitor.joints",
+    "NodeModels": "lc_monitor.monitor.node_models",
     "AnalysisResult": "lc_monitor.monitor.offline",
+    "BagAnalysis": "lc_monitor.monitor.offline",
     "analyze_bag": "lc_monitor.monitor.offline",
+    "analyze_joints": "lc_monitor.monitor.offline",
 }
 __all__ = sorted(_EXPORTS)
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

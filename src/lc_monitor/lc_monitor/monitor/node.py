@@ -233,7 +233,12 @@ class MonitorNode(Node):
         self._work_timer = self.create_timer(0.05, self._on_work, clock=steady)
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._post_set)
+        self._joints_changed()
+
+    def _joints_changed(self) -> None:
         watched = self._mon.joints
+        for joint in watched:  # listed joints' topics exist from the start (a recorder finds
+            self._plot_publishers(joint)  # them at once); others' when they appear
         self.get_logger().info(f"watching joints {', '.join(watched)}" if watched else
                                "watching every joint of joint_states")
 
@@ -287,9 +292,7 @@ class MonitorNode(Node):
         if names & {"joints", "joint_name"}:
             self._mon.set_joints(self._watch_list())
             self._flags = []
-            watched = self._mon.joints
-            self.get_logger().info(f"watching joints {', '.join(watched)}" if watched else
-                                   "watching every joint of joint_states")
+            self._joints_changed()
         for p in changes:
             if p.name == "publish_rate":
                 self._pub_timer.timer_period_ns = int(1e9 / float(p.value))
