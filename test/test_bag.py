@@ -504,8 +504,12 @@ def test_every_joint_analysed_against_its_own_statuses(tmp_path: Path, capsys,
 
     monkeypatch.setattr(monitor_core, "predict_sections", fake_predict)
     folder, published = _arm_bag(tmp_path / "arm")
-    assert lcsim(["analyze", str(folder), "--json"]) == 0
+    assert lcsim(["analyze", str(folder), "--json", "--report", str(tmp_path / "rep")]) == 0
     d = json.loads(capsys.readouterr().out)
+    html = (tmp_path / "rep" / "index.html").read_text()
+    for j in ARM:  # a section per joint, its figures prefixed by the joint
+        assert f"<h2>{j}</h2>" in html and (tmp_path / "rep" / f"{j}-timeseries.png").exists()
+    assert "joint_3" in html and "not in /joint_states" in html
     assert d["topic"] == "/joint_states"  # /joint_commands is a JointState too
     assert set(d["joints"]) == set(ARM) and d["joints_equal"] is True
     for j in ("joint1", "joint2"):

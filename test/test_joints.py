@@ -262,3 +262,15 @@ def test_each_joint_core_gets_its_own_model_and_single_joint_nodes_only_theirs()
     # a joint that appears later gets the models known so far
     mon.set_joints(["a", "b", "c"])
     assert mon.core("c").prediction_request() is None  # neither node describes c
+
+
+def test_multi_joint_plant_types_each_joint():
+    """A multi-joint plant's shared joint_type and a joint's own <joint>.joint_type give each
+    joint its units (below the monitor's parameter and the URDF)."""
+    mon = JointMonitors(["a", "b", "c"])
+    mon.on_parameters("plant", flatten_params({"joints": ["a", "b"], **SHARED,
+                                               "b": {"joint_type": "prismatic"}}))
+    assert [mon.joint_type(j) for j in "abc"] == [("revolute", "plant"), ("prismatic", "plant"),
+                                                 (None, "")]
+    mon.set_urdf('<robot name="r"><joint name="b" type="continuous"/></robot>')
+    assert mon.joint_type("b") == ("revolute", "urdf")
