@@ -45,6 +45,7 @@ def _flat(scenario_name: str, overrides=()) -> dict[str, dict]:
 def test_stick_slip_wave_detected_as_warn_with_its_amplitude_and_period():
     ns, x = _stick_slip(40.0, 0.05, 2.5)
     core = MonitorCore(auto_predict=False)
+    core.set_joint_type("prismatic")
     for k, xk in zip(ns, x, strict=True):
         core.on_sample(int(k), float(xk))
     st = core.status()
@@ -67,6 +68,7 @@ def test_sine_is_periodic_motion_not_hunting_ok_with_the_cycle_detected():
     v = 0.05 * 2 * np.pi / 2.5 * np.cos(2 * np.pi * ns * 1e-9 / 2.5)
     for with_v in (False, True):
         core = MonitorCore(auto_predict=False)
+        core.set_joint_type("prismatic")
         for k, xk, vk in zip(ns, x, v, strict=True):
             if with_v:
                 core.on_sample(int(k), float(xk), float(vk))

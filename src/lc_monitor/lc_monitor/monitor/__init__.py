@@ -5,8 +5,13 @@
 * :mod:`~lc_monitor.monitor.joint_models`: :class:`ModelBook`, each joint's loop model from a
   model file, our nodes and ros2_control controllers' gains (:func:`read_model_file`);
 * :mod:`~lc_monitor.monitor.model_feed`: ``ModelFeed``, which feeds the book over ROS;
+* :mod:`~lc_monitor.monitor.joints`: :class:`JointMonitors`, one core per joint fed from one
+  decoded JointState per message, with the levels OK/WARN/ERROR/STALE and units per joint;
+* :mod:`~lc_monitor.monitor.node_models`: :class:`NodeModels`, the plant/pid nodes' parameters
+  split per joint;
 * :mod:`~lc_monitor.monitor.node`: the ``monitor`` ROS node (plumbing only);
-* :mod:`~lc_monitor.monitor.offline`: :func:`analyze_bag`, the same core run over a recording.
+* :mod:`~lc_monitor.monitor.offline`: :func:`analyze_joints` / :func:`analyze_bag`, the same
+  container run over a recording.
 """
 
 from __future__ import annotations
@@ -22,8 +27,13 @@ _EXPORTS = {
     "JointModel": "lc_monitor.monitor.joint_models",
     "ModelBook": "lc_monitor.monitor.joint_models",
     "read_model_file": "lc_monitor.monitor.joint_models",
+    "JointMonitors": "lc_monitor.monitor.joints",
+    "JointStatus": "lc_monitor.monitor.joints",
+    "NodeModels": "lc_monitor.monitor.node_models",
     "AnalysisResult": "lc_monitor.monitor.offline",
+    "BagAnalysis": "lc_monitor.monitor.offline",
     "analyze_bag": "lc_monitor.monitor.offline",
+    "analyze_joints": "lc_monitor.monitor.offline",
 }
 __all__ = sorted(_EXPORTS)
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
