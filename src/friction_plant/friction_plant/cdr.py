@@ -12,6 +12,7 @@ depends on the other); ``test/test_transport_copies.py`` keeps them identical.
 
 from __future__ import annotations
 
+import math
 import operator
 import re
 import struct
@@ -234,6 +235,9 @@ class CdrTemplate:
         fmt += f"{len(data) - pos}s"
         self._struct = struct.Struct(fmt)
         self._chunks = chunks
+        # the argument list of one pack, chunks in place; values go into the odd slots
+        self._args: list[Any] = [None] * (2 * len(chunks) - 1)
+        self._args[0::2] = chunks
         # Check: what we pack is read back by rclpy as the message with those values.
         probe = [(-3 if c == "i" else 7) if c in "iI" else 0.125 * (n + 1)
                  for n, (c, _) in enumerate(fields)]
@@ -244,13 +248,24 @@ class CdrTemplate:
             raise RuntimeError("pre-serialised template does not round-trip")
 
     def pack(self, *values: Any) -> bytes:
-        """The serialised message with ``values`` in the fields' places, in order."""
-        args: list[Any] = []
-        for c, v in zip(self._chunks, values, strict=False):
-            args.append(c)
-            args.append(v)
-        args.append(self._chunks[-1])
+        """The serialised message with ``values`` in the fields' places, in order.
+
+        One value per field (a JointState of N joints has 2 + 3 N); the hot paths call this once
+        per sample (a slice assignment and one ``struct`` call: under 1 us for 6 joints).
+
+        Raises
+        ------
+        ValueError
+            If the number of values is not the number of fields.
+        """
+        args = self._args.copy()
+        args[1::2] = values  # ValueError for a wrong count: the slice has one slot per field
         return self._struct.pack(*args)
+
+    @property
+    def fields(self) -> int:
+        """How many values :meth:`pack` takes."""
+        return len(self._chunks) - 1
 
     @property
     def chunks(self) -> list[bytes]:
@@ -261,3 +276,34 @@ class CdrTemplate:
     def struct(self) -> struct.Struct:
         """The ``struct`` of chunks and fields, alternating (chunk first and last)."""
         return self._struct
+
+
+def joint_state_template(names: Sequence[str],
+                         variable: Sequence[str] = ("position", "velocity", "effort"),
+                         ) -> CdrTemplate:
+    """A :class:`CdrTemplate` of a ``sensor_msgs/JointState`` over the joints ``names``.
+
+    Its :meth:`CdrTemplate.pack` takes the stamp (``sec``, ``nanosec``), then for each array named
+    in ``variable``, in JointState order (position, velocity, effort), one value per joint. The
+    other arrays are NaN for every joint (ros2_control's "no value on this interface"), so every
+    array is filled.
+
+    Raises
+    ------
+    ValueError
+        If ``names`` is empty or repeats a name, or ``variable`` names no JointState array.
+    """
+    from sensor_msgs.msg import JointState
+
+    arrays = ("position", "velocity", "effort")
+    names = [str(n) for n in names]
+    if not names or len(set(names)) != len(names):
+        raise ValueError(f"names must be distinct and non-empty, got names={names!r}")
+    if not variable or any(a not in arrays for a in variable):
+        raise ValueError(f"variable must name arrays of {arrays}, got variable={variable!r}")
+    n = len(names)
+    msg = JointState(name=names, **{a: [0.0 if a in variable else math.nan] * n
+                                    for a in arrays})
+    fields = [("i", "header.stamp.sec"), ("I", "header.stamp.nanosec")]
+    fields += [("d", f"{a}[{j}]") for a in arrays if a in variable for j in range(n)]
+    return CdrTemplate(msg, fields)

@@ -12,6 +12,11 @@ itself is light.
 
 Warnings: rclpy throttles per call site, but one call site logs texts that carry changing values
 (stamps, times, efforts); :class:`WarningThrottle` throttles per kind of text instead.
+
+Required parameters: a node that needs values no default can stand for (a mass, a gain) checks
+what its params file and ``-p`` gave with :func:`missing_parameters` and refuses to start with
+:func:`missing_parameters_message` (raised as ``ValueError``: :func:`run_node` prints it as one
+line and exits 2), so a file keyed for another node name never starts a loop with zero gains.
 """
 
 from __future__ import annotations
@@ -20,10 +25,11 @@ import math
 import re
 import signal
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Collection, Sequence
 from typing import Any
 
-__all__ = ["WarningThrottle", "ignore_stop_signals", "run_node", "stop_quietly_while_importing"]
+__all__ = ["WarningThrottle", "ignore_stop_signals", "missing_parameters",
+           "missing_parameters_message", "run_node", "stop_quietly_while_importing"]
 
 _NUMBER = re.compile(r"[-+]?(?:\d[\d_]*\.?\d*(?:e[-+]?\d+)?|nan|inf)\b")
 
@@ -54,6 +60,52 @@ class WarningThrottle:
             return False
         self._last[kind] = now
         return True
+
+
+def missing_parameters(given: Collection[str], required: Sequence[str],
+                       joints: Sequence[str] = ()) -> list[str]:
+    """The required parameters a node was not given, in order.
+
+    Parameters
+    ----------
+    given : collection of str
+        The parameter names the params file and ``-p`` gave the node.
+    required : sequence of str
+        The names it needs (``p``, ``friction.model``).
+    joints : sequence of str
+        A multi-joint node's joints: each joint ``J`` needs ``J.<name>`` or the shared
+        ``<name>``; a missing one is reported as ``J.<name>``.
+
+    Examples
+    --------
+    >>> missing_parameters({"p", "i"}, ("p", "i", "d"))
+    ['d']
+    >>> missing_parameters({"d", "elbow.p", "wrist.p"}, ("p", "d"), ("elbow", "base"))
+    ['base.p']
+    """
+    if not joints:
+        return [name for name in required if name not in given]
+    return [f"{j}.{name}" for j in joints for name in required
+            if name not in given and f"{j}.{name}" not in given]
+
+
+def missing_parameters_message(node: str, missing: Sequence[str], required: Sequence[str],
+                               joints: Sequence[str] = ()) -> str:
+    """One line saying which required parameters node ``node`` (fully qualified) was not given.
+
+    Examples
+    --------
+    >>> text = missing_parameters_message("/arm1/pid", ["p", "d"], ("p", "i", "d"))
+    >>> text[:66], "/**/pid matches it in any namespace" in text
+    ('missing required parameters p, d (required: p, i, d; no default is', True)
+    """
+    name = node.rsplit("/", 1)[-1]
+    need = ", ".join(required)
+    if joints:
+        need += f", for each joint of joints ({', '.join(joints)}) its own or the shared one"
+    return (f"missing required parameters {', '.join(missing)} (required: {need}; no default is "
+            f"assumed): give them in the params file, keyed for this node ({node}; /**/{name} "
+            "matches it in any namespace), or with -p")
 
 
 def _exit_quietly(signum: int, frame: object) -> None:

@@ -36,8 +36,10 @@ from friction_plant.models import check_finite as _finite
 
 __all__ = [
     "DEFAULT_SUBSTEP",
+    "JOINT_KEYS",
     "MAX_SUBSTEPS_PER_PERIOD",
     "PLANT_KEYS",
+    "REQUIRED_PARAMETERS",
     "Plant",
     "PlantParams",
     "PlantState",
@@ -56,6 +58,14 @@ MAX_SUBSTEPS_PER_PERIOD = 10_000_000
 PLANT_KEYS: dict[str, float] = {
     "mass": 1.0, "substep": DEFAULT_SUBSTEP, "external_force": 0.0, "x0": 0.0, "v0": 0.0,
 }
+#: Parameters each joint of a multi-joint plant has of its own (besides its ``friction`` map;
+#: ``joint_type`` is the node's, :class:`friction_plant.lockstep.NodeConfig`). Every other plant
+#: parameter (``control_period``, ``substep``, the clock and watchdog settings) is shared by all
+#: joints: one node, one clock, one control period.
+JOINT_KEYS: tuple[str, ...] = ("mass", "external_force", "x0", "v0", "joint_type")
+#: Parameters a plant node must be given (per joint: its own or the shared one): a node started
+#: without them refuses to start rather than run a default mass or friction law.
+REQUIRED_PARAMETERS: tuple[str, ...] = ("mass", "friction.model")
 
 
 @dataclass(frozen=True)

@@ -67,8 +67,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ANTIWINDUP_STRATEGIES", "DERIVATIVE_MODES", "MAX_ABS_INPUT", "STATE_FIELDS", "JointPid",
-           "Pid", "PidGains"]
+__all__ = ["ANTIWINDUP_STRATEGIES", "DERIVATIVE_MODES", "MAX_ABS_INPUT", "REQUIRED_PARAMETERS",
+           "STATE_FIELDS", "JointPid", "JointsPid", "Pid", "PidGains"]
 
 ANTIWINDUP_STRATEGIES: tuple[str, ...] = ("none", "back_calculation", "conditional_integration")
 DERIVATIVE_MODES: tuple[str, ...] = ("measurement", "error")
@@ -407,6 +407,9 @@ class Pid:
 #: Largest position, velocity or setpoint magnitude taken [m, m/s]; larger ones are treated as
 #: corrupt, like non-finite ones (the command is held).
 MAX_ABS_INPUT = 1e12
+#: Parameters a PID node must be given (per joint: its own or the shared one): a controller with
+#: a default gain of 0 or a setpoint of 0 it was never told is refused, not run.
+REQUIRED_PARAMETERS: tuple[str, ...] = ("p", "i", "d", "setpoint")
 
 
 class JointPid:
@@ -518,10 +521,88 @@ class JointPid:
         self._prev_ns = ns
         x, r = position[i], velocity[i]
         if not (abs(x) <= MAX_ABS_INPUT and abs(r) <= MAX_ABS_INPUT):  # NaN fails too
-            self.notices.append(f"joint_states position {x!r} / velocity {r!r} not finite or "
-                                f"beyond {MAX_ABS_INPUT:g}: command held")
+            self.notices.append(f"joint_states position {x!r} / velocity {r!r} of joint "
+                                f"{self._joint!r} not finite or beyond {MAX_ABS_INPUT:g}: "
+                                "command held")
             x = math.nan  # the Pid's rejection path: last command, dt carried over
         u = self.pid.update(self.setpoint, x, dt, measurement_rate=r)
         if self.pid.last_rejected and x == x:
-            self.notices.append("PID command overflowed: last command held")
+            self.notices.append(f"PID command of joint {self._joint!r} overflowed: last command "
+                                "held")
         return u
+
+
+class JointsPid:
+    """Several :class:`JointPid` loops fed by one JointState: one command per joint, together.
+
+    Each joint is its own loop (its own :class:`Pid`, gains and setpoint); they share the stamps
+    of the samples. A sample that lacks one of the joints, or whose position and velocity arrays
+    are not as long as its names, is ignored whole (None: no command, no loop integrates it), so
+    the joints never drift apart in time; otherwise every loop takes the sample exactly as a lone
+    :class:`JointPid` would (stamps, stray-stamp restore, held commands), so one joint's loop is
+    bit for bit the single-joint one.
+
+    Parameters
+    ----------
+    loops : sequence of JointPid
+        One per joint, distinct joints, in command order.
+
+    Attributes
+    ----------
+    notices : list of str
+        Warnings since the caller last cleared it (each text once per sample).
+
+    Raises
+    ------
+    ValueError
+        If ``loops`` is empty or repeats a joint.
+
+    Examples
+    --------
+    >>> g = PidGains(p=2.0, i=0.0, d=0.0)
+    >>> arm = JointsPid([JointPid(Pid(g), "a", 1.0), JointPid(Pid(g), "b", -1.0)])
+    >>> arm.update(0, ("b", "a"), (0.0, 0.5), (0.0, 0.0))   # dt_0 = 0 primes both
+    [0.0, 0.0]
+    >>> arm.update(5_000_000, ("b", "a"), (0.0, 0.5), (0.0, 0.0))  # 2 (1 - 0.5), 2 (-1 - 0)
+    [1.0, -2.0]
+    >>> arm.update(10_000_000, ("a",), (0.5,), (0.0,)), arm.notices
+    (None, ["joint_states without joint 'b': ignored"])
+    """
+
+    def __init__(self, loops: Sequence[JointPid]) -> None:
+        self.loops = list(loops)
+        joints = [loop.joint for loop in self.loops]
+        if not joints or len(set(joints)) != len(joints):
+            raise ValueError(f"loops must control distinct joints, got joints={joints!r}")
+        self.notices: list[str] = []
+        self._names: tuple[str, ...] | None = None
+        self._missing: str | None = None
+
+    @property
+    def joints(self) -> list[str]:
+        """The joints, in command order."""
+        return [loop.joint for loop in self.loops]
+
+    def update(self, ns: int, names: tuple[str, ...], position: Sequence[float],
+               velocity: Sequence[float]) -> list[float] | None:
+        """Every joint's command for the sample stamped ``ns``, or None if it is ignored."""
+        if names != self._names:  # cache the check: the name list rarely changes
+            self._names = names
+            self._missing = next((j for j in self.joints if j not in names), None)
+        if self._missing is not None:
+            self.notices.append(f"joint_states without joint {self._missing!r}: ignored")
+            return None
+        n = len(names)
+        if len(position) != n or len(velocity) != n:
+            self.notices.append(f"joint_states with {n} names, {len(position)} positions and "
+                                f"{len(velocity)} velocities: ignored")
+            return None
+        out = []
+        for loop in self.loops:
+            out.append(loop.update(ns, names, position, velocity))
+            if loop.notices:
+                for text in loop.notices:
+                    if text not in self.notices:  # a stamp notice comes from every loop
+                        self.notices.append(text)
+                loop.notices.clear()
+        return out  # type: ignore[return-value]  # names and lengths checked: never None
