@@ -37,7 +37,7 @@ def test_whole_file_copies_are_identical(name: str) -> None:
 
 def test_transport_copy_definitions_are_identical() -> None:
     plant, pid = _definitions(PLANT / "transport.py"), _definitions(PID / "transport.py")
-    assert set(pid) == {"FastPath", "spin_fast"}
+    assert set(pid) == {"FastPath", "spin_fast", "parameter_overrides"}
     for name, text in pid.items():
         assert text == plant[name], f"lc_pid/transport.py: {name} differs"
 

@@ -1,7 +1,8 @@
 """The rclpy side of the controller's hot path, and its only use of rclpy's private API.
 
 :class:`FastPath` takes the messages of one hot subscription through a wait set of its own;
-:func:`spin_fast` runs a node with one, giving the executor paced turns for the rest.
+:func:`spin_fast` runs a node with one, giving the executor paced turns for the rest;
+:func:`parameter_overrides` is the node's ``--params-file`` / ``-p`` values before declaration.
 
 These definitions are copies of those in ``friction_plant/transport.py`` (``lc_pid``
 depends on nothing of ours); ``test/test_transport_copies.py`` keeps them identical.
@@ -10,7 +11,7 @@ depends on nothing of ours); ``test/test_transport_copies.py`` keeps them identi
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 # Private: rclpy exports no public name for the exception its C layer raises (e.g. when a
@@ -18,8 +19,9 @@ from typing import Any
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
-__all__ = ["FastPath", "RCLError", "spin_fast"]
+__all__ = ["FastPath", "RCLError", "parameter_overrides", "spin_fast"]
 
 
 class FastPath:
@@ -99,3 +101,11 @@ def spin_fast(node: Node, fast: FastPath, *, turn: float = 0.02, idle: float = 0
         executor.remove_node(node)
         executor.shutdown()
 
+
+def parameter_overrides(node: Node) -> Mapping[str, Parameter]:
+    """The parameter values given to ``node`` at start-up (params file, ``-p``), by name.
+
+    Includes names the node has not declared (a params file may configure any friction model).
+    """
+    # Private: rclpy keeps the overrides in Node._parameter_overrides and has no public getter.
+    return node._parameter_overrides
