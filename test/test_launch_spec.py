@@ -10,13 +10,14 @@ import pytest
 import yaml
 
 from lc_monitor.app.launch_spec import loop_node_specs
-from lc_monitor.scenario import available_scenarios, config_dir, load_scenario
+from lc_monitor.scenario import available_scenarios, config_dir, load_scenario, load_scenario_file
 
-LOOPS = [n for n in available_scenarios() if load_scenario(n).linear_plant is None]
+LOOPS = [n for n in available_scenarios()
+         if load_scenario_file(n).first.linear_plant is None]
 
 
 def test_there_are_loops_and_textbook_cases() -> None:
-    assert {"paper", "paper-lugre", "canudas1995", "coulomb-pid"} <= set(LOOPS)
+    assert {"paper", "paper-lugre", "canudas1995", "coulomb-pid", "arm"} <= set(LOOPS)
     assert "textbook-saturation" not in LOOPS
 
 
@@ -63,3 +64,26 @@ def test_bad_duration_is_refused(duration: float) -> None:
 def test_a_textbook_case_is_refused_with_a_reason() -> None:
     with pytest.raises(ValueError, match="textbook describing-function case"):
         loop_node_specs(config_dir() / "textbook-saturation.yaml")
+
+
+def test_a_multi_joint_scenario_starts_one_plant_and_one_pid_for_every_joint() -> None:
+    path = config_dir() / "arm.yaml"
+    specs = {s.name: s for s in loop_node_specs(path, duration=5.0, record=True, bag="b")}
+    joints = load_scenario_file(str(path)).joints
+    assert len(joints) >= 3
+    for node in ("plant", "pid"):
+        params = specs[node].parameters
+        assert params["joints"] == list(joints)
+        assert all(isinstance(params[j], dict) for j in joints)  # each joint's own keys
+    # the recorder stores the whole file (every joint), not one joint's loop
+    stored = yaml.safe_load(specs["recorder"].parameters["scenario_yaml"])
+    assert stored["/**/plant"]["ros__parameters"]["joints"] == list(joints)
+
+
+def test_a_scenario_the_nodes_would_refuse_is_refused_naming_what_is_missing(tmp_path) -> None:
+    text = (config_dir() / "arm.yaml").read_text().replace(
+        "elbow: {p: 60.0, i: 800.0, d: 12.0, setpoint: 0.5}", "elbow: {p: 60.0, d: 12.0}")
+    path = tmp_path / "arm-no-elbow-i.yaml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=r"lacks pid\.elbow\.i, pid\.elbow\.setpoint"):
+        loop_node_specs(path)

@@ -54,7 +54,7 @@ import yaml
 
 from friction_plant.lockstep import NodeConfig
 from friction_plant.models import FrictionModel, make_model
-from friction_plant.plant import Plant, PlantParams, plant_from_parameters
+from friction_plant.plant import JOINT_KEYS, Plant, PlantParams, plant_from_parameters
 from lc_monitor.measure import LimitCycleDetector, detector_settings
 from lc_monitor.params import flatten_params, nest_params
 from lc_monitor.units import JOINT_TYPES, Units
@@ -125,6 +125,10 @@ _KNOWN: dict[str, frozenset[str]] = {
     "monitor": frozenset(),  # the monitor node owns its keys; any are passed through
     "lcsim": frozenset({"duration", "description", "linear_plant", "nonlinearity", "box"}),
 }
+
+
+# What a plant joint's own subsection may set; the rest is the plant node's, shared by its joints.
+_PLANT_JOINT_KEYS = frozenset({*JOINT_KEYS, "friction"})
 
 
 class _Limit(ValueError):
@@ -319,10 +323,64 @@ class Scenario:
 
     def to_yaml(self) -> str:
         """The scenario as a ROS 2 parameters file (what the nodes load)."""
-        header = f"# lcsim scenario '{self.name}' (ROS 2 parameters file)\n"
-        # wildcard node keys: the file configures the nodes in whatever namespace they run
-        keyed = {f"{WILDCARD}{sec}": body for sec, body in _to_plain(self.sections).items()}
-        return header + yaml.safe_dump(keyed, sort_keys=False)
+        return sections_yaml(self.sections, self.name)
+
+
+def sections_yaml(sections: Mapping[str, Any], name: str) -> str:
+    """Scenario sections as a ROS 2 parameters file, nodes keyed ``/**/NAME``."""
+    header = f"# lcsim scenario '{name}' (ROS 2 parameters file)\n"
+    # wildcard node keys: the file configures the nodes in whatever namespace they run
+    keyed = {f"{WILDCARD}{sec}": body for sec, body in _to_plain(sections).items()}
+    return header + yaml.safe_dump(keyed, sort_keys=False)
+
+
+@dataclass(frozen=True)
+class ScenarioFile:
+    """A scenario file as a whole: what the nodes load and every joint's loop.
+
+    Build one with :func:`load_scenario_file` or :func:`scenario_file_from_sections`. A
+    single-joint file has one joint (its ``plant.joint_name``); a multi-joint one lists them in
+    ``plant.joints``. Each joint's loop is a :class:`Scenario` (the joints of one plant node are
+    independent loops that share a control period and a clock).
+    """
+
+    name: str
+    sections: Mapping[str, Any] = field(repr=False)
+    """Checked sections, numbers typed for ROS (what :meth:`to_yaml` writes, the nodes read)."""
+    joints: Mapping[str, Scenario] = field(repr=False)
+    """Every joint's loop, in JointState order."""
+
+    @property
+    def multi_joint(self) -> bool:
+        """Whether the file lists its joints (``plant.joints``)."""
+        return bool(joint_names(self.sections))
+
+    @property
+    def first(self) -> Scenario:
+        """The first joint's loop (the shared control period, duration and clock are its)."""
+        return next(iter(self.joints.values()))
+
+    def joint(self, name: str | None = None) -> Scenario:
+        """One joint's loop; ``name`` may be None for a single-joint file.
+
+        Raises
+        ------
+        ValueError
+            ``name`` is None for a multi-joint file, or no joint of the file, listing the joints.
+        """
+        if name is None and len(self.joints) == 1:
+            return self.first
+        joints = ", ".join(self.joints)
+        if name is None:
+            raise ValueError(f"scenario {self.name} has {len(self.joints)} joints ({joints}): "
+                             "choose one (lcsim: --joint NAME)")
+        if name not in self.joints:
+            raise ValueError(f"no joint {show(name)} in scenario {self.name} (joints: {joints})")
+        return self.joints[name]
+
+    def to_yaml(self) -> str:
+        """The whole file as a ROS 2 parameters file (every joint; what the nodes load)."""
+        return sections_yaml(self.sections, self.name)
 
 
 def _to_plain(obj: Any) -> Any:
@@ -445,6 +503,12 @@ def check_sections(data: Any, origin: str) -> dict[str, Any]:
                 raise ValueError(f"scenario {origin}: {sec}.{joint} may not set joint_name or "
                                  "joints (the subsection's name is the joint's name)")
             _check_keys(own, sec, f"{sec}.{joint}", origin)
+            shared = sorted(str(k) for k in own if sec == "plant" and k not in _PLANT_JOINT_KEYS)
+            if shared:
+                raise ValueError(
+                    f"scenario {origin}: plant.{joint}.{shared[0]} is shared by every joint of "
+                    f"the plant node (give it once, beside joints); a joint sets only "
+                    f"{', '.join(sorted(_PLANT_JOINT_KEYS))}")
     return out
 
 
@@ -820,6 +884,56 @@ def load_scenario(name_or_path: str, overrides: Sequence[str] = ()) -> Scenario:
     return scenario_from_sections(sections, path.stem)
 
 
+def scenario_file_from_sections(sections: Mapping[str, Any], name: str) -> ScenarioFile:
+    """Build and validate a :class:`ScenarioFile`: every joint's loop, and the sections typed
+    for ROS (numbers are doubles, as in :func:`scenario_from_sections`).
+
+    Raises
+    ------
+    ValueError
+        As :func:`scenario_from_sections`, naming the joint whose values are invalid.
+    """
+    typed: dict[str, Any] = {}
+    for sec, body in sections.items():
+        params = body.get("ros__parameters", body) if isinstance(body, Mapping) else {}
+        if not isinstance(params, Mapping):
+            raise ValueError(f"scenario {name}: section {show(sec)} needs a 'ros__parameters' "
+                             f"map, got {show(params)}")
+        flat = {k: _coerce(f"{sec}.{k}", v) for k, v in flatten_params(params).items()}
+        typed[sec] = {"ros__parameters": nest_params(flat)}
+    typed = check_sections(typed, name)
+    joints = joint_names(typed)
+    if not joints:
+        scen = scenario_from_sections(typed, name)
+        plant = scen.sections.get("plant", {}).get("ros__parameters", {})
+        return ScenarioFile(name, scen.sections, {str(plant.get("joint_name", "joint1")): scen})
+    loops = {j: scenario_from_sections(joint_sections(typed, j), f"{name}/{j}") for j in joints}
+    return ScenarioFile(name, typed, loops)
+
+
+def load_scenario_file(name_or_path: str, overrides: Sequence[str] = ()) -> ScenarioFile:
+    """Load a scenario file (shipped name or path) with overrides, whole: every joint's loop.
+
+    Overrides ``SECTION.JOINT.KEY=VALUE`` set one joint's value (``pid.elbow.p=5``).
+
+    Raises
+    ------
+    ValueError
+        As :func:`load_scenario`, naming the joint whose values are invalid.
+
+    Examples
+    --------
+    >>> arm = load_scenario_file("arm")
+    >>> arm.multi_joint, len(arm.joints) >= 3
+    (True, True)
+    >>> load_scenario_file("paper").joint().name
+    'paper'
+    """
+    path = resolve_scenario_path(name_or_path)
+    sections = apply_overrides(read_sections(path), overrides)
+    return scenario_file_from_sections(sections, path.stem)
+
+
 def load_joint_scenarios(name_or_path: str, overrides: Sequence[str] = ()) -> dict[str, Scenario]:
     """Every joint's loop of a scenario file: ``{joint: Scenario}`` in ``plant.joints`` order.
 
@@ -831,12 +945,4 @@ def load_joint_scenarios(name_or_path: str, overrides: Sequence[str] = ()) -> di
     ValueError
         As :func:`load_scenario`, naming the joint whose values are invalid.
     """
-    path = resolve_scenario_path(name_or_path)
-    sections = apply_overrides(read_sections(path), overrides)
-    joints = joint_names(sections)
-    if not joints:
-        scen = scenario_from_sections(sections, path.stem)
-        plant = scen.sections.get("plant", {}).get("ros__parameters", {})
-        return {str(plant.get("joint_name", "joint1")): scen}
-    return {j: scenario_from_sections(joint_sections(sections, j), f"{path.stem}/{j}")
-            for j in joints}
+    return dict(load_scenario_file(name_or_path, overrides).joints)

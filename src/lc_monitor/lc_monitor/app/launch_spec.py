@@ -19,9 +19,9 @@ from pathlib import Path
 from typing import Any
 
 from lc_monitor.app.launcher import node_sections
-from lc_monitor.scenario import load_scenario
+from lc_monitor.scenario import ScenarioFile, load_scenario_file
 
-__all__ = ["NodeSpec", "loop_node_specs"]
+__all__ = ["NodeSpec", "loop_node_specs", "loop_scenario_file"]
 
 
 @dataclass(frozen=True)
@@ -35,9 +35,35 @@ class NodeSpec:
     parameters: dict[str, Any] = field(default_factory=dict)
 
 
+def loop_scenario_file(params_file: str | Path, overrides: tuple[str, ...] | list[str] = ()
+                       ) -> ScenarioFile:
+    """The scenario file of a mass + PID loop (one joint or several), checked for launching.
+
+    Raises
+    ------
+    ValueError
+        If the file is not a valid scenario, or describes no mass + PID loop (a textbook
+        describing-function case, or no plant or pid section).
+    """
+    sf = load_scenario_file(str(params_file), overrides)
+    if any(s.linear_plant is not None or s.nonlinearity is not None for s in sf.joints.values()):
+        raise ValueError(
+            f"scenario {sf.name!r} is a textbook describing-function case "
+            "(lcsim.linear_plant/nonlinearity), not a mass + PID loop: there is nothing to "
+            "launch; use `lcsim predict` for it")
+    missing = [s for s in ("plant", "pid") if s not in sf.sections]
+    if missing:
+        raise ValueError(f"scenario {sf.name!r} has no {' or '.join(missing)} section: "
+                         "not a mass + PID loop")
+    return sf
+
+
 def loop_node_specs(params_file: str | Path, *, duration: float = 0.0, record: bool = False,
                     bag: str = "bags/limit_cycle") -> list[NodeSpec]:
     """The plant, PID and monitor (and recorder) of the lock-step loop a scenario file describes.
+
+    A multi-joint file (``plant.joints``) starts the same three nodes: one plant and one PID for
+    every joint, and the monitor with its section as it is.
 
     Parameters
     ----------
@@ -59,27 +85,19 @@ def loop_node_specs(params_file: str | Path, *, duration: float = 0.0, record: b
     ------
     ValueError
         If the file is not a valid scenario, or describes no mass + PID loop (a textbook
-        describing-function case), or ``duration`` is negative or not finite.
+        describing-function case), lacks a parameter the nodes require, or ``duration`` is
+        negative or not finite.
     """
     duration = float(duration)
     if not (math.isfinite(duration) and duration >= 0.0):
         raise ValueError(f"duration must be a finite number >= 0, got duration={duration!r}")
-    scenario = load_scenario(str(params_file))
-    if scenario.linear_plant is not None or scenario.nonlinearity is not None:
-        raise ValueError(
-            f"scenario {scenario.name!r} is a textbook describing-function case "
-            "(lcsim.linear_plant/nonlinearity), not a mass + PID loop: there is nothing to "
-            "launch; use `lcsim predict` for it")
-    missing = [s for s in ("plant", "pid") if s not in scenario.sections]
-    if missing:
-        raise ValueError(f"scenario {scenario.name!r} has no {' or '.join(missing)} section: "
-                         "not a mass + PID loop")
+    sf = loop_scenario_file(params_file)
     extra: dict[str, dict[str, Any]] = {}
     if record:
         extra["recorder"] = {"output": str(bag), "topics": [""], "use_sim_time": True,
-                             "scenario_yaml": scenario.to_yaml()}
+                             "scenario_yaml": sf.to_yaml()}
     # the same per-node parameters as `lcsim run` (plant lock-step, followers on sim time)
-    sections = node_sections(scenario.sections, duration=duration or None,
+    sections = node_sections(sf.sections, duration=duration or None,
                              subscribers=3 if record else 2, extra=extra)
     packages = {"plant": ("friction_plant", "plant"), "pid": ("lc_pid", "pid"),
                 "monitor": ("lc_monitor", "monitor"), "recorder": ("lc_monitor", "recorder")}

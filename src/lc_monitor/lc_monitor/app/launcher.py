@@ -375,7 +375,9 @@ def node_sections(sections: Mapping[str, Any], *, duration: float | None = None,
     Raises
     ------
     ValueError
-        ``duration`` not positive and finite, ``subscribers`` negative.
+        ``duration`` not positive and finite, ``subscribers`` negative, or the plant or pid
+        section lacks a parameter its node requires (:func:`missing_node_parameters`): the node
+        would refuse to start.
     """
     import copy
     import math
@@ -388,6 +390,11 @@ def node_sections(sections: Mapping[str, Any], *, duration: float | None = None,
     for node in ("plant", "pid", "monitor"):
         body = sections.get(node, {})
         out[node] = copy.deepcopy(dict(body.get("ros__parameters", {})))
+    missing = missing_node_parameters(sections)
+    if missing:
+        raise ValueError(f"the scenario lacks {', '.join(missing)}: its nodes require them "
+                         "(plant: mass, friction.model; pid: p, i, d, setpoint; per joint, its "
+                         "own or the shared one) and would refuse to start")
     sim = not realtime
     out["plant"].update(clock_mode="realtime" if realtime else "lockstep",
                         wait_for_subscribers=int(subscribers), use_sim_time=False,
@@ -396,4 +403,25 @@ def node_sections(sections: Mapping[str, Any], *, duration: float | None = None,
     out["monitor"]["use_sim_time"] = sim
     for node, values in (extra or {}).items():
         out.setdefault(node, {}).update(values)
+    return out
+
+
+def missing_node_parameters(sections: Mapping[str, Any]) -> list[str]:
+    """What the plant and pid nodes require that these scenario sections do not give.
+
+    The nodes refuse to start without them (``friction_plant.plant.REQUIRED_PARAMETERS``,
+    ``lc_pid.pid.REQUIRED_PARAMETERS``, per joint of a section's ``joints``); names come back as
+    ``section.name`` (``pid.elbow.i``).
+    """
+    from friction_plant.lifecycle import missing_parameters
+    from friction_plant.plant import REQUIRED_PARAMETERS as PLANT_REQUIRED
+    from lc_monitor.params import flatten_params
+    from lc_pid.pid import REQUIRED_PARAMETERS as PID_REQUIRED
+
+    out: list[str] = []
+    for node, required in (("plant", PLANT_REQUIRED), ("pid", PID_REQUIRED)):
+        params = dict(sections.get(node, {}).get("ros__parameters", {}))
+        joints = [str(j) for j in params.get("joints") or ()]
+        given = set(flatten_params(params))
+        out += [f"{node}.{name}" for name in missing_parameters(given, required, joints)]
     return out

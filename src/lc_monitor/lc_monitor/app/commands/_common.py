@@ -6,7 +6,10 @@ import argparse
 import json
 import math
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from lc_monitor.scenario import Scenario, ScenarioFile
 
 
 def add_scenario_arguments(parser: argparse.ArgumentParser, *, duration: bool = True) -> None:
@@ -31,6 +34,41 @@ def add_scenario_arguments(parser: argparse.ArgumentParser, *, duration: bool = 
             "--duration", type=positive_float, default=None, metavar="S",
             help="simulated seconds (default: the scenario's lcsim.duration)",
         )
+
+
+def add_joint_argument(parser: argparse.ArgumentParser, *, every: bool = False) -> None:
+    """Add ``--joint NAME``: which joint of a multi-joint scenario (``plant.joints``) to use."""
+    default = ("default: every joint, one after the other" if every else
+               "required for a multi-joint scenario")
+    parser.add_argument("--joint", metavar="NAME", default=None,
+                        help="the joint of a multi-joint scenario whose loop to compute "
+                        f"({default})")
+
+
+def load_file(args: argparse.Namespace) -> ScenarioFile:
+    """The scenario file of ``--scenario`` with ``--set`` (every joint's loop)."""
+    from lc_monitor.scenario import load_scenario_file
+
+    return load_scenario_file(args.scenario, args.overrides)
+
+
+def load_loop(args: argparse.Namespace) -> Scenario:
+    """The one loop ``--scenario``, ``--set`` and ``--joint`` name.
+
+    Raises
+    ------
+    CliError
+        A multi-joint scenario without ``--joint`` (one line listing its joints).
+    ValueError
+        A bad scenario, or a ``--joint`` it does not have (listing them).
+    """
+    from lc_monitor.app.errors import CliError
+
+    sf = load_file(args)
+    if args.joint is None and sf.multi_joint:
+        raise CliError(f"scenario {sf.name} has {len(sf.joints)} joints "
+                       f"({', '.join(sf.joints)}): choose one with --joint NAME")
+    return sf.joint(args.joint)
 
 
 def positive_float(text: str) -> float:

@@ -10,7 +10,14 @@ import argparse
 import sys
 from typing import Any
 
-from lc_monitor.app.commands._common import add_scenario_arguments, fmt, positive_float, print_json
+from lc_monitor.app.commands._common import (
+    add_joint_argument,
+    add_scenario_arguments,
+    fmt,
+    load_loop,
+    positive_float,
+    print_json,
+)
 
 NAME = "orbit"
 HELP = "find the exact periodic orbit (shooting + Floquet multipliers) of the closed loop"
@@ -19,6 +26,7 @@ HELP = "find the exact periodic orbit (shooting + Floquet multipliers) of the cl
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``lcsim orbit``."""
     add_scenario_arguments(parser, duration=False)
+    add_joint_argument(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument(
         "--check", action="store_true",
@@ -61,10 +69,9 @@ def _long_simulation(orbit: Any, scenario: Any) -> dict[str, Any]:
 def run(args: argparse.Namespace) -> int:
     """Run ``lcsim orbit``."""
     from lc_monitor.orbit import compare_sampled, find_orbit
-    from lc_monitor.scenario import load_scenario
     from lc_monitor.simulate import stderr_lines
 
-    scenario = load_scenario(args.scenario, args.overrides)
+    scenario = load_loop(args)
     orbit = find_orbit(scenario, tol=args.tol, waveform_points=0, progress=stderr_lines())
     out = orbit.to_dict()
     if orbit.found and args.check:

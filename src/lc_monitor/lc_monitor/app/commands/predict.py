@@ -1,13 +1,21 @@
 """``lcsim predict``: the limit cycle by every method we own, each labelled: the exact orbit
 (shooting, Floquet stability; mass/PID loops), the stick-slip event map with its error against the
 orbit, and the describing function (all roots with stability, filter and validity, or no
-intersection with the closest approach)."""
+intersection with the closest approach). A multi-joint scenario is predicted joint by joint (every
+joint, or the one ``--joint`` names): its joints are independent loops."""
 
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
-from lc_monitor.app.commands._common import add_scenario_arguments, json_safe, print_json
+from lc_monitor.app.commands._common import (
+    add_joint_argument,
+    add_scenario_arguments,
+    json_safe,
+    load_file,
+    print_json,
+)
 
 NAME = "predict"
 HELP = ("predict the limit cycle: exact orbit, stick-slip map and describing functions "
@@ -17,6 +25,7 @@ HELP = ("predict the limit cycle: exact orbit, stick-slip map and describing fun
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``lcsim predict``."""
     add_scenario_arguments(parser, duration=False)
+    add_joint_argument(parser, every=True)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--plot", metavar="FILE",
                         help="write the Nyquist plot of G with the -1/N loci (PNG or SVG)")
@@ -30,20 +39,40 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``lcsim predict``."""
-    from lc_monitor.predict import ORBIT_METHOD, STICK_SLIP_METHOD, plot_prediction, predict_cycles
-    from lc_monitor.scenario import load_scenario
+    from lc_monitor.app.errors import CliError
+    from lc_monitor.predict import plot_prediction, predict_cycles
     from lc_monitor.simulate import stderr_lines
 
-    scenario = load_scenario(args.scenario, args.overrides)
+    sf = load_file(args)
+    loops = [sf.joint(args.joint)] if args.joint is not None or not sf.multi_joint \
+        else list(sf.joints.values())
+    if args.plot and len(loops) > 1:
+        raise CliError(f"--plot draws one loop: choose a joint of scenario {sf.name} with "
+                       f"--joint NAME ({', '.join(sf.joints)})")
     inputs = ("position", "velocity") if args.input == "both" else (args.input,)
-    cycles = predict_cycles(scenario, inputs=inputs, sampled=args.sampled, paper_eq23=args.eq23,
-                            progress=stderr_lines())
-    result = cycles.df
-    if args.plot:
-        plot_prediction(result, args.plot)
+    results = []
+    for scenario in loops:
+        cycles = predict_cycles(scenario, inputs=inputs, sampled=args.sampled,
+                                paper_eq23=args.eq23, progress=stderr_lines())
+        results.append((scenario, cycles))
+        if args.plot:
+            plot_prediction(cycles.df, args.plot)
     if args.json:
-        print_json(json_safe(cycles.to_dict()))
+        if sf.multi_joint and args.joint is None:
+            print_json(json_safe({"scenario": sf.name, "joints": {
+                s.name.rsplit("/", 1)[-1]: c.to_dict() for s, c in results}}))
+        else:
+            print_json(json_safe(results[0][1].to_dict()))
         return 0
+    for scenario, cycles in results:
+        _print(scenario, cycles, args.plot)
+    return 0
+
+
+def _print(scenario: Any, cycles: Any, plot: str | None) -> None:
+    from lc_monitor.predict import ORBIT_METHOD, STICK_SLIP_METHOD
+
+    result = cycles.df
     u = scenario.units
     x_u, v_u = (f" {u.position}" if u.position else ""), (f" {u.velocity}" if u.velocity else "")
     print(f"scenario {result.scenario}: box A in [{result.box['amplitude'][0]:g}, "
@@ -81,6 +110,5 @@ def run(args: argparse.Namespace) -> int:
     for n in result.no_intersection:
         edge = f" [ON THE {n.on_edge} EDGE]" if n.on_edge else ""
         print(f"  {n.method:16s} {n.input:8s} no intersection{edge}: {n.reason}")
-    if args.plot:
-        print(f"  plot: {args.plot}")
-    return 0
+    if plot:
+        print(f"  plot: {plot}")

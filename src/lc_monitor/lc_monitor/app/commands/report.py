@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from lc_monitor.app.commands._common import add_scenario_arguments
+from lc_monitor.app.commands._common import add_joint_argument, add_scenario_arguments, load_loop
 
 NAME = "report"
 HELP = "write an HTML report (paper audit: DF vs exact orbit vs simulation, figures 2-5)"
@@ -14,6 +14,7 @@ HELP = "write an HTML report (paper audit: DF vs exact orbit vs simulation, figu
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``lcsim report``."""
     add_scenario_arguments(parser, duration=False)
+    add_joint_argument(parser)
     parser.add_argument(
         "--out", metavar="DIR", default=None,
         help="output folder (default: report-<scenario>); index.html and PNGs go there",
@@ -23,10 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``lcsim report``."""
     from lc_monitor.app.report import build_report
-    from lc_monitor.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario, args.overrides)
-    out = args.out or f"report-{scenario.name}"
+    scenario = load_loop(args)
+    out = args.out or f"report-{scenario.name.replace('/', '-')}"  # arm/elbow: report-arm-elbow
     rep = build_report(scenario, out)
     sys.stdout.write(f"report written to {rep.index} ({len(rep.figures)} figures, "
                      f"{rep.wall_time:.1f} s)\n")

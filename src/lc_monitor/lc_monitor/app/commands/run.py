@@ -3,11 +3,15 @@ in-process reference.
 
 The nodes run as separate OS processes resolved like ``ros2 run`` (ament index prefix +
 ``lib/<pkg>/<exe>``), each in its own session, on a ``ROS_DOMAIN_ID`` no concurrent run on this
-host holds (flock-ed lease), configured by one generated ``--params-file``. The run ends when the
-monitor has consumed the last sample (lock-step: the plant stops at ``duration``), on Ctrl-C or
-SIGTERM; then every process group gets SIGINT (escalating to SIGTERM/SIGKILL) and is reaped.
-A node that dies during the run ends it the same way, with one line naming the node and its log
-file and exit status :data:`EXIT_NODE_DIED` (the statuses are in the command's ``--help``).
+host holds (flock-ed lease; so each run's lock-step plant is the one ``/clock`` publisher of its
+domain), configured by one generated ``--params-file``. A multi-joint scenario (``plant.joints``)
+runs the same three nodes: one plant and one PID for every joint, the monitor with its section as
+it is; the reference is every joint's in-process loop. The run ends when the monitor has consumed
+the last sample, or (lock-step) when the plant has logged its ``end_time`` and the monitor then
+had :data:`DRAIN` s to catch up; on Ctrl-C or SIGTERM; then every process group gets SIGINT
+(escalating to SIGTERM/SIGKILL) and is reaped. A node that dies during the run ends it the same
+way, with one line naming the node and its log file and exit status :data:`EXIT_NODE_DIED` (the
+statuses are in the command's ``--help``).
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 import signal
 import sys
 import tempfile
@@ -28,6 +33,9 @@ NAME = "run"
 HELP = "run plant, PID and monitor as ROS 2 nodes over DDS and compare with the in-process loop"
 
 START_TIMEOUT = 60.0  # s of wall time for the nodes to come up and the first sample to flow
+#: s of wall time the monitor gets to report the final sample after the plant logged end_time
+#: (a monitor watching a joint the plant does not have never does: the run still ends)
+DRAIN = 5.0
 
 #: Exit statuses of ``lcsim run``.
 EXIT_OK = 0           # the run finished; summary printed
@@ -83,6 +91,33 @@ def _run_dir(args: argparse.Namespace, scenario: str) -> Path:
     return base / f"{scenario}-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
 
 
+class _LogWatch:
+    """Whether a process's log (a file that only grows) has shown ``words`` on one line yet."""
+
+    def __init__(self, path: Path | None, *words: str) -> None:
+        self._path = path
+        self._words = words
+        self._seen = 0
+        self._tail = ""
+        self.found = False
+        self.line = ""  # the line that matched
+
+    def poll(self) -> bool:
+        if self.found or self._path is None or not self._path.exists():
+            return self.found
+        with self._path.open("rb") as f:
+            f.seek(self._seen)
+            new = f.read()
+        self._seen += len(new)
+        lines = (self._tail + new.decode(errors="replace")).split("\n")
+        self._tail = lines.pop()  # an unfinished line waits for its end
+        for line in lines:
+            if all(w in line for w in self._words):
+                self.found, self.line = True, line
+                break
+        return self.found
+
+
 class _Watcher:
     """The CLI's own node: reads the monitor's /diagnostics (no hot topics: no load added)."""
 
@@ -103,6 +138,7 @@ class _Watcher:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.values: dict[str, str] = {}
+        self.by_joint: dict[str, dict[str, str]] = {}  # the last status of each joint
         self.level = 0
         self.message = ""
         self.count = 0
@@ -121,6 +157,7 @@ class _Watcher:
             if not st.name.startswith("lc_monitor"):
                 continue
             self.values = {kv.key: kv.value for kv in st.values}
+            self.by_joint[st.name.rsplit(": ", 1)[-1]] = self.values
             self.level = int.from_bytes(st.level, "little") if isinstance(st.level, bytes) \
                 else int(st.level)
             self.message = st.message
@@ -166,6 +203,7 @@ class _Watcher:
 def run(args: argparse.Namespace) -> int:
     """Run ``lcsim run``."""
     from lc_monitor.app.errors import CliError
+    from lc_monitor.app.launch_spec import loop_scenario_file
     from lc_monitor.app.launcher import (
         DomainLease,
         ProcessGroup,
@@ -174,10 +212,10 @@ def run(args: argparse.Namespace) -> int:
         params_file,
         plant_profiles_env,
     )
-    from lc_monitor.scenario import load_scenario
     from lc_monitor.simulate import n_samples
 
-    scenario = load_scenario(args.scenario, args.overrides)
+    sf = loop_scenario_file(args.scenario, args.overrides)
+    scenario = sf.first  # the joints share the control period and the duration
     duration = float(args.duration if args.duration is not None else scenario.duration)
     if not math.isfinite(args.prediction_wait) or args.prediction_wait < 0:
         raise ValueError(f"--prediction-wait must be >= 0, got {args.prediction_wait}")
@@ -195,14 +233,14 @@ def run(args: argparse.Namespace) -> int:
         lease = DomainLease(args.domain_id)
     except RuntimeError as err:
         raise CliError(str(err)) from None
-    run_dir = _run_dir(args, scenario.name)
+    run_dir = _run_dir(args, sf.name)
     run_dir.mkdir(parents=True, exist_ok=True)
     extra: dict[str, dict[str, Any]] = {}
     if record:
         extra["recorder"] = {"output": str(Path(args.record).resolve()), "topics": [""],
-                             "scenario_yaml": scenario.to_yaml(),
+                             "scenario_yaml": sf.to_yaml(),
                              "use_sim_time": not args.realtime}
-    sections = node_sections(scenario.sections, duration=duration, realtime=args.realtime,
+    sections = node_sections(sf.sections, duration=duration, realtime=args.realtime,
                              subscribers=3 if record else 2, extra=extra)
     pfile = params_file(sections, run_dir / "params.yaml")
     tty = sys.stderr.isatty()
@@ -217,6 +255,7 @@ def run(args: argparse.Namespace) -> int:
     died: list[Any] = []  # the node processes found dead during the run
     wall0 = time.monotonic()
     codes: dict[str, int | None] = {}
+    plant_end: _LogWatch | None = None
     try:
         watcher = _Watcher(lease.domain_id)
         ros = ["--params-file", str(pfile)]
@@ -224,8 +263,10 @@ def run(args: argparse.Namespace) -> int:
             group.start_node("recorder", "lc_monitor", "recorder", ros)
         group.start_node("monitor", "lc_monitor", "monitor", ros)
         group.start_node("pid", "lc_pid", "pid", ros)
-        group.start_node("plant", "friction_plant", "plant", ros,
-                         env=None if args.realtime else plant_profiles_env(run_dir))
+        plant = group.start_node("plant", "friction_plant", "plant", ros,
+                                 env=None if args.realtime else plant_profiles_env(run_dir))
+        plant_end = _LogWatch(plant.log_path, "end_time", "reached")
+        drain_until: float | None = None
         budget = START_TIMEOUT + (duration * 1.5 if args.realtime else duration * 2.0)
         deadline = time.monotonic() + budget
         last_progress = 0.0
@@ -241,6 +282,10 @@ def run(args: argparse.Namespace) -> int:
                     break
             elif stamp is not None and stamp >= final_ns:
                 break
+            elif plant_end.poll():
+                drain_until = drain_until or time.monotonic() + DRAIN
+                if time.monotonic() > drain_until:
+                    break  # the plant is done; the monitor did not report its final sample
             if time.monotonic() > deadline:
                 raise CliError(f"run did not finish within {budget:.0f} s wall "
                                f"(monitor at {(stamp or 0) * 1e-9:.2f} s); logs in {run_dir}")
@@ -275,7 +320,12 @@ def run(args: argparse.Namespace) -> int:
         signal.signal(signal.SIGINT, old_int)
         codes = group.stop(grace=5.0)
         raw = dict(watcher.values) if watcher is not None else {}
+        by_joint = dict(watcher.by_joint) if watcher is not None else {}
         rate = watcher.rate() if watcher is not None else math.nan
+        if not math.isfinite(rate) and plant_end is not None:
+            # the monitor saw no samples (it watches a joint the plant lacks): the plant's count
+            found = re.search(r"\(([\d.]+) steps/s\)", plant_end.line)
+            rate = float(found.group(1)) if found else math.nan
         message = watcher.message if watcher is not None else ""
         if watcher is not None:
             watcher.close()
@@ -294,17 +344,19 @@ def run(args: argparse.Namespace) -> int:
     from lc_monitor.monitor.core import parse_key_values
 
     online = parse_key_values(raw)  # the monitor's key/values, typed as in `lcsim simulate`
-    reference: dict[str, Any] | None = None
+    references: dict[str, dict[str, Any]] = {}
     if not args.no_reference:
         from lc_monitor.measure import measure_limit_cycle
         from lc_monitor.simulate import simulate
 
-        ref = simulate(scenario, duration)
-        reference = measure_limit_cycle(ref.t, ref.x).to_dict()
-        reference["samples"] = len(ref.t)
-        reference["final_x"] = float(ref.x[-1])
+        for joint, loop in sf.joints.items():  # the joints are independent loops
+            ref = simulate(loop, duration)
+            references[joint] = measure_limit_cycle(ref.t, ref.x).to_dict()
+            references[joint]["samples"] = len(ref.t)
+            references[joint]["final_x"] = float(ref.x[-1])
+    reference = references.get(next(iter(sf.joints))) if references else None
     out = {
-        "scenario": scenario.name,
+        "scenario": sf.name,
         "duration": duration,
         "mode": "realtime" if args.realtime else "lockstep",
         "domain_id": lease.domain_id,
@@ -317,11 +369,49 @@ def run(args: argparse.Namespace) -> int:
         "log_dir": str(run_dir),
         "exit_codes": codes,
     }
+    if sf.multi_joint:
+        # one loop per joint: the reference and the monitor's last status of each (the monitor
+        # may watch one joint or every one)
+        out["joints"] = list(sf.joints)
+        out["reference"] = references or None
+        out["online_by_joint"] = {j: parse_key_values(v) for j, v in by_joint.items()}
     if args.json:
         print_json(out)
         return 0
+    if sf.multi_joint:
+        _print_joints(out, references, scenario.units)
+        return 0
     _print_summary(out, online, reference, scenario.units)
     return 0
+
+
+def _print_joints(out: dict[str, Any], references: dict[str, dict[str, Any]],
+                  units: Any) -> None:
+    """The summary of a multi-joint run: one row per joint, monitor beside reference."""
+    w = sys.stdout.write
+    w(f"lcsim run {out['scenario']}: {len(out['joints'])} joints, {out['duration']:.2f} s sim "
+      f"({out['mode']}) in {out['wall_time']:.1f} s wall, "
+      f"~{fmt(out['steps_per_second'], digits=4)} steps/s, ROS_DOMAIN_ID {out['domain_id']}\n")
+    w(f"  monitor: {out['online'].get('message', '')}\n")
+    pos = f" [{units.position}]" if units.position else ""
+    rows = [("joint", "cycle (monitor)", "cycle (reference)", f"amplitude{pos}", "period [s]",
+             f"final position{pos}")]
+    yes_no = {True: "yes", False: "no", None: "-"}
+    for joint in out["joints"]:
+        on = out["online_by_joint"].get(joint, {})
+        ref = references.get(joint, {})
+        rows.append((joint, yes_no[on.get("detected")] if on else "not watched",
+                     yes_no[ref.get("detected")] if ref else "-",
+                     f"{fmt(on.get('measured_amplitude'))} / {fmt(ref.get('amplitude'))}",
+                     f"{fmt(on.get('measured_period'))} / {fmt(ref.get('period'))}",
+                     fmt(ref.get("final_x"))))
+    widths = [max(len(str(r[i])) for r in rows) for i in range(len(rows[0]))]
+    for r in rows:
+        w("  " + "  ".join(str(c).ljust(widths[i]) for i, c in enumerate(r)).rstrip() + "\n")
+    w("  (amplitude and period: monitor / in-process reference)\n")
+    if out["record"]:
+        w(f"  recorded to {out['record']}\n")
+    w(f"  logs: {out['log_dir']}\n")
 
 
 def _print_summary(out: dict[str, Any], online: dict[str, Any],

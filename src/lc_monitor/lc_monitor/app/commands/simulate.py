@@ -5,7 +5,13 @@ from __future__ import annotations
 import argparse
 import sys
 
-from lc_monitor.app.commands._common import add_scenario_arguments, fmt, print_json
+from lc_monitor.app.commands._common import (
+    add_joint_argument,
+    add_scenario_arguments,
+    fmt,
+    load_loop,
+    print_json,
+)
 
 NAME = "simulate"
 HELP = "simulate plant + PID in-process and measure the limit cycle"
@@ -14,6 +20,7 @@ HELP = "simulate plant + PID in-process and measure the limit cycle"
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``lcsim simulate``."""
     add_scenario_arguments(parser)
+    add_joint_argument(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument(
         "--plot", metavar="FILE", help="write a PNG of the time series and F-x loop"
@@ -23,10 +30,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``lcsim simulate``."""
     from lc_monitor.measure import measure_limit_cycle
-    from lc_monitor.scenario import load_scenario
     from lc_monitor.simulate import plot_simulation, simulate, stderr_progress
 
-    scenario = load_scenario(args.scenario, args.overrides)
+    scenario = load_loop(args)
     result = simulate(scenario, args.duration, progress=stderr_progress())
     lc = measure_limit_cycle(result.t, result.x).to_dict()
     if args.plot:
