@@ -112,3 +112,37 @@ def test_cdr_template_packs_what_rclpy_reads() -> None:
             back_w.header.frame_id) == (3, 4, 2.5, "joint1")
     with pytest.raises(ValueError, match="field path"):
         CdrTemplate(JointState(), [("d", "position[0].x")])
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 6, 7])
+def test_joint_state_template_packs_the_bytes_rclpy_serialises(n: int) -> None:
+    from friction_plant.cdr import joint_state_template
+
+    rng = np.random.default_rng(n)
+    names = ["j" * (k + 1) for k in range(n)]  # every string alignment
+    sec, nsec = 12, 345_678_901
+    pos, vel, eff = (list(map(float, rng.normal(size=n))) for _ in range(3))
+    want = JointState(name=names, position=pos, velocity=vel, effort=eff)
+    want.header.stamp = Time(sec=sec, nanosec=nsec)
+    t = joint_state_template(names)
+    assert t.fields == 2 + 3 * n
+    assert t.pack(sec, nsec, *pos, *vel, *eff) == serialize_message(want)
+    # the controller's answer: efforts only, position and velocity NaN (no command there)
+    cmd = joint_state_template(names, ("effort",))
+    back = deserialize_message(cmd.pack(sec, nsec, *eff), JointState)
+    assert list(back.effort) == eff and all(math.isnan(v) for v in [*back.position,
+                                                                    *back.velocity])
+    assert JointStateDecoder()(cmd.pack(sec, nsec, *eff))[2] == tuple(names)
+    with pytest.raises(ValueError):
+        t.pack(sec, nsec, *pos)  # one value per field
+
+
+def test_joint_state_template_refuses_empty_or_repeated_names() -> None:
+    from friction_plant.cdr import joint_state_template
+
+    with pytest.raises(ValueError, match="distinct"):
+        joint_state_template([])
+    with pytest.raises(ValueError, match="distinct"):
+        joint_state_template(["a", "a"])
+    with pytest.raises(ValueError, match="variable"):
+        joint_state_template(["a"], ("torque",))

@@ -263,3 +263,109 @@ def test_node_config_rejects_bad_values_with_the_name(change: dict, word: str) -
 def test_node_config_joint_types() -> None:
     assert _cfg().joint_type == "prismatic"
     assert _cfg(joint_type="revolute").joint_type == "revolute"
+
+
+# ---------------------------------------------------------------- several joints
+JOINTS = ("shoulder", "elbow", "wrist")
+
+
+def _joint_plants() -> list[Plant]:
+    # each joint its own mass and friction law
+    return [Plant(PlantParams(mass=2.0), make_model("lugre")),
+            Plant(PlantParams(mass=0.5), make_model("coulomb", F_c=0.3)),
+            Plant(PlantParams(mass=0.1, external_force=-0.2), make_model("stribeck"))]
+
+
+def _started_joints(**kw) -> tuple[Stepper, WallClock]:
+    clock = WallClock()
+    s = Stepper(_cfg(joints=JOINTS, **kw), _joint_plants(), clock=clock)
+    s.tick(lambda: True)
+    clock.t += STARTUP_SETTLE + 1e-9
+    assert s.tick(lambda: True)
+    s.notices.clear()
+    return s, clock
+
+
+def test_each_joint_integrates_its_own_effort_exactly_as_a_lone_plant() -> None:
+    s, _ = _started_joints()
+    refs = _joint_plants()
+    # commands name the joints in another order (and carry a joint that is not ours)
+    order = ("wrist", "other", "shoulder", "elbow")
+    for k in range(30):
+        u = {"shoulder": 2.0 * math.sin(0.3 * k), "elbow": 0.4, "wrist": -0.1 * k, "other": 9.0}
+        assert s.command(k * PERIOD_NS, order, [u[j] for j in order])
+        for plant, joint in zip(refs, JOINTS, strict=True):
+            plant.step(u[joint], PERIOD)
+        assert s.applied == tuple(u[j] for j in JOINTS)
+    for got, ref in zip(s.plants, refs, strict=True):
+        assert got.get_state_vector().tolist() == ref.get_state_vector().tolist()
+    assert s.notices == []
+    with pytest.raises(ValueError, match="single-joint"):
+        _ = s.u_applied
+
+
+@pytest.mark.parametrize(("names", "effort", "word"), [
+    (("shoulder", "elbow"), [1.0, 2.0], "without joint 'wrist'"),
+    (("shoulder", "elbow", "wrist"), [1.0, 2.0], "3 names and 2 efforts"),
+    ((), [1.0, 2.0], "0 names and 2 efforts"),
+    (("shoulder", "elbow", "wrist"), [1.0, math.nan, 2.0], "nan for joint 'elbow'"),
+    (("shoulder", "elbow", "wrist"), [1.0, 0.0, 2e12], "2000000000000.0 for joint 'wrist'"),
+])
+def test_a_command_bad_for_one_joint_is_ignored_for_every_joint(names, effort, word) -> None:
+    s, _ = _started_joints()
+    before = [p.get_state_vector().tolist() for p in s.plants]
+    assert not s.command(0, names, effort)
+    assert s.k == 0 and [p.get_state_vector().tolist() for p in s.plants] == before
+    (text,) = _texts(s)
+    assert word in text, text
+    assert s.command(0, (), [1.0, 2.0, 3.0]) and s.applied == (1.0, 2.0, 3.0)  # unnamed: our order
+
+
+def test_watchdog_and_timeouts_hold_or_zero_every_joint() -> None:
+    s, clock = _started_joints(command_timeout=0.02, lockstep_timeout=0.01)
+    assert s.command(0, JOINTS, [1.0, 2.0, 3.0])
+    applied = []
+    for _ in range(6):
+        clock.t += 0.011
+        assert s.tick(lambda: True)
+        applied.append(s.applied)
+    # held while plant time since the last command < 0.02 s (samples 1..3), then all zero
+    assert applied == [(1.0, 2.0, 3.0)] * 3 + [(0.0, 0.0, 0.0)] * 3
+
+
+def test_one_joint_that_overflows_is_held_the_others_step_on() -> None:
+    plants = _joint_plants()
+    plants[1] = Plant(PlantParams(mass=1e-300, external_force=1e300), make_model("coulomb"))
+    clock = WallClock()
+    s = Stepper(_cfg(joints=JOINTS, wait_for_subscribers=0), plants, clock=clock)
+    s.tick(lambda: True)
+    clock.t += STARTUP_SETTLE + 1e-9
+    assert s.tick(lambda: True)
+    ref = _joint_plants()[0]
+    for k in range(3):
+        assert s.command(k * PERIOD_NS, JOINTS, [1.0, 0.0, 0.0])
+        ref.step(1.0, PERIOD)
+    assert s.non_finite_steps >= 1
+    assert all(math.isfinite(p.state.x) for p in s.plants)
+    assert s.plants[0].get_state_vector().tolist() == ref.get_state_vector().tolist()
+    assert any("joint 'elbow': plant state became non-finite" in t for t in _texts(s))
+
+
+def test_a_stepper_needs_one_plant_per_joint_and_distinct_joints() -> None:
+    with pytest.raises(ValueError, match="one plant per joint"):
+        Stepper(_cfg(joints=JOINTS), _joint_plants()[:2])
+    with pytest.raises(ValueError, match="repeat"):
+        _cfg(joints=("a", "a"))
+    assert _cfg(joints=JOINTS).joint_names == JOINTS and _cfg().joint_names == ("joint1",)
+
+
+def test_the_clock_rule_refuses_any_other_clock_writer() -> None:
+    from friction_plant.lockstep import ClockConflict, check_clock_writers
+
+    check_clock_writers([], "/plant")                         # not discovered yet
+    check_clock_writers(["/arm1/plant"], "/arm1/plant")       # only ours
+    with pytest.raises(ClockConflict, match=r"\(/arm2/plant\)"):
+        check_clock_writers(["/arm2/plant", "/arm1/plant"], "/arm1/plant")
+    with pytest.raises(ClockConflict, match=r"\(/plant\)"):   # another node of our name
+        check_clock_writers(["/plant", "/plant"], "/plant")
+    assert issubclass(ClockConflict, ValueError)              # run_node: one line, exit 2

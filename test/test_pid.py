@@ -419,3 +419,47 @@ def test_pid_overflowing_command_keeps_the_state_and_returns_the_last_command() 
     assert pid.update(0.0, -3.0, 0.005) == -0.5e308  # 3e308 overflows: held
     assert pid.last_rejected and pid.rejected == 1
     assert pid.get_state().tolist() == state
+
+
+def test_joints_pid_each_joint_is_bit_for_bit_its_lone_loop() -> None:
+    from lc_pid.pid import JointPid, JointsPid
+
+    gains = {"a": PidGains(p=3.0, i=4.0, d=0.5), "b": PidGains(p=10.0, i=0.0, d=2.0),
+             "c": PidGains(p=1.0, i=9.0, d=0.0, u_clamp_min=-0.5, u_clamp_max=0.5)}
+    setpoints = {"a": 1.0, "b": -0.3, "c": 0.2}
+    arm = JointsPid([JointPid(Pid(gains[j]), j, setpoints[j]) for j in gains])
+    lone = {j: JointPid(Pid(gains[j]), j, setpoints[j]) for j in gains}
+    names = ("c", "x", "a", "b")  # another order, and a joint nobody controls
+    rng = np.random.default_rng(3)
+    ns = 0
+    for k in range(200):
+        ns += int(rng.integers(4_000_000, 6_000_000))
+        if k == 120:
+            ns -= 50_000_000  # a stamp that goes back: every loop resets alike
+        pos, vel = tuple(rng.normal(size=4)), tuple(rng.normal(size=4))
+        if k == 50:
+            pos = (math.nan, *pos[1:])  # a bad value for joint c: only c holds its command
+        got = arm.update(ns, names, pos, vel)
+        assert got == [lone[j].update(ns, names, pos, vel) for j in gains]
+        for j in gains:
+            assert arm.loops[list(gains).index(j)].pid.get_state().tolist() == \
+                lone[j].pid.get_state().tolist()
+    texts = list(arm.notices)
+    assert sum("went backwards" in t for t in texts) == 1  # once, not once per joint
+    assert any("of joint 'c'" in t and "command held" in t for t in texts)
+
+
+def test_joints_pid_a_sample_without_every_joint_is_ignored_by_every_loop() -> None:
+    from lc_pid.pid import JointPid, JointsPid
+
+    g = PidGains(p=2.0, i=1.0, d=0.0)
+    arm = JointsPid([JointPid(Pid(g), "a", 1.0), JointPid(Pid(g), "b", 1.0)])
+    assert arm.update(0, ("a", "b"), (0.0, 0.0), (0.0, 0.0)) == [0.0, 0.0]
+    before = [loop.pid.get_state().tolist() for loop in arm.loops]
+    assert arm.update(5_000_000, ("a",), (0.5,), (0.0,)) is None
+    assert arm.update(5_000_000, ("a", "b"), (0.5, 0.5), (0.0,)) is None
+    assert [loop.pid.get_state().tolist() for loop in arm.loops] == before
+    assert arm.notices == ["joint_states without joint 'b': ignored",
+                           "joint_states with 2 names, 2 positions and 1 velocities: ignored"]
+    with pytest.raises(ValueError, match="distinct"):
+        JointsPid([JointPid(Pid(g), "a"), JointPid(Pid(g), "a")])

@@ -123,6 +123,13 @@ def test_apply_overrides_leaves_its_input_alone() -> None:
         ["simulate", "--scenario", "no-such-scenario"],
         ["simulate", "--scenario", "paper", "--set", "pid.q=1"],
         ["simulate", "--scenario", "paper", "--set", "friction.F_c=5"],
+        ["simulate", "--scenario", "arm"],                       # which joint?
+        ["orbit", "--scenario", "arm"],
+        ["report", "--scenario", "arm"],
+        ["simulate", "--scenario", "arm", "--joint", "hand"],    # no such joint
+        ["simulate", "--scenario", "paper", "--joint", "elbow"],
+        ["predict", "--scenario", "arm", "--plot", "x.png"],     # one plot, four joints
+        ["run", "--scenario", "textbook-saturation"],            # not a loop: nothing to run
     ],
 )
 def test_cli_exits_2_with_one_line(argv: list[str]) -> None:
@@ -310,3 +317,79 @@ def test_bad_joint_lists_and_subsections_are_refused_by_name(edit, match, tmp_pa
     path.write_text(ARM.replace(edit[0], edit[1], 1))
     with pytest.raises(ValueError, match=match):
         load_joint_scenarios(str(path))
+
+
+# ------------------------------------------------------------------------ multi-joint files
+def test_the_shipped_arm_is_independent_loops_with_exactly_one_hunting_joint() -> None:
+    from lc_monitor.measure import measure_limit_cycle
+    from lc_monitor.scenario import load_scenario_file
+    from lc_monitor.simulate import simulate
+
+    arm = load_scenario_file("arm")
+    assert arm.multi_joint and 3 <= len(arm.joints) <= 6
+    hunting = []
+    for joint, loop in arm.joints.items():
+        assert loop.joint_type == "revolute" and loop.units.position == "rad"
+        # judged from many periods: 10 x the file's duration
+        r = simulate(loop, 10 * loop.duration)
+        if measure_limit_cycle(r.t, r.x).detected:
+            hunting.append(joint)
+            assert loop.gains.i > 0.0 and loop.make_friction().breakaway_force > \
+                loop.friction_params["F_c"]  # integral action on a joint with stiction
+        else:  # at rest at the end (a PD joint in its stiction band, the wrist at its setpoint)
+            assert abs(r.v[-1000:]).max() < 1e-9, joint
+    assert len(hunting) == 1, hunting
+
+
+def test_a_joint_subsection_may_not_set_what_the_plant_node_shares(tmp_path) -> None:
+    from lc_monitor.scenario import load_scenario_file
+
+    path = tmp_path / "arm.yaml"
+    path.write_text(ARM.replace("      mass: 0.5\n", "      mass: 0.5\n      substep: 1.0e-5\n"))
+    with pytest.raises(ValueError, match=r"plant\.elbow\.substep is shared by every joint"):
+        load_scenario_file(str(path))
+
+
+def test_a_scenario_file_writes_and_reads_back_every_joint(tmp_path) -> None:
+    from lc_monitor.scenario import load_scenario_file
+
+    arm = load_scenario_file("arm", ["pid.elbow.p=61"])
+    path = tmp_path / "again.yaml"
+    path.write_text(arm.to_yaml())
+    again = load_scenario_file(str(path))
+    assert list(again.joints) == list(arm.joints)
+    for j in arm.joints:
+        assert again.joints[j].flat_parameters() == arm.joints[j].flat_parameters()
+    assert again.joint("elbow").gains.p == 61.0
+    with pytest.raises(ValueError, match=r"choose one"):
+        again.joint()
+    # a single-joint file: one joint, the same Scenario and YAML as load_scenario gives
+    paper = load_scenario_file("paper")
+    assert not paper.multi_joint and list(paper.joints) == ["joint1"]
+    assert paper.to_yaml() == load_scenario("paper").to_yaml()
+    assert paper.joint("joint1").flat_parameters() == load_scenario("paper").flat_parameters()
+
+
+def test_simulate_of_one_joint_is_that_joints_loop(capsys) -> None:
+    import json
+
+    from lc_monitor.app.cli import main
+    from lc_monitor.scenario import load_joint_scenarios
+
+    assert main(["simulate", "--scenario", "arm", "--joint", "elbow", "--duration", "10",
+                 "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    loop = load_joint_scenarios("arm")["elbow"]
+    assert out["scenario"] == "arm/elbow" and out["parameters"] == loop.flat_parameters()
+
+
+def test_predict_of_a_multi_joint_file_predicts_every_joint(capsys) -> None:
+    import json
+
+    from lc_monitor.app.cli import main
+
+    assert main(["predict", "--scenario", "arm", "--json", "--input", "position"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert list(out["joints"]) == ["base", "shoulder", "elbow", "wrist"]
+    found = {j: bool(v["orbit"] and v["orbit"]["found"]) for j, v in out["joints"].items()}
+    assert found == {"base": False, "shoulder": False, "elbow": True, "wrist": False}
