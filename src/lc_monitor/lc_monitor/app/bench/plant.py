@@ -11,6 +11,14 @@ max_step 0.01, restarted at every control period because u jumps there), in the 
 Accuracy is matched against a tight reference (our plant at 1/16 of the default substep): both
 hunting amplitudes (half peak-to-peak over the last 100 s) must lie within 0.1 % of it. The
 ratio reported is LSODA wall time / ours; the target is >= 30.
+
+``multi_joint_step_cost`` is the per-sample CPU of the lock-step loop's two nodes without DDS, for
+N = 1, 3 and 6 joints (the shipped ``arm``'s joints, cycled): the plant's side (pack the
+JointState of every joint, decode the command, :class:`~friction_plant.lockstep.Stepper` steps
+every joint's plant) and the controller's (decode the state, :class:`~lc_pid.pid.JointsPid`,
+pack the command), one sample after the other, best of three blocks. It prints microseconds per
+step, the part of it the physics (``Plant.step``) takes, and the rest per joint; the target is
+that 6 joints cost less than one DDS round trip (~400 us), so the loop stays DDS-bound.
 """
 
 from __future__ import annotations
@@ -176,8 +184,77 @@ def canudas1995_vs_lsoda() -> dict[str, Any]:
     return _vs_lsoda("canudas1995")
 
 
+MULTI_JOINT_COUNTS = (1, 3, 6)
+MULTI_JOINT_TARGET_US = 400.0  # one DDS round trip (docs/ROS-NOTES): the loop stays DDS-bound
+
+
+def multi_joint_step_cost(steps: int = 2000) -> dict[str, Any]:
+    """Per-sample CPU of the plant and PID nodes' work for N joints, without DDS [us/step]."""
+    from friction_plant.cdr import JointStateDecoder, joint_state_template
+    from friction_plant.lockstep import STARTUP_SETTLE, NodeConfig, Stepper
+    from lc_monitor.scenario import load_scenario_file
+    from lc_pid.pid import JointPid, JointsPid
+
+    warm_up()
+    loops = list(load_scenario_file("arm").joints.values())
+    period = loops[0].control_period
+    out: dict[str, Any] = {
+        "name": "multi_joint_step_cost",
+        "target": f"one lock-step sample of both nodes' work (no DDS) for "
+                  f"{MULTI_JOINT_COUNTS[-1]} joints <= {MULTI_JOINT_TARGET_US:.0f} us "
+                  "(one DDS round trip)",
+        "joints_from": "arm scenario, cycled",
+    }
+    for n in MULTI_JOINT_COUNTS:
+        chosen = [loops[k % len(loops)] for k in range(n)]
+        names = tuple(f"j{k}" for k in range(n))
+        best = physics = float("inf")
+        for _ in range(3):  # best of three blocks: other load on the machine only adds time
+            wall = [0.0]  # the stepper's wall clock: only start-up settling reads it
+            cfg = NodeConfig(control_period=period, x0=0.0, v0=0.0, joint_name=names[0],
+                             clock_mode="lockstep", command_timeout=0.0, lockstep_timeout=0.0,
+                             publish_friction=False, wait_for_subscribers=0, end_time=0.0,
+                             joints=names if n > 1 else ())
+            stepper = Stepper(cfg, [lp.make_plant() for lp in chosen],
+                              clock=lambda w=wall: w[0])
+            stepper.tick(lambda: True)
+            wall[0] = STARTUP_SETTLE + 1.0
+            stepper.tick(lambda: True)
+            pid = JointsPid([JointPid(lp.make_pid(), j, lp.setpoint)
+                             for lp, j in zip(chosen, names, strict=True)])
+            state_cdr, cmd_cdr = joint_state_template(names), joint_state_template(
+                names, ("effort",))
+            decode_state, decode_cmd = JointStateDecoder(), JointStateDecoder()
+            t0 = time.perf_counter()
+            for _k in range(steps):
+                sec, nsec = divmod(stepper.stamp_ns(), 1_000_000_000)
+                sts = [p.state for p in stepper.plants]
+                data = state_cdr.pack(sec, nsec, *[s.x for s in sts], *[s.v for s in sts],
+                                      *stepper.applied)
+                s2, n2, nm, pos, vel, _ = decode_state(data)
+                us = pid.update(s2 * 1_000_000_000 + n2, nm, pos, vel)
+                assert us is not None
+                s3, n3, nm3, _, _, eff = decode_cmd(cmd_cdr.pack(s2, n2, *us))
+                assert stepper.command(s3 * 1_000_000_000 + n3, nm3, eff)
+            best = min(best, (time.perf_counter() - t0) / steps)
+            plants = [lp.make_plant() for lp in chosen]
+            t0 = time.perf_counter()
+            for _k in range(steps):
+                for p in plants:
+                    p.step(0.5, period)
+            physics = min(physics, (time.perf_counter() - t0) / steps)
+        out[f"n{n}_us_per_step"] = best * 1e6
+        out[f"n{n}_physics_us_per_step"] = physics * 1e6
+        out[f"n{n}_rest_us_per_joint"] = (best - physics) * 1e6 / n
+    worst = out[f"n{MULTI_JOINT_COUNTS[-1]}_us_per_step"]
+    out["ratio_vs_target"] = MULTI_JOINT_TARGET_US / worst
+    out["met"] = bool(worst <= MULTI_JOINT_TARGET_US)
+    return out
+
+
 BENCHMARKS: list[Callable[[], dict[str, Any]]] = [
     plant_step_cost,
     paper_lugre_vs_lsoda,
     canudas1995_vs_lsoda,
+    multi_joint_step_cost,
 ]
