@@ -7,11 +7,11 @@ The same nodes with the same parameters as ``lcsim run``, for real ROS 2 install
     ros2 launch lc_monitor limit_cycle.launch.py scenario:=paper-lugre namespace:=/arm1
     ros2 launch lc_monitor limit_cycle.launch.py scenario:=arm duration:=40
 
-A multi-joint scenario (``arm``: ``plant.joints``) starts the same nodes: one plant and one PID
-for every joint. The plant owns ``/clock`` (lock-step) and starts at t = 0 once the PID and the
-monitor (and the recorder) subscribe to ``joint_states``; everyone else runs on sim time. One
-lock-step loop per ROS domain: a plant that sees another ``/clock`` publisher stops (exit 2), so
-two loops (``namespace:=/arm1``, ``namespace:=/arm2``) need two ``ROS_DOMAIN_ID``s. ``duration`` > 0 ends the
+A multi-joint scenario (``arm``: ``plant.joints``) starts the same nodes: one plant and one PID for
+every joint. The plant owns ``/clock`` (lock-step) and starts at t = 0 once the PID and the monitor
+(and the recorder) subscribe to ``joint_states``; everyone else runs on sim time. One lock-step
+loop per ROS domain: a plant that sees another ``/clock`` publisher stops (exit 2), so two loops
+(``namespace:=/arm1``, ``namespace:=/arm2``) need two ``ROS_DOMAIN_ID``s. ``duration`` > 0 ends the
 launch after that many simulated seconds (0 = run until Ctrl-C). What is started is decided by
 :func:`lc_monitor.app.launch_spec.loop_node_specs` (tested without ROS); this file only turns its
 specs into actions. Scenarios that are not a mass + PID loop are refused.

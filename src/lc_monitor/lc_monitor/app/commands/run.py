@@ -8,10 +8,10 @@ domain), configured by one generated ``--params-file``. A multi-joint scenario (
 runs the same three nodes: one plant and one PID for every joint, the monitor with its section as
 it is; the reference is every joint's in-process loop. The run ends when the monitor has consumed
 the last sample, or (lock-step) when the plant has logged its ``end_time`` and the monitor then
-had :data:`DRAIN` s to catch up; on Ctrl-C or SIGTERM; then every process group gets SIGINT
-(escalating to SIGTERM/SIGKILL) and is reaped. A node that dies during the run ends it the same
-way, with one line naming the node and its log file and exit status :data:`EXIT_NODE_DIED` (the
-statuses are in the command's ``--help``).
+reports no newer sample for :data:`DRAIN` s; on Ctrl-C or SIGTERM; then every process group gets
+SIGINT (escalating to SIGTERM/SIGKILL) and is reaped. A node that dies during the run ends it the
+same way, with one line naming the node and its log file and exit status :data:`EXIT_NODE_DIED`
+(the statuses are in the command's ``--help``).
 """
 
 from __future__ import annotations
@@ -33,8 +33,8 @@ NAME = "run"
 HELP = "run plant, PID and monitor as ROS 2 nodes over DDS and compare with the in-process loop"
 
 START_TIMEOUT = 60.0  # s of wall time for the nodes to come up and the first sample to flow
-#: s of wall time the monitor gets to report the final sample after the plant logged end_time
-#: (a monitor watching a joint the plant does not have never does: the run still ends)
+#: s of wall time the monitor may go without a new sample after the plant logged end_time before
+#: the run ends anyway (a monitor watching a joint the plant does not have never reports one)
 DRAIN = 5.0
 
 #: Exit statuses of ``lcsim run``.
@@ -267,6 +267,7 @@ def run(args: argparse.Namespace) -> int:
                                  env=None if args.realtime else plant_profiles_env(run_dir))
         plant_end = _LogWatch(plant.log_path, "end_time", "reached")
         drain_until: float | None = None
+        drained_stamp: int | None = None
         budget = START_TIMEOUT + (duration * 1.5 if args.realtime else duration * 2.0)
         deadline = time.monotonic() + budget
         last_progress = 0.0
@@ -283,9 +284,10 @@ def run(args: argparse.Namespace) -> int:
             elif stamp is not None and stamp >= final_ns:
                 break
             elif plant_end.poll():
-                drain_until = drain_until or time.monotonic() + DRAIN
+                if drain_until is None or stamp != drained_stamp:  # the monitor still moves on
+                    drain_until, drained_stamp = time.monotonic() + DRAIN, stamp
                 if time.monotonic() > drain_until:
-                    break  # the plant is done; the monitor did not report its final sample
+                    break  # the plant is done; the monitor stopped short of its final sample
             if time.monotonic() > deadline:
                 raise CliError(f"run did not finish within {budget:.0f} s wall "
                                f"(monitor at {(stamp or 0) * 1e-9:.2f} s); logs in {run_dir}")
