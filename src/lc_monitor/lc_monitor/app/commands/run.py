@@ -324,10 +324,11 @@ def run(args: argparse.Namespace) -> int:
         raw = dict(watcher.values) if watcher is not None else {}
         by_joint = dict(watcher.by_joint) if watcher is not None else {}
         rate = watcher.rate() if watcher is not None else math.nan
-        if not math.isfinite(rate) and plant_end is not None:
-            # the monitor saw no samples (it watches a joint the plant lacks): the plant's count
+        if plant_end is not None and plant_end.poll():
+            # lock-step: the plant's own count between t = 0 and end_time (the monitor's statuses
+            # only sample it, and see nothing when it watches a joint the plant lacks)
             found = re.search(r"\(([\d.]+) steps/s\)", plant_end.line)
-            rate = float(found.group(1)) if found else math.nan
+            rate = float(found.group(1)) if found else rate
         message = watcher.message if watcher is not None else ""
         if watcher is not None:
             watcher.close()
