@@ -7,8 +7,8 @@ host holds (flock-ed lease; so each run's lock-step plant is the one ``/clock`` 
 domain), configured by one generated ``--params-file``. A multi-joint scenario (``plant.joints``)
 runs the same three nodes: one plant and one PID for every joint, the monitor with its section as
 it is; the reference is every joint's in-process loop. The run ends when the monitor has consumed
-the last sample, or (lock-step) when the plant has logged its ``end_time`` and the monitor then
-reports no newer sample for :data:`DRAIN` s; on Ctrl-C or SIGTERM; then every process group gets
+the last sample, or when the plant has logged its ``end_time`` and the monitor then reports no
+newer sample for :data:`DRAIN` s; on Ctrl-C or SIGTERM; then every process group gets
 SIGINT (escalating to SIGTERM/SIGKILL) and is reaped. A node that dies during the run ends it the
 same way, with one line naming the node and its log file and exit status :data:`EXIT_NODE_DIED`
 (the statuses are in the command's ``--help``).
@@ -267,7 +267,7 @@ def run(args: argparse.Namespace) -> int:
                                  env=None if args.realtime else plant_profiles_env(run_dir))
         plant_end = _LogWatch(plant.log_path, "end_time", "reached")
         drain_until: float | None = None
-        drained_stamp: int | None = None
+        drained_at = -1  # the monitor's sample count when the drain (re)started
         budget = START_TIMEOUT + (duration * 1.5 if args.realtime else duration * 2.0)
         deadline = time.monotonic() + budget
         last_progress = 0.0
@@ -283,9 +283,10 @@ def run(args: argparse.Namespace) -> int:
                     break
             elif stamp is not None and stamp >= final_ns:
                 break
-            elif plant_end.poll():
-                if drain_until is None or stamp != drained_stamp:  # the monitor still moves on
-                    drain_until, drained_stamp = time.monotonic() + DRAIN, stamp
+            if plant_end.poll():  # the plant stopped at end_time (either mode)
+                progress = watcher.samples
+                if drain_until is None or progress != drained_at:  # the monitor still moves on
+                    drain_until, drained_at = time.monotonic() + DRAIN, progress
                 if time.monotonic() > drain_until:
                     break  # the plant is done; the monitor stopped short of its final sample
             if time.monotonic() > deadline:
