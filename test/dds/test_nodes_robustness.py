@@ -59,6 +59,7 @@ def test_invalid_parameter_sets_rejected_with_reason_node_keeps_running(dds):
         ([Parameter("friction.model", value="no-such-model")], "friction.model"),
         ([Parameter("joint_type", value="spherical")], "joint_type must be one of"),
         ([Parameter("joint_type", value="revolute")], "joint_type cannot change"),
+        ([Parameter("joint_name", value="elbow")], "joint_name cannot change"),
     ]
     for change, word in bad_plant:
         (res,) = _set(dds, plant, change)

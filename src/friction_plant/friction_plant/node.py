@@ -360,7 +360,8 @@ class PlantNode(Node):
         first = self._prefixes[0]
         cfg = NodeConfig(
             control_period=v["control_period"], x0=v[first + "x0"], v0=v[first + "v0"],
-            joint_name=self._names[0], clock_mode=str(v["clock_mode"]),
+            joint_name=self._names[0] if self._multi else str(v["joint_name"]),
+            clock_mode=str(v["clock_mode"]),
             command_timeout=v["command_timeout"], lockstep_timeout=v["lockstep_timeout"],
             publish_friction=bool(v["publish_friction"]),
             wait_for_subscribers=int(v["wait_for_subscribers"]), end_time=v["end_time"],
