@@ -77,6 +77,12 @@ def test_a_plant_without_mass_or_friction_model_refuses_to_start(dds):
     text = _exit_line(dds, plant)
     assert plant.returncode() == 2 and "parameters b.friction.model (" in text, text
     assert "Traceback" not in text
+    # a hand-written file with an integer where a double is declared: one line, no traceback
+    path = dds.params({"plant": {"mass": 1, "friction": {"model": "coulomb"}}}, "int.yaml")
+    plant = dds.start("plant3", "friction_plant", "plant", path)
+    text = _exit_line(dds, plant)
+    assert plant.returncode() == 2 and "plant: error:" in text and "'mass'" in text, text
+    assert "Traceback" not in text
 
 
 def test_two_lockstep_plants_in_one_domain_do_not_both_publish_clock(dds):

@@ -36,10 +36,8 @@ def test_the_arm_over_dds_is_every_joints_in_process_loop(dds):
     params = dds.params(sections)
     obs = dds.node("observer")
     states: list[JointState] = []
-    commands: list[JointState] = []
     friction: list[WrenchStamped] = []
     obs.create_subscription(JointState, "joint_states", states.append, STATE_QOS_DEPTH)
-    obs.create_subscription(JointState, "joint_commands", commands.append, STATE_QOS_DEPTH)
     fric_sub = obs.create_subscription(WrenchStamped, "friction_force", friction.append,
                                        STATE_QOS_DEPTH)
     plant = dds.start("plant", "friction_plant", "plant", params)
@@ -48,6 +46,9 @@ def test_the_arm_over_dds_is_every_joints_in_process_loop(dds):
     dds.start("pid", "lc_pid", "pid", params)
     ok = dds.spin_until(lambda: len(states) >= n and "end_time" in dds.log_of(plant), 120.0)
     assert ok, f"received {len(states)} of {n} samples\n{dds.logs()}"
+    # one friction_force per joint and sample: the observer takes them one callback at a time
+    assert dds.spin_until(lambda: len(friction) >= n * len(joints), 60.0), \
+        f"friction_force: {len(friction)} of {n * len(joints)}\n{dds.logs()}"
     dds.spin_for(0.5)  # anything published before that log line has arrived by now
     assert len(states) == n, "the plant went past end_time"
     assert all(list(m.name) == joints for m in states)  # one JointState, every joint
@@ -63,10 +64,9 @@ def test_the_arm_over_dds_is_every_joints_in_process_loop(dds):
                     if m.header.frame_id == joint)
         assert len(fr) == n, f"friction_force of {joint}: {len(fr)} of {n}"
         np.testing.assert_array_equal([f[1] for f in fr], ref.friction, err_msg=joint)
-    # the controller answers each state with one message carrying every joint's effort
-    answered = {_stamp(c): c for c in commands}
-    assert set(answered) >= {_stamp(m) for m in states[:-1]}
-    assert all(list(c.name) == joints for c in commands)
+    # (the efforts above are what the plant took from the controller's one command per sample,
+    # matched by name; the command's own shape is tested with a fake plant below: an observer of
+    # joint_commands may be matched only after the short run is over)
     # the loops did something: the elbow hunts, the others moved to their setpoints
     assert all(np.ptp(refs[j].x) > 1e-3 for j in joints)
 

@@ -134,8 +134,10 @@ def run_node(name: str, args: list[str] | None, make: Callable[[], Any],
 
     A stop (SIGINT, SIGTERM, rclpy's shutdown, a context shut down under a call) is not a
     failure: the process then exits 0. A ``ValueError`` while building or running (a bad
-    parameters file) prints one line ``<name>: error: ...`` and exits 2. ``cleanup(node)`` runs
-    before ``destroy_node`` with further signals ignored.
+    parameters file, a missing required parameter), or rclpy's refusal of a params-file value of
+    the wrong type or outside a declared range (``mass: 1`` for a double), prints one line
+    ``<name>: error: ...`` and exits 2. ``cleanup(node)`` runs before ``destroy_node`` with
+    further signals ignored.
     """
     try:
         _run(name, args, make, spin, cleanup)
@@ -148,6 +150,7 @@ def run_node(name: str, args: list[str] | None, make: Callable[[], Any],
 def _run(name: str, args: list[str] | None, make: Callable[[], Any],
          spin: Callable[[Any], None], cleanup: Callable[[Any], None] | None) -> None:
     import rclpy
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
     from rclpy.executors import ExternalShutdownException
 
     from .transport import RCLError
@@ -166,8 +169,9 @@ def _run(name: str, args: list[str] | None, make: Callable[[], Any],
         # a stop request, not a failure.
         if rclpy.ok():
             raise
-    except ValueError as err:
-        print(f"{name}: error: {err}", flush=True)
+    except (ValueError, InvalidParameterTypeException, InvalidParameterValueException) as err:
+        text = " ".join(str(err).split())  # one line
+        print(f"{name}: error: {text}", flush=True)
         raise SystemExit(2) from None
     finally:
         ignore_stop_signals()
