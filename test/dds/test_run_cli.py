@@ -165,3 +165,31 @@ def _live_in_groups(groups: set[int]) -> list[int]:
         if fields[0] != "Z" and int(fields[2]) in groups:
             out.append(int(d))
     return out
+
+
+def test_arm_run_warns_for_the_hunting_joint_only(tmp_path):
+    # One plant, one pid and one monitor for four joints; the joints are independent loops, so
+    # each joint's verdict and cycle must be the in-process loop's (lc_monitor.simulate).
+    from lc_monitor.measure import measure_limit_cycle
+    from lc_monitor.scenario import load_scenario_file
+    from lc_monitor.simulate import simulate
+
+    duration = 40.0
+    cmd = [sys.executable, "-m", "lc_monitor.app.cli", "run", "--scenario", "arm",
+           "--duration", str(duration), "--json", "--no-reference", "--prediction-wait", "0",
+           "--log-dir", str(tmp_path / "arm")]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    r = json.loads(p.stdout)
+    sf = load_scenario_file("arm")
+    assert r["joints"] == list(sf.joints)
+    for joint, loop in sf.joints.items():
+        ref = simulate(loop, duration)
+        truth = measure_limit_cycle(ref.t, ref.x, cycles=2)
+        on = r["online_by_joint"][joint]
+        assert on["samples"] == len(ref.t), joint
+        assert r["online_levels"][joint] == ("WARN" if truth.detected else "OK"), (joint, r)
+        if truth.detected:
+            assert on["measured_period"] == pytest.approx(truth.period, rel=0.02)
+            assert on["measured_amplitude"] == pytest.approx(truth.amplitude, rel=0.02)
+    assert list(r["online_levels"].values()).count("WARN") == 1, r["online_levels"]
