@@ -31,6 +31,9 @@ def test_every_loop_scenario_starts_its_nodes_with_its_own_parameters(name: str,
     raw = yaml.safe_load(path.read_text())
     for node in ("plant", "pid", "monitor"):
         for key, value in raw[f"/**/{node}"]["ros__parameters"].items():
+            if value == []:  # left out: launch_ros cannot type it; the node's default is []
+                assert key not in specs[node].parameters, (node, key)
+                continue
             assert specs[node].parameters[key] == value, (node, key)
     plant = specs["plant"].parameters
     # the plant starts once every other node subscribes to joint_states

@@ -18,7 +18,7 @@ import pytest
 from ament_index_python.packages import get_package_share_directory
 
 from lc_monitor.app.launcher import DomainLease
-from lc_monitor.monitor.offline import analyze_bag
+from lc_monitor.monitor.offline import analyze_bag, analyze_joints
 
 TOOLS = os.environ.get("LCSIM_ROS_TOOLS_PYTHON", "")
 
@@ -70,6 +70,23 @@ def test_a_namespaced_recorded_run_ends_with_its_duration_and_analyses_offline_e
     assert result.samples == 1001  # t = 0 .. 5 s every 5 ms: the namespace kept the parameters
     assert result.scenario_name == "paper"
     assert result.compared > 0 and result.equal, result.mismatches[:5]
+
+
+def test_the_arm_scenario_under_a_namespace_warns_for_its_hunting_joint_only(
+        tmp_path: Path) -> None:
+    # one plant, pid and monitor for four joints; 20 s holds ~7 of the elbow's 2.7 s cycles
+    bag = tmp_path / "bag"
+    p = _launch(tmp_path, "scenario:=arm", "duration:=20", "record:=true", f"bag:={bag}",
+                "namespace:=/robot")
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert "Traceback" not in p.stderr, p.stderr[-3000:]
+    res = analyze_joints(bag, predict=False)
+    assert res.topic == "/robot/joint_states"
+    assert set(res.joints) == {"base", "shoulder", "elbow", "wrist"}
+    for joint, r in res.joints.items():
+        assert r.samples == 4001, joint
+        assert r.compared > 0 and r.equal, (joint, r.mismatches[:5])
+        assert r.online["level"] == (1 if joint == "elbow" else 0), (joint, r.online)  # WARN/OK
 
 
 def test_a_textbook_scenario_is_refused(tmp_path: Path) -> None:

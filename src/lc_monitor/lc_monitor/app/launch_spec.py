@@ -101,5 +101,18 @@ def loop_node_specs(params_file: str | Path, *, duration: float = 0.0, record: b
                              subscribers=3 if record else 2, extra=extra)
     packages = {"plant": ("friction_plant", "plant"), "pid": ("lc_pid", "pid"),
                 "monitor": ("lc_monitor", "monitor"), "recorder": ("lc_monitor", "recorder")}
-    specs = [NodeSpec(*packages[node], node, params) for node, params in sections.items()]
+    # launch_ros cannot type an empty list (it passes "()" and the launch fails); the nodes
+    # declare every list parameter with an empty default, so leaving it out is the same value.
+    specs = [NodeSpec(*packages[node], node, _without_empty_lists(params))
+             for node, params in sections.items()]
     return specs
+
+
+def _without_empty_lists(params: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, val in params.items():
+        if isinstance(val, dict):
+            out[key] = _without_empty_lists(val)
+        elif not (isinstance(val, list | tuple) and not val):
+            out[key] = val
+    return out
