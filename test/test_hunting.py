@@ -55,15 +55,6 @@ class Sensor:
     def label(self) -> str:
         return f"noise={self.noise:g} q={self.quantum:.3g} v={'yes' if self.velocity else 'no'}"
 
-    def detector(self) -> dict[str, float]:
-        """The detector as one configures it for this encoder: a hysteresis of 2 counts.
-
-        With the default (noise-based) hysteresis an encoder resting on a count edge, noise well
-        below one count, flickers between two counts and the detector takes the flicker for
-        cycles (see test_encoder_flicker_is_not_hunting).
-        """
-        return {"hysteresis": 2.0 * self.quantum} if self.quantum else {}
-
 
 SENSORS = (
     Sensor(),
@@ -158,6 +149,16 @@ def sustained_oscillation(t: NDArray[np.float64], x: NDArray[np.float64]) -> boo
     return bool(last > 1e-3 and abs(last / before - 1.0) < 0.05)
 
 
+def steady_cycle(t: NDArray[np.float64], x: NDArray[np.float64]) -> tuple[float, float]:
+    """``(period, peak_to_peak)`` of a noise-free loop over the second half of the run: the mean
+    interval between upward crossings of the mid-level of its extremes, and their distance."""
+    late = t > 0.5 * t[-1]
+    hi, lo = float(x[late].max()), float(x[late].min())
+    mid = 0.5 * (hi + lo)
+    up = np.flatnonzero(late[1:] & (x[:-1] < mid) & (x[1:] >= mid))
+    return float(np.diff(t[up]).mean()), hi - lo
+
+
 def hunting_stream(base: str, overrides: tuple[str, ...], *, rate: float,
                    resample: float | None, sensor: Sensor, seed: int) -> Stream:
     """A simulated hunting loop at the simulator's rate, or resampled on a wall clock."""
@@ -242,10 +243,9 @@ def commanded_stream(kind: str, *, rate: float, sensor: Sensor, seed: int,
 
 
 def run(stream: Stream, *, reference: bool = False, **settings: float):
-    """The detector and the classifier over a stream, the detector set for its encoder."""
+    """The default detector and the classifier over a stream (nothing set for its encoder)."""
     return classify_stream(stream.t, stream.x, stream.v,
-                           reference=stream.reference if reference else None,
-                           detector=stream.sensor.detector(), **settings)
+                           reference=stream.reference if reference else None, **settings)
 
 
 def true_dwell(t: NDArray[np.float64], v: NDArray[np.float64], t0: float, t1: float) -> float:
@@ -577,21 +577,33 @@ def test_a_velocity_field_that_disagrees_with_the_positions_is_ignored() -> None
 
 def test_hunting_on_a_flickering_encoder_with_a_two_count_hysteresis() -> None:
     """Noise well below one count (2e-5 rad on 1e-4 rad counts): a stick phase resting near a
-    count edge flickers between two counts. With the detector's hysteresis at two counts (the
-    configuration for a known encoder) the hunting is found as without the encoder."""
+    count edge flickers between two counts. With the detector's hysteresis set to two counts
+    (a configuration for a known encoder) the hunting is found as without the encoder."""
     s = hunting_stream("canudas1995", (), rate=200.0, resample=None, sensor=SENSORS[1], seed=7)
-    res = run(s)
+    res = classify_stream(s.t, s.x, detector={"hysteresis": 2.0 * s.sensor.quantum})
     assert res.sustained and res.verdict is not None and res.verdict.verdict == "hunting"
-    assert res.measurement.period == pytest.approx(24.4, rel=0.01)
+    period, _ = steady_cycle(*simulated("canudas1995", (), 200.0)[:2])
+    assert res.measurement.period == pytest.approx(period, rel=0.01)
 
 
-@pytest.mark.xfail(strict=True, reason="measure.py: the detector's hysteresis comes from the "
-                   "noise estimate only, and a flat stick phase reads zero noise, so a one-count "
-                   "flicker becomes cycles of a few samples and the real cycle is missed")
-def test_hunting_on_a_flickering_encoder_with_the_default_detector() -> None:
-    s = hunting_stream("canudas1995", (), rate=200.0, resample=None, sensor=SENSORS[1], seed=7)
+@pytest.mark.parametrize("sensor", SENSORS[1:], ids=lambda s: s.label())
+def test_hunting_on_a_flickering_encoder_with_the_default_detector(sensor: Sensor) -> None:
+    """The same streams with nothing configured: the detector's hysteresis floor of a few
+    quantization steps (estimated from the samples) keeps the flicker from being cycles, so the
+    hunting cycle is the noise-free loop's, and the flicker of the stick phases makes none."""
+    s = hunting_stream("canudas1995", (), rate=200.0, resample=None, sensor=sensor, seed=7)
     res = classify_stream(s.t, s.x)
     assert res.sustained and res.verdict is not None and res.verdict.verdict == "hunting"
+    period, swing = steady_cycle(*simulated("canudas1995", (), 200.0)[:2])
+    assert res.measurement.period == pytest.approx(period, rel=0.01)
+    # no cycle of the flicker: no more cycles than the run holds, each of the loop's swing
+    # (within the noise's extremes and a count at each end)
+    det = LimitCycleDetector()
+    det.update_many(s.t.tolist(), s.x.tolist())
+    assert det.total_cycles <= (s.t[-1] - s.t[0]) / period
+    for c in det.history:
+        assert c.maximum - c.minimum == pytest.approx(swing,
+                                                      abs=8 * sensor.noise + 2 * sensor.quantum)
 
 
 @pytest.mark.xfail(strict=True, reason="measure.py: after a start-up swing about 3x the cycle's, "

@@ -252,6 +252,50 @@ def test_small_cycle_after_large_transient_is_found() -> None:
     assert r.period == pytest.approx(period, rel=1e-4)
 
 
+# ----------------------------------------------------------------------------- quantization
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.05, 0.2, 0.4])
+@pytest.mark.parametrize("offset", [0.0, 0.25, 0.5])
+def test_quantized_stick_slip_with_noise_below_a_count(noise: float, offset: float) -> None:
+    """A 100-count stick-slip wave at 1 kHz with 10 s stick phases, noise ``noise`` counts,
+    quantized, resting ``offset`` counts from a count centre (0.5: on an edge, where it
+    flickers between two counts) and creeping by 0.6 counts over each stick phase: the
+    flicker is no cycle, the stick-slip cycle is found (the hysteresis floor of a few counts)."""
+    q, period = 1e-4, 24.0
+    rng = np.random.default_rng(int(100 * noise + 10 * offset))
+    t = np.arange(0.0, 200.0, 1e-3)
+    corners = [0.0, 2 / 24, 12 / 24, 14 / 24, 1.0]
+    ph = np.mod(t / period, 1.0)
+    x = (1.0 + np.interp(ph, corners, [0.0, 100 * q, 100 * q, 0.0, 0.0])
+         + 0.6 * q * np.interp(ph, corners, [1.0, 0.0, 1.0, 0.0, 1.0])
+         + offset * q + noise * q * rng.normal(size=t.size))
+    x = np.round(x / q) * q
+    det = LimitCycleDetector()
+    det.update_many(t.tolist(), x.tolist())
+    r = det.result()
+    assert r.detected, r.reason
+    assert det.total_cycles <= t[-1] / period
+    assert r.period == pytest.approx(period, rel=1e-3)
+    # the extremes of 10^4 noise samples (4.5 sigma) and a count at each end, and the creep
+    assert r.peak_to_peak == pytest.approx(100 * q, abs=(9 * noise + 1.6) * q)
+
+
+@pytest.mark.parametrize("noise", [0.1, 0.2, 0.3])
+@pytest.mark.parametrize("offset", [0.1, 0.25, 0.4, 0.5])
+def test_encoder_flicker_at_rest_is_no_cycle(noise: float, offset: float) -> None:
+    """A 16-bit encoder at rest ``offset`` counts from a count centre with noise of ``noise``
+    counts flickers between two counts (three at times): no cycle at all."""
+    q = 2.0 * math.pi / 2**16
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 100.0, 1e-3)
+    x = np.round((round(0.4 / q) + offset) + noise * rng.normal(size=t.size)) * q
+    assert np.unique(x).size >= 2  # it flickers
+    det = LimitCycleDetector()
+    det.update_many(t.tolist(), x.tolist())
+    assert det.total_cycles == 0 and not det.sustained
+
+
 # ----------------------------------------------------------------------------- exactness, memory
 
 

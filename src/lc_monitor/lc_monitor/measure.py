@@ -35,12 +35,22 @@ setpoint and a cycle can be asymmetric. The detector therefore makes no shape as
    per cycle reads about 0.034, 0.003, 0.001 at N = 20, 100, 200 (the floor); a waveform with
    real harmonics is accurate to a few 1e-3 absolute (tests).
 
-Hysteresis (documented defaults): ``h = max(hysteresis, noise_factor * σ̂, A_min)`` where
-``σ̂`` is a noise estimate from second differences (mean ``|x_k - 2x_{k-1} + x_{k-2}|`` over
-blocks of 64 samples divided by ``sqrt(12/π)``, the value for white noise; the minimum over the
-last 4 blocks, so a transient burst is forgotten within 4 blocks and a flat stick phase does not
-inflate it) and ``A_min = max(min_amplitude, min_relative_amplitude * |x|)``. Smooth signals
-need about 20 or more samples per cycle (the curvature then adds < 0.3 A to ``h``).
+Hysteresis (documented defaults): ``h = max(hysteresis, noise_factor * σ̂, 3.5 q̂, A_min)``
+where ``σ̂`` is a noise estimate from second differences (mean ``|x_k - 2x_{k-1} + x_{k-2}|``
+over blocks of 64 samples divided by ``sqrt(12/π)``, the value for white noise; the minimum over
+the last 4 blocks, so a transient burst is forgotten within 4 blocks and a flat stick phase does
+not inflate it), ``q̂`` the smallest nonzero ``|x_k - x_{k-1}|`` seen (an encoder's count; for
+an unquantized signal it soon falls to the tiny steps near an extreme, and costs nothing) and
+``A_min = max(min_amplitude, min_relative_amplitude * |x|)``. The count floor is for an encoder
+at rest with noise below a count: it flickers between two counts (three at times), the flicker
+is sparse, the noise estimate reads about zero, and each flicker would otherwise be a cycle;
+3.5 counts cover noise up to about 0.4 counts over 10 s stick phases at 1 kHz (tests); more
+noise flickers densely and the noise estimate sees it. Smooth signals need about 20 or more
+samples per cycle (the curvature then adds < 0.3 A to ``h``). A limit: over stick phases of
+10^4 samples and more the minimum of 4 blocks can read about 0.6 σ, and white noise alone then
+makes a few fine reversals, which can rescale the coarse detector to the noise (a stick-slip
+wave of 100 σ peak-to-peak at 1 kHz with 10 s stick phases: about 1 run in 12 is missed, with
+or without an encoder).
 
 Detection (``detected``): over the last ``cycles`` (K, default 4) completed cycles,
 
@@ -93,6 +103,7 @@ _N_MOMENTS = 9  # Taylor terms m = 0..8 for the fundamental at the true period (
 _MAX_PHASE_MISMATCH = 0.2 * _TWO_PI  # |δ T̂| beyond which c_1 is not estimated
 _WHITE_NOISE_D2 = math.sqrt(12.0 / math.pi)  # E|x_k - 2x_{k-1} + x_{k-2}| / σ for white noise
 _N_FINE = 4  # fine reversals without a coarse one (all small) that make the coarse one rescale
+_QUANT_COUNTS = 3.5  # hysteresis floor in quantization steps (a resting encoder's flicker)
 _INV_FACT = tuple(1.0 / math.factorial(m) for m in range(_N_MOMENTS))
 
 
@@ -421,6 +432,8 @@ class LimitCycleDetector:
         # noise estimate
         self._nb_sum = 0.0
         self._nb_n = 0
+        self._quantum = math.inf  # smallest nonzero |x_k - x_{k-1}| seen: the encoder's step
+        self._quant_h = 0.0  # _QUANT_COUNTS * _quantum (0 until a sample changed)
         # two zig-zag detectors: fine (noise hysteresis) and coarse (also >= a fraction of the
         # last cycle's peak-to-peak)
         self._fine = _ZigZag()
@@ -457,6 +470,7 @@ class LimitCycleDetector:
         return max(
             self.hysteresis,
             self.noise_factor * sigma,
+            self._quant_h,
             self.min_amplitude,
             self.min_relative_amplitude * abs(x),
         )
@@ -495,6 +509,10 @@ class LimitCycleDetector:
             self._coarse.start(t, x)
             return
         t1, x1 = self._t1, self._x1
+        step = abs(x - x1)
+        if 0.0 < step < self._quantum:
+            self._quantum = step
+            self._quant_h = _QUANT_COUNTS * step
         # noise estimate from second differences, block means
         if n >= 2:
             self._nb_sum += abs(x - 2.0 * x1 + self._x2)
