@@ -606,16 +606,27 @@ def test_hunting_on_a_flickering_encoder_with_the_default_detector(sensor: Senso
                                                       abs=8 * sensor.noise + 2 * sensor.quantum)
 
 
-@pytest.mark.xfail(strict=True, reason="measure.py: after a start-up swing about 3x the cycle's, "
-                   "the coarse hysteresis (0.3 of the last cycle) confirms each trough only after "
-                   "the signal has passed the mid-level, so no boundary is ever armed in time")
 def test_hunting_after_a_large_transient_is_detected() -> None:
-    """canudas1995 with p=2.51, i=4.66, d=8.41: a clean 13 s stick-slip cycle after a 0.39 m
-    peak-to-peak start-up swing (noise-free, 1 kHz)."""
+    """canudas1995 with p=2.51, i=4.66, d=8.41: a clean 22 s stick-slip cycle of 0.13 m
+    peak-to-peak after a 0.39 m start-up cycle (noise-free, 1 kHz): its swing is 0.34 of the
+    last cycle the detector completed, between the coarse hysteresis (0.3) and twice it, so
+    each trough is confirmed past the mid-level; the detector rescales and finds it. Truth:
+    the simulation's own late extremes and upward crossings of their mid-level."""
     t, x, _, _ = simulated("canudas1995", ("pid.p=2.51", "pid.i=4.66", "pid.d=8.41"), 1000.0)
     assert sustained_oscillation(t, x)
+    period, swing = steady_cycle(t, x)
     res = classify_stream(t, x)
     assert res.sustained and res.verdict is not None and res.verdict.verdict == "hunting"
+    m = res.measurement
+    assert m.detected, m.reason
+    # the loop still converges: its first cycle after the rescale is 0.4 % shorter
+    assert m.period == pytest.approx(period, rel=5e-3)
+    assert m.peak_to_peak == pytest.approx(swing, rel=5e-3)
+    # the case of the defect, not an easier one: the first cycle the detector completes (the
+    # start-up's) swings 2-3x as far as the steady cycle
+    first = LimitCycleDetector()
+    first.update_many(t[t < 30.0].tolist(), x[t < 30.0].tolist())
+    assert 0.3 < swing / (first.history[0].maximum - first.history[0].minimum) < 0.6
 
 
 # ------------------------------------------------------------------------------ bounded, exact

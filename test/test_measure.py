@@ -62,7 +62,7 @@ def sample(wave, period: float, t: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize(
-    ("a2", "a3"), [(0.0, 0.0), (0.2, 0.0), (0.3, 0.1), (0.05, 0.4)]
+    ("a2", "a3"), [(0.0, 0.0), (0.2, 0.0), (0.3, 0.1), (0.05, 0.4), (0.0, 0.8)]
 )  # fmt: skip
 def test_sine_plus_harmonics(a2: float, a3: float) -> None:
     period, offset = 2.5, 0.3
@@ -250,6 +250,36 @@ def test_small_cycle_after_large_transient_is_found() -> None:
     assert r.detected
     assert r.amplitude == pytest.approx(1e-3, rel=1e-3)
     assert r.period == pytest.approx(period, rel=1e-4)
+
+
+@pytest.mark.parametrize("shape", ["sine", "stick_slip"])
+@pytest.mark.parametrize("ratio", [0.35, 0.45, 0.55])
+@pytest.mark.parametrize(("period_ratio", "shift"), [(0.6, 0.0), (1.0, 0.0), (1.7, 0.0),
+                                                     (1.0, 1.5)])
+def test_cycle_after_a_transient_two_to_three_times_larger_is_found(
+        shape: str, ratio: float, period_ratio: float, shift: float) -> None:
+    """Two transient cycles, then a steady cycle of ``ratio`` their swing (between the coarse
+    hysteresis, 0.3, and twice it: each trough is confirmed past its mid-level), of
+    ``period_ratio`` their period, its centre shifted by ``shift`` of its half-swing."""
+    wave = (harmonic_wave(1.0, 0.0, 0.0, 0.0) if shape == "sine"
+            else trapezoid_wave(-1.0, 1.0, (0.1, 0.4, 0.1, 0.4)))
+    period, onset = 2.0, 2 * 2.0 / period_ratio
+    t = np.arange(0.0, onset + 30 * period, period / 200)
+    x = 1.0 + np.where(t < onset, wave(t * period_ratio / period),
+                       ratio * (shift + wave((t - onset) / period)))
+    det = LimitCycleDetector()
+    first = None
+    for tk, xk in zip(t, x, strict=True):
+        det.update(tk, xk)
+        if first is None and tk > onset and det.sustained:
+            first = tk
+    assert first is not None
+    print(f"latency {(first - onset) / period:.3f} periods")
+    assert first - onset <= 6.0 * period
+    r = det.result()
+    assert r.detected, r.reason
+    assert r.period == pytest.approx(period, rel=1e-4)
+    assert r.amplitude == pytest.approx(ratio * dense_half_p2p(wave), rel=1e-3)
 
 
 # ----------------------------------------------------------------------------- quantization

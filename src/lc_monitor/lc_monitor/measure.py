@@ -18,6 +18,14 @@ setpoint and a cycle can be asymmetric. The detector therefore makes no shape as
    around the crossing. A mid-level crossing lies on the steep slip phase and is timed far
    better than an extreme on a flat plateau; for an exactly periodic signal ``P`` and ``V``
    repeat, so the level repeats and the measured period is exact.
+   A swing ``P - V`` between the coarse hysteresis and twice it (0.3-0.6 of the last cycle
+   after a larger transient) has its trough confirmed only after the signal passed the
+   mid-level: no boundary. A bump of a harmonic-rich wave does that too, but it lies on one
+   side of the level its cycle began on, and the wave's next trough is on time. So when such a
+   late trough comes more than 1.25 last periods into the cycle in progress and its swing
+   straddles the level that cycle began on (or 3 troughs since the last boundary were late),
+   the oscillation has shrunk: the coarse detector is rescaled to ``P - V`` and the cycle in
+   progress, which spans the lost boundaries, is dropped.
 3. **Per-cycle summaries** (start, period, max, min, mean, variance, fundamental) are
    accumulated while the samples arrive, by the trapezoidal rule on the segments between
    samples (a segment cut by a boundary is split at the interpolated crossing), and stored in
@@ -71,9 +79,12 @@ period after the onset of a cycle (a peak and a trough must precede it), the fir
 one period later and the peak of the next is confirmed about half a period after that, so the
 latency is about 2.5 periods (measured: 2.4-2.6 on a sine and a stick-slip wave). After a much
 larger transient the coarse detector first needs 4 fine reversals (about 2 periods) to rescale
-(measured: 3.4 periods after a 100x larger transient). A decay cannot be told from a steady
-cycle in 1.5 cycles; from the third cycle on a decay faster than about 5 %/cycle clears the
-flag, and the full result (K cycles and the trend test) rejects decays down to 1 %/cycle.
+(measured: 3.4 periods after a 100x larger transient); after one 1.8-2.9x larger, it rescales
+at a late trough, one to three periods in (measured: 2.5-5.5 periods, sine and stick-slip
+waves, periods 0.6-1.7x the transient's, centres shifted by up to 1.5 half-swings). A decay
+cannot be told from a steady cycle in 1.5 cycles; from the third cycle on a decay faster than
+about 5 %/cycle clears the flag, and the full result (K cycles and the trend test) rejects
+decays down to 1 %/cycle.
 """
 
 from __future__ import annotations
@@ -104,6 +115,8 @@ _MAX_PHASE_MISMATCH = 0.2 * _TWO_PI  # |δ T̂| beyond which c_1 is not estimate
 _WHITE_NOISE_D2 = math.sqrt(12.0 / math.pi)  # E|x_k - 2x_{k-1} + x_{k-2}| / σ for white noise
 _N_FINE = 4  # fine reversals without a coarse one (all small) that make the coarse one rescale
 _QUANT_COUNTS = 3.5  # hysteresis floor in quantization steps (a resting encoder's flicker)
+_LATE_PERIODS = 1.25  # a late coarse trough this many last periods into a cycle: rescale
+_N_LATE = 3  # ... or this many late troughs since the last boundary, wherever they lie
 _INV_FACT = tuple(1.0 / math.factorial(m) for m in range(_N_MOMENTS))
 
 
@@ -441,6 +454,7 @@ class LimitCycleDetector:
         self._fine_ext.clear()
         self._fine_since_coarse = 0
         self._fine_last_peak = math.nan
+        self._late = 0  # coarse troughs since the boundary confirmed after passing their level
         self._ref_swing = 0.0  # peak-to-peak the coarse hysteresis is relative to
         self._peak = math.nan  # last coarse peak
         self._peak_in_cycle = False  # ... confirmed inside the cycle in progress
@@ -448,6 +462,8 @@ class LimitCycleDetector:
         self._armed = False
         # current cycle accumulators
         self._active = False
+        self._idle_t0 = 0.0  # when the cycle in progress was last dropped
+        self._idle_level = 0.0  # ... and the mid-level of the swing that made it drop
         self._c_t0 = 0.0
         self._c_tl = 0.0
         self._c_ref = 0.0
@@ -540,7 +556,7 @@ class LimitCycleDetector:
                 self._ref_swing = max(ext) - min(ext)
                 self._coarse.copy_from(self._fine)
                 self._peak = self._fine_last_peak
-                self._active = False
+                self._drop_cycle(t)
                 self._fine_since_coarse = 0
                 # just after a trough the next upward mid-level crossing can already count
                 self._armed = fine == -1 and math.isfinite(self._peak)
@@ -560,6 +576,13 @@ class LimitCycleDetector:
             elif math.isfinite(self._peak):
                 self._level = 0.5 * (self._peak + self._coarse.value)
                 self._armed = True
+                if x1 >= self._level and self._history:
+                    self._late += 1
+                    if self._overdue(t):
+                        # the oscillation has shrunk (a transient ended): rescale to the swing
+                        # just seen; the cycle in progress spans the lost boundaries: dropped
+                        self._ref_swing = self._peak - self._coarse.value
+                        self._drop_cycle(t)
                 if self._active and self._peak_in_cycle:
                     # peak and trough of the cycle in progress: its swing, for `sustained`
                     self._c_swing = self._peak - self._coarse.value
@@ -568,6 +591,7 @@ class LimitCycleDetector:
         up = self._level
         if self._armed and x1 < up <= x:
             self._armed = False
+            self._late = 0
             tb = t1 + (up - x1) / (x - x1) * (t - t1)
             if self._active:
                 if tb > self._c_tl:
@@ -581,6 +605,30 @@ class LimitCycleDetector:
 
         self._x2 = x1
         self._t1, self._x1 = t, x
+
+    def _overdue(self, t: float) -> bool:
+        """Whether a coarse trough confirmed past its mid-level means a lost boundary.
+
+        Such a trough makes no boundary: its swing is below twice the coarse hysteresis. That
+        alone is also the bump of a harmonic-rich wave, which lies on one side of the level the
+        cycle began on and is followed by an on-time trough within the period. The oscillation
+        has shrunk when the cycle in progress (or the time since one was dropped) has outlasted
+        the last period by ``_LATE_PERIODS`` and the swing straddles the level it began on (the
+        dropped swing's mid-level), or ``_N_LATE`` troughs since the last boundary were late.
+        """
+        start = self._c_t0 if self._active else self._idle_t0
+        if t - start <= _LATE_PERIODS * self._history[-1].period:
+            return False
+        ref = self._c_ref if self._active else self._idle_level
+        return self._peak > ref > self._coarse.value or self._late >= _N_LATE
+
+    def _drop_cycle(self, t: float) -> None:
+        """Forget the cycle in progress (it spans lost boundaries) at time ``t``."""
+        self._active = False
+        self._late = 0
+        self._idle_t0 = t
+        v = self._coarse.value
+        self._idle_level = 0.5 * (self._peak + v) if math.isfinite(self._peak) else v
 
     def _open(self, t0: float, c: float) -> None:
         self._active = True
