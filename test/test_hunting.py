@@ -408,14 +408,15 @@ def rate_streams() -> list[Stream]:
     return streams
 
 
-# Bounds on the rates over the population (the test prints what it measures). The family's
-# misses without a WARN come from the detector, which never sustains the cycle after a start-up
-# swing 2-3x larger (test_hunting_after_a_large_transient_is_detected, xfail): its bound is
-# loose on purpose, the classifier's is not.
+# Bounds on the rates over the population (the test prints what it measures), every stream
+# through the default detector. Measured: no false positive, no miss (0 of 90 family streams
+# end without a WARN; 31 did before the detector rescaled after a start-up swing 2-3x larger,
+# test_hunting_after_a_large_transient_is_detected). A family loop counts 6 streams: the
+# end-to-end bound lets a few streams go, not a whole loop.
 MAX_FALSE_POSITIVE_RATE = 0.01  # commanded streams with any cycle classified hunting
 MAX_SHIPPED_MISS_RATE = 0.0     # shipped hunting loops without a WARN at the end
 MAX_FAMILY_CLASSIFIER_MISS_RATE = 0.05  # family streams sustained but not hunting at the end
-MAX_FAMILY_MISS_RATE = 0.40     # family streams without a WARN at the end (detector included)
+MAX_FAMILY_MISS_RATE = 0.05     # family streams without a WARN at the end (detector included)
 
 
 @pytest.mark.slow
