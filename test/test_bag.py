@@ -244,20 +244,38 @@ def _stick_slip_unit(cycles):
     return np.interp(np.mod(cycles, 1.0), [0.0, 0.1, 0.5, 0.6, 1.0], [-1, 1, 1, -1, -1])
 
 
+def _our_nodes_book(sections: dict):
+    """The model book of a monitor beside our plant and pid nodes started with these scenario
+    sections, after it fetched their parameters: the sections' values plus what the nodes
+    declare besides (the plant's joint_type, a single-joint node's joint_name)."""
+    from lc_monitor.monitor.joint_models import ModelBook
+
+    book = ModelBook(plant_node="/plant", pid_node="/pid")
+    plant = flatten_params(sections["plant"]["ros__parameters"])
+    pid = flatten_params(sections["pid"]["ros__parameters"])
+    plant.setdefault("joint_type", "prismatic")
+    if "joints" not in plant:
+        plant.setdefault("joint_name", "joint1")
+        pid.setdefault("joint_name", "joint1")
+    book.on_parameters("/plant", plant)
+    book.on_parameters("/pid", pid)
+    return book
+
+
 def _bag_with_online_statuses(folder: Path, tamper: bool = False,
                               shift_ns: int = 0) -> tuple[Path, int]:
     """Our own bag as a run records it: the scenario, JointStates, a gain change on
     /parameter_events, and the statuses of a monitor core run the way the node runs it (its
     detector defaults, parameters of plant and pid only, predictions arriving 150 samples after
     they are asked for, as from the node's worker process)."""
-    from lc_monitor.monitor.core import NODE_DETECTOR_DEFAULTS, MonitorCore
+    from lc_monitor.monitor.core import NODE_DETECTOR_DEFAULTS
+    from lc_monitor.monitor.joints import JointMonitors
     from lc_monitor.scenario import load_scenario
 
     scen = load_scenario("paper")
-    core = MonitorCore(detector=NODE_DETECTOR_DEFAULTS, auto_predict=False)
-    for sec in ("plant", "pid"):
-        core.on_parameters(sec, flatten_params(scen.sections[sec]["ros__parameters"]))
-    core.on_parameters("plant", {"joint_type": "prismatic"})  # the plant node declares it
+    book = _our_nodes_book(scen.sections)
+    mon = JointMonitors(["joint1"], detector=NODE_DETECTOR_DEFAULTS, book=book)
+    core = mon.core("joint1")
     x = 1.0 + 0.01 * _stick_slip_unit(1.3 * np.arange(0, 12.0, 0.005))
     published = 0
     asked: tuple[int, tuple] | None = None
@@ -275,7 +293,7 @@ def _bag_with_online_statuses(folder: Path, tamper: bool = False,
                 ev = ParameterEvent(node="/pid", changed_parameters=[
                     Parameter(name="p", value=ParameterValue(type=3, double_value=4.0))])
                 rec.write(pe, serialize_message(ev), ns + 1)
-                core.on_parameters("pid", {"p": 4.0})
+                mon.models_changed(book.on_parameters("/pid", {"p": 4.0}))
             req = core.prediction_request()
             if req is not None and asked is None:
                 asked = (k, req)
@@ -455,12 +473,7 @@ def _arm_bag(folder: Path, *, tamper_joint: str | None = None, topic: str = "/jo
 
     sections = _arm_sections()
     mon = JointMonitors(["joint1", "joint2", "joint_3"], detector=NODE_DETECTOR_DEFAULTS,
-                        stale_timeout=1.0)
-    for sec in ("plant", "pid"):
-        params = flatten_params(sections[sec]["ros__parameters"])
-        if sec == "plant":
-            params["joint_type"] = "prismatic"  # the plant node declares it
-        mon.on_parameters(sec, params)
+                        stale_timeout=1.0, book=_our_nodes_book(sections))
     published: dict[str, int] = {}
     levels = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR,
               DiagnosticStatus.STALE)

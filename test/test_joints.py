@@ -1,4 +1,5 @@
-"""JointMonitors and NodeModels without DDS: joints, levels, units, models, bounded state.
+"""JointMonitors without DDS: joints, levels, units, models from a ModelBook, references,
+bounded state.
 
 Regression tests of issue 13's monitor defects: a misspelled joint stayed OK "no limit cycle"
 with samples = 0, no publisher at all was OK, a stopped stream kept its last WARN for ever,
@@ -15,6 +16,7 @@ import pytest
 from lc_monitor.app.bench.measure import deep_size
 from lc_monitor.measure import measure_limit_cycle
 from lc_monitor.monitor.core import NODE_DETECTOR_DEFAULTS, MonitorCore, status_key_values
+from lc_monitor.monitor.joint_models import ModelBook
 from lc_monitor.monitor.joints import (
     ERROR,
     MAX_LAYOUTS,
@@ -27,9 +29,8 @@ from lc_monitor.monitor.joints import (
     urdf_joint_types,
     watched_joints,
 )
-from lc_monitor.monitor.node_models import NodeModels
 from lc_monitor.params import flatten_params
-from lc_monitor.scenario import joint_sections
+from lc_monitor.scenario import joint_sections, scenario_from_sections
 
 DT_NS = 5_000_000
 NAMES = ("shoulder", "elbow_joint", "wrist")
@@ -169,14 +170,18 @@ def test_units_parameter_over_urdf_over_plant_else_unknown():
     urdf = ('<robot name="r"><joint name="a" type="continuous"/><joint name="b" '
             'type="prismatic"/><joint name="c" type="fixed"/>'
             '<transmission name="t"><joint name="a"/></transmission></robot>')
-    mon = JointMonitors(["a", "b", "c", "d"], joint_types={"b": "revolute"})
+    book = ModelBook(plant_node="/plant")
+    mon = JointMonitors(["a", "b", "c", "d"], joint_types={"b": "revolute"}, book=book)
     assert mon.joint_type("a") == (None, "")
     mon.set_urdf(urdf)
     assert [mon.joint_type(j) for j in "abcd"] == [("revolute", "urdf"),
                                                   ("revolute", "parameter"), (None, ""),
                                                   (None, "")]
-    mon.on_parameters("plant", {"joint_name": "d", "joint_type": "prismatic"})
-    assert mon.joint_type("d") == ("prismatic", "plant")
+    # our plant says d's type: its units, even without gains (no model to predict with)
+    assert mon.models_changed(book.on_parameters("/plant", {"joint_name": "d",
+                                                            "joint_type": "prismatic"})) == ["d"]
+    assert mon.joint_type("d") == ("prismatic", "/plant")
+    assert mon.core("d").prediction.state == "no_model"
     with pytest.raises(ValueError, match="not well-formed"):
         mon.set_urdf("<robot><joint")
     assert mon.joint_type("a") == ("revolute", "urdf")  # the previous URDF still holds
@@ -228,53 +233,131 @@ def test_topic_tokens_are_valid_and_distinct():
 
 SHARED = {"mass": 1.0, "joint_type": "revolute", "control_period": 0.005,
           "friction": {"model": "coulomb", "F_c": 0.5}}
+GAINS = {"p": 3.0, "i": 1.0, "d": 0.5}
 
 
-def test_multi_joint_node_parameters_split_per_joint_like_the_scenario_files():
+def _scenario(sections: dict, name: str = "x"):
+    return scenario_from_sections({k: {"ros__parameters": v} for k, v in sections.items()}, name)
+
+
+def test_multi_joint_node_parameters_give_each_joint_the_scenario_files_split():
     """The ROS parameter names of a multi-joint plant/pid (<joint>.<key> over shared keys)
-    give each joint the sections joint_sections makes of the same scenario."""
+    give each joint's core the loop that joint_sections makes of the same scenario."""
     plant = {"joints": ["a", "b"], **SHARED,
              "b": {"mass": 0.3, "friction": {"model": "paper", "F_s": 2.0}}}
-    pid = {"joints": ["a", "b"], "p": 3.0, "i": 1.0, "d": 0.5, "b": {"p": 9.0}}
+    pid = {"joints": ["a", "b"], **GAINS, "setpoint": 0.0, "b": {"p": 9.0}}
     sections = {"plant": {"ros__parameters": plant}, "pid": {"ros__parameters": pid}}
-    models = NodeModels()
-    models.update("plant", flatten_params(plant))  # as the parameter services report them
-    models.update("pid", flatten_params(pid))
+    book = ModelBook(plant_node="/plant", pid_node="/pid")
+    mon = JointMonitors(["a", "b"], book=book)
+    mon.models_changed(book.on_parameters("/plant", flatten_params(plant)))  # as the services
+    mon.models_changed(book.on_parameters("/pid", flatten_params(pid)))      # report them
     for joint in ("a", "b"):
-        want = joint_sections(sections, joint)
-        for role in ("plant", "pid"):
-            assert models.for_joint(role, joint) == flatten_params(
-                want[role]["ros__parameters"])
-    assert models.for_joint("plant", "b")["mass"] == 0.3
-    assert models.for_joint("plant", "b")["friction.model"] == "paper"
-    assert "friction.F_c" not in models.for_joint("plant", "b")  # replaced whole
-    assert models.for_joint("pid", "a")["p"] == 3.0 and models.for_joint("pid", "b")["p"] == 9.0
-    assert models.for_joint("pid", "c") is None
+        want = scenario_from_sections(joint_sections(sections, joint), joint)
+        _, got = mon.core(joint).prediction_request()
+        got = _scenario(got)
+        for attr in ("mass", "friction_model", "gains", "control_period", "joint_type"):
+            assert getattr(got, attr) == getattr(want, attr), (joint, attr)
+        assert dict(got.friction_params) == dict(want.friction_params)  # replaced whole
+    assert mon.core("b").prediction_request()[1]["plant"]["friction"] == {
+        "model": "paper", "F_s": 2.0}
 
 
 def test_each_joint_core_gets_its_own_model_and_single_joint_nodes_only_theirs():
-    mon = JointMonitors(["a", "b"])
-    mon.on_parameters("plant", flatten_params({"joints": ["a", "b"], **SHARED,
-                                               "b": {"mass": 0.3}}))
-    mon.on_parameters("pid", {"joint_name": "a", "p": 3.0, "i": 1.0, "d": 0.5})
-    req_a, req_b = mon.core("a").prediction_request(), mon.core("b").prediction_request()
-    assert req_a[1]["plant"]["mass"] == 1.0 and req_b[1]["plant"]["mass"] == 0.3
-    assert req_a[1]["pid"]["p"] == 3.0 and "pid" not in req_b[1]  # single-joint pid: a only
-    mon.on_parameters("pid", {"joint_name": "b"})  # it now controls b: a forgets it
-    assert "pid" not in mon.core("a").prediction_request()[1]
+    book = ModelBook(plant_node="/plant", pid_node="/pid")
+    mon = JointMonitors(["a", "b"], book=book)
+    assert {j: mon.core(j).prediction.state for j in "ab"} == {"a": "no_model", "b": "no_model"}
+    mon.models_changed(book.on_parameters("/plant", flatten_params(
+        {"joints": ["a", "b"], **SHARED, "b": {"mass": 0.3}})))
+    mon.models_changed(book.on_parameters("/pid", {"joint_name": "a", **GAINS}))
+    req_a = mon.core("a").prediction_request()
+    assert req_a[1]["plant"]["mass"] == 1.0 and req_a[1]["pid"]["p"] == 3.0
+    # b: mechanics but no gains (the single-joint pid runs a only): no model, said
+    assert mon.core("b").prediction_request() is None
+    st = mon.core("b").status()
+    assert st.predicted.state == "no_model" and "prediction: no model for b (" in st.message
+    assert mon.models_changed(book.on_parameters("/pid", {"joint_name": "b"})) == ["a", "b"]
+    assert mon.core("a").prediction_request() is None  # a lost its gains
+    assert mon.core("a").prediction.state == "no_model"
     assert mon.core("b").prediction_request()[1]["pid"]["p"] == 3.0
-    # a joint that appears later gets the models known so far
+    # a joint that appears later gets the model the book has for it
     mon.set_joints(["a", "b", "c"])
-    assert mon.core("c").prediction_request() is None  # neither node describes c
+    assert mon.core("c").prediction_request() is None
+    assert mon.core("c").prediction.reason.startswith("no model for c (")
+    assert "c" in book.joints  # the book was told the watched joints
 
 
 def test_multi_joint_plant_types_each_joint():
     """A multi-joint plant's shared joint_type and a joint's own <joint>.joint_type give each
     joint its units (below the monitor's parameter and the URDF)."""
-    mon = JointMonitors(["a", "b", "c"])
-    mon.on_parameters("plant", flatten_params({"joints": ["a", "b"], **SHARED,
-                                               "b": {"joint_type": "prismatic"}}))
-    assert [mon.joint_type(j) for j in "abc"] == [("revolute", "plant"), ("prismatic", "plant"),
-                                                 (None, "")]
+    book = ModelBook(plant_node="/plant")
+    mon = JointMonitors(["a", "b", "c"], book=book)
+    mon.models_changed(book.on_parameters("/plant", flatten_params(
+        {"joints": ["a", "b"], **SHARED, "b": {"joint_type": "prismatic"}})))
+    assert [mon.joint_type(j) for j in "abc"] == [("revolute", "/plant"),
+                                                 ("prismatic", "/plant"), (None, "")]
     mon.set_urdf('<robot name="r"><joint name="b" type="continuous"/></robot>')
     assert mon.joint_type("b") == ("revolute", "urdf")
+
+
+def test_every_joint_followed_gets_its_model_and_the_book_is_told():
+    """Watching every joint, a joint that appears in the messages gets its model from the
+    file at once, and the book then knows it is watched."""
+    book = ModelBook(plant_node="/plant", pid_node="/pid")
+    book.on_parameters("/plant", {"joint_name": "b", **flatten_params(SHARED)})
+    book.on_parameters("/pid", {"joint_name": "b", **GAINS})
+    mon = JointMonitors([], book=book)
+    mon.on_message(0, ("a", "b"), (0.0, 0.0), 0.0)
+    assert mon.core("b").prediction_request() is not None
+    assert mon.core("a").prediction.state == "no_model"
+    assert set(book.joints) >= {"a", "b"}
+
+
+def test_references_held_per_joint_and_logged_for_a_replay():
+    """A reference reaches the named joint's core (a constant one makes its cycle hunting,
+    whatever the shape); each change of the held value is logged with the stamp after which it
+    applies, and replaying that log before the same samples gives the same status."""
+    def wave(k: int) -> float:  # a smooth 1.5 s sinusoid: commanded without a reference
+        return 1.0 + 0.05 * math.sin(2 * math.pi * k * 0.005 / 1.5)
+
+    mon = JointMonitors(["a", "b"], detector=NODE_DETECTOR_DEFAULTS, log_references=True)
+    mon.on_reference(("a", "zz"), (1.0, 5.0))  # before any sample; zz is not watched
+    mon.on_reference(("a",), (1.0,))  # the same value: nothing to log
+    for k in range(4000):
+        mon.on_message(k * DT_NS, ("a", "b"), (wave(k), wave(k)), k * 0.005)
+        if k in (1000, 1001):
+            mon.on_reference(("b", "a"), (math.nan, 1.0))  # b: none; a: held already
+    log = mon.take_reference_log()
+    assert log == [("a", -1, 1.0)] and mon.take_reference_log() == []
+    st = {s.joint: s.status for s in mon.statuses(20.0)}
+    assert st["a"].hunting.verdict == "hunting" and st["a"].level == "WARN"
+    assert st["a"].hunting.reason.startswith("oscillation around a constant reference")
+    assert st["b"].hunting.verdict == "commanded" and st["b"].level == "OK"
+    # a moving reference that follows the motion: commanded, logged sample by sample
+    mon2 = JointMonitors(["a"], detector=NODE_DETECTOR_DEFAULTS, log_references=True)
+    for k in range(4000):
+        mon2.on_reference(("a",), (wave(k),))
+        mon2.on_message(k * DT_NS, ("a",), (wave(k),), k * 0.005)
+    log2 = mon2.take_reference_log()
+    assert len(log2) == 4000 and log2[0] == ("a", -1, wave(0))
+    assert [after for _, after, _ in log2[1:4]] == [0, DT_NS, 2 * DT_NS]
+    (st2,) = mon2.statuses(20.0)
+    assert st2.status.hunting.verdict == "commanded"
+    assert st2.status.hunting.reason.startswith("follows the reference")
+    # the replay: the log applied before the first sample stamped after it (what analyze does)
+    core = MonitorCore(detector=NODE_DETECTOR_DEFAULTS)
+    pending = list(log2)
+    for k in range(4000):
+        while pending and pending[0][1] < k * DT_NS:
+            _, after, v = pending.pop(0)
+            core.on_reference(after, v)
+        core.on_sample(k * DT_NS, wave(k))
+    assert status_key_values(core.status()) == status_key_values(st2.status)
+
+
+def test_a_huge_reference_is_refused_with_a_warning():
+    warned: list[str] = []
+    mon = JointMonitors(["a"], warn=warned.append, log_references=True)
+    mon.on_reference(("a",), (2.0,))
+    mon.on_reference(("a",), (1e300,))
+    log = mon.take_reference_log()
+    assert "beyond" in warned[-1] and log[0] == ("a", -1, 2.0) and math.isnan(log[1][2])

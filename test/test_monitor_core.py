@@ -97,7 +97,7 @@ def test_commanded_shoulder_sinusoid_on_a_wall_clock_is_ok():
     x = np.round((0.4 + 0.3 * np.sin(2 * np.pi * t / 20.0)) / q) * q
     v = 0.3 * 2 * np.pi / 20.0 * np.cos(2 * np.pi * t / 20.0) + 1e-3 * rng.normal(size=t.size)
     core = MonitorCore(auto_predict=False)
-    core.on_parameters("/plant", {"joint_type": "revolute"})
+    core.set_model(None, "no model for shoulder (no model file)", joint_type="revolute")
     for k, xk, vk in zip(ns.tolist(), x.tolist(), v.tolist(), strict=True):
         core.on_sample(k, xk, vk)
     st = core.status()
@@ -169,28 +169,57 @@ def test_non_finite_samples_skipped_time_going_back_raises():
         core.on_sample(PERIOD_NS, 0.2)
 
 
+def _sections(scenario_name: str, overrides=()) -> dict[str, dict]:
+    """A joint model's sections (nested, as JointModel.sections holds them)."""
+    sc = load_scenario(scenario_name, list(overrides))
+    return {sec: dict(sc.sections[sec]["ros__parameters"]) for sec in ("plant", "pid")}
+
+
 def test_revision_counts_only_effective_model_changes():
     core = MonitorCore(auto_predict=False)
-    flat = _flat("coulomb-pid")
-    core.on_parameters("plant", flat["plant"])
-    core.on_parameters("/pid", flat["pid"])         # namespaced node names are accepted
+    model = _sections("coulomb-pid")
+    assert core.set_model(model)
     r = core.revision
-    assert r == 2
-    core.on_parameters("pid", {"p": flat["pid"]["p"]})  # same value: no change
-    core.on_parameters("pid", {"use_sim_time": True})    # node-only key
-    core.on_parameters("monitor", {"joint_name": "j"})   # not a model section
+    assert r == 1 and core.prediction.state == "pending"
+    # the same model again, flat or nested names, extra sections: no change
+    assert not core.set_model({k: flatten_params(v) for k, v in model.items()})
+    assert not core.set_model({**model, "monitor": {"joint_name": "j"}})
     assert core.revision == r
-    core.on_parameters("pid", {"p": 5.0})
+    assert core.set_model({**model, "pid": {**model["pid"], "p": 5.0}})
     assert core.revision == r + 1
     rev, sections = core.prediction_request()
     assert rev == r + 1
     assert sections["pid"]["p"] == 5.0 and sections["plant"]["friction"]["model"] == "coulomb"
 
 
+def test_no_model_is_said_in_the_prediction_and_the_message_never_pending():
+    core = MonitorCore(auto_predict=False)
+    why = "no model for elbow (no model file; no controller gains)"
+    assert core.set_model(None, why)
+    assert core.prediction.state == "no_model" and core.prediction.reason == why
+    assert core.prediction_request() is None  # nothing to compute
+    assert core.status().message == f"no limit cycle; prediction: {why}"
+    kv = status_key_values(core.status())
+    assert kv["predicted_state"] == "no_model" and kv["predicted_reason"] == why
+    assert not core.set_model(None, why)  # the same: nothing changed
+    # a model comes: it is predicted (with auto_predict, on the spot)
+    model = _sections("coulomb-pid")
+    assert core.set_model(model)
+    req = core.prediction_request()
+    assert req is not None and core.prediction.state == "pending"
+    assert core.set_prediction(Prediction(state="none", revision=req[0]))
+    # the model goes away again (e.g. the controller now commands positions): said at once,
+    # and a late prediction of the old model is ignored
+    assert core.set_model(None, "no model for elbow (/jtc commands velocity)")
+    assert not core.set_prediction(Prediction(state="ok", revision=req[0]))
+    assert core.prediction.state == "no_model" and "velocity" in core.status().message
+
+
 def test_stale_prediction_ignored_and_request_cleared():
     core = MonitorCore(auto_predict=False)
-    core.on_parameters("pid", {"p": 1.0})
-    core.on_parameters("pid", {"p": 2.0})
+    model = _sections("coulomb-pid")
+    core.set_model({**model, "pid": {**model["pid"], "p": 1.0}})
+    core.set_model({**model, "pid": {**model["pid"], "p": 2.0}})
     assert core.set_prediction(Prediction(state="none", revision=2))
     assert core.prediction_request() is None
     assert not core.set_prediction(Prediction(state="ok", revision=1))
@@ -211,10 +240,9 @@ def test_predict_sections_builds_the_scenario_the_parameters_describe(monkeypatc
 
     monkeypatch.setattr(predict, "predict_scenario", fake_predict)
     flat = _flat("paper-lugre", ["pid.p=7"])
-    flat["plant"].update({"friction.C": 1e4, "friction.Z_b": 1e-3, "use_sim_time": False})
+    flat["plant"].update({"friction.C": 1e4, "friction.Z_b": 1e-3})
     core = MonitorCore(auto_predict=True)
-    for sec in ("plant", "pid", "monitor", "lcsim"):
-        core.on_parameters(sec, flat[sec])
+    core.set_model({sec: flat[sec] for sec in ("plant", "pid", "monitor", "lcsim")})
     st = core.status()
     ref = load_scenario("paper-lugre", ["pid.p=7"])
     got = seen["s"]
@@ -375,7 +403,9 @@ def test_key_values_parse_back_to_typed_values():
 def test_status_message_units_follow_the_joint_type():
     ns, x = _stick_slip(40.0, 0.05, 2.5)
     core = MonitorCore(auto_predict=False)
-    core.on_parameters("/plant", {"joint_type": "revolute", "mass": 1.0})
+    core.set_model(None, "no model for j (no controller gains)", joint_type="revolute",
+                   source="/plant")
+    assert core.joint_type == ("revolute", "/plant")
     for k, xk in zip(ns, x, strict=True):
         core.on_sample(int(k), float(xk))
     msg = core.status().message

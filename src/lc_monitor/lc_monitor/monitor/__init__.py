@@ -7,8 +7,6 @@
 * :mod:`~lc_monitor.monitor.model_feed`: ``ModelFeed``, which feeds the book over ROS;
 * :mod:`~lc_monitor.monitor.joints`: :class:`JointMonitors`, one core per joint fed from one
   decoded JointState per message, with the levels OK/WARN/ERROR/STALE and units per joint;
-* :mod:`~lc_monitor.monitor.node_models`: :class:`NodeModels`, the plant/pid nodes' parameters
-  split per joint;
 * :mod:`~lc_monitor.monitor.node`: the ``monitor`` ROS node (plumbing only);
 * :mod:`~lc_monitor.monitor.offline`: :func:`analyze_joints` / :func:`analyze_bag`, the same
   container run over a recording.
@@ -29,7 +27,6 @@ _EXPORTS = {
     "read_model_file": "lc_monitor.monitor.joint_models",
     "JointMonitors": "lc_monitor.monitor.joints",
     "JointStatus": "lc_monitor.monitor.joints",
-    "NodeModels": "lc_monitor.monitor.node_models",
     "AnalysisResult": "lc_monitor.monitor.offline",
     "BagAnalysis": "lc_monitor.monitor.offline",
     "analyze_bag": "lc_monitor.monitor.offline",

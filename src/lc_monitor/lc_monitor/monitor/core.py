@@ -4,12 +4,13 @@
 ``joint_states`` carry one (:meth:`MonitorCore.on_sample`, O(1) amortised: one
 :class:`~lc_monitor.measure.LimitCycleDetector` update and one
 :class:`~lc_monitor.hunting.HuntingClassifier` update), optionally the joint's reference
-(:meth:`MonitorCore.on_reference`, e.g. from a controller's reference or state topic) and node
-parameters (:meth:`MonitorCore.on_parameters`, from the parameter services at start-up and from
-``/parameter_events``), and reports a :class:`MonitorStatus`: level OK/WARN, a one-line message,
-what was measured, whether a cycle is hunting or commanded motion, what the loop built from the
-parameters is predicted to do, and ``samples`` / ``last_stamp_ns`` so an offline replay can be
-matched to what was published online.
+(:meth:`MonitorCore.on_reference`, e.g. from a controller's reference or state topic) and the
+joint's loop model (:meth:`MonitorCore.set_model`: the sections of a
+:class:`~lc_monitor.monitor.joint_models.JointModel`, or why there is none), and reports a
+:class:`MonitorStatus`: level OK/WARN, a one-line message, what was measured, whether a cycle is
+hunting or commanded motion, what the loop model is predicted to do (or "prediction: no model
+for <joint> (why)"), and ``samples`` / ``last_stamp_ns`` so an offline replay can be matched to
+what was published online.
 
 The level is WARN only for hunting: a sustained cycle (the detector) that the classifier finds
 hunting (stick phases alternating with slips, or an oscillation around a constant reference).
@@ -46,7 +47,7 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
-from lc_monitor.hunting import CycleVerdict, HuntingClassifier
+from lc_monitor.hunting import HUNTING_DEFAULTS, CycleVerdict, HuntingClassifier
 from lc_monitor.measure import DETECTOR_KEYS as _DETECTOR_KEYS
 from lc_monitor.measure import LimitCycleDetector, LimitCycleMeasurement, detector_settings
 from lc_monitor.params import flatten_params, nest_params
@@ -55,6 +56,8 @@ from lc_monitor.units import Units, joint_type_of
 __all__ = [
     "KEY_TYPES",
     "MAX_ABS_POSITION",
+    "NODE_DETECTOR_DEFAULTS",
+    "NODE_HUNTING_DEFAULTS",
     "MonitorCore",
     "MonitorStatus",
     "Prediction",
@@ -67,11 +70,6 @@ __all__ = [
 MAX_ABS_POSITION = 1e12
 #: Parameter sections the loop model is built from (others, e.g. ``monitor``, are ignored).
 MODEL_SECTIONS = ("plant", "pid", "lcsim")
-#: Node-only keys that are not part of the scenario's loop model (clocking, ROS bookkeeping).
-_NODE_ONLY = frozenset({
-    "use_sim_time", "start_type_description_service", "clock_mode", "command_timeout",
-    "lockstep_timeout", "publish_friction", "wait_for_subscribers", "end_time", "joint_name",
-})
 #: Detector settings the ``monitor`` section may carry (``detector.<name>``).
 DETECTOR_KEYS = frozenset(_DETECTOR_KEYS)
 
@@ -81,8 +79,9 @@ class Prediction:
     """The predicted limit cycle of the loop (position amplitude, the loop's units), by method.
 
     ``state`` is ``"ok"`` (a cycle is predicted), ``"none"`` (no method finds one; ``reason``
-    says why), ``"error"`` (the parameters do not make a loop model) or ``"pending"`` (not
-    computed yet). The headline ``amplitude``/``omega``/``period``/``stable``/``method`` is the
+    says why), ``"error"`` (the parameters do not make a loop model), ``"pending"`` (not
+    computed yet) or ``"no_model"`` (the joint has no loop model; ``reason`` is ``no model for
+    <joint> (why)``). The headline ``amplitude``/``omega``/``period``/``stable``/``method`` is the
     exact orbit (``method="exact-orbit"``, Floquet stability) when it is found; otherwise a
     valid describing-function root, otherwise the stick-slip map, with ``reason`` saying that the
     orbit was not found. ``count`` is the number of cycles the headline method found. The
@@ -90,7 +89,7 @@ class Prediction:
     headline.
     """
 
-    state: Literal["ok", "none", "error", "pending"]
+    state: Literal["ok", "none", "error", "pending", "no_model"]
     amplitude: float = math.nan
     omega: float = math.nan
     period: float = math.nan
@@ -176,6 +175,11 @@ NODE_DETECTOR_DEFAULTS: dict[str, Any] = {
 }
 """The monitor node's ``detector.*`` parameter defaults (here, so ``lcsim analyze`` uses the
 same ones without importing the node)."""
+
+NODE_HUNTING_DEFAULTS: dict[str, float] = dict(HUNTING_DEFAULTS)
+"""The monitor node's ``hunting.*`` parameter defaults: the classifier's own
+(:data:`lc_monitor.hunting.HUNTING_DEFAULTS`), named here beside the detector's so node and
+``lcsim analyze`` read both from one place."""
 
 def _df_part(result: Any) -> dict[str, Any]:
     """The ``df_*`` and ``closest_*`` fields of a :class:`Prediction` from a DF result.
@@ -351,12 +355,13 @@ class MonitorCore:
         self._cycles_seen = 0       # detector cycles handed to the classifier
         self.auto_predict = bool(auto_predict)
         self.name = name
-        self._sections: dict[str, dict[str, Any]] = {}
-        self._revision = 0          # bumped by every parameter change that affects the model
-        self._prediction = Prediction(state="pending", reason="no parameters yet", revision=-1)
+        self._sections: dict[str, dict[str, Any]] = {}  # the model, flat names per section
+        self._revision = 0          # bumped by every change of the model
+        self._prediction = Prediction(state="pending", reason="no model given", revision=-1)
         self._samples = 0
         self._last_ns: int | None = None
         self._joint_type: tuple[str, str] | None = None  # (type, source) given from outside
+        self._model_type: tuple[str, str] | None = None  # (type, source) of the model's mechanics
 
     # ---------------------------------------------------------------- inputs
     def check_sample(self, stamp_ns: int, position: float) -> str | None:
@@ -425,44 +430,62 @@ class MonitorCore:
         """
         self._hunt.on_reference(stamp_ns * 1e-9, value)
 
-    def on_parameters(self, node: str, params: Mapping[str, Any]) -> None:
-        """Merge parameters of ``node`` (flat dotted or nested names); re-predict if they matter.
+    def set_model(self, sections: Mapping[str, Mapping[str, Any]] | None, reason: str = "", *,
+                  joint_type: str | None = None, source: str = "model") -> bool:
+        """Use this loop model from now on (the whole of it), or say there is none.
 
-        ``node`` may carry a namespace (``/plant``); keys that only configure the node
-        (clocking, ``use_sim_time``, ...) do not invalidate the prediction. A changed
-        ``friction.model`` drops the friction parameters of the old model.
+        Parameters
+        ----------
+        sections : mapping or None
+            ``{"plant": {...}, "pid": {...}, "lcsim": {...}}`` (nested or flat names), what
+            :attr:`JointModel.sections <lc_monitor.monitor.joint_models.JointModel.sections>`
+            holds; None: the joint has no model.
+        reason : str
+            Without a model: the one-line why, ``no model for <joint> (...)``; the prediction
+            then says it (state ``no_model``) instead of waiting for ever.
+        joint_type : str or None
+            The mechanics' joint type when they are known (also without a full model; default:
+            ``plant.joint_type`` of ``sections``): the joint's units unless
+            :meth:`set_joint_type` gives them.
+        source : str
+            Where that joint type comes from (a node name, a model file).
+
+        Returns
+        -------
+        bool
+            Whether anything the status shows changed (a new model to predict, or a new reason).
+
+        A changed model bumps :attr:`revision`, so the current prediction is out of date and
+        :meth:`prediction_request` asks for the new one.
         """
-        sec = str(node).rstrip("/").rsplit("/", 1)[-1]
-        flat = flatten_params(params)
-        if sec not in MODEL_SECTIONS:
-            return
-        cur = self._sections.setdefault(sec, {})
-        changed = False
-        model = flat.get("friction.model")
-        if sec == "plant" and model is not None and cur.get("friction.model") not in (None, model):
-            for key in [k for k in cur if k.startswith("friction.")]:
-                if key not in flat:
-                    del cur[key]
+        flat = {} if sections is None else {
+            sec: flatten_params(body) for sec, body in sections.items()
+            if sec in MODEL_SECTIONS and body}
+        if joint_type is None and flat:
+            joint_type = flat.get("plant", {}).get("joint_type")
+        kind = joint_type_of(joint_type) if isinstance(joint_type, str) else None
+        model_type = None if kind is None else (kind, source)
+        changed = model_type != self._model_type
+        self._model_type = model_type
+        if flat != self._sections:
+            self._sections = flat
+            self._revision += 1
             changed = True
-        for key, val in flat.items():
-            if key in _NODE_ONLY or key.startswith("qos_overrides."):
-                continue
-            if cur.get(key, _MISSING) != val:
-                cur[key] = val
+        pred = self._prediction
+        if not flat:
+            if pred.state != "no_model" or pred.reason != reason or pred.revision != self._revision:
+                self._prediction = Prediction(state="no_model", reason=reason,
+                                              revision=self._revision)
                 changed = True
-        if changed:
-            self._revision += 1
-
-    def forget_parameters(self, node: str) -> None:
-        """Drop what :meth:`on_parameters` learnt from ``node`` (it no longer describes this
-        joint: e.g. a single-joint plant now names another joint); re-predicts if it mattered."""
-        sec = str(node).rstrip("/").rsplit("/", 1)[-1]
-        if self._sections.pop(sec, None):
-            self._revision += 1
+        elif pred.state == "no_model" or pred.revision < 0:
+            # a model again: nothing computed for it yet (the old revision keeps it out of date)
+            self._prediction = Prediction(state="pending", reason="not computed yet",
+                                          revision=pred.revision)
+        return changed
 
     def set_joint_type(self, joint_type: str | None, source: str = "") -> None:
         """Set the joint's type from outside the loop model (a parameter, the URDF), which
-        overrides ``plant.joint_type``; None returns to the plant's.
+        overrides the model's; None returns to the model's.
 
         Raises
         ------
@@ -481,17 +504,20 @@ class MonitorCore:
     @property
     def joint_type(self) -> tuple[str | None, str]:
         """``(type, source)``: the type given by :meth:`set_joint_type` (its source), else the
-        plant's ``joint_type`` (``"plant"``), else ``(None, "")``: unknown."""
+        model's mechanics' (:meth:`set_model`, its source), else ``(None, "")``: unknown."""
         if self._joint_type is not None:
             return self._joint_type
-        kind = self._sections.get("plant", {}).get("joint_type")
-        kind = joint_type_of(kind) if isinstance(kind, str) else None
-        return (kind, "plant") if kind is not None else (None, "")
+        return self._model_type if self._model_type is not None else (None, "")
 
     @property
     def samples(self) -> int:
         """Samples consumed so far (O(1); :meth:`status` reports the same count)."""
         return self._samples
+
+    @property
+    def last_stamp_ns(self) -> int | None:
+        """Stamp of the last sample consumed (None before the first)."""
+        return self._last_ns
 
     # ---------------------------------------------------------------- prediction plumbing
     @property
@@ -528,6 +554,13 @@ class MonitorCore:
         """Whether a sustained cycle is under way (the detector's early flag or full verdict)."""
         return bool(self._det.sustained)
 
+    def level_key(self) -> tuple[bool, str]:
+        """What the level depends on, in O(1): a sustained cycle under way, and the last cycle's
+        verdict (``""`` before the first). A level change (OK <-> WARN) changes it; the node
+        compares it between publications to publish at once."""
+        hunt = self._hunt.verdict
+        return bool(self._det.sustained), "" if hunt is None else hunt.verdict
+
     def status(self) -> MonitorStatus:
         """The current status; O(detector cycles) plus, with ``auto_predict``, a prediction."""
         if self.auto_predict:
@@ -562,14 +595,13 @@ class MonitorCore:
                     f"({'stable' if pred.stable else 'unstable'}, {pred.method})")
         elif pred.state == "none":
             msg += "; none predicted"
+        elif pred.state == "no_model":
+            msg += f"; prediction: {pred.reason}"
         return MonitorStatus(level=level, message=msg, samples=self._samples,
                              last_stamp_ns=self._last_ns, detected=detected, measured=meas,
                              predicted=pred, revision=self._revision, hunting=hunt,
                              hunting_cycles=self._hunt.total_cycles,
                              joint_type=self.joint_type[0])
-
-
-_MISSING = object()
 
 
 def _fmt(v: Any) -> str:

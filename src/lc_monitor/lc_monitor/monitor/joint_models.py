@@ -291,6 +291,8 @@ class JointModel:
     ``reason`` says why. ``description`` says where each part came from (one line), ``notes``
     the approximations made, ``sources`` the source of each part (``mechanics``, ``gains``,
     ``control_period``, ``setpoint``; without a model, of the parts there are).
+    ``joint_type`` is the mechanics' ``joint_type`` whenever the mechanics are known (also
+    without gains: the joint's units), None otherwise.
     """
 
     joint: str
@@ -299,6 +301,7 @@ class JointModel:
     reason: str = ""
     notes: tuple[str, ...] = ()
     sources: Mapping[str, str] = field(default_factory=dict)
+    joint_type: str | None = None
 
     @property
     def ok(self) -> bool:
@@ -490,11 +493,13 @@ class ModelBook:
     def _compute(self, joint: str) -> JointModel:
         mech, mech_why = self._mechanics(joint)
         gains, gains_why = self._gains(joint)
+        kind = mech.values.get("joint_type") if mech is not None else None
+        kind = kind if isinstance(kind, str) else None
         if mech is None or gains is None:
             why = "; ".join(w for w in (mech_why, gains_why) if w)
             have = {k: p.source for k, p in (("mechanics", mech), ("gains", gains)) if p}
             return JointModel(joint, None, f"no model for {joint} ({why})", reason=why,
-                              sources=have)
+                              sources=have, joint_type=kind)
         entry = self._file.entries.get(joint) if self._file is not None else None
         if gains.period is not None:
             period, period_src = gains.period, gains.period_source
@@ -519,7 +524,9 @@ class ModelBook:
                                         f"model of {joint}")
         except ValueError as err:
             why = f"the combined model is invalid: {str(err).splitlines()[0]}"
-            return JointModel(joint, None, f"no model for {joint} ({why})", reason=why)
+            return JointModel(joint, None, f"no model for {joint} ({why})", reason=why,
+                              sources={"mechanics": mech.source, "gains": gains.source},
+                              joint_type=kind)
         units = Units.of(sc.joint_type)
         inertia = "inertia" if sc.joint_type == "revolute" else "mass"
         g = sc.gains
@@ -530,7 +537,8 @@ class ModelBook:
         return JointModel(
             joint, sections, desc, notes=(*mech.notes, *gains.notes),
             sources={"mechanics": mech.source, "gains": gains.source,
-                     "control_period": period_src, "setpoint": sp_src})
+                     "control_period": period_src, "setpoint": sp_src},
+            joint_type=kind)
 
     def _mechanics(self, joint: str) -> tuple[_Part | None, str]:
         node = self._node_of("plant")

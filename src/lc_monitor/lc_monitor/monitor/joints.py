@@ -16,10 +16,20 @@ what the monitor node and ``lcsim analyze`` both run:
   nothing has arrived yet, or the joint's samples stopped for more than ``stale_timeout`` s
   (its last measured values stay in the key/values);
 - **units**: a joint's type comes from ``joint_types`` (``JOINT=TYPE`` entries), else the URDF
-  (:meth:`JointMonitors.set_urdf`, ``robot_description``), else the plant node's parameters
-  (its ``joint_type``), else it is unknown and the messages say so;
-- **models**: the plant and pid nodes' parameters, split per joint by
-  :class:`~lc_monitor.monitor.node_models.NodeModels`.
+  (:meth:`JointMonitors.set_urdf`, ``robot_description``), else the model's mechanics (our
+  plant node's ``joint_type``, a model file's), else it is unknown and the messages say so;
+- **models**: each joint's core gets its loop model from a
+  :class:`~lc_monitor.monitor.joint_models.ModelBook` (a model file, our plant and pid nodes,
+  ros2_control controllers): when its core is made, and for the joints
+  :meth:`JointMonitors.models_changed` names (the caller feeds the book); the book is told
+  which joints are watched (:meth:`ModelBook.watch`);
+- **references**: :meth:`JointMonitors.on_reference` holds each named joint's reference in its
+  core (hunting around a constant reference, or commanded motion following a moving one). A
+  reference applies to the samples consumed after it; with ``log_references`` each change of a
+  joint's held reference is logged as ``(joint, after_ns, value)`` (:meth:`take_reference_log`,
+  ``after_ns`` the joint's last consumed stamp, -1 before the first), which is all a replay
+  needs to apply it at the same place (the node publishes the log; ``lcsim analyze`` replays
+  it).
 
 Receipt times are given by the caller (``now``, seconds of a monotonic clock); nothing here
 reads a clock.
@@ -46,8 +56,13 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from lc_monitor.monitor.core import MonitorCore, MonitorStatus, status_key_values
-from lc_monitor.monitor.node_models import ROLES, NodeModels
+from lc_monitor.monitor.core import (
+    MAX_ABS_POSITION,
+    MonitorCore,
+    MonitorStatus,
+    status_key_values,
+)
+from lc_monitor.monitor.joint_models import ModelBook
 from lc_monitor.units import joint_type_of
 
 __all__ = [
@@ -91,7 +106,8 @@ class JointStatus:
     status: MonitorStatus
     """What the samples and the model say (measured and predicted values, ``samples``)."""
     joint_type_source: str = ""
-    """Where the joint type came from: ``parameter``, ``urdf``, ``plant`` or ``""``."""
+    """Where the joint type came from: ``parameter``, ``urdf``, the model's mechanics' source
+    (``/plant``, a model file's name) or ``""``."""
 
     @property
     def level_name(self) -> str:
@@ -104,15 +120,17 @@ class JointStatus:
 
 
 class _Joint:
-    """A watched joint: its core, when its last sample arrived, why the last one was refused."""
+    """A watched joint: its core, when its last sample arrived, why the last one was refused,
+    the reference its core holds."""
 
-    __slots__ = ("core", "ignored", "name", "rx")
+    __slots__ = ("core", "ignored", "name", "ref", "rx")
 
     def __init__(self, name: str, core: MonitorCore) -> None:
         self.name = name
         self.core = core
         self.rx: float | None = None
         self.ignored = ""
+        self.ref = math.nan  # NaN: none held
 
 
 def topic_tokens(joints: Iterable[str]) -> dict[str, str]:
@@ -249,6 +267,13 @@ class JointMonitors:
         JointState messages, in the order they appear.
     detector : mapping or None
         :class:`~lc_monitor.measure.LimitCycleDetector` settings for every core.
+    hunting : mapping or None
+        :class:`~lc_monitor.hunting.HuntingClassifier` settings for every core.
+    book : ModelBook or None
+        Where each joint's loop model comes from; None: no model is given to the cores (their
+        prediction stays ``pending``, "no model given": measurement only).
+    log_references : bool
+        Keep the log of applied references (:meth:`take_reference_log`; the caller drains it).
     auto_predict : bool
         Passed to every core (True offline: predictions computed on the spot).
     stale_timeout : float
@@ -265,22 +290,28 @@ class JointMonitors:
     Raises
     ------
     ValueError
-        Bad detector settings, a non-positive timeout, a bad joint type.
+        Bad detector or classifier settings, a non-positive timeout, a bad joint type.
     """
 
     def __init__(self, joints: Sequence[str] = (), *, detector: Mapping[str, Any] | None = None,
+                 hunting: Mapping[str, float] | None = None, book: ModelBook | None = None,
+                 log_references: bool = False,
                  auto_predict: bool = False, stale_timeout: float = DEFAULT_STALE_TIMEOUT,
                  joint_types: Mapping[str, str] | None = None, max_joints: int = MAX_JOINTS,
                  warn: Callable[[str], None] | None = None, name: str = "online") -> None:
         self._detector = dict(detector or {})
-        MonitorCore(detector=self._detector)  # validate once, before any joint exists
+        self._hunting = dict(hunting or {})
+        # validate once, before any joint exists
+        MonitorCore(detector=self._detector, hunting=self._hunting)
         self.auto_predict = bool(auto_predict)
         self.name = name
         self.max_joints = int(max_joints)
         self._warn = warn
         self.stale_timeout = self.check_timeout(stale_timeout)
-        self.models = NodeModels()
-        self._modelled: dict[str, set[str]] = {role: set() for role in ROLES}
+        self.book = book
+        self._log_refs = bool(log_references)
+        self._ref_log: list[tuple[str, int, float]] = []
+        self._pending_refs: dict[str, float] = {}  # joints not followed yet (watching every joint)
         self._params: dict[str, str] = {}
         self._urdf: dict[str, str] = {}
         self._joints: dict[str, _Joint] = {}
@@ -288,7 +319,8 @@ class JointMonitors:
         self._layouts: dict[tuple[str, ...], list[Any]] = {}  # names -> [pairs, last receipt]
         self._last_rx: float | None = None
         self._dropped_new = 0  # joints not followed (max_joints reached)
-        self._blank = MonitorCore(detector=self._detector, auto_predict=False)
+        self._blank = MonitorCore(detector=self._detector, hunting=self._hunting,
+                                  auto_predict=False)
         if joint_types:
             self.set_joint_types(joint_types)
         self.set_joints(joints)
@@ -330,6 +362,7 @@ class JointMonitors:
         else:  # every joint: keep those seen so far, the others come with the messages
             self._joints = dict(old)
         self._layouts.clear()
+        self._watch_book()
 
     def set_joint_types(self, joint_types: Mapping[str, str]) -> None:
         """The user's ``{joint: type}`` (replaces the previous ones); ValueError on a bad type."""
@@ -359,12 +392,62 @@ class JointMonitors:
         """``(type, source)`` of a watched joint (``(None, "")``: unknown)."""
         return self._joints[joint].core.joint_type
 
-    def on_parameters(self, role: str, params: Mapping[str, Any]) -> None:
-        """Parameters the ``role`` node (``plant`` or ``pid``) reported: each joint's core gets
-        the part that describes it (:class:`~lc_monitor.monitor.node_models.NodeModels`)."""
-        self.models.update(role, params)
-        for j in self._joints.values():
-            self._apply_model(j, role)
+    def models_changed(self, joints: Iterable[str]) -> list[str]:
+        """The book's models of ``joints`` changed (what :meth:`ModelBook.on_parameters` and
+        the like return): give them to those joints' cores; return the watched joints whose
+        status changed."""
+        out = []
+        for name in joints:
+            j = self._joints.get(name)
+            if j is not None and self._apply_model(j):
+                out.append(name)
+        return out
+
+    def _watch_book(self) -> None:
+        if self.book is not None:
+            self.models_changed(self.book.watch(self._joints))
+
+    # ---------------------------------------------------------------- references
+    def on_reference(self, names: Sequence[str], values: Sequence[float]) -> None:
+        """References (setpoints) of the named joints, held by their cores from now on.
+
+        A non-finite value forgets the joint's reference (unknown again; a JointState's NaN
+        position means "none" in ros2_control); one beyond :data:`MAX_ABS_POSITION` is refused
+        with a warning and forgets it too. Joints not watched are skipped (watching every joint:
+        kept for when their first sample comes, at most ``max_joints``). Extra values or names
+        (arrays of different lengths) are ignored.
+        """
+        for name, value in zip(names, values, strict=False):
+            v = float(value)
+            if not math.isfinite(v):
+                v = math.nan
+            elif not abs(v) <= MAX_ABS_POSITION:
+                if self._warn is not None:
+                    self._warn(f"reference of {name!r} {value!r} beyond {MAX_ABS_POSITION:g}: "
+                               "taken as no reference")
+                v = math.nan
+            j = self._joints.get(name)
+            if j is not None:
+                self._hold(j, v)
+            elif not self._listed and (name in self._pending_refs
+                                       or len(self._pending_refs) < self.max_joints):
+                self._pending_refs[name] = v
+
+    def _hold(self, j: _Joint, v: float) -> None:
+        if v == j.ref or (v != v and j.ref != j.ref):
+            return  # held already: a replay needs no record of it
+        j.ref = v
+        last = j.core.last_stamp_ns
+        after = -1 if last is None else last  # -1: before the first sample (stamps may be 0)
+        j.core.on_reference(after, v)
+        if self._log_refs:
+            self._ref_log.append((j.name, after, v))
+
+    def take_reference_log(self) -> list[tuple[str, int, float]]:
+        """The references applied since the last call, ``(joint, after_ns, value)`` in order:
+        each applies to the joint's samples stamped after ``after_ns``."""
+        out, self._ref_log = self._ref_log, []
+        return out
 
     # ---------------------------------------------------------------- samples
     def follow(self, names: tuple[str, ...]) -> None:
@@ -416,12 +499,15 @@ class JointMonitors:
         if len(self._layouts) >= MAX_LAYOUTS:
             del self._layouts[next(iter(self._layouts))]  # the oldest layout
         if not self._listed:
+            before = len(self._joints)
             for n in names:
                 if n not in self._joints:
                     if len(self._joints) >= self.max_joints:
                         self._dropped_new += 1
                         continue
                     self._joints[n] = self._new(n)
+            if len(self._joints) != before:
+                self._watch_book()
         pairs: list[tuple[int, _Joint]] = []
         taken: set[str] = set()
         for i, n in enumerate(names):
@@ -434,11 +520,13 @@ class JointMonitors:
         return entry
 
     def _new(self, joint: str) -> _Joint:
-        j = _Joint(joint, MonitorCore(detector=self._detector, auto_predict=self.auto_predict,
-                                      name=self.name))
+        j = _Joint(joint, MonitorCore(detector=self._detector, hunting=self._hunting,
+                                      auto_predict=self.auto_predict, name=self.name))
         self._apply_type(j)
-        for role in ROLES:
-            self._apply_model(j, role)
+        self._apply_model(j)
+        ref = self._pending_refs.pop(joint, None)
+        if ref is not None:
+            self._hold(j, ref)
         return j
 
     def _apply_type(self, j: _Joint) -> None:
@@ -449,16 +537,12 @@ class JointMonitors:
         else:
             j.core.set_joint_type(None)  # the plant's, if it says
 
-    def _apply_model(self, j: _Joint, role: str) -> None:
-        params = self.models.for_joint(role, j.name)
-        given = self._modelled[role]
-        if params is None:
-            if j.name in given:  # what the node gave before no longer describes the joint
-                j.core.forget_parameters(role)
-                given.discard(j.name)
-        else:
-            j.core.on_parameters(role, params)
-            given.add(j.name)
+    def _apply_model(self, j: _Joint) -> bool:
+        if self.book is None:
+            return False
+        m = self.book.model(j.name)
+        return j.core.set_model(m.sections, m.description, joint_type=m.joint_type,
+                                source=m.sources.get("mechanics", "model"))
 
     # ---------------------------------------------------------------- output
     @property
@@ -479,9 +563,9 @@ class JointMonitors:
                 out.update(dict.fromkeys(names))
         return list(out)
 
-    def cycle_flags(self) -> list[bool]:
-        """Each joint's :meth:`MonitorCore.cycle_detected` (cheap: for level-change checks)."""
-        return [j.core.cycle_detected() for j in self._joints.values()]
+    def level_keys(self) -> list[tuple[bool, str]]:
+        """Each joint's :meth:`MonitorCore.level_key` (O(1) each: for level-change checks)."""
+        return [j.core.level_key() for j in self._joints.values()]
 
     def statuses(self, now: float, *, publishers: int | None = None,
                  topic: str = "joint_states") -> list[JointStatus]:

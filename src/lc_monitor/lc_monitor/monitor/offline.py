@@ -4,11 +4,23 @@
 picks a ``sensor_msgs/msg/JointState`` topic and replays every joint (or the ones asked for)
 through the container the monitor node runs, :class:`lc_monitor.monitor.joints.JointMonitors`:
 one decode per message, one :class:`~lc_monitor.monitor.core.MonitorCore` per joint, positions
-stamped by their header stamps (the receive time when a stamp is zero). The loop parameters are
-the scenario stored in the bag (``lcsim_scenario``; single- or multi-joint, each joint's model
-split as the node splits its plant's and controller's parameters) or given by the caller, and
-every parameter change recorded on ``/parameter_events``, applied at its place in the log-time
-order (a recorded ``robot_description`` and the monitor's ``joint_types`` give the units).
+stamped by their header stamps (the receive time when a stamp is zero).
+
+Each joint's loop model is rebuilt as the node builds it, by a
+:class:`~lc_monitor.monitor.joint_models.ModelBook` with the monitor's recorded settings
+(``plant_node``, ``controller_node``, ``controllers``, ``model_file`` when that file is readable
+here): our plant and pid nodes' parameters are the scenario stored in the bag (``lcsim_scenario``,
+single- or multi-joint, over the nodes' defaults the book reads) or the one given by the caller,
+and every parameter change recorded on ``/parameter_events`` (of those nodes, of the
+controllers, a new ``model_file`` of the monitor) is applied at its place in the log-time order.
+A recorded ``robot_description`` and the monitor's ``joint_types`` give the units; its
+``detector.*`` and ``hunting.*`` declarations the detector's and the classifier's settings.
+
+References: the monitor publishes each reference it applied, with the stamp of the sample after
+which it applied (``<monitor>/applied_reference``); when the bag holds that log, each joint's
+core gets the same references before the same samples. Without it, a recorded reference topic
+(the monitor's ``reference_topic``, or the one asked for) is replayed in log-time order, as the
+node takes it on arrival.
 
 The monitor's own statuses (``/diagnostics``, one per joint, named ``<node>: <joint>``, with the
 key/values ``samples`` and ``last_stamp_ns``) are read first; whenever a joint's offline core has
@@ -20,7 +32,9 @@ when the online one is OK or WARN (the data's verdict). ERROR and STALE depend o
 arrived at the monitor, which a recording does not reproduce: such statuses are counted
 (``online_levels``) and their key/values compared, their level is not. A ``joint_type`` one
 side does not know (offline: no URDF or parameter recorded; online: not fetched yet) is not a
-difference either.
+difference either, nor is a prediction one side has no model for (online: before the model's
+sources answered; offline: a robot's controller gains, which only their parameter services
+told the node): such statuses are counted.
 
 :func:`analyze_bag` is the one-joint view (the joint asked for, else the scenario's
 ``monitor.joint_name``, else the first joint). A bag from elsewhere (a robot) works the same:
@@ -33,6 +47,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+from collections import deque
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -141,6 +156,10 @@ class AnalysisResult:
     gap_after: NDArray[np.int64] = field(repr=False,
                                          default_factory=lambda: np.empty(0, dtype=np.int64))
     stale_predictions: int = 0  # ... or still that of the parameters before a change
+    offline_without_model: int = 0  # compared statuses whose offline core had no model
+    model: str = ""  # the offline model of the joint at the end (the log line the node writes)
+    reference: str | None = None  # where its references came from (a topic), None: none
+    references: int = 0  # references applied to its core
     online_levels: dict[str, int] = field(default_factory=dict)  # statuses per online level
     levels_not_compared: int = 0  # compared statuses whose level was ERROR/STALE (receipt time)
     t: NDArray[np.float64] = field(repr=False, default_factory=lambda: np.empty(0))
@@ -183,6 +202,8 @@ class AnalysisResult:
             "unmatched_online_statuses": self.unmatched,
             "online_predictions_pending": self.pending_predictions,
             "online_predictions_stale": self.stale_predictions,
+            "offline_predictions_without_model": self.offline_without_model,
+            "model": self.model, "reference": self.reference, "references": self.references,
             "online_levels": dict(self.online_levels),
             "online_levels_not_compared": self.levels_not_compared,
             "gaps": self.gaps, "longest_gap_s": self.longest_gap_s,
@@ -210,6 +231,7 @@ class BagAnalysis:
     not_followed: int = 0  # joints beyond JointMonitors' max_joints
     truncated: bool = False
     recording: dict[str, Any] | None = None
+    notes: list[str] = field(default_factory=list)  # what could not be rebuilt, one line each
 
     @property
     def result(self) -> AnalysisResult:
@@ -235,7 +257,7 @@ class BagAnalysis:
             joints_without_samples=list(self.without_samples),
             online_only_joints={j: _online_summary(sts) for j, sts in self.online_only.items()},
             joints_not_followed=self.not_followed,
-            joints_equal=self.equal, joints_complete=self.complete)
+            joints_equal=self.equal, joints_complete=self.complete, notes=list(self.notes))
         return out
 
 
@@ -347,9 +369,16 @@ def _as_dict(obj: Any) -> dict[str, Any]:
     return {"value": obj}
 
 
-# Sections the monitor node itself learns (parameter services of the plant and PID nodes); the
-# lcsim section only reaches the loop model when the user gives the scenario.
-_ONLINE_SECTIONS = ("plant", "pid")
+# What our plant and pid nodes declare beside a scenario's values that the model book reads
+# (friction_plant/node.py, lc_pid/node.py): a single-joint node's joint_name, the plant's
+# joint_type.
+_NODE_DEFAULTS = {"plant": {"joint_type": "prismatic", "joint_name": "joint1"},
+                  "pid": {"joint_name": "joint1"}}
+# The monitor's defaults of the settings that name the model's sources (monitor/node.py).
+_SOURCE_DEFAULTS = {"plant_node": "plant", "controller_node": "pid", "controllers": [],
+                    "model_file": ""}
+APPLIED_REFERENCE = "applied_reference"  # the monitor's log of applied references (~/...)
+FLOAT64 = "std_msgs/msg/Float64"
 
 
 def _detector(monitor_params: Mapping[str, Any], declared: Mapping[str, Any]) -> dict[str, Any]:
@@ -362,6 +391,117 @@ def _detector(monitor_params: Mapping[str, Any], declared: Mapping[str, Any]) ->
     det.update(monitor_core.detector_config(
         {k: v for k, v in declared.items() if k.startswith("detector.")}))
     return det
+
+
+def _hunting(monitor_params: Mapping[str, Any], declared: Mapping[str, Any]) -> dict[str, float]:
+    """Classifier settings the online monitor used: its recorded ``hunting.*`` declarations,
+    else the scenario's ``monitor.hunting.*`` over the node's defaults (bad ones: the node
+    refused to start with them, so they are not what it ran)."""
+    from lc_monitor.hunting import hunting_settings
+    from lc_monitor.monitor.core import NODE_HUNTING_DEFAULTS
+
+    out = dict(NODE_HUNTING_DEFAULTS)
+    for params in (flatten_params(monitor_params), declared):
+        try:
+            out.update(hunting_settings({k: v for k, v in params.items()
+                                         if str(k).startswith("hunting.")}))
+        except ValueError:
+            pass
+    return out
+
+
+def _node_parameters(sections: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """What our plant and pid nodes report when started with these scenario sections: their
+    values as flat ROS names, over the node defaults the model book reads; a multi-joint
+    scenario's pid gets the plant's joint list when it has none (as ``joint_sections`` splits
+    it)."""
+    out = {sec: flatten_params(sections.get(sec, {}).get("ros__parameters", {}))
+           for sec in ("plant", "pid")}
+    joints = out["plant"].get("joints")
+    for sec, defaults in _NODE_DEFAULTS.items():
+        for key, val in defaults.items():
+            if key == "joint_name" and joints:
+                continue
+            out[sec].setdefault(key, val)
+    if joints:
+        out["pid"].setdefault("joints", list(joints))
+    return out
+
+
+def _given_parameters(models: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """Our nodes' parameters for scenarios given per joint (``{joint: Scenario}``): one joint
+    as a single-joint node runs it (named as the bag's joint), several as a multi-joint node."""
+    if len(models) == 1:
+        ((joint, sc),) = models.items()
+        out = _node_parameters(sc.sections)
+        for sec in out:
+            out[sec].pop("joints", None)
+            out[sec]["joint_name"] = joint
+        out["plant"]["joint_type"] = sc.joint_type
+        return out
+    nodes: dict[str, dict[str, Any]] = {"plant": {"joints": list(models)},
+                                        "pid": {"joints": list(models)}}
+    for joint, sc in models.items():
+        for sec in ("plant", "pid"):
+            body = dict(sc.sections.get(sec, {}).get("ros__parameters", {}))
+            for key in ("joints", "joint_name"):
+                body.pop(key, None)
+            if sec == "plant":
+                body["joint_type"] = sc.joint_type
+            nodes[sec][joint] = body
+    return {sec: flatten_params(body) for sec, body in nodes.items()}
+
+
+@dataclass
+class _MonitorSettings:
+    """The online monitor as the bag shows it: its name, its start-up settings (recorded
+    declarations over the stored scenario's monitor section) and their last values."""
+
+    node: str | None
+    namespace: str
+    start: dict[str, Any]
+    last: dict[str, Any]
+
+
+def _resolved(name: Any, namespace: str) -> str | None:
+    from lc_monitor.monitor.joint_models import resolve_node_name
+
+    if not isinstance(name, str) or not name:
+        return None
+    try:
+        return resolve_node_name(name, namespace)
+    except ValueError:
+        return None  # the node refused to start with it
+
+
+def _model_book(settings: _MonitorSettings, notes: list[str]) -> Any:
+    """The node's :class:`ModelBook`, from its recorded settings (a model file when it is
+    readable here)."""
+    from lc_monitor.monitor.joint_models import ModelBook
+
+    cfg = {**_SOURCE_DEFAULTS, **settings.start}
+    ns = settings.namespace
+    model_file = _model_file(cfg.get("model_file"), notes)
+    controllers = [c for c in (_resolved(n, ns) for n in cfg.get("controllers") or []) if c]
+    try:
+        return ModelBook(model_file=model_file, controllers=controllers,
+                         plant_node=_resolved(cfg.get("plant_node"), ns),
+                         pid_node=_resolved(cfg.get("controller_node"), ns))
+    except ValueError as err:  # a node named twice: the node refused to start so
+        notes.append(f"monitor model sources not rebuilt: {err}")
+        return ModelBook(model_file=model_file)
+
+
+def _model_file(path: Any, notes: list[str]) -> Any:
+    from lc_monitor.monitor.joint_models import read_model_file
+
+    if not isinstance(path, str) or not path:
+        return None
+    try:
+        return read_model_file(path)
+    except ValueError as err:
+        notes.append(f"the monitor's model_file is not used offline: {err}")
+        return None
 
 
 def _status_values(status: Any) -> dict[str, str]:
@@ -386,11 +526,13 @@ def _same(a: str, b: str) -> bool:
 class _Comparer:
     """Compare online statuses with the offline core's at the same sample.
 
-    The node computes predictions in a worker, so an online status may still say ``pending``,
-    or carry the prediction of the parameters before a change, while the offline core (which
-    predicts on the spot) is already up to date: such predicted values are not differences, they
-    are counted as ``pending`` / ``stale``. An online level OK/WARN is the data's verdict and is
-    compared; ERROR/STALE come from receipt times and are counted in ``levels_not_compared``.
+    The node computes predictions in a worker, so an online status may still say ``pending``
+    (or ``no_model`` before the model's sources answered), or carry the prediction of the
+    parameters before a change, while the offline core (which predicts on the spot) is already
+    up to date: such predicted values are not differences, they are counted as ``pending`` /
+    ``stale``; so are predictions the offline core has no model for (``without_model``).
+    An online level OK/WARN is the data's verdict and is compared; ERROR/STALE come from receipt
+    times and are counted in ``levels_not_compared``.
     Everything else must be equal.
     """
 
@@ -399,6 +541,7 @@ class _Comparer:
         self.compared = 0
         self.pending = 0
         self.stale = 0
+        self.without_model = 0
         self.levels_not_compared = 0
         self.mismatches: list[str] = []
         self._history: list[dict[str, str]] = []  # offline predicted key/values, per change
@@ -417,8 +560,12 @@ class _Comparer:
             if not self._history or self._history[-1] != pred:
                 self._history.append(pred)
             on_pred = {k: v for k, v in online.values.items() if k.startswith("predicted_")}
-            if on_pred.get("predicted_state") == "pending":
-                self.pending += 1
+            on_state, off_state = on_pred.get("predicted_state"), pred.get("predicted_state")
+            if on_state in ("pending", "no_model") and not _all_same(on_pred, pred):
+                self.pending += 1  # the worker or the model's sources had not answered yet
+                skip_pred = True
+            elif off_state == "no_model" and on_state != "no_model":
+                self.without_model += 1  # the node had a model the bag does not hold
                 skip_pred = True
             elif not _all_same(on_pred, pred) and any(_all_same(on_pred, old)
                                                       for old in self._history[:-1]):
@@ -452,7 +599,9 @@ def _pick_topic(bag: Bag, topic: str | None) -> str:
         if t.type != JOINT_STATE:
             raise BagError(f"topic {name} in {bag.path} has type {t.type}, not {JOINT_STATE}")
         return name
-    cands = bag.topics_of_type(JOINT_STATE)
+    # the monitor's log of applied references is a JointState too
+    cands = [c for c in bag.topics_of_type(JOINT_STATE)
+             if c.rstrip("/").rsplit("/", 1)[-1] != APPLIED_REFERENCE]
     if not cands:
         raise BagError(f"bag {bag.path} has no {JOINT_STATE} topic")
     if len(cands) == 1:
@@ -497,17 +646,80 @@ def _statuses_by_joint(online: Iterable[OnlineStatus], topic: str
     return out
 
 
-def _monitor_declarations(bag: Bag) -> dict[str, Any]:
-    """The ``monitor`` node's own parameters as recorded on /parameter_events (detector.*,
-    joint_types, ...), the last value of each."""
+def _monitor_settings(bag: Bag, topic: str, online: Sequence[OnlineStatus],
+                      monitor_params: Mapping[str, Any]) -> _MonitorSettings:
+    """The online monitor's settings: its declarations recorded on /parameter_events (the
+    node that published the statuses, else one named ``monitor``; in the topic's namespace when
+    there are several) over the stored scenario's ``monitor`` section."""
+    declared: dict[str, dict[str, Any]] = {}  # node -> its declarations (start-up values)
+    last: dict[str, dict[str, Any]] = {}
+    if PARAMETER_EVENTS in bag.topics:
+        for _m, ev in bag.decoded([PARAMETER_EVENTS]):
+            node = str(ev.node)
+            new = {str(p.name): parameter_value(p.value) for p in ev.new_parameters}
+            changed = {str(p.name): parameter_value(p.value) for p in ev.changed_parameters}
+            first = declared.setdefault(node, {})
+            for key, val in new.items():
+                first.setdefault(key, val)
+            last.setdefault(node, {}).update(new | changed)
+    ns = _namespace(topic) or "/"
+    # (old monitors named their statuses "lc_monitor: <joint>": not a node name)
+    publishers = list(dict.fromkeys(st.node for st in online if st.node.startswith("/")))
+    named = [n for n in declared if n.rstrip("/").rsplit("/", 1)[-1] == "monitor"]
+    node = None
+    for cands in ([n for n in publishers if n in declared], named, publishers):
+        mine = [n for n in cands if (_namespace(n) or "/") == ns]
+        if cands:
+            node = (mine or cands)[0]
+            break
+    flat = flatten_params(monitor_params)
+    start = {**flat, **declared.get(node or "", {})}
+    return _MonitorSettings(node=node, namespace=(_namespace(node) or "/") if node else ns,
+                            start=start, last={**flat, **last.get(node or "", {})})
+
+
+def _reference_log(bag: Bag, node: str | None) -> tuple[str | None, dict[str, Any]]:
+    """The monitor's log of applied references, ``{joint: deque[(after_ns, value)]}``, and its
+    topic (None: the bag has none)."""
+    if node is None:
+        return None, {}
+    name = node.rstrip("/") + "/" + APPLIED_REFERENCE
+    if name not in bag.topics or bag.topics[name].type != JOINT_STATE:
+        return None, {}
     out: dict[str, Any] = {}
-    if PARAMETER_EVENTS not in bag.topics:
-        return out
-    for _m, ev in bag.decoded([PARAMETER_EVENTS]):
-        if str(ev.node).rstrip("/").rsplit("/", 1)[-1] == "monitor":
-            for p in [*ev.new_parameters, *ev.changed_parameters]:
-                out[str(p.name)] = parameter_value(p.value)
-    return out
+    decode = JointStateDecoder()
+    for m in bag.messages([name], file_order=bag.file_order_is_time_order):
+        try:
+            sec, nsec, names, position, _, _ = decode(m.data)
+        except ValueError as err:
+            raise BagError(f"cannot decode a JointState on {name} in {bag.path}: {err}") from None
+        after = sec * 1_000_000_000 + nsec
+        for joint, value in zip(names, position, strict=False):
+            out.setdefault(joint, deque()).append((after, float(value)))
+    return name, out
+
+
+def _reference_topic(bag: Bag, settings: _MonitorSettings, asked: str | None) -> str | None:
+    """The recorded reference topic to replay: the one asked for, else the monitor's
+    ``reference_topic`` resolved as the node resolves it (None: none in the bag)."""
+    if asked is not None:
+        name = asked if asked.startswith("/") else "/" + asked
+        t = bag.require_topic(name)
+        if t.type not in (JOINT_STATE, FLOAT64):
+            raise BagError(f"reference topic {name} in {bag.path} has type {t.type}, not "
+                           f"{JOINT_STATE} or {FLOAT64}")
+        return name
+    topic = settings.start.get("reference_topic")
+    if not isinstance(topic, str) or not topic:
+        return None
+    if topic.startswith("~"):
+        name = (settings.node or "/monitor") + topic[1:]
+    elif topic.startswith("/"):
+        name = topic
+    else:
+        name = settings.namespace.rstrip("/") + "/" + topic
+    t = bag.topics.get(name)
+    return name if t is not None and t.type in (JOINT_STATE, FLOAT64) else None
 
 
 _FRICTION_TYPES = ("geometry_msgs/msg/WrenchStamped", "std_msgs/msg/Float64")
@@ -561,6 +773,18 @@ class _Replay:
         self.fr_v: list[float] = []
         self.scenario: Any = None
         self.scenario_name: str | None = None
+        self.model = ""
+        self.reference: str | None = None
+        self.refs: Any = ()  # the monitor's applied references of this joint, (after_ns, value)
+        self.references = 0
+
+    def apply_references(self, stamp: int) -> None:
+        """Hold the references the monitor applied before the sample stamped ``stamp``."""
+        refs = self.refs
+        while refs and refs[0][0] < stamp:
+            after, value = refs.popleft()
+            self.core.on_reference(after, value)
+            self.references += 1
 
     def compare(self, stamp: int | None) -> None:
         match = self.wanted.get(len(self.ts))
@@ -620,6 +844,8 @@ class _Replay:
             online_statuses=len(online), compared=self.cmp.compared,
             mismatches=self.cmp.mismatches, unmatched=len(online) - self.cmp.compared,
             pending_predictions=self.cmp.pending, stale_predictions=self.cmp.stale,
+            offline_without_model=self.cmp.without_model, model=self.model,
+            reference=self.reference, references=self.references,
             online_levels=levels, levels_not_compared=self.cmp.levels_not_compared,
             truncated=bag.truncated, core=core_name, gaps=len(gap_after),
             longest_gap_s=(max(ts[i + 1] - ts[i] for i in gap_after) * 1e-9 if len(gap_after)
@@ -639,6 +865,7 @@ def analyze_bag(
     scenario: Any = None,
     recover: bool = False,
     predict: bool = True,
+    reference_topic: str | None = None,
 ) -> AnalysisResult:
     """Measure (and, with a loop model, predict) the limit cycle of one joint of a bag.
 
@@ -657,6 +884,9 @@ def analyze_bag(
         Read a truncated recording up to its last complete chunk.
     predict
         False: measurement only (the loop parameters are not given to the core).
+    reference_topic
+        A recorded reference topic to replay when the bag has no log of the monitor's applied
+        references (default: the monitor's ``reference_topic``).
 
     Returns
     -------
@@ -671,7 +901,7 @@ def analyze_bag(
     """
     return analyze_joints(path, topic=topic, joints=None if joint is None else [joint],
                           primary_only=joint is None, scenario=scenario, recover=recover,
-                          predict=predict).result
+                          predict=predict, reference_topic=reference_topic).result
 
 
 def analyze_joints(
@@ -683,6 +913,7 @@ def analyze_joints(
     recover: bool = False,
     predict: bool = True,
     primary_only: bool = False,
+    reference_topic: str | None = None,
 ) -> BagAnalysis:
     """Replay every joint of a bag (or ``joints``) through the monitor's container and compare
     each with the statuses the online monitor published for it.
@@ -706,6 +937,11 @@ def analyze_joints(
     primary_only
         Analyse only the primary joint (the scenario's ``monitor.joint_name``, else the first
         joint of the first message): :func:`analyze_bag`'s view.
+    reference_topic
+        A recorded reference topic (sensor_msgs/JointState by joint name, or std_msgs/Float64
+        of the monitor's ``reference_joint``, else the primary joint) to replay in log-time
+        order when the bag has no log of the monitor's applied references (default: the
+        monitor's ``reference_topic``, if recorded).
 
     Returns
     -------
@@ -763,23 +999,33 @@ def analyze_joints(
         file_models = {str(primary): scenario} if primary is not None else {}
     watch = list(joints) if joints else ([str(primary)] if primary_only and primary else [])
 
-    online_by_joint = _statuses_by_joint(_online_statuses(bag), name)
-    declared = _monitor_declarations(bag)
+    online = _online_statuses(bag)
+    online_by_joint = _statuses_by_joint(online, name)
+    settings = _monitor_settings(bag, name, online, monitor_params)
+    notes: list[str] = []
     try:
-        types = parse_joint_types(declared.get("joint_types") or
-                                  monitor_params.get("joint_types") or [])
+        types = parse_joint_types(settings.last.get("joint_types") or [])
     except ValueError:
         types = {}  # the node refused them too
-    container = JointMonitors(watch, detector=_detector(monitor_params, declared),
+    # The loop models, built as the node builds them: our nodes' parameters are the scenario
+    # (stored, or given instead), then whatever /parameter_events recorded.
+    book = _model_book(settings, notes) if predict else None
+    if book is not None:
+        nodes = _given_parameters(file_models) if file_models else (
+            _node_parameters(stored[0]) if stored is not None else {})
+        for role, params in nodes.items():
+            node = next((n for n, r in book.sources.items() if r == role), None)
+            if node is not None and params:
+                book.on_parameters(node, params)
+    container = JointMonitors(watch, detector=_detector(monitor_params, settings.last),
+                              hunting=_hunting(monitor_params, settings.last), book=book,
                               auto_predict=predict, joint_types=types,
                               name=scen_name or "online")
-    if stored is not None and predict:
-        for sec in _ONLINE_SECTIONS:
-            body = flatten_params(stored[0].get(sec, {}).get("ros__parameters", {}))
-            if sec == "plant":
-                body.setdefault("joint_type", "prismatic")  # the plant node's default
-            if body:
-                container.on_parameters(sec, body)
+    ref_log_topic, ref_log = _reference_log(bag, settings.node)
+    ref_topic = None if ref_log_topic is not None else _reference_topic(bag, settings,
+                                                                        reference_topic)
+    ref_joint = str(settings.start.get("reference_joint") or "") or (
+        str(primary) if primary is not None else "")
     replays: dict[str, _Replay] = {}
 
     def replay_of(joint: str) -> _Replay:
@@ -787,14 +1033,10 @@ def analyze_joints(
         model = file_models.get(joint)
         if model is not None:
             r.scenario, r.scenario_name = model, scen_name
-            if predict:
-                for sec, body in model.sections.items():
-                    params = flatten_params(body.get("ros__parameters", {}))
-                    if sec == "plant":
-                        params.setdefault("joint_type", model.joint_type)
-                    r.core.on_parameters(sec, params)
         elif joint in stored_scenarios:
             r.scenario, r.scenario_name = stored_scenarios[joint], scen_name
+        if ref_log_topic is not None:
+            r.refs, r.reference = ref_log.get(joint) or deque(), ref_log_topic
         r.compare(None)  # statuses published before the first sample
         replays[joint] = r
         return r
@@ -806,7 +1048,7 @@ def analyze_joints(
     topics = [name]
     if PARAMETER_EVENTS in bag.topics and predict:
         topics.append(PARAMETER_EVENTS)
-    for extra in (friction_topic, desc_topic):
+    for extra in (friction_topic, desc_topic, ref_topic):
         if extra:
             topics.append(extra)
     decoders: dict[str, Any] = {}
@@ -826,15 +1068,11 @@ def analyze_joints(
     carried: set[str] = set()
     layouts: dict[tuple[str, ...], list[tuple[_Replay, int]]] = {}
     friction_unassigned: list[tuple[int, float, str]] = []
+    reference_messages = 0
     for m in bag.messages(topics, file_order=bag.file_order_is_time_order):
         if m.topic == PARAMETER_EVENTS:
-            msg = decode(m)
-            params = {p.name: parameter_value(p.value)
-                      for p in [*msg.new_parameters, *msg.changed_parameters]}
-            # The node takes events of its plant and PID nodes only (by role).
-            role = str(msg.node).rstrip("/").rsplit("/", 1)[-1]
-            if params and role in _ONLINE_SECTIONS:
-                container.on_parameters(role, params)
+            if book is not None and _parameter_event(book, container, settings, decode(m),
+                                                     notes):
                 changes += 1
             continue
         if m.topic == friction_topic:
@@ -845,6 +1083,15 @@ def analyze_joints(
                 container.set_urdf(str(decode(m).data))
             except ValueError:
                 pass  # the node warns and keeps the previous one; so do we
+            continue
+        if m.topic == ref_topic:
+            msg = decode(m)
+            if bag.topics[ref_topic].type == FLOAT64:
+                if ref_joint:
+                    container.on_reference((ref_joint,), (float(msg.data),))
+            elif len(msg.position) == len(msg.name):
+                container.on_reference(list(msg.name), list(msg.position))
+            reference_messages += 1
             continue
         messages += 1
         sec, nsec, names, position, velocity, effort = decode_sample(m.data)
@@ -866,6 +1113,9 @@ def analyze_joints(
             layouts[names] = pairs
         if not pairs:
             continue
+        for r, _ in pairs:
+            if r.refs:
+                r.apply_references(stamp)
         container.on_message(stamp, names, position, m.log_time_ns * 1e-9, velocity)
         for r, i in pairs:
             if r.core.samples != len(r.ts):  # the container took this joint's sample
@@ -883,6 +1133,10 @@ def analyze_joints(
         if r is not None:
             r.fr_t.append(ft)
             r.fr_v.append(fv)
+    if ref_topic is not None:
+        for r in replays.values():
+            r.reference = ref_topic
+            r.references = reference_messages
     with_samples = {j: r for j, r in replays.items() if r.ts}
     if primary is None or primary not in with_samples:
         if primary is not None and (primary_only or joints):
@@ -890,6 +1144,8 @@ def analyze_joints(
         if not with_samples:
             raise BagError(f"no samples of any joint on {name} in {bag.path}")
         primary = next(iter(with_samples))
+    for j, r in with_samples.items():
+        r.model = book.model(j).line if book is not None else ""
     core_name = "joints.JointMonitors/core.MonitorCore"
     results = {j: r.result(bag=bag, path=path, topic=name, source=source, changes=changes,
                            core_name=core_name) for j, r in with_samples.items()}
@@ -899,7 +1155,25 @@ def analyze_joints(
         online_only={j: sts for j, sts in online_by_joint.items()
                      if j not in carried and j not in replays},
         not_followed=container.joints_not_followed, truncated=bag.truncated,
-        recording=bag.recording)
+        recording=bag.recording, notes=notes)
+
+
+def _parameter_event(book: Any, container: Any, settings: _MonitorSettings, msg: Any,
+                     notes: list[str]) -> bool:
+    """Apply one recorded ParameterEvent as the node does (its model sources' parameters; a
+    new ``model_file`` of the monitor); return whether it changed a source's parameters."""
+    node = str(msg.node)
+    params = {str(p.name): parameter_value(p.value)
+              for p in [*msg.new_parameters, *msg.changed_parameters]}
+    if node in book.sources:
+        deleted = [str(p.name) for p in msg.deleted_parameters]
+        if not params and not deleted:
+            return False
+        container.models_changed(book.on_parameters(node, params, deleted))
+        return True
+    if node == settings.node and "model_file" in {str(p.name) for p in msg.changed_parameters}:
+        container.models_changed(book.set_model_file(_model_file(params["model_file"], notes)))
+    return False
 
 
 def _gaps(ts: list[int]) -> NDArray[np.int64]:

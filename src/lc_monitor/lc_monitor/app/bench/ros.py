@@ -276,7 +276,7 @@ def monitor_joints_per_sample(samples: int = JOINT_SAMPLES) -> dict[str, Any]:
         worst = max(worst, us)
         out[f"us_per_joint_sample_{n}_joints"] = us
         out[f"us_per_message_{n}_joints"] = cpu / messages * 1e6
-        out[f"cycles_detected_{n}_joints"] = sum(mon.cycle_flags())
+        out[f"cycles_detected_{n}_joints"] = sum(d for d, _ in mon.level_keys())
     out.update(ratio=worst / JOINTS_TARGET_US, met=worst <= JOINTS_TARGET_US)
     return out
 
