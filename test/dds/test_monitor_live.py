@@ -48,7 +48,8 @@ def test_live_p_change_changes_published_prediction(dds):
     dds.start("plant", "friction_plant", "plant", params)
 
     def ready() -> bool:
-        return bool(statuses) and statuses[-1].get("predicted_state") not in (None, "pending")
+        return bool(statuses) and statuses[-1].get("predicted_state") not in (
+            None, "pending", "no_model")
 
     assert dds.spin_until(ready, 150.0), f"no prediction\n{dds.logs()}"
     before = {k: statuses[-1][k] for k in PRED_KEYS}
@@ -62,13 +63,17 @@ def test_live_p_change_changes_published_prediction(dds):
     def changed() -> bool:
         cur = statuses[-1]
         return any(cur.get(k) != before[k] for k in PRED_KEYS[1:]) \
-            and cur.get("predicted_state") != "pending"
+            and cur.get("predicted_state") not in ("pending", "no_model")
 
     assert dds.spin_until(changed, 60.0), f"prediction unchanged: {before}\n{dds.logs()}"
     # reported, not asserted (speed lives in benchmarks): gain change -> new prediction published
     print(f"\nnew prediction published {time.monotonic() - t_set:.3f} s after the p change")
-    assert "fetched" in dds.logs()
+    # the log says which model each joint uses, the new gain included
+    log = dds.logs()
+    assert "prediction: joint1: mass 1 kg + coulomb friction from /plant; gains p=12," in log, log
     level, values = other[-1]
     assert level == 2 and values["samples"] == "0"  # ERROR: not in joint_states
-    assert values["predicted_state"] == "pending" and "no parameters" in values[
-        "predicted_reason"], values
+    # joint2: our single-joint nodes describe joint1 only; said, not "pending" for ever
+    assert values["predicted_state"] == "no_model", values
+    assert values["predicted_reason"].startswith("no model for joint2 ("), values
+    assert "prediction: no model for joint2 (" in log
