@@ -185,3 +185,69 @@ def test_monitor_parameters_checked_live_and_joints_followed(dds):
     assert dds.spin_until(lambda: names[-1] == ["/monitor: a", "/monitor: b"], 30.0), names[-3:]
     assert hw[-1] == ["arm-7/a", "arm-7/b"]
     assert "Traceback" not in dds.logs()
+
+
+REF_EXPECTED = {  # joint -> (level, the start of the hunting reason), by the reference
+    "lift": (OK, "follows the reference"),
+    "elbow": (WARN, "oscillation around a constant reference"),
+    "wrist": (OK, "follows the reference"),
+    "roll": (WARN, "oscillation around a constant reference"),
+}
+
+
+def test_reference_topic_decides_hunting_or_commanded(dds):
+    """Through the node with real topics (issue 13 item 6, the reference half): a stand-in
+    publishes four joints and their references (``reference_source.py``). A smooth sinusoid
+    that follows its moving reference is OK and a stick-slip wave around a constant one WARNs;
+    so are the two cases the shape alone gets wrong: a dwelling wave that its reference
+    commands (OK) and a smooth oscillation around a constant reference (WARN). One monitor
+    takes the JointState reference by name; a second one takes the Float64 kind (our PID's
+    ``reference``) for its one joint."""
+    params = dds.params({
+        "monitor": {"joints": list(REF_EXPECTED), "predict": False,
+                    "reference_topic": "reference_states"},
+        "monitor_f": {"joints": ["roll"], "predict": False, "reference_topic": "setpoint",
+                      "reference_type": "float64"}})
+    latest: dict[str, dict] = {}
+    obs = dds.node("observer")
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            latest[st.name] = {"level": _level(st), "message": st.message,
+                               "values": {kv.key: kv.value for kv in st.values}}
+
+    obs.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 100)
+    dds.start("monitor", "lc_monitor", "monitor", params)
+    dds.start("monitor_f", "lc_monitor", "monitor", params, extra=("-r", "__node:=monitor_f"))
+    dds.group.start_python("reference_source", [str(HERE / "reference_source.py"),
+                                                "--subscribers", "1"])
+
+    def verdicts() -> dict[str, tuple[int, str]]:
+        out = {}
+        for name, st in latest.items():
+            reason = st["values"].get("hunting_reason", "")
+            out[name] = (st["level"], next((w for _, w in REF_EXPECTED.values()
+                                            if reason.startswith(w)), reason))
+        return out
+
+    want = {f"/monitor: {j}": exp for j, exp in REF_EXPECTED.items()}
+    want["/monitor_f: roll"] = REF_EXPECTED["roll"]
+
+    def settled() -> bool:
+        got = verdicts()
+        return all(got.get(name) == exp for name, exp in want.items())
+
+    assert dds.spin_until(settled, 120.0), f"{verdicts()}\n{dds.logs()}"
+    for name in want:
+        st = latest[name]
+        assert st["values"]["detected"] == "true", (name, st)
+        assert float(st["values"]["hunting_reference_motion"]) >= 0.0, (name, st)
+        if st["level"] == WARN:
+            assert st["message"].startswith("limit cycle: "), (name, st)
+        else:
+            assert st["message"].startswith("periodic motion, not hunting (follows the "
+                                            "reference"), (name, st)
+    log = dds.logs()
+    assert "reference: /reference_states (sensor_msgs/JointState)" in log, log
+    assert "reference: /setpoint (std_msgs/Float64) of joint roll" in log, log
+    assert "Traceback" not in log

@@ -7,6 +7,7 @@ stopped by SIGINT/SIGTERM to its group and reaped.
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import shutil
 import signal
@@ -293,3 +294,79 @@ def test_a_stopped_recorder_pauses_the_lockstep_loop_and_loses_nothing(tmp_path:
         assert seq == list(range(1, n + 1)), topic
     stamps = sorted(m.log_time_ns for m in b.messages(["/clock"]))
     assert stamps == [k * PERIOD_NS for k in range(n)]
+
+
+def test_reference_recorded_then_analyze_equals_online(dds) -> None:
+    """A monitor that takes the joints' references from a topic (``reference_source.py``: a
+    moving reference for two joints, a constant one for two), recorded with everything it
+    published: ``lcsim analyze`` replays the monitor's applied references before the same
+    samples, so offline == online for every joint, with the verdicts only the reference gives
+    (a dwelling wave that is commanded: OK; a smooth oscillation around a constant
+    reference: WARN)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from std_msgs.msg import Int64
+
+    from lc_monitor.monitor.offline import analyze_joints
+
+    here = Path(__file__).resolve().parent
+    sys.path.insert(0, str(here))
+    from reference_source import JOINTS
+
+    bag = dds.tmp / "bags" / "refs"
+    params = dds.params({
+        "recorder": {"output": str(bag), "topics": [""], "use_sim_time": False},
+        "monitor": {"joints": list(JOINTS), "predict": False,
+                    "reference_topic": "reference_states"}})
+    rec = dds.start("recorder", "lc_monitor", "recorder", params)
+    assert dds.spin_until(lambda: "recording into" in dds.log_of(rec), 60.0), dds.logs()
+    mon = dds.start("monitor", "lc_monitor", "monitor", params)
+    src = dds.group.start_python("reference_source", [
+        str(here / "reference_source.py"), "--subscribers", "2", "--duration", "12"])
+    latest: dict[str, dict[str, str]] = {}
+    progress: list[int] = []
+    obs = dds.node("observer")
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            latest[st.name] = {kv.key: kv.value for kv in st.values}
+
+    obs.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 100)
+    obs.create_subscription(Int64, "/recorder/progress", lambda m: progress.append(m.data), 10)
+
+    def done() -> int | None:
+        text = dds.log_of(src)
+        return int(text.split("done ", 1)[1].split()[0]) if "done " in text else None
+
+    assert dds.spin_until(lambda: done() is not None, 120.0), dds.logs()
+    sent = done()
+
+    def all_samples() -> bool:
+        return all(latest.get(f"/monitor: {j}", {}).get("samples") == str(sent) for j in JOINTS)
+
+    assert dds.spin_until(all_samples, 60.0), f"{sent}: {latest}\n{dds.logs()}"
+    last_ns = int(latest[f"/monitor: {JOINTS[0]}"]["last_stamp_ns"])
+    # the recorder has written every sample (its progress), then the monitor stops
+    assert dds.spin_until(lambda: bool(progress) and progress[-1] >= last_ns, 60.0), progress[-3:]
+    assert dds.group.stop_one(mon) == 0
+    assert dds.group.stop_one(rec) == 0
+
+    analysis = analyze_joints(bag)
+    assert analysis.topic == "/joint_states"  # not the references, nor the monitor's log
+    assert set(analysis.joints) == set(JOINTS)
+    expected = {"lift": "OK", "elbow": "WARN", "wrist": "OK", "roll": "WARN"}
+    for joint, r in analysis.joints.items():
+        assert r.samples == sent and r.compared > 0, (joint, r.to_dict())
+        assert r.equal is True, (joint, r.mismatches[:5])
+        assert r.reference == "/monitor/applied_reference"
+        assert r.offline["level"] == expected[joint], (joint, r.offline["hunting"])
+        assert latest[f"/monitor: {joint}"]["hunting_verdict"] == r.offline["hunting"]["verdict"]
+    # a moving reference is applied sample by sample, a constant one once
+    assert analysis.joints["lift"].references >= sent - 1
+    assert analysis.joints["elbow"].references == 1
+    proc = subprocess.run([*lcsim_exe(), "analyze", str(bag), "--json"], capture_output=True,
+                          text=True, timeout=300)
+    out = json.loads(proc.stdout)
+    assert out["joints_equal"] is True, proc.stdout
+    # exit 1 only for what a wall-clock source on this loaded machine can cause: holes in the
+    # sample stamps (timer jitter), never a difference
+    assert proc.returncode == (0 if out["joints_complete"] else 1), proc.stderr

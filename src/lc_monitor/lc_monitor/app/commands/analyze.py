@@ -45,6 +45,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "replace the stored one)")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="SECTION.KEY=VALUE", help="override a --scenario value")
+    parser.add_argument("--reference", default=None, metavar="T",
+                        help="replay this recorded reference topic (sensor_msgs/msg/JointState "
+                             "by joint name, or std_msgs/msg/Float64 of the monitor's "
+                             "reference_joint, else the analysed joint) when the bag has no log "
+                             "of the monitor's applied references (default: the monitor's "
+                             "reference_topic, if recorded)")
     parser.add_argument("--recover", action="store_true",
                         help="read a truncated recording (killed recorder) up to its last "
                              "complete chunk")
@@ -132,7 +138,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--set needs --scenario")
     analysis = analyze_joints(args.bag, topic=args.topic,
                               joints=None if args.joint is None else [args.joint],
-                              scenario=scenario, recover=args.recover, predict=args.predict)
+                              scenario=scenario, recover=args.recover, predict=args.predict,
+                              reference_topic=args.reference)
     result = analysis.result
     report = None
     if args.report:
@@ -175,15 +182,21 @@ def run(args: argparse.Namespace) -> int:
                 if r.online_statuses:
                     w(f"{who}: {r.online_statuses} statuses in the bag, none compared\n")
             elif r.equal:
+                unmodelled = (f", no model offline in {r.offline_without_model}"
+                              if r.offline_without_model else "")
                 w(f"{who}: offline == online ({r.compared} statuses compared; online "
                   f"prediction pending in {r.pending_predictions}, stale in "
-                  f"{r.stale_predictions}; level not compared in {r.levels_not_compared} "
-                  f"(ERROR/STALE: receipt time))\n")
+                  f"{r.stale_predictions}{unmodelled}; level not compared in "
+                  f"{r.levels_not_compared} (ERROR/STALE: receipt time))\n")
             else:
                 w(f"{who}: {len(r.mismatches)} differences in {r.compared} statuses "
                   "compared:\n")
                 for line in r.mismatches[:20]:
                     w(f"  {line}\n")
+            if r.model:
+                w(f"model, {joint}: {r.model}\n")
+            if r.reference is not None:
+                w(f"references, {joint}: {r.references} from {r.reference}\n")
             if r.gaps:
                 w(f"{who}: samples: {r.gaps} gaps in the stamps, the longest "
                   f"{fmt(r.longest_gap_s, 's')}\n")
@@ -199,6 +212,8 @@ def run(args: argparse.Namespace) -> int:
             if late:
                 w("recorder: subscribed after the first messages of "
                   + ", ".join(f"{k} ({v})" for k, v in late.items()) + "\n")
+        for note in analysis.notes:
+            w(f"note: {note}\n")
         if report is not None:
             w(f"report: {report}\n")
     return 1 if analysis.equal is False or not analysis.complete else 0
