@@ -37,7 +37,19 @@ NODES = ("plant", "pid", "monitor")
 SKIP = {"predict"}
 TINY_HUGE = [0.0, -0.0, 5e-324, -5e-324, 1e-300, 1e-12, 1e12, 1e300, 1e308, -1e308,
              math.nan, math.inf, -math.inf, -1.0]
-WRONG_KEYS = ["no_such_param", "friction.no_such_key", "Mass", "detector.no_such", "p.i", ""]
+WRONG_KEYS = ["no_such_param", "friction.no_such_key", "Mass", "detector.no_such", "p.i", "",
+              "hunting.no_such"]
+# Values of the monitor's model and reference parameters worth trying besides the generic ones
+# (the test adds a valid and a bad model file).
+STRING_OPTIONS = {
+    "reference_type": ["joint_state", "float64"],
+    "reference_topic": ["reference", "joint_states", "joint_commands", "~/ref", "a//b", "1x"],
+    "reference_joint": ["joint1", "elbow"],
+    "plant_node": ["plant", "/x/plant", "1bad"],
+    "controller_node": ["pid", "/pid", "a b"],
+}
+ARRAY_OPTIONS = [[], [""], ["jtc"], ["/arm/jtc", "pid_controller"], ["1bad"], ["joint1"],
+                 ["joint1=revolute"], ["a", "a"]]
 
 
 def _wait(dds, fut, what: str, timeout: float = 30.0) -> Any:
@@ -47,6 +59,8 @@ def _wait(dds, fut, what: str, timeout: float = 30.0) -> Any:
 
 def _value(rng: random.Random, kind: int, current: Any, name: str) -> Any:
     """A value for a parameter of type ``kind``: mostly its own type, sometimes a wrong one."""
+    if kind == ParameterType.PARAMETER_STRING_ARRAY and rng.random() >= 0.12:
+        return rng.choice([*ARRAY_OPTIONS, list(current or [])])
     if rng.random() < 0.12:  # a wrong type
         return rng.choice(["text", 3, True, [1.0, 2.0], 2.5, ["a"]])
     if kind == ParameterType.PARAMETER_DOUBLE:
@@ -67,6 +81,7 @@ def _value(rng: random.Random, kind: int, current: Any, name: str) -> Any:
         if name in ("joint_type", "clock_mode", "antiwindup_strategy", "derivative_on"):
             options += ["revolute", "realtime", "back_calculation", "conditional_integration",
                         "error", "measurement"]
+        options += STRING_OPTIONS.get(name, [])
         return rng.choice(options)
     return rng.choice([*TINY_HUGE, "text"])
 
@@ -107,6 +122,13 @@ def test_fuzz_parameters_and_messages_no_node_dies(dds):
     sc = load_scenario("paper-lugre")
     sections = node_sections(sc.sections, duration=None, subscribers=2)
     sections["monitor"]["predict"] = False
+    # the monitor also follows our PID's reference topic (the fuzz publishes bad ones there)
+    sections["monitor"].update(reference_topic="reference", reference_type="float64")
+    good, bad = dds.tmp / "model.yaml", dds.tmp / "bad_model.yaml"
+    good.write_text("/**/plant:\n  ros__parameters:\n    joint_name: joint1\n    mass: 2.0\n"
+                    "    friction: {model: coulomb, F_c: 0.5}\n")
+    bad.write_text(good.read_text().replace("mass:", "maas:"))
+    STRING_OPTIONS["model_file"] = [str(good), str(bad), str(dds.tmp / "missing.yaml")]
     params = dds.params(sections)
     obs = dds.node("fuzzer")
     states: list[JointState] = []

@@ -152,3 +152,124 @@ def test_feed_reads_controller_stand_ins_and_follows_a_live_gain_change(dds):
     assert online.state == "ok" and ss is not None and ss.found
     assert (online.stick_slip_amplitude, online.stick_slip_period) == (ss.amplitude, ss.period)
     assert math.isfinite(online.amplitude)
+
+
+def _level(st) -> int:
+    return st.level if isinstance(st.level, int) else int.from_bytes(st.level, "little")
+
+
+def _equivalent(tmp, p: float):
+    """The elbow's loop written as one scenario file: what the model file and the JTC stand-in
+    give it (inertia 0.5 kg m^2, Stribeck friction, p/20/4 at 500 Hz)."""
+    single = tmp / f"elbow_p{p:g}.yaml"
+    single.write_text(textwrap.dedent(f"""\
+        /**/plant:
+          ros__parameters:
+            joint_name: elbow
+            joint_type: revolute
+            mass: 0.5
+            control_period: 0.002
+            friction: {{model: stribeck, F_c: 1.0, F_s: 1.8}}
+        /**/pid:
+          ros__parameters: {{p: {p}, i: 20.0, d: 4.0, setpoint: 0.0}}
+        """))
+    return load_scenario(str(single))
+
+
+def test_monitor_node_predicts_from_the_model_file_and_controller_gains_live(dds):
+    """The monitor node on a robot without our plant and pid (issue 13 item 7): the elbow's
+    inertia and friction from a model file, its gains from a joint_trajectory_controller
+    stand-in. Its published prediction is the one of the same loop written as one scenario
+    file, and follows a live gain change; a joint nobody describes says "no model for", not
+    "pending"; the log names each joint's model and the model file's joint the robot lacks; a
+    bad model_file is refused with the reason, an empty one removes the file's models."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import JointState
+
+    from lc_monitor.stickslip import stick_slip_cycle
+
+    script = dds.tmp / "stand_ins.py"
+    script.write_text(STAND_INS)
+    model_path = dds.tmp / "arm_model.yaml"
+    model_path.write_text(MODEL_FILE)
+    dds.group.start_python("stand_ins", [str(script)])
+    params = dds.params({"monitor": {
+        "joints": [], "model_file": str(model_path), "plant_node": "", "controller_node": "",
+        "controllers": ["joint_trajectory_controller", "/pid_controller"]}})
+    statuses: dict[str, dict] = {}
+    obs = dds.node("robot")
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            statuses[st.name] = {"level": _level(st), "message": st.message,
+                                 "values": {kv.key: kv.value for kv in st.values}}
+
+    obs.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 100)
+    names = ["shoulder", "elbow", "wrist_joint", "gripper"]  # the file's "wrist" is not here
+    pub = obs.create_publisher(JointState, "joint_states", 100)
+
+    def publish() -> None:
+        msg = JointState(name=names, position=[0.1, 0.2, 0.3, 0.0], velocity=[0.0] * 4,
+                         effort=[0.0] * 4)
+        msg.header.stamp = obs.get_clock().now().to_msg()
+        pub.publish(msg)
+
+    obs.create_timer(0.02, publish)
+    mon = dds.start("monitor", "lc_monitor", "monitor", params)
+
+    def elbow_amplitude(want: float) -> bool:
+        v = statuses.get("/monitor: elbow", {}).get("values", {})
+        return v.get("predicted_state") == "ok" and \
+            float(v.get("predicted_stick_slip_amplitude", "nan")) == want
+
+    ss30 = stick_slip_cycle(_equivalent(dds.tmp, 30.0))
+    assert ss30.found
+    assert dds.spin_until(lambda: elbow_amplitude(ss30.amplitude), 180.0), (
+        f"{statuses.get('/monitor: elbow')}\n{dds.logs()}")
+    elbow = statuses["/monitor: elbow"]
+    assert float(elbow["values"]["predicted_stick_slip_period"]) == ss30.period
+    assert elbow["values"]["joint_type"] == "revolute"  # the model file's units
+    gripper = statuses["/monitor: gripper"]["values"]
+    assert gripper["predicted_state"] == "no_model", gripper
+    assert gripper["predicted_reason"].startswith(
+        "no model for gripper (no model file entry; no controller gains: "), gripper
+    assert "prediction: no model for gripper (" in statuses["/monitor: gripper"]["message"]
+    log = dds.log_of(mon)
+    assert ("prediction: elbow: inertia 0.5 kg·m² + stribeck friction from arm_model.yaml; "
+            "gains p=30, i=20, d=4 from /joint_trajectory_controller; period 2 ms "
+            "(/joint_trajectory_controller update_rate 500 Hz)") in log, log
+    assert ("model file arm_model.yaml describes wrist, which is not in joint_states (joints "
+            "there: shoulder, elbow, wrist_joint, gripper); did you mean wrist_joint?") in log, log
+
+    # a live `ros2 param set /joint_trajectory_controller gains.elbow.p 45.0`
+    cli = AsyncParameterClient(dds.node("cli"), "/joint_trajectory_controller")
+    assert dds.spin_until(cli.services_are_ready, 60.0)
+    fut = cli.set_parameters([Parameter("gains.elbow.p", value=45.0)])
+    assert dds.spin_until(fut.done, 60.0) and fut.result().results[0].successful
+    ss45 = stick_slip_cycle(_equivalent(dds.tmp, 45.0))
+    assert ss45.found and ss45.amplitude != ss30.amplitude
+    assert dds.spin_until(lambda: elbow_amplitude(ss45.amplitude), 120.0), (
+        f"{statuses.get('/monitor: elbow')}\n{dds.log_of(mon)}")
+    assert "gains p=45, i=20, d=4 from /joint_trajectory_controller" in dds.log_of(mon)
+
+    # the monitor's own model parameters, live
+    me = AsyncParameterClient(obs, "/monitor")
+    assert dds.spin_until(me.services_are_ready, 60.0)
+    for change, word in (
+            (Parameter("model_file", value=str(dds.tmp / "missing.yaml")), "missing.yaml"),
+            (Parameter("controllers", value=["jtc"]), "cannot change while running"),
+            (Parameter("controllers", value=["1jtc"]), "node name")):
+        fut = me.set_parameters([change])
+        assert dds.spin_until(fut.done, 30.0)
+        (res,) = fut.result().results
+        assert not res.successful and word in res.reason, res.reason
+    fut = me.set_parameters([Parameter("model_file", value="")])
+    assert dds.spin_until(fut.done, 30.0) and fut.result().results[0].successful
+
+    def elbow_without_model() -> bool:
+        v = statuses.get("/monitor: elbow", {}).get("values", {})
+        return v.get("predicted_state") == "no_model" \
+            and v.get("predicted_reason", "").startswith("no model for elbow (no model file")
+
+    assert dds.spin_until(elbow_without_model, 60.0), statuses.get("/monitor: elbow")
+    assert "Traceback" not in dds.logs()
