@@ -583,3 +583,59 @@ def test_namespaced_topic_found_and_several_listed(tmp_path: Path, capsys,
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "/arm1/joint_states, /arm2/joint_states" in err
     assert "--topic" in err
+
+
+# -- references (issue 13 item 6)
+def _reference_bag(folder: Path) -> Path:
+    """A robot's bag with its joints' references, no monitor: ``wrist`` dwells at each end of
+    a commanded back-and-forth (its reference moves with it), ``roll`` oscillates smoothly
+    around a constant reference; the references on /reference_states (JointState) and roll's on
+    /setpoint (Float64) too."""
+    from std_msgs.msg import Float64
+
+    with BagRecorder(folder) as rec:
+        js = rec.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+        refs = rec.add_topic("/reference_states", "sensor_msgs/msg/JointState")
+        sp = rec.add_topic("/setpoint", "std_msgs/msg/Float64")
+        rec.write(sp, serialize_message(Float64(data=0.2)), ROBOT_EPOCH - 1)
+        for k in range(4000):
+            ns = ROBOT_EPOCH + k * 5_000_000
+            t = k * 0.005
+            wrist = 0.4 + 0.25 * float(_stick_slip_unit(t / 1.5))
+            roll = 0.2 + 0.01 * math.sin(2 * math.pi * t / 1.5)
+            stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
+            r = JointState(name=["wrist", "roll"], position=[wrist, 0.2], velocity=[0.0] * 2,
+                           effort=[0.0] * 2)
+            r.header.stamp = stamp
+            rec.write(refs, serialize_message(r), ns)
+            m = JointState(name=["wrist", "roll"], position=[wrist, roll],
+                           velocity=[math.nan] * 2, effort=[0.0] * 2)
+            m.header.stamp = stamp
+            rec.write(js, serialize_message(m), ns + 1)
+    return folder
+
+
+def test_a_recorded_reference_topic_is_replayed(tmp_path: Path, capsys) -> None:
+    """Only the references tell these two right: without them the dwelling commanded wrist
+    warns and the smoothly hunting roll is OK; replaying /reference_states (by joint name) or
+    /setpoint (Float64, the analysed joint) gives the verdicts the references define."""
+    folder = _reference_bag(tmp_path / "refs")
+    plain = an.analyze_joints(folder, predict=False)
+    assert {j: r.offline["level"] for j, r in plain.joints.items()} == {
+        "wrist": "WARN", "roll": "OK"}
+    assert plain.topic == "/joint_states" and plain.joints["roll"].reference is None
+    got = an.analyze_joints(folder, predict=False, reference_topic="/reference_states")
+    for joint, (level, why) in {"wrist": ("OK", "follows the reference"),
+                                "roll": ("WARN", "oscillation around a constant")}.items():
+        r = got.joints[joint]
+        assert r.offline["level"] == level, (joint, r.offline["hunting"])
+        assert r.offline["hunting"]["reason"].startswith(why)
+        assert r.reference == "/reference_states" and r.references == 4000
+    one = an.analyze_bag(folder, joint="roll", predict=False, reference_topic="setpoint")
+    assert one.offline["level"] == "WARN" and one.reference == "/setpoint"
+    assert lcsim(["analyze", str(folder), "--json", "--no-predict", "--reference",
+                  "/reference_states"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["joints"]["wrist"]["offline"]["level"] == "OK"
+    assert lcsim(["analyze", str(folder), "--reference", "/nope"]) == 2
+    assert "nope" in capsys.readouterr().err

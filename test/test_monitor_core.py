@@ -432,3 +432,24 @@ def test_check_sample_names_what_a_live_node_must_ignore() -> None:
         assert why is not None and word in why, (ns, x, why)
     assert core.check_sample(2 * PERIOD_NS, -0.1) is None
     assert core.status().samples == 2
+
+
+def test_level_key_changes_whenever_the_level_does():
+    """The node's quick re-check compares ``level_key()`` every few samples and publishes at
+    once when it changed: every change of the status level (here OK -> WARN when a hunting
+    cycle is established, WARN -> OK when its reference starts to move with it) must change
+    the key at the same sample."""
+    ns, x = _stick_slip(30.0, 0.05, 2.5)
+    core = MonitorCore(auto_predict=False)
+    levels, keys = [], []
+    for k, (nk, xk) in enumerate(zip(ns.tolist(), x.tolist(), strict=True)):
+        # from 15 s on the reference follows the motion: commanded from the next full cycle
+        core.on_reference(nk, 1.0 if k < 3000 else xk)
+        core.on_sample(nk, xk)
+        levels.append(core.status().level)
+        keys.append(core.level_key())
+    changes = [k for k in range(1, len(levels)) if levels[k] != levels[k - 1]]
+    assert levels[0] == "OK" and "WARN" in levels and levels[-1] == "OK", changes
+    assert len(changes) >= 2
+    for k in changes:
+        assert keys[k] != keys[k - 1], (k, levels[k - 1], levels[k], keys[k])
