@@ -195,7 +195,7 @@ def run(args: argparse.Namespace) -> int:
                     w(f"  {line}\n")
             if r.model:
                 w(f"model, {joint}: {r.model}\n")
-            if r.reference is not None:
+            if r.references:
                 w(f"references, {joint}: {r.references} from {r.reference}\n")
             if r.gaps:
                 w(f"{who}: samples: {r.gaps} gaps in the stamps, the longest "
