@@ -101,7 +101,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterUninitializedException
+from rclpy.exceptions import InvalidParameterTypeException, ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -208,50 +208,10 @@ class MonitorNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("monitor", **kwargs)
-        d = self.declare_parameter
-        self._declare_string_array("joints", "joints to watch, in this order (empty: "
-                                   "joint_name if set, else every joint of joint_states)")
-        d("joint_name", "", ParameterDescriptor(
-            description="one joint to watch when joints is empty (empty: every joint)"))
-        self._declare_string_array("joint_types", "JOINT=TYPE entries (prismatic, revolute, "
-                                   "continuous): units of those joints, over the URDF's")
-        d("hardware_id", "{joint}", ParameterDescriptor(
-            description="hardware_id of each joint's DiagnosticStatus ({joint}: its name)"))
-        d("stale_timeout", DEFAULT_STALE_TIMEOUT, ParameterDescriptor(
-            description="s of receipt (wall) time without a sample before a joint is STALE"))
-        d("max_joints", MAX_JOINTS, ParameterDescriptor(
-            description="most joints followed when watching every joint", read_only=True))
-        d("plant_node", "plant", ParameterDescriptor(
-            description="our plant node, whose parameters give joints' mechanics (\"\": none; "
-                        "fixed after start-up)"))
-        d("controller_node", "pid", ParameterDescriptor(
-            description="our PID node, whose parameters give joints' gains (\"\": none; fixed "
-                        "after start-up)"))
-        d("model_file", "", ParameterDescriptor(
-            description="model file (scenario format, one section per joint): mechanics and "
-                        "optional gains of joints we do not simulate (\"\": none)"))
-        self._declare_string_array("controllers", "ros2_control controllers whose gains to read "
-                                   "(relative to this namespace or absolute), first wins; fixed "
-                                   "after start-up")
-        d("reference_topic", "", ParameterDescriptor(
-            description="topic of the joints' references (\"\": none): constant reference = "
-                        "hunting, moving reference = commanded motion"))
-        d("reference_type", "joint_state", ParameterDescriptor(
-            description="joint_state (sensor_msgs/JointState, position by name) or float64 "
-                        "(std_msgs/Float64 of reference_joint)"))
-        d("reference_joint", "", ParameterDescriptor(
-            description="the joint a float64 reference belongs to (\"\": the one watched joint)"))
-        d("publish_rate", 4.0, ParameterDescriptor(
-            description="status publications per second of wall time (plus on every change)",
-            floating_point_range=[FloatingPointRange(from_value=0.1, to_value=100.0, step=0.0)]))
-        d("predict", True, ParameterDescriptor(
-            description="predict the cycle from the loop model (false: measure only)"))
-        for key, val in NODE_DETECTOR_DEFAULTS.items():
-            d(f"detector.{key}", val, ParameterDescriptor(
-                description=f"LimitCycleDetector {key} (fixed after start-up)", read_only=True))
-        for key, val in NODE_HUNTING_DEFAULTS.items():
-            d(f"hunting.{key}", val, ParameterDescriptor(
-                description=f"HuntingClassifier {key} (fixed after start-up)", read_only=True))
+        try:
+            self._declare()
+        except InvalidParameterTypeException as err:  # e.g. stale_timeout:=3 (an integer)
+            raise ValueError(str(err)) from None  # one line and exit 2, not a traceback
         det = {k: self.get_parameter(f"detector.{k}").value for k in NODE_DETECTOR_DEFAULTS}
         hunt = hunting_settings({f"hunting.{k}": self.get_parameter(f"hunting.{k}").value
                                  for k in NODE_HUNTING_DEFAULTS})
@@ -303,6 +263,52 @@ class MonitorNode(Node):
         self.add_post_set_parameters_callback(self._post_set)
         self._joints_changed()
         self._log_models()
+
+    def _declare(self) -> None:
+        d = self.declare_parameter
+        self._declare_string_array("joints", "joints to watch, in this order (empty: "
+                                   "joint_name if set, else every joint of joint_states)")
+        d("joint_name", "", ParameterDescriptor(
+            description="one joint to watch when joints is empty (empty: every joint)"))
+        self._declare_string_array("joint_types", "JOINT=TYPE entries (prismatic, revolute, "
+                                   "continuous): units of those joints, over the URDF's")
+        d("hardware_id", "{joint}", ParameterDescriptor(
+            description="hardware_id of each joint's DiagnosticStatus ({joint}: its name)"))
+        d("stale_timeout", DEFAULT_STALE_TIMEOUT, ParameterDescriptor(
+            description="s of receipt (wall) time without a sample before a joint is STALE"))
+        d("max_joints", MAX_JOINTS, ParameterDescriptor(
+            description="most joints followed when watching every joint", read_only=True))
+        d("plant_node", "plant", ParameterDescriptor(
+            description="our plant node, whose parameters give joints' mechanics (\"\": none; "
+                        "fixed after start-up)"))
+        d("controller_node", "pid", ParameterDescriptor(
+            description="our PID node, whose parameters give joints' gains (\"\": none; fixed "
+                        "after start-up)"))
+        d("model_file", "", ParameterDescriptor(
+            description="model file (scenario format, one section per joint): mechanics and "
+                        "optional gains of joints we do not simulate (\"\": none)"))
+        self._declare_string_array("controllers", "ros2_control controllers whose gains to read "
+                                   "(relative to this namespace or absolute), first wins; fixed "
+                                   "after start-up")
+        d("reference_topic", "", ParameterDescriptor(
+            description="topic of the joints' references (\"\": none): constant reference = "
+                        "hunting, moving reference = commanded motion"))
+        d("reference_type", "joint_state", ParameterDescriptor(
+            description="joint_state (sensor_msgs/JointState, position by name) or float64 "
+                        "(std_msgs/Float64 of reference_joint)"))
+        d("reference_joint", "", ParameterDescriptor(
+            description="the joint a float64 reference belongs to (\"\": the one watched joint)"))
+        d("publish_rate", 4.0, ParameterDescriptor(
+            description="status publications per second of wall time (plus on every change)",
+            floating_point_range=[FloatingPointRange(from_value=0.1, to_value=100.0, step=0.0)]))
+        d("predict", True, ParameterDescriptor(
+            description="predict the cycle from the loop model (false: measure only)"))
+        for key, val in NODE_DETECTOR_DEFAULTS.items():
+            d(f"detector.{key}", val, ParameterDescriptor(
+                description=f"LimitCycleDetector {key} (fixed after start-up)", read_only=True))
+        for key, val in NODE_HUNTING_DEFAULTS.items():
+            d(f"hunting.{key}", val, ParameterDescriptor(
+                description=f"HuntingClassifier {key} (fixed after start-up)", read_only=True))
 
     def _joints_changed(self) -> None:
         watched = self._mon.joints
