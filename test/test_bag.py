@@ -639,3 +639,37 @@ def test_a_recorded_reference_topic_is_replayed(tmp_path: Path, capsys) -> None:
     assert d["joints"]["wrist"]["offline"]["level"] == "OK"
     assert lcsim(["analyze", str(folder), "--reference", "/nope"]) == 2
     assert "nope" in capsys.readouterr().err
+
+
+def test_a_given_scenario_replaces_what_our_nodes_declared_but_not_later_changes(
+        tmp_path: Path, monkeypatch) -> None:
+    """--scenario stands for the loop the nodes were started with: their recorded declarations
+    (new parameters at start-up) do not undo it, a recorded change still applies; neither is
+    counted as a change unless it is one."""
+    from lc_monitor.monitor import core as monitor_core
+    from lc_monitor.scenario import load_scenario
+
+    monkeypatch.setattr(monitor_core, "predict_sections", fake_predict)
+    scen = load_scenario("paper")
+    folder = tmp_path / "decl"
+    with BagRecorder(folder, scenario_yaml=scen.to_yaml()) as rec:
+        js = rec.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+        pe = rec.add_topic("/parameter_events", "rcl_interfaces/msg/ParameterEvent")
+        decl = ParameterEvent(node="/pid", new_parameters=[
+            Parameter(name="p", value=ParameterValue(type=3, double_value=3.0)),
+            Parameter(name="joint_name", value=ParameterValue(type=4, string_value="joint1"))])
+        rec.write(pe, serialize_message(decl), 1)
+        for k in range(400):
+            ns = 10 + k * 5_000_000
+            m = JointState(name=["joint1"], position=[0.0], velocity=[0.0], effort=[0.0])
+            m.header.stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
+            rec.write(js, serialize_message(m), ns)
+            if k == 200:
+                ev = ParameterEvent(node="/pid", changed_parameters=[
+                    Parameter(name="i", value=ParameterValue(type=3, double_value=5.0))])
+                rec.write(pe, serialize_message(ev), ns + 1)
+    stored = an.analyze_bag(folder)
+    assert stored.parameter_changes == 1 and "gains p=3, i=5, d=6" in stored.model
+    given = an.analyze_bag(folder, scenario=load_scenario("paper", ["pid.p=7"]))
+    assert given.parameter_changes == 1 and "gains p=7, i=5, d=6" in given.model, given.model
+    assert given.offline["predicted"]["amplitude"] == pytest.approx(7e-3)

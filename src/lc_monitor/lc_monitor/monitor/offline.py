@@ -1010,6 +1010,7 @@ def analyze_joints(
     # The loop models, built as the node builds them: our nodes' parameters are the scenario
     # (stored, or given instead), then whatever /parameter_events recorded.
     book = _model_book(settings, notes) if predict else None
+    seeded: set[str] = set()  # our nodes whose start-up parameters the given scenario replaces
     if book is not None:
         nodes = _given_parameters(file_models) if file_models else (
             _node_parameters(stored[0]) if stored is not None else {})
@@ -1017,6 +1018,8 @@ def analyze_joints(
             node = next((n for n, r in book.sources.items() if r == role), None)
             if node is not None and params:
                 book.on_parameters(node, params)
+                if file_models:
+                    seeded.add(node)
     container = JointMonitors(watch, detector=_detector(monitor_params, settings.last),
                               hunting=_hunting(monitor_params, settings.last), book=book,
                               auto_predict=predict, joint_types=types,
@@ -1072,7 +1075,7 @@ def analyze_joints(
     for m in bag.messages(topics, file_order=bag.file_order_is_time_order):
         if m.topic == PARAMETER_EVENTS:
             if book is not None and _parameter_event(book, container, settings, decode(m),
-                                                     notes):
+                                                     notes, seeded):
                 changes += 1
             continue
         if m.topic == friction_topic:
@@ -1159,18 +1162,22 @@ def analyze_joints(
 
 
 def _parameter_event(book: Any, container: Any, settings: _MonitorSettings, msg: Any,
-                     notes: list[str]) -> bool:
+                     notes: list[str], seeded: set[str]) -> bool:
     """Apply one recorded ParameterEvent as the node does (its model sources' parameters; a
-    new ``model_file`` of the monitor); return whether it changed a source's parameters."""
+    new ``model_file`` of the monitor); return whether it changed a source's parameters (a
+    declaration is not a change). The declarations of the nodes in ``seeded`` are skipped: the
+    given scenario stands for what they were started with."""
     node = str(msg.node)
-    params = {str(p.name): parameter_value(p.value)
-              for p in [*msg.new_parameters, *msg.changed_parameters]}
+    changed = {str(p.name): parameter_value(p.value) for p in msg.changed_parameters}
+    declared = {} if node in seeded else {str(p.name): parameter_value(p.value)
+                                          for p in msg.new_parameters}
+    params = declared | changed
     if node in book.sources:
         deleted = [str(p.name) for p in msg.deleted_parameters]
         if not params and not deleted:
             return False
         container.models_changed(book.on_parameters(node, params, deleted))
-        return True
+        return bool(changed or deleted)
     if node == settings.node and "model_file" in {str(p.name) for p in msg.changed_parameters}:
         container.models_changed(book.set_model_file(_model_file(params["model_file"], notes)))
     return False
