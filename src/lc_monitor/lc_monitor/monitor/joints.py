@@ -535,7 +535,7 @@ class JointMonitors:
         elif joint_type_of(self._urdf.get(j.name, "")) is not None:
             j.core.set_joint_type(self._urdf[j.name], "urdf")
         else:
-            j.core.set_joint_type(None)  # the plant's, if it says
+            j.core.set_joint_type(None)  # the model's, if it says
 
     def _apply_model(self, j: _Joint) -> bool:
         if self.book is None:
