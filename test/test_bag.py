@@ -244,20 +244,38 @@ def _stick_slip_unit(cycles):
     return np.interp(np.mod(cycles, 1.0), [0.0, 0.1, 0.5, 0.6, 1.0], [-1, 1, 1, -1, -1])
 
 
+def _our_nodes_book(sections: dict):
+    """The model book of a monitor beside our plant and pid nodes started with these scenario
+    sections, after it fetched their parameters: the sections' values plus what the nodes
+    declare besides (the plant's joint_type, a single-joint node's joint_name)."""
+    from lc_monitor.monitor.joint_models import ModelBook
+
+    book = ModelBook(plant_node="/plant", pid_node="/pid")
+    plant = flatten_params(sections["plant"]["ros__parameters"])
+    pid = flatten_params(sections["pid"]["ros__parameters"])
+    plant.setdefault("joint_type", "prismatic")
+    if "joints" not in plant:
+        plant.setdefault("joint_name", "joint1")
+        pid.setdefault("joint_name", "joint1")
+    book.on_parameters("/plant", plant)
+    book.on_parameters("/pid", pid)
+    return book
+
+
 def _bag_with_online_statuses(folder: Path, tamper: bool = False,
                               shift_ns: int = 0) -> tuple[Path, int]:
     """Our own bag as a run records it: the scenario, JointStates, a gain change on
     /parameter_events, and the statuses of a monitor core run the way the node runs it (its
     detector defaults, parameters of plant and pid only, predictions arriving 150 samples after
     they are asked for, as from the node's worker process)."""
-    from lc_monitor.monitor.core import NODE_DETECTOR_DEFAULTS, MonitorCore
+    from lc_monitor.monitor.core import NODE_DETECTOR_DEFAULTS
+    from lc_monitor.monitor.joints import JointMonitors
     from lc_monitor.scenario import load_scenario
 
     scen = load_scenario("paper")
-    core = MonitorCore(detector=NODE_DETECTOR_DEFAULTS, auto_predict=False)
-    for sec in ("plant", "pid"):
-        core.on_parameters(sec, flatten_params(scen.sections[sec]["ros__parameters"]))
-    core.on_parameters("plant", {"joint_type": "prismatic"})  # the plant node declares it
+    book = _our_nodes_book(scen.sections)
+    mon = JointMonitors(["joint1"], detector=NODE_DETECTOR_DEFAULTS, book=book)
+    core = mon.core("joint1")
     x = 1.0 + 0.01 * _stick_slip_unit(1.3 * np.arange(0, 12.0, 0.005))
     published = 0
     asked: tuple[int, tuple] | None = None
@@ -275,7 +293,7 @@ def _bag_with_online_statuses(folder: Path, tamper: bool = False,
                 ev = ParameterEvent(node="/pid", changed_parameters=[
                     Parameter(name="p", value=ParameterValue(type=3, double_value=4.0))])
                 rec.write(pe, serialize_message(ev), ns + 1)
-                core.on_parameters("pid", {"p": 4.0})
+                mon.models_changed(book.on_parameters("/pid", {"p": 4.0}))
             req = core.prediction_request()
             if req is not None and asked is None:
                 asked = (k, req)
@@ -455,12 +473,7 @@ def _arm_bag(folder: Path, *, tamper_joint: str | None = None, topic: str = "/jo
 
     sections = _arm_sections()
     mon = JointMonitors(["joint1", "joint2", "joint_3"], detector=NODE_DETECTOR_DEFAULTS,
-                        stale_timeout=1.0)
-    for sec in ("plant", "pid"):
-        params = flatten_params(sections[sec]["ros__parameters"])
-        if sec == "plant":
-            params["joint_type"] = "prismatic"  # the plant node declares it
-        mon.on_parameters(sec, params)
+                        stale_timeout=1.0, book=_our_nodes_book(sections))
     published: dict[str, int] = {}
     levels = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR,
               DiagnosticStatus.STALE)
@@ -570,3 +583,93 @@ def test_namespaced_topic_found_and_several_listed(tmp_path: Path, capsys,
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "/arm1/joint_states, /arm2/joint_states" in err
     assert "--topic" in err
+
+
+# -- references (issue 13 item 6)
+def _reference_bag(folder: Path) -> Path:
+    """A robot's bag with its joints' references, no monitor: ``wrist`` dwells at each end of
+    a commanded back-and-forth (its reference moves with it), ``roll`` oscillates smoothly
+    around a constant reference; the references on /reference_states (JointState) and roll's on
+    /setpoint (Float64) too."""
+    from std_msgs.msg import Float64
+
+    with BagRecorder(folder) as rec:
+        js = rec.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+        refs = rec.add_topic("/reference_states", "sensor_msgs/msg/JointState")
+        sp = rec.add_topic("/setpoint", "std_msgs/msg/Float64")
+        rec.write(sp, serialize_message(Float64(data=0.2)), ROBOT_EPOCH - 1)
+        for k in range(4000):
+            ns = ROBOT_EPOCH + k * 5_000_000
+            t = k * 0.005
+            wrist = 0.4 + 0.25 * float(_stick_slip_unit(t / 1.5))
+            roll = 0.2 + 0.01 * math.sin(2 * math.pi * t / 1.5)
+            stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
+            r = JointState(name=["wrist", "roll"], position=[wrist, 0.2], velocity=[0.0] * 2,
+                           effort=[0.0] * 2)
+            r.header.stamp = stamp
+            rec.write(refs, serialize_message(r), ns)
+            m = JointState(name=["wrist", "roll"], position=[wrist, roll],
+                           velocity=[math.nan] * 2, effort=[0.0] * 2)
+            m.header.stamp = stamp
+            rec.write(js, serialize_message(m), ns + 1)
+    return folder
+
+
+def test_a_recorded_reference_topic_is_replayed(tmp_path: Path, capsys) -> None:
+    """Only the references tell these two right: without them the dwelling commanded wrist
+    warns and the smoothly hunting roll is OK; replaying /reference_states (by joint name) or
+    /setpoint (Float64, the analysed joint) gives the verdicts the references define."""
+    folder = _reference_bag(tmp_path / "refs")
+    plain = an.analyze_joints(folder, predict=False)
+    assert {j: r.offline["level"] for j, r in plain.joints.items()} == {
+        "wrist": "WARN", "roll": "OK"}
+    assert plain.topic == "/joint_states" and plain.joints["roll"].reference is None
+    got = an.analyze_joints(folder, predict=False, reference_topic="/reference_states")
+    for joint, (level, why) in {"wrist": ("OK", "follows the reference"),
+                                "roll": ("WARN", "oscillation around a constant")}.items():
+        r = got.joints[joint]
+        assert r.offline["level"] == level, (joint, r.offline["hunting"])
+        assert r.offline["hunting"]["reason"].startswith(why)
+        assert r.reference == "/reference_states" and r.references == 4000
+    one = an.analyze_bag(folder, joint="roll", predict=False, reference_topic="setpoint")
+    assert one.offline["level"] == "WARN" and one.reference == "/setpoint"
+    assert lcsim(["analyze", str(folder), "--json", "--no-predict", "--reference",
+                  "/reference_states"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["joints"]["wrist"]["offline"]["level"] == "OK"
+    assert lcsim(["analyze", str(folder), "--reference", "/nope"]) == 2
+    assert "nope" in capsys.readouterr().err
+
+
+def test_a_given_scenario_replaces_what_our_nodes_declared_but_not_later_changes(
+        tmp_path: Path, monkeypatch) -> None:
+    """--scenario stands for the loop the nodes were started with: their recorded declarations
+    (new parameters at start-up) do not undo it, a recorded change still applies; neither is
+    counted as a change unless it is one."""
+    from lc_monitor.monitor import core as monitor_core
+    from lc_monitor.scenario import load_scenario
+
+    monkeypatch.setattr(monitor_core, "predict_sections", fake_predict)
+    scen = load_scenario("paper")
+    folder = tmp_path / "decl"
+    with BagRecorder(folder, scenario_yaml=scen.to_yaml()) as rec:
+        js = rec.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+        pe = rec.add_topic("/parameter_events", "rcl_interfaces/msg/ParameterEvent")
+        decl = ParameterEvent(node="/pid", new_parameters=[
+            Parameter(name="p", value=ParameterValue(type=3, double_value=3.0)),
+            Parameter(name="joint_name", value=ParameterValue(type=4, string_value="joint1"))])
+        rec.write(pe, serialize_message(decl), 1)
+        for k in range(400):
+            ns = 10 + k * 5_000_000
+            m = JointState(name=["joint1"], position=[0.0], velocity=[0.0], effort=[0.0])
+            m.header.stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
+            rec.write(js, serialize_message(m), ns)
+            if k == 200:
+                ev = ParameterEvent(node="/pid", changed_parameters=[
+                    Parameter(name="i", value=ParameterValue(type=3, double_value=5.0))])
+                rec.write(pe, serialize_message(ev), ns + 1)
+    stored = an.analyze_bag(folder)
+    assert stored.parameter_changes == 1 and "gains p=3, i=5, d=6" in stored.model
+    given = an.analyze_bag(folder, scenario=load_scenario("paper", ["pid.p=7"]))
+    assert given.parameter_changes == 1 and "gains p=7, i=5, d=6" in given.model, given.model
+    assert given.offline["predicted"]["amplitude"] == pytest.approx(7e-3)
