@@ -337,7 +337,8 @@ def run(args: argparse.Namespace) -> int:
                                    f"(at {watcher.recorded_ns * 1e-9:.2f} s); logs in {run_dir}")
                 watcher.spin(0.1)
         wait_end = time.monotonic() + args.prediction_wait
-        while not died and watcher.values.get("predicted_state") == "pending" \
+        # "no_model" too: for a moment at start the monitor has not read the plant and pid yet
+        while not died and watcher.values.get("predicted_state") in ("pending", "no_model") \
                 and time.monotonic() < wait_end:
             watcher.spin(0.1)
         if tty:
@@ -482,7 +483,7 @@ def _print_summary(out: dict[str, Any], online: dict[str, Any],
     if state == "pending":
         w("  prediction: still computing when the run ended (the first DF table of a friction "
           "model can take minutes); `lcsim predict` gives it offline\n")
-    elif state in ("none", "error"):
+    elif state in ("none", "error", "no_model"):
         w(f"  prediction: {state}: {online.get('predicted_reason', '')}\n")
     else:
         if online.get("predicted_reason"):
