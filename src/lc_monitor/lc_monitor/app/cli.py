@@ -24,6 +24,7 @@ COMMANDS: tuple[str, ...] = (
     "report",
     "run",
     "analyze",
+    "identify",
     "replay",
     "bench",
 )
