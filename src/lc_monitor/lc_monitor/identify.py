@@ -57,6 +57,7 @@ _STICK_RUN = 8       # samples: a stick phase is at least this long
 _SLIP_RUN = 10       # samples: a slip phase is at least this long
 _LEAD = 20           # samples of the stick phase simulated before each breakaway (static)
 _TAIL = 20           # samples of the next stick phase simulated after each slip
+_MAX_HOLD = 4.5      # sample periods a command is held across dropped samples
 _RAMP = 0.02         # a breakaway counts if u changed by less than this fraction in its sample
 
 
@@ -359,7 +360,7 @@ def identify(
     v: Sequence[float] | NDArray[np.float64] | None = None,
     *,
     model: str = "auto",
-    bootstrap: int = 12,
+    bootstrap: int = 10,
     seed: int = 0,
     substeps: int = 25,
 ) -> IdentificationResult:
@@ -425,8 +426,11 @@ def identify(
     if not period > 0:
         raise ValueError(f"sample times must increase, median interval {period}")
     dt = np.append(dts, period)
-    gap = dt > 1.5 * period
-    dt = np.where(gap, period, dt)   # a gap's sample is never simulated across (windows split)
+    # A few dropped samples: the last command is held across the hole (its true commands are
+    # unknown, and close to it: u ramps slowly or follows the motion). Longer holes split the
+    # record: no window is simulated across them.
+    gap = dt > _MAX_HOLD * period
+    dt = np.where(gap, period, dt)
     noise = _noise_floor(x)
     q = _quantum(x)
     resolution = max(noise, q)
@@ -482,8 +486,8 @@ def identify(
         # as the independent units (F test on the cost, one parameter).
         grid_fs = fs0 * np.linspace(0.97, 1.005, 9)
         prof, q_at = [], []
-        for f in grid_fs:
-            q = _fit(full, free, {"F_s": float(f)}, q | {"F_s": float(f)}, 20)
+        for i, f in enumerate(grid_fs):   # warm starts: each point starts at the last
+            q = _fit(full, free, {"F_s": float(f)}, q | {"F_s": float(f)}, 30 if i == 0 else 15)
             q_at.append(q)
             prof.append(full.cost(q))
         j = int(np.argmin(prof))
@@ -518,7 +522,7 @@ def identify(
     boots: list[dict[str, float]] = []
     for _ in range(bootstrap):
         pick = rng.integers(0, n_win, n_win)
-        boots.append(_fit(problem(written, [ph.windows[i] for i in pick]), free, fixed, q, 25))
+        boots.append(_fit(problem(written, [ph.windows[i] for i in pick]), free, fixed, q, 10))
     est = _estimates(written, q, boots, free, ph, resolution, fs_spread, fs_ci)
     friction = _friction_params(written, q)
     assumed: dict[str, str] = {}

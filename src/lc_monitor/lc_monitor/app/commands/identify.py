@@ -35,8 +35,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "--set pid.setpoint=1")
     parser.add_argument("--out", default=None, metavar="FILE.yaml",
                         help="write the identified scenario (ROS 2 parameters file)")
-    parser.add_argument("--bootstrap", type=int, default=12, metavar="N",
-                        help="bootstrap resamplings of the slip windows (default 12; 0: none)")
+    parser.add_argument("--bootstrap", type=int, default=10, metavar="N",
+                        help="bootstrap resamplings of the slip windows (default 10; 0: none)")
     parser.add_argument("--seed", type=int, default=0, help="bootstrap seed (default 0)")
     parser.add_argument("--no-check", dest="check", action="store_false",
                         help="skip the closed-loop check (the identified loop's orbit)")

@@ -1,0 +1,218 @@
+"""lcsim identify against known truth: recordings simulated from known parameters.
+
+The truth is the scenario the in-process loop (:func:`lc_monitor.simulate.simulate`, the
+reference of the ROS runs) was simulated with; the recordings get Gaussian position noise,
+encoder quantization, effort noise and dropped samples. The closed-loop check is held against a
+second method: the identified scenario simulated and measured like the recording.
+
+Tolerances (what the method reaches on these records, with margin; the measured errors are in
+docs/identify.md): a 200 s hunting record at 200 Hz with position noise 1e-5 m and recorded
+velocity: m, F_c, F_s within 1 %, sigma2 within 2 %, v_s within 15 %, the identified loop's cycle
+within 3 % of the recorded one in amplitude and period. Position only, encoder step 1e-5 m,
+effort noise 1e-3 N, 1 % of the samples dropped: m within 2 %, F_c and F_s within 1 %, sigma2
+within 5 %.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import io
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from lc_monitor.identify import closed_loop_check, identified_sections, identify
+from lc_monitor.measure import measure_limit_cycle
+from lc_monitor.scenario import load_scenario, scenario_from_sections
+from lc_monitor.simulate import simulate
+
+STRIBECK = {"model": "stribeck", "F_c": 1.0, "F_s": 1.5, "v_s": 0.001, "sigma": 0.4}
+TRUE = {"m": 1.0, "F_c": 1.0, "F_s": 1.5, "v_s": 0.001, "sigma2": 0.4}
+
+
+def _stribeck_scenario() -> Any:
+    """canudas1995's loop (p=3, i=4, d=6, unit mass) with static Stribeck friction."""
+    sec = copy.deepcopy(load_scenario("canudas1995").sections)
+    sec["plant"]["ros__parameters"]["friction"] = dict(STRIBECK)
+    return scenario_from_sections(sec, "stribeck-truth")
+
+
+@pytest.fixture(scope="module")
+def stribeck_run() -> Any:
+    scen = _stribeck_scenario()
+    return scen, simulate(scen, 200.0)
+
+
+def _rel(value: float | None, truth: float) -> float:
+    assert value is not None
+    return abs(value / truth - 1.0)
+
+
+def _cycle_of(scenario: Any) -> Any:
+    res = simulate(scenario, 200.0)
+    return measure_limit_cycle(res.t, res.x)
+
+
+def test_hunting_record_with_position_noise(stribeck_run: Any) -> None:
+    scen, run = stribeck_run
+    x = run.x + np.random.default_rng(1).normal(0.0, 1e-5, run.x.size)
+    res = identify(run.t, x, run.u, run.v, bootstrap=6)
+    e = res.estimates
+    for name, tol in (("m", 0.01), ("F_c", 0.01), ("F_s", 0.01), ("sigma2", 0.02),
+                      ("v_s", 0.15)):
+        assert e[name].identifiable, name
+        assert _rel(e[name].value, TRUE[name]) < tol, (name, e[name].value)
+        assert e[name].std is not None and e[name].std >= 0
+    assert res.nrmse_holdout < 0.01
+    assert "sigma0" not in e  # a static model has no pre-sliding parameters
+    # Closed loop: the identified scenario's orbit and, independently, its simulated cycle,
+    # beside the recorded cycle.
+    ident = scenario_from_sections(identified_sections(
+        res, scen.sections, control_period=scen.control_period, joint_name="joint1"), "ident")
+    chk = closed_loop_check(ident, run.t, x)
+    assert abs(chk["amplitude_rel_error"]) < 0.03
+    assert abs(chk["period_rel_error"]) < 0.03
+    measured = measure_limit_cycle(run.t, run.x)
+    sim = _cycle_of(ident)
+    assert abs(sim.amplitude / measured.amplitude - 1.0) < 0.03
+    assert abs(sim.period / measured.period - 1.0) < 0.03
+
+
+def test_position_only_quantized_effort_noise_dropped_samples(stribeck_run: Any) -> None:
+    _scen, run = stribeck_run
+    rng = np.random.default_rng(5)
+    q = 1e-5
+    x = np.round(run.x / q) * q                    # encoder of 1e-5 m
+    u = run.u + rng.normal(0.0, 1e-3, run.u.size)  # effort noise
+    keep = rng.random(run.t.size) > 0.01           # 1 % of the samples lost
+    res = identify(run.t[keep], x[keep], u[keep], None, bootstrap=0)
+    assert res.velocity_source.startswith("Savitzky-Golay")
+    assert res.position_resolution == pytest.approx(q, rel=0.01)
+    e = res.estimates
+    for name, tol in (("m", 0.02), ("F_c", 0.01), ("F_s", 0.01), ("sigma2", 0.05)):
+        assert _rel(e[name].value, TRUE[name]) < tol, (name, e[name].value)
+
+
+def test_lugre_record_fitted_static_reports_the_mismatch() -> None:
+    """canudas1995 is LuGre: its creep and bristle damping are not in a static curve. The fit
+    must say so through its numbers (held-out error, the closed-loop check), not hide it."""
+    scen = load_scenario("canudas1995")
+    run = simulate(scen, 200.0)
+    x = run.x + np.random.default_rng(2).normal(0.0, 1e-5, run.x.size)
+    res = identify(run.t, x, run.u, run.v, bootstrap=0)
+    assert res.model == "stribeck"
+    ident = scenario_from_sections(identified_sections(
+        res, scen.sections, control_period=scen.control_period, joint_name="joint1"), "ident")
+    chk = closed_loop_check(ident, run.t, x)
+    measured = measure_limit_cycle(run.t, run.x)
+    sim = _cycle_of(ident)
+    # The check's numbers are the truth's: the identified loop's simulated cycle is off too,
+    # by the same sign and comparable size.
+    err_sim = sim.period / measured.period - 1.0
+    assert np.sign(err_sim) == np.sign(chk["period_rel_error"])
+    assert abs(err_sim - chk["period_rel_error"]) < 0.05
+    # The mismatch shows: a held-out error far above the noise, a cycle off by more than 5 %.
+    assert res.nrmse_holdout > 0.02
+    assert max(abs(chk["amplitude_rel_error"]), abs(chk["period_rel_error"])) > 0.05
+
+
+@pytest.mark.slow
+def test_paper_record_fitted_with_lugre() -> None:
+    """Model mismatch the other way round: the paper's hysteretic model fitted with LuGre. The
+    sliding parameters come out; sigma0/sigma1 are flagged or given with their spread, and the
+    fit quality is reported."""
+    scen = load_scenario("paper")
+    run = simulate(scen, 70.0)
+    x = run.x + np.random.default_rng(4).normal(0.0, 1e-5, run.x.size)
+    res = identify(run.t, x, run.u, run.v, model="lugre", bootstrap=2)
+    assert res.model == "lugre"
+    e = res.estimates
+    assert {"sigma0", "sigma1"} <= set(e)
+    for name in ("sigma0", "sigma1"):
+        assert e[name].identifiable == (e[name].value is not None)
+        if not e[name].identifiable:
+            assert "not" in e[name].reason or "spread" in e[name].reason
+    # paper: F_c = 0.6; the sliding level is what the slip phases show
+    assert _rel(e["F_c"].value, 0.6) < 0.05
+    assert np.isfinite(res.nrmse_holdout)
+
+
+def test_bad_input_is_refused_with_the_value() -> None:
+    t = np.arange(200) * 0.005
+    with pytest.raises(ValueError, match="model must be one of"):
+        identify(t, t, t, model="gms")
+    with pytest.raises(ValueError, match="one length"):
+        identify(t, t[:-1], t)
+    with pytest.raises(ValueError, match="slip phase"):
+        identify(t, np.zeros_like(t), np.zeros_like(t))   # a joint at rest: nothing to fit
+
+
+# -- the command, through a bag --------------------------------------------------------------
+def _write_bag(folder: Path, scen: Any, run: Any, x: np.ndarray, *, effort: bool = True) -> Path:
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    from lc_monitor.recording.writer import BagRecorder
+
+    with BagRecorder(folder, scenario_yaml=scen.to_yaml()) as rec:
+        cid = rec.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+        msg = JointState()
+        msg.name = ["joint1"]
+        for k in range(len(run.t)):
+            ns = int(run.stamp_ns[k])
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+            msg.position = [float(x[k])]
+            msg.velocity = [float(run.v[k])]
+            msg.effort = [float(run.u[k])] if effort else []
+            rec.write(cid, serialize_message(msg), ns)
+    return folder
+
+
+def _cli(argv: list[str]) -> tuple[int, str, str]:
+    from lc_monitor.app.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(argv)
+    return code, out.getvalue(), err.getvalue()
+
+
+def test_cli_bag_to_scenario_to_prediction(stribeck_run: Any, tmp_path: Path) -> None:
+    scen, run = stribeck_run
+    x = run.x + np.random.default_rng(3).normal(0.0, 1e-5, run.x.size)
+    bag = _write_bag(tmp_path / "bag", scen, run, x)
+    out_file = tmp_path / "ident.yaml"
+    code, out, err = _cli(["identify", str(bag), "--json", "--out", str(out_file),
+                           "--bootstrap", "0"])
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["effort_source"] == "/joint_states effort"
+    assert data["controller_source"] == "the bag's stored scenario"
+    assert data["closed_loop"]["agrees"] is True
+    par = data["identification"]["parameters"]
+    assert _rel(par["F_s"]["value"], 1.5) < 0.01
+    # The written file is a scenario the other commands take; its loop is the identified one.
+    written = load_scenario(str(out_file))
+    assert written.friction_model == "stribeck"
+    assert written.mass == pytest.approx(par["m"]["value"])
+    assert written.gains.p == scen.gains.p and written.setpoint == scen.setpoint
+    code, out, err = _cli(["predict", "--scenario", str(out_file), "--json"])
+    assert code == 0, err
+
+
+def test_cli_errors_are_one_line(stribeck_run: Any, tmp_path: Path) -> None:
+    scen, run = stribeck_run
+    code, _, err = _cli(["identify", str(tmp_path / "missing")])
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    # a bag without any effort (and no joint_commands): the applied force is needed
+    k = slice(0, 2000)
+    short = type("R", (), {"t": run.t[k], "stamp_ns": run.stamp_ns[k], "v": run.v[k],
+                           "u": run.u[k]})()
+    bag = _write_bag(tmp_path / "noeffort", scen, short, run.x[k], effort=False)
+    code, _, err = _cli(["identify", str(bag)])
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "effort" in err
