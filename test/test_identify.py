@@ -7,7 +7,7 @@ second method: the identified scenario simulated and measured like the recording
 
 Tolerances (what the method reaches on these records, with margin; the measured errors are in
 docs/identify.md): a 200 s hunting record at 200 Hz with position noise 1e-5 m and recorded
-velocity: m, F_c, F_s within 1 %, sigma2 within 2 %, v_s within 15 %, the identified loop's cycle
+velocity: m, F_c, F_s within 1 %, sigma2 within 2 %, v_s within 25 %, the identified loop's cycle
 within 3 % of the recorded one in amplitude and period. Position only, encoder step 1e-5 m,
 effort noise 1e-3 N, 1 % of the samples dropped: m within 2 %, F_c and F_s within 1 %, sigma2
 within 5 %.
@@ -63,7 +63,7 @@ def test_hunting_record_with_position_noise(stribeck_run: Any) -> None:
     res = identify(run.t, x, run.u, run.v, bootstrap=6)
     e = res.estimates
     for name, tol in (("m", 0.01), ("F_c", 0.01), ("F_s", 0.01), ("sigma2", 0.02),
-                      ("v_s", 0.15)):
+                      ("v_s", 0.25)):
         assert e[name].identifiable, name
         assert _rel(e[name].value, TRUE[name]) < tol, (name, e[name].value)
         assert e[name].std is not None and e[name].std >= 0

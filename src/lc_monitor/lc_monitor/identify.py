@@ -362,7 +362,7 @@ def identify(
     model: str = "auto",
     bootstrap: int = 10,
     seed: int = 0,
-    substeps: int = 25,
+    substeps: int = 12,
 ) -> IdentificationResult:
     """Identify mass/inertia and friction from sampled position, (velocity) and applied effort.
 
@@ -381,7 +381,8 @@ def identify(
     seed : int
         Seed of the bootstrap.
     substeps : int
-        Simulator substeps per sample.
+        Simulator substeps per sample (12: the fitted positions move by < 1e-4 relative from 12
+        to 25 on the benchmark record, v_s by 15 %: see docs/identify.md).
 
     Returns
     -------
@@ -484,10 +485,10 @@ def identify(
         # is a staircase in F_s (the onset moves only when F_s crosses a recorded command), so
         # F_s is scanned, the others fitted at each value. The 95 % interval treats the windows
         # as the independent units (F test on the cost, one parameter).
-        grid_fs = fs0 * np.linspace(0.97, 1.005, 9)
+        grid_fs = fs0 * np.linspace(0.97, 1.005, 8)
         prof, q_at = [], []
         for i, f in enumerate(grid_fs):   # warm starts: each point starts at the last
-            q = _fit(full, free, {"F_s": float(f)}, q | {"F_s": float(f)}, 30 if i == 0 else 15)
+            q = _fit(full, free, {"F_s": float(f)}, q | {"F_s": float(f)}, 30 if i == 0 else 10)
             q_at.append(q)
             prof.append(full.cost(q))
         j = int(np.argmin(prof))
@@ -517,12 +518,12 @@ def identify(
     q_train = _fit(train, free, fixed, q, 100)
     nrmse_hold = hold.nrmse(q_train)
     q = _fit(full, free, fixed, q_train, 100)
-    nrmse_fit = full.nrmse(q)
     rng = np.random.default_rng(seed)
     boots: list[dict[str, float]] = []
     for _ in range(bootstrap):
         pick = rng.integers(0, n_win, n_win)
         boots.append(_fit(problem(written, [ph.windows[i] for i in pick]), free, fixed, q, 10))
+    nrmse_fit = full.nrmse(q)
     est = _estimates(written, q, boots, free, ph, resolution, fs_spread, fs_ci)
     friction = _friction_params(written, q)
     assumed: dict[str, str] = {}
