@@ -1,4 +1,4 @@
-"""Fuzzing ``lcsim simulate/predict/orbit`` with bad inputs (issue 12).
+"""Fuzzing ``lcsim simulate/predict/orbit`` (and ``identify``) with bad inputs (issue 12).
 
 Every outcome must be a sensible result (exit 0, output on stdout) or exit 2 with exactly one
 stderr line ``lcsim <cmd>: error: ...`` naming the problem: no traceback, no hang. The CLI runs
@@ -304,6 +304,22 @@ def test_fuzz_predict_overrides(items: list[str], scenario: str) -> None:
     argv += [f"--set={item}" for item in items]
     with fuzz_budget():
         check_outcome(argv, _names(items) if len(items) == 1 else None)
+
+
+@pytest.mark.timeout(300)
+def test_identify_bad_inputs(tmp_path: Path) -> None:
+    """lcsim identify: malformed files and folders as BAG, bad options, a bag without slips."""
+    from lc_monitor.recording.synthetic import synthetic_bag
+
+    for _name, path in _corpus(tmp_path):
+        code, _ = check_outcome(["identify", str(path)])
+        assert code == 2
+    check_outcome(["identify", str(tmp_path / "missing.yaml"), "--bootstrap", "-1"],
+                  ["--bootstrap"])
+    # a loop that converges (Coulomb friction, no Stribeck dip): nothing to identify from
+    bag = synthetic_bag(tmp_path / "converges", scenario="coulomb-pid", duration=10.0)
+    code, _ = check_outcome(["identify", str(bag), "--json"], ["slip phase"])
+    assert code == 2
 
 
 def test_fuzz_summary(capsys: pytest.CaptureFixture[str]) -> None:

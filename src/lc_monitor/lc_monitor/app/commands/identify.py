@@ -82,7 +82,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.bootstrap < 0:
         raise CliError(f"--bootstrap must be >= 0, got {args.bootstrap}")
-    res = analyze_bag(args.bag, topic=args.topic, joint=args.joint, predict=False)
+    try:
+        res = analyze_bag(args.bag, topic=args.topic, joint=args.joint, predict=False)
+    except OSError as err:   # e.g. a name too long for the file system: not a bag we can open
+        raise CliError(f"cannot open bag {args.bag[:80]!r}: {err.strerror or err}") from None
     u, effort_source = _effort(res, args.bag, args.topic)
     ident = identify(res.t, res.x, u, res.v, model=args.model, bootstrap=args.bootstrap,
                      seed=args.seed)
