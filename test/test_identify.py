@@ -10,7 +10,9 @@ docs/identify.md): a 200 s hunting record at 200 Hz with position noise 1e-5 m a
 velocity: m, F_c, F_s within 1 %, sigma2 within 2 %, v_s within 25 %, the identified loop's cycle
 within 3 % of the recorded one in amplitude and period. Position only, encoder step 1e-5 m,
 effort noise 1e-3 N, 1 % of the samples dropped: m within 2 %, F_c and F_s within 1 %, sigma2
-within 5 %.
+within 5 %. LuGre data (canudas1995, 200 s, noise 1e-5 m) fitted with LuGre: m, F_c, F_s
+within 2 %, sigma2 within 5 %, the simulated cycle within 3 %; v_s, sigma0, sigma1 reported
+undetermined.
 """
 
 from __future__ import annotations
@@ -132,13 +134,33 @@ def test_paper_record_fitted_with_lugre() -> None:
     assert res.model == "lugre"
     e = res.estimates
     assert {"sigma0", "sigma1"} <= set(e)
-    for name in ("sigma0", "sigma1"):
-        assert e[name].identifiable == (e[name].value is not None)
-        if not e[name].identifiable:
-            assert "not" in e[name].reason or "spread" in e[name].reason
+    for name in ("v_s", "sigma0", "sigma1"):
+        assert not e[name].identifiable and e[name].value is None and e[name].reason
     # paper: F_c = 0.6; the sliding level is what the slip phases show
     assert _rel(e["F_c"].value, 0.6) < 0.05
     assert np.isfinite(res.nrmse_holdout)
+
+
+@pytest.mark.slow
+def test_lugre_record_fitted_with_lugre() -> None:
+    """canudas1995 (LuGre) fitted with LuGre: the sliding parameters and the cycle come out;
+    v_s, sigma0, sigma1 are reported as not determined (see the module docstring)."""
+    scen = load_scenario("canudas1995")
+    run = simulate(scen, 200.0)
+    x = run.x + np.random.default_rng(6).normal(0.0, 1e-5, run.x.size)
+    res = identify(run.t, x, run.u, run.v, model="lugre", bootstrap=0)
+    e = res.estimates
+    truth = {"m": 1.0, "F_c": 1.0, "F_s": 1.5, "sigma2": 0.4}
+    for name, tol in (("m", 0.02), ("F_c", 0.02), ("F_s", 0.02), ("sigma2", 0.05)):
+        assert _rel(e[name].value, truth[name]) < tol, (name, e[name].value)
+    for name in ("v_s", "sigma0", "sigma1"):
+        assert not e[name].identifiable and e[name].value is None
+    ident = scenario_from_sections(identified_sections(
+        res, scen.sections, control_period=scen.control_period, joint_name="joint1"), "ident")
+    measured = measure_limit_cycle(run.t, run.x)
+    sim = _cycle_of(ident)
+    assert abs(sim.amplitude / measured.amplitude - 1.0) < 0.03
+    assert abs(sim.period / measured.period - 1.0) < 0.03
 
 
 def test_bad_input_is_refused_with_the_value() -> None:

@@ -19,11 +19,13 @@ the residuals inside one are strongly correlated, so a Jacobian over samples wou
 optimistic). Fit quality: the NRMSE of the positions on the held-out last quarter of the
 windows, simulated with the parameters fitted on the first three quarters.
 
-What these data cannot give is said, not guessed: ``v_s`` when its bootstrap spread is larger
-than itself (slips far faster than ``v_s`` pass it within a few substeps), and LuGre's ``σ0``
-and ``σ1``: they shape the pre-sliding motion, micrometres for usual joints, which needs a
-position resolution and a sample rate a hunting recording does not have; the written scenario
-then carries documented assumed values (:data:`ASSUMED_NOTE`) so that it runs.
+What these data cannot give is said, not guessed. A scale parameter (``v_s``) is moved tenfold
+both ways with the others refitted: if the cost stays within the scatter over windows it is
+"not identifiable from these data", and so is one pinned at its search bound. ``--model lugre``
+fits the sliding parameters (m, F_c, F_s, sigma2) well on LuGre data, but its ``v_s``, ``σ0``
+and ``σ1`` absorb the bristle state assumed at each window's start (truth tests: 7x, 13x and
+1/10 of the truth with tight bootstraps), so they are reported as not determined; their fit
+values are written so that the scenario runs, and say so.
 """
 
 from __future__ import annotations
@@ -50,9 +52,6 @@ __all__ = [
 ]
 
 IDENT_MODELS: tuple[str, ...] = ("auto", "coulomb", "stribeck", "lugre")
-ASSUMED_NOTE = ("assumed, not identified: sigma0 = F_s / max(position resolution, 1e-6 m) "
-                "(pre-slide displacement at the resolution), sigma1 = sqrt(sigma0 * m) "
-                "(damping ratio 0.5)")
 _STICK_RUN = 8       # samples: a stick phase is at least this long
 _SLIP_RUN = 10       # samples: a slip phase is at least this long
 _LEAD = 20           # samples of the stick phase simulated before each breakaway (static)
@@ -375,7 +374,7 @@ def identify(
         Recorded velocities; without them a Savitzky-Golay differentiator of ``x`` is used.
     model : {"auto", "coulomb", "stribeck", "lugre"}
         The friction model written: ``auto`` = ``stribeck`` (the static curve the slip phases
-        determine); ``lugre`` adds the pre-sliding parameters (assumed when not identifiable).
+        determine); ``lugre`` adds the pre-sliding parameters (written, reported undetermined).
     bootstrap : int
         Bootstrap resamplings of the slip windows (0: no uncertainties).
     seed : int
@@ -499,7 +498,11 @@ def identify(
             if den > 0:
                 fs_best += 0.5 * (prof[j - 1] - prof[j + 1]) / den * step
         else:
-            notes.append(f"F_s at the edge of its scan [{grid_fs[0]:.4g}, {grid_fs[-1]:.4g}]")
+            # Not extended: F_s 3 % below every breakaway bracket would contradict them (a
+            # static model cannot move while |u| < F_s); a creeping model is the likelier cause.
+            notes.append(f"F_s at the edge of its scan [{grid_fs[0]:.4g}, {grid_fs[-1]:.4g}], "
+                         "3 % below the breakaway brackets: the record creeps before breakaway "
+                         "(a dynamic model such as lugre may fit it; try --model lugre)")
         scale = prof[j] / max(n_win - len(free) - 1, 1)
         inside = grid_fs[(np.array(prof) - prof[j]) / scale <= 3.84]
         fs_ci = (float(inside.min()) - step / 2, float(inside.max()) + step / 2)
@@ -510,6 +513,8 @@ def identify(
         # The static fit starts the dynamic one; LuGre's breakaway is smooth in F_s (the
         # bristles creep), so F_s is fitted with the rest.
         free, fixed = ["m", "F_c", "F_s", "v_s", "sigma2", "sigma0", "sigma1"], {}
+        # a static fit pinned at its v_s bound is no start for LuGre's Stribeck curve
+        q["v_s"] = min(max(q["v_s"], 1e-4), 1e-2)
         q["sigma0"] = q["F_s"] / max(resolution, 1e-6)
         q["sigma1"] = math.sqrt(q["sigma0"] * q["m"])
         full = problem("lugre", ph.windows)
@@ -524,7 +529,20 @@ def identify(
         pick = rng.integers(0, n_win, n_win)
         boots.append(_fit(problem(written, [ph.windows[i] for i in pick]), free, fixed, q, 10))
     nrmse_fit = full.nrmse(q)
-    est = _estimates(written, q, boots, free, ph, resolution, fs_spread, fs_ci)
+    # Identifiability of the scale parameters: the bootstrap restarts at the optimum and can
+    # stay in a valley where the others compensate. Move each one tenfold both ways, refit the
+    # rest, and ask whether the cost rises beyond the scatter over windows (F test, 1 dof).
+    j0 = full.cost(q)
+    scale = j0 / max(n_win - len(free), 1)
+    tenfold: dict[str, float] = {}
+    for name in (n for n in free if n in _LOG and written != "lugre"):
+        rest = [n for n in free if n != name]
+        rises = []
+        for factor in (10.0, 0.1):
+            moved = {**fixed, name: q[name] * factor}
+            rises.append((full.cost(_fit(full, rest, moved, q | moved, 8)) - j0) / scale)
+        tenfold[name] = float(min(rises))
+    est = _estimates(written, q, boots, free, ph, resolution, fs_spread, fs_ci, tenfold)
     friction = _friction_params(written, q)
     assumed: dict[str, str] = {}
     for name, e in est.items():
@@ -546,7 +564,8 @@ _SPREAD = 0.5   # a bootstrap spread above half the value: not determined by the
 
 def _estimates(model: str, q: Mapping[str, float], boots: Sequence[Mapping[str, float]],
                free: Sequence[str], ph: _Phases, resolution: float, fs_spread: float | None,
-               fs_ci: tuple[float, float] | None) -> dict[str, Estimate]:
+               fs_ci: tuple[float, float] | None, tenfold: Mapping[str, float]
+               ) -> dict[str, Estimate]:
     names = ["m", "F_c", "sigma2"]
     if model != "coulomb":
         names[2:2] = ["F_s", "v_s"]
@@ -572,6 +591,30 @@ def _estimates(model: str, q: Mapping[str, float], boots: Sequence[Mapping[str, 
                 reason += (f"; pre-sliding (bristle) motion is below the position resolution "
                            f"{resolution:.2g} and the sample period")
             out[n] = Estimate(n, None, std, ci, _UNITS[n], False, reason, method)
+            continue
+        if model == "lugre" and n in ("v_s", "sigma0", "sigma1"):
+            # Known from truth tests: on noise-free canudas1995 (LuGre) data these come out
+            # 7x, 13x and 1/10 of the truth with tight bootstraps while m, F_c, F_s and sigma2
+            # are within 0.6 %: they absorb the assumed bristle state at each window's start.
+            out[n] = Estimate(n, None, std, ci, _UNITS[n], False,
+                              f"not determined by this method (fit value {val:.3g} written, not "
+                              "a physical estimate): each slip window starts from an assumed "
+                              "bristle state, and these parameters absorb that assumption; the "
+                              "pre-sliding motion needs a dedicated experiment", method)
+            continue
+        if n in tenfold and tenfold[n] < 3.84:
+            reason = (f"a tenfold change of it (x10 or /10) is absorbed by the other parameters "
+                      f"within the scatter over windows (F = {tenfold[n]:.2g} < 3.84)")
+            if n in ("sigma0", "sigma1"):
+                reason += (f"; the pre-sliding (bristle) motion is not resolved at position "
+                           f"resolution {resolution:.2g} and one sample per control period")
+            out[n] = Estimate(n, None, std, ci, _UNITS[n], False, reason, method)
+            continue
+        if n in _LOG and val <= 1.01e-7:
+            out[n] = Estimate(n, None, std, ci, _UNITS[n], False,
+                              f"at the lower end of its search range ({val:.3g}): the data ask "
+                              "for no such effect (a static curve cannot follow this record)",
+                              method)
             continue
         out[n] = Estimate(n, val, std, ci, _UNITS[n], True, "", method)
     return out
