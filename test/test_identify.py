@@ -91,7 +91,8 @@ def test_position_only_quantized_effort_noise_dropped_samples(stribeck_run: Any)
     x = np.round(run.x / q) * q                    # encoder of 1e-5 m
     u = run.u + rng.normal(0.0, 1e-3, run.u.size)  # effort noise
     keep = rng.random(run.t.size) > 0.01           # 1 % of the samples lost
-    res = identify(run.t[keep], x[keep], u[keep], None, bootstrap=0)
+    nan_v = np.full(int(keep.sum()), np.nan)            # a velocity field not measured
+    res = identify(run.t[keep], x[keep], u[keep], nan_v, bootstrap=0)
     assert res.velocity_source.startswith("Savitzky-Golay")
     assert res.position_resolution == pytest.approx(q, rel=0.01)
     e = res.estimates
@@ -174,7 +175,8 @@ def test_bad_input_is_refused_with_the_value() -> None:
 
 
 # -- the command, through a bag --------------------------------------------------------------
-def _write_bag(folder: Path, scen: Any, run: Any, x: np.ndarray, *, effort: bool = True) -> Path:
+def _write_bag(folder: Path, scen: Any, run: Any, x: np.ndarray, *, effort: bool = True,
+               commands: bool = False) -> Path:
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 
@@ -182,8 +184,13 @@ def _write_bag(folder: Path, scen: Any, run: Any, x: np.ndarray, *, effort: bool
 
     with BagRecorder(folder, scenario_yaml=scen.to_yaml()) as rec:
         cid = rec.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+        kid = rec.add_topic("/joint_commands", "sensor_msgs/msg/JointState") if commands else 0
         msg = JointState()
         msg.name = ["joint1"]
+        cmd = JointState()
+        cmd.name = ["joint1"]
+        cmd.position = [float("nan")]
+        cmd.velocity = [float("nan")]
         for k in range(len(run.t)):
             ns = int(run.stamp_ns[k])
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
@@ -191,6 +198,10 @@ def _write_bag(folder: Path, scen: Any, run: Any, x: np.ndarray, *, effort: bool
             msg.velocity = [float(run.v[k])]
             msg.effort = [float(run.u[k])] if effort else []
             rec.write(cid, serialize_message(msg), ns)
+            if commands:   # what our PID publishes: effort only, stamped like the state
+                cmd.header.stamp = msg.header.stamp
+                cmd.effort = [float(run.u[k])]
+                rec.write(kid, serialize_message(cmd), ns + 1000)
     return folder
 
 
@@ -238,3 +249,17 @@ def test_cli_errors_are_one_line(stribeck_run: Any, tmp_path: Path) -> None:
     code, _, err = _cli(["identify", str(bag)])
     assert code == 2 and len(err.strip().splitlines()) == 1, err
     assert "effort" in err
+
+
+def test_cli_effort_from_joint_commands(stribeck_run: Any, tmp_path: Path) -> None:
+    """A JointState without effort: the recorded commands are the applied force."""
+    scen, run = stribeck_run
+    k = slice(0, 12000)   # 60 s: a few cycles
+    part = type("R", (), {"t": run.t[k], "stamp_ns": run.stamp_ns[k], "v": run.v[k],
+                          "u": run.u[k]})()
+    bag = _write_bag(tmp_path / "cmds", scen, part, run.x[k], effort=False, commands=True)
+    code, out, err = _cli(["identify", str(bag), "--json", "--bootstrap", "0", "--no-check"])
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["effort_source"] == "/joint_commands effort"
+    assert _rel(data["identification"]["parameters"]["F_c"]["value"], 1.0) < 0.01

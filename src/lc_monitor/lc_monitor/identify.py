@@ -412,6 +412,8 @@ def identify(
         raise ValueError(f"t, x and u must be 1-D of one length, got {t.shape}, {x.shape}, "
                          f"{u.shape}")
     ok = np.isfinite(t) & np.isfinite(x) & np.isfinite(u)
+    if v is not None and not np.isfinite(np.asarray(v, dtype=np.float64)).any():
+        v = None   # a velocity field of NaN (not measured): differentiate the positions
     if v is not None:
         v = np.asarray(v, dtype=np.float64)
         if v.shape != t.shape:

@@ -51,7 +51,6 @@ def _effort(res: Any, bag: str, topic: str | None) -> tuple[Any, str]:
 
     if res.effort is not None and res.effort.size == res.t.size and np.isfinite(res.effort).any():
         return res.effort, f"{res.topic} effort"
-    from lc_monitor.monitor.offline import analyze_bag
     from lc_monitor.recording.reader import open_bag
 
     b = open_bag(bag)
@@ -60,14 +59,27 @@ def _effort(res: Any, bag: str, topic: str | None) -> tuple[Any, str]:
     if not cmds:
         raise CliError(f"bag {bag}: no effort of joint {res.joint} (neither {res.topic} effort "
                        "nor a joint_commands topic): the applied force is needed")
-    cmd = analyze_bag(bag, topic=cmds[0], joint=res.joint, predict=False)
-    if cmd.effort is None:
+    from friction_plant.cdr import JointStateDecoder
+
+    decode = JointStateDecoder()
+    stamps: list[int] = []
+    efforts: list[float] = []
+    for m in b.messages([cmds[0]]):
+        sec, nsec, names, _pos, _vel, eff = decode(m.data)
+        if res.joint in names:
+            i = names.index(res.joint)
+            if i < len(eff):
+                stamps.append(sec * 1_000_000_000 + nsec or m.log_time_ns)
+                efforts.append(float(eff[i]))
+    if not efforts:
         raise CliError(f"bag {bag}: {cmds[0]} has no effort of joint {res.joint}")
+    order = np.argsort(np.asarray(stamps, dtype=np.int64), kind="stable")
+    tc = np.asarray(stamps, dtype=np.int64)[order]
+    ec = np.asarray(efforts)[order]
     # Commands carry the stamp of the state they answer: the last one at or before each sample.
     ts = (res.first_stamp_ns + np.round(res.t * 1e9)).astype(np.int64)
-    tc = (cmd.first_stamp_ns + np.round(cmd.t * 1e9)).astype(np.int64)
     i = np.searchsorted(tc, ts, side="right") - 1
-    u = np.where(i >= 0, cmd.effort[np.clip(i, 0, None)], np.nan)
+    u = np.where(i >= 0, ec[np.clip(i, 0, None)], np.nan)
     return u, f"{cmds[0]} effort"
 
 
@@ -99,6 +111,10 @@ def run(args: argparse.Namespace) -> int:
                                                  "--set" if args.overrides else None),
                            "parameter_changes": res.parameter_changes,
                            "identification": ident.to_dict()}
+    if res.parameter_changes and base:
+        out["warning"] = (f"{res.parameter_changes} parameter change(s) recorded on "
+                          "/parameter_events: the written controller is the stored scenario's, "
+                          "as the run started")
     scenario = None
     try:
         scenario = scenario_from_sections(sections, Path(args.out).stem if args.out
@@ -147,6 +163,8 @@ def _print(out: dict[str, Any], ident: Any) -> None:
       f"{ident.nrmse_fit:.3g} on all; {ident.wall_time:.2f} s wall\n")
     for note in ident.notes:
         w(f"note: {note}\n")
+    if "warning" in out:
+        w(f"warning: {out['warning']}\n")
     if "written" in out:
         w(f"scenario written to {out['written']}\n")
     chk = out.get("closed_loop")
