@@ -235,6 +235,14 @@ def test_cli_bag_to_scenario_to_prediction(stribeck_run: Any, tmp_path: Path) ->
     assert written.gains.p == scen.gains.p and written.setpoint == scen.setpoint
     code, out, err = _cli(["predict", "--scenario", str(out_file), "--json"])
     assert code == 0, err
+    # lcsim analyze with the identified model agrees with the bag; with twice the mass it warns
+    code, out, err = _cli(["analyze", str(bag), "--scenario", str(out_file), "--json"])
+    assert code == 0, err
+    assert json.loads(out)["model_check"]["joint1"]["agrees"] is True
+    code, out, err = _cli(["analyze", str(bag), "--scenario", str(out_file), "--set",
+                           "plant.mass=2.0"])
+    assert code == 0, err
+    assert "warning: joint joint1: the cycle" in out
 
 
 def test_cli_errors_are_one_line(stribeck_run: Any, tmp_path: Path) -> None:

@@ -12,6 +12,11 @@ if TYPE_CHECKING:
     from lc_monitor.scenario import Scenario, ScenarioFile
 
 
+CYCLE_MARGIN = 0.05
+"""Relative difference of amplitude or period above which a model's predicted cycle is said to
+disagree with the measured one (``lcsim identify``'s check, ``lcsim analyze --scenario``)."""
+
+
 def add_scenario_arguments(parser: argparse.ArgumentParser, *, duration: bool = True) -> None:
     """Add ``--scenario``, ``--set`` and (optionally) ``--duration``."""
     parser.add_argument(

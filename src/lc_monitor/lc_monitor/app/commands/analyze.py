@@ -11,7 +11,7 @@ import argparse
 import sys
 from typing import Any
 
-from lc_monitor.app.commands._common import fmt, print_json
+from lc_monitor.app.commands._common import CYCLE_MARGIN, fmt, print_json
 
 NAME = "analyze"
 HELP = ("analyse a recorded rosbag2 MCAP bag offline (same measurement and prediction as the "
@@ -115,6 +115,22 @@ def _table(analysis: Any) -> list[tuple[str, ...]]:
 _LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
 
 
+def _model_check(analysis: Any) -> dict[str, dict[str, Any]]:
+    """Per joint with a measured cycle and a predicted one: their relative differences and
+    whether they agree within :data:`CYCLE_MARGIN` (a given model against the recording)."""
+    out: dict[str, dict[str, Any]] = {}
+    for joint, r in analysis.joints.items():
+        st = r.status_object
+        if st is None or not st.measured.detected or st.predicted.state != "ok":
+            continue
+        amp = st.predicted.amplitude / st.measured.amplitude - 1.0
+        per = st.predicted.period / st.measured.period - 1.0
+        out[joint] = {"method": st.predicted.method, "amplitude_rel_error": amp,
+                      "period_rel_error": per, "margin": CYCLE_MARGIN,
+                      "agrees": max(abs(amp), abs(per)) <= CYCLE_MARGIN}
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``lcsim analyze``; the exit status is :data:`EPILOG`'s."""
     from pathlib import Path
@@ -143,9 +159,12 @@ def run(args: argparse.Namespace) -> int:
         except OSError as err:
             raise CliError(f"cannot write the report into {args.report}: "
                            f"{err.strerror or err}") from None
+    checks = _model_check(analysis) if args.scenario is not None else {}
     if args.json:
         d = analysis.to_dict()
         d["report"] = None if report is None else str(report)
+        if args.scenario is not None:
+            d["model_check"] = checks
         print_json(d)
     else:
         w = sys.stdout.write
@@ -199,6 +218,11 @@ def run(args: argparse.Namespace) -> int:
             if late:
                 w("recorder: subscribed after the first messages of "
                   + ", ".join(f"{k} ({v})" for k, v in late.items()) + "\n")
+        for joint, c in checks.items():
+            if not c["agrees"]:
+                w(f"warning: joint {joint}: the cycle {args.scenario} predicts ({c['method']}) "
+                  f"differs from the measured one: amplitude {c['amplitude_rel_error']:+.1%}, "
+                  f"period {c['period_rel_error']:+.1%} (margin {CYCLE_MARGIN:.0%})\n")
         if report is not None:
             w(f"report: {report}\n")
     return 1 if analysis.equal is False or not analysis.complete else 0

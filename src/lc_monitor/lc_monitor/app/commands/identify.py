@@ -8,12 +8,11 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from lc_monitor.app.commands._common import fmt, print_json
+from lc_monitor.app.commands._common import CYCLE_MARGIN, fmt, print_json
 
 NAME = "identify"
 HELP = ("identify a joint's inertia and friction from a recorded bag (position, effort), with "
         "uncertainties; write a scenario; check the cycle it predicts against the recorded one")
-MARGIN = 0.05   # relative orbit-vs-measured difference above which the check warns
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -137,8 +136,8 @@ def run(args: argparse.Namespace) -> int:
     if scenario is not None and args.check:
         chk = closed_loop_check(scenario, res.t, res.x)
         errs = [abs(chk[k]) for k in ("amplitude_rel_error", "period_rel_error") if k in chk]
-        chk["margin"] = MARGIN
-        chk["agrees"] = bool(errs) and max(errs) <= MARGIN
+        chk["margin"] = CYCLE_MARGIN
+        chk["agrees"] = bool(errs) and max(errs) <= CYCLE_MARGIN
         out["closed_loop"] = chk
     if args.json:
         print_json(out)
