@@ -395,11 +395,11 @@ class JointMonitors:
     def models_changed(self, joints: Iterable[str]) -> list[str]:
         """The book's models of ``joints`` changed (what :meth:`ModelBook.on_parameters` and
         the like return): give them to those joints' cores; return the watched joints whose
-        status changed."""
+        status changed, in watch order."""
+        changed = set(joints)  # the book reports a set: apply (and log) in watch order
         out = []
-        for name in joints:
-            j = self._joints.get(name)
-            if j is not None and self._apply_model(j):
+        for name, j in self._joints.items():
+            if name in changed and self._apply_model(j):
                 out.append(name)
         return out
 
