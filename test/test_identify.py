@@ -69,6 +69,11 @@ def test_hunting_record_with_position_noise(stribeck_run: Any) -> None:
         assert e[name].identifiable, name
         assert _rel(e[name].value, TRUE[name]) < tol, (name, e[name].value)
         assert e[name].std is not None and e[name].std >= 0
+    # v_s's interval (profile over v_s, F_s re-chosen, widened by the window model's bias)
+    # holds the truth and is narrower than a factor 2 each way
+    lo, hi = e["v_s"].ci95 or (np.nan, np.nan)
+    assert lo <= TRUE["v_s"] <= hi, (lo, hi)
+    assert hi / lo < 4.0
     assert res.nrmse_holdout < 0.01
     assert "sigma0" not in e  # a static model has no pre-sliding parameters
     # Closed loop: the identified scenario's orbit and, independently, its simulated cycle,
@@ -98,6 +103,10 @@ def test_position_only_quantized_effort_noise_dropped_samples(stribeck_run: Any)
     e = res.estimates
     for name, tol in (("m", 0.02), ("F_c", 0.01), ("F_s", 0.01), ("sigma2", 0.05)):
         assert _rel(e[name].value, TRUE[name]) < tol, (name, e[name].value)
+    # v_s: its fit comes out far off here (+78 %); it must not be passed off as known
+    vs = e["v_s"]
+    assert vs.ci95 is not None
+    assert (vs.ci95[0] <= TRUE["v_s"] <= vs.ci95[1]) or (not vs.identifiable and vs.reason), vs
 
 
 def test_lugre_record_fitted_static_reports_the_mismatch() -> None:

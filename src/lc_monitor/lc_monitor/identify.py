@@ -19,9 +19,12 @@ the residuals inside one are strongly correlated, so a Jacobian over samples wou
 optimistic). Fit quality: the NRMSE of the positions on the held-out last quarter of the
 windows, simulated with the parameters fitted on the first three quarters.
 
-What these data cannot give is said, not guessed. A scale parameter (``v_s``) is moved tenfold
-both ways with the others refitted: if the cost stays within the scatter over windows it is
-"not identifiable from these data", and so is one pinned at its search bound. ``--model lugre``
+What these data cannot give is said, not guessed. ``v_s`` trades off against ``F_s`` (both shape
+the first milliseconds of a slip), so its interval is a profile likelihood (``v_s`` moved over a
+log grid, ``m, F_c, σ2`` refitted, ``F_s`` re-chosen within its interval), widened by the window
+model's own bias; it is "not identifiable from these data" when that interval reaches beyond a
+factor 2 either way, when the Stribeck transient (``m v_s² / 2(F_s - F_c)``) is below the
+position resolution and no velocity is recorded, or at its search bound. ``--model lugre``
 fits the sliding parameters (m, F_c, F_s, sigma2) well on LuGre data, but its ``v_s``, ``σ0``
 and ``σ1`` absorb the bristle state assumed at each window's start (truth tests: 7x, 13x and
 1/10 of the truth with tight bootstraps), so they are reported as not determined; their fit
@@ -352,6 +355,50 @@ def _linear_start(x: NDArray[np.float64], v: NDArray[np.float64], u: NDArray[np.
     return max(m, 1e-6), max(fc, 0.0), max(sig, 0.0)
 
 
+_PROFILE = (0.5, 0.71, 1.41, 2.0)   # factors of a scale parameter's profile grid
+_F95 = 3.84       # F(1, large) at 95 %: a cost rise of this many window scatters is significant
+_SPAN = 2.0       # a 95 % interval reaching beyond this factor either way: not identifiable
+# The profile interval is statistical only; the window model (each slip simulated from rest
+# _LEAD samples before its onset, commands held over samples) biases v_s by itself: +16 % on
+# the noisy Stribeck truth record with recorded velocity although the profile is sharp there
+# (test_identify.py). The interval is widened by this factor each way to cover that bias.
+_VS_BIAS = 1.25
+
+
+def _profile_interval(prob: _Problem, q: Mapping[str, float], name: str, rest: Sequence[str],
+                      choices: Mapping[str, Sequence[float]], j0: float, scale: float
+                      ) -> tuple[float, float, bool, bool]:
+    """Profile-likelihood 95 % interval of the scale parameter ``name``: moved by the factors
+    of ``_PROFILE``, ``rest`` refitted and each parameter of ``choices`` set to the best of its
+    candidate values at every point. Returns (lo, hi, lo_open, hi_open): a side is open when
+    the cost does not rise by ``_F95`` scatters within the grid (the bound is then the grid's
+    end); between grid points the F statistic is interpolated linearly in log(value), which
+    widens a convex profile's interval (the safe side)."""
+    combos = [dict(zip(choices, c, strict=True)) for c in itertools.product(*choices.values())]
+    stat: dict[float, float] = {1.0: 0.0}
+    for factor in _PROFILE:
+        best = math.inf
+        for combo in combos:
+            moved = {**combo, name: q[name] * factor}
+            best = min(best, prob.cost(_fit(prob, rest, moved, q | moved, 8)))
+        stat[factor] = max((best - j0) / scale, 0.0)
+    v0 = q[name]
+
+    def side(factors: Sequence[float]) -> tuple[float, bool]:
+        prev_f, prev_s = 1.0, 0.0
+        for f in factors:
+            s = stat[f]
+            if s >= _F95:
+                w = (_F95 - prev_s) / (s - prev_s)
+                return v0 * math.exp(math.log(prev_f) + w * (math.log(f) - math.log(prev_f))), False
+            prev_f, prev_s = f, s
+        return v0 * factors[-1], True
+
+    lo, lo_open = side(sorted((f for f in _PROFILE if f < 1.0), reverse=True))
+    hi, hi_open = side(sorted(f for f in _PROFILE if f > 1.0))
+    return lo, hi, lo_open, hi_open
+
+
 def identify(
     t: Sequence[float] | NDArray[np.float64],
     x: Sequence[float] | NDArray[np.float64],
@@ -505,8 +552,8 @@ def identify(
             notes.append(f"F_s at the edge of its scan [{grid_fs[0]:.4g}, {grid_fs[-1]:.4g}], "
                          "3 % below the breakaway brackets: the record creeps before breakaway "
                          "(a dynamic model such as lugre may fit it; try --model lugre)")
-        scale = prof[j] / max(n_win - len(free) - 1, 1)
-        inside = grid_fs[(np.array(prof) - prof[j]) / scale <= 3.84]
+        scale_fs = prof[j] / max(n_win - len(free) - 1, 1)
+        inside = grid_fs[(np.array(prof) - prof[j]) / scale_fs <= 3.84]
         fs_ci = (float(inside.min()) - step / 2, float(inside.max()) + step / 2)
         fs_spread = 0.5 * (fs_ci[1] - fs_ci[0]) / 1.96
         fixed = {"F_s": fs_best}
@@ -531,20 +578,22 @@ def identify(
         pick = rng.integers(0, n_win, n_win)
         boots.append(_fit(problem(written, [ph.windows[i] for i in pick]), free, fixed, q, 10))
     nrmse_fit = full.nrmse(q)
-    # Identifiability of the scale parameters: the bootstrap restarts at the optimum and can
-    # stay in a valley where the others compensate. Move each one tenfold both ways, refit the
-    # rest, and ask whether the cost rises beyond the scatter over windows (F test, 1 dof).
+    # v_s: its bootstrap above holds F_s at the profile's best, but the two trade off (both
+    # shape the first milliseconds of a slip), so that interval is far too narrow (it missed
+    # the truth on the test records). Its interval is a profile likelihood instead: v_s moved
+    # over a log grid, m, F_c, sigma2 refitted and F_s re-chosen from its scan's points inside
+    # its interval at each value; the 95 % bounds where the cost rises by the F threshold over
+    # the scatter between windows (as for F_s).
     j0 = full.cost(q)
-    scale = j0 / max(n_win - len(free), 1)
-    tenfold: dict[str, float] = {}
-    for name in (n for n in free if n in _LOG and written != "lugre"):
-        rest = [n for n in free if n != name]
-        rises = []
-        for factor in (10.0, 0.1):
-            moved = {**fixed, name: q[name] * factor}
-            rises.append((full.cost(_fit(full, rest, moved, q | moved, 8)) - j0) / scale)
-        tenfold[name] = float(min(rises))
-    est = _estimates(written, q, boots, free, ph, resolution, fs_spread, fs_ci, tenfold)
+    scale = j0 / max(n_win - len(free) - 1, 1)
+    profiles: dict[str, tuple[float, float, bool, bool]] = {}
+    if written == "stribeck":
+        fs_cands = [float(f) for f in grid_fs[(np.array(prof) - prof[j]) / scale_fs <= 3.84]]
+        fs_cands = sorted(set(fs_cands) | {q["F_s"]})
+        profiles["v_s"] = _profile_interval(full, q, "v_s", ["m", "F_c", "sigma2"],
+                                            {"F_s": fs_cands}, j0, scale)
+    est = _estimates(written, q, boots, free, ph, resolution, fs_spread, fs_ci, profiles,
+                     v_recorded=vsrc == "recorded")
     friction = _friction_params(written, q)
     assumed: dict[str, str] = {}
     for name, e in est.items():
@@ -566,8 +615,9 @@ _SPREAD = 0.5   # a bootstrap spread above half the value: not determined by the
 
 def _estimates(model: str, q: Mapping[str, float], boots: Sequence[Mapping[str, float]],
                free: Sequence[str], ph: _Phases, resolution: float, fs_spread: float | None,
-               fs_ci: tuple[float, float] | None, tenfold: Mapping[str, float]
-               ) -> dict[str, Estimate]:
+               fs_ci: tuple[float, float] | None,
+               profiles: Mapping[str, tuple[float, float, bool, bool]],
+               v_recorded: bool = True) -> dict[str, Estimate]:
     names = ["m", "F_c", "sigma2"]
     if model != "coulomb":
         names[2:2] = ["F_s", "v_s"]
@@ -586,6 +636,36 @@ def _estimates(model: str, q: Mapping[str, float], boots: Sequence[Mapping[str, 
             method = (f"breakaway brackets of {len(ph.breakaway)} slip onsets, then the output "
                       "error's profile (the others refitted), F test over windows")
             std, ci = fs_spread, fs_ci
+        if n in profiles:
+            lo, hi, lo_open, hi_open = profiles[n]
+            lo, hi = lo / _VS_BIAS, hi * _VS_BIAS
+            ci = (lo, hi)
+            std = val * (math.log(hi) - math.log(lo)) / (2.0 * 1.96)   # log-normal equivalent
+            method = ("output error over slip windows; 95 % profile-likelihood interval (the "
+                      "others refitted, F_s re-chosen), F test over windows")
+            if lo_open or hi_open or lo < val / _SPAN or hi > val * _SPAN:
+                span = (f"[{lo:.3g}{' or below' if lo_open else ''}, "
+                        f"{hi:.3g}{' or above' if hi_open else ''}]")
+                out[n] = Estimate(n, None, std, ci, _UNITS[n], False,
+                                  f"its 95 % interval {span} (the others refitted) reaches "
+                                  f"beyond a factor {_SPAN:g} of the best fit {val:.3g}: the "
+                                  "other parameters absorb it", method)
+                continue
+            # The Stribeck transient (|v| up to v_s after breakaway, at the acceleration the
+            # friction drop allows) moves the joint by about m v_s^2 / (2 (F_s - F_c)). Below
+            # the position resolution and without recorded velocity, only the timing of a few
+            # samples carries v_s, and the window model's bias dominates it (+78 % on the
+            # quantized position-only truth record with a sharp profile).
+            drop = max(q["F_s"] - q["F_c"], 1e-12)
+            transient = q["m"] * val**2 / (2.0 * drop)
+            if not v_recorded and transient < resolution:
+                out[n] = Estimate(n, None, std, ci, _UNITS[n], False,
+                                  f"the Stribeck transient moves the joint by about "
+                                  f"{transient:.2g} (m v_s^2 / 2(F_s - F_c)), below the position "
+                                  f"resolution {resolution:.2g}, and no velocity is recorded: "
+                                  f"the fit value {val:.3g} is set by sample timing, not by the "
+                                  "motion", method)
+                continue
         if std is not None and std > _SPREAD * abs(val) and n not in ("sigma2",):
             reason = (f"bootstrap spread {std:.3g} is more than half the value {val:.3g}: "
                       "the positions barely depend on it")
@@ -603,14 +683,6 @@ def _estimates(model: str, q: Mapping[str, float], boots: Sequence[Mapping[str, 
                               "a physical estimate): each slip window starts from an assumed "
                               "bristle state, and these parameters absorb that assumption; the "
                               "pre-sliding motion needs a dedicated experiment", method)
-            continue
-        if n in tenfold and tenfold[n] < 3.84:
-            reason = (f"a tenfold change of it (x10 or /10) is absorbed by the other parameters "
-                      f"within the scatter over windows (F = {tenfold[n]:.2g} < 3.84)")
-            if n in ("sigma0", "sigma1"):
-                reason += (f"; the pre-sliding (bristle) motion is not resolved at position "
-                           f"resolution {resolution:.2g} and one sample per control period")
-            out[n] = Estimate(n, None, std, ci, _UNITS[n], False, reason, method)
             continue
         if n in _LOG and val <= 1.01e-7:
             out[n] = Estimate(n, None, std, ci, _UNITS[n], False,
