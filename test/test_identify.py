@@ -280,3 +280,33 @@ def test_cli_effort_from_joint_commands(stribeck_run: Any, tmp_path: Path) -> No
     data = json.loads(out)
     assert data["effort_source"] == "/joint_commands effort"
     assert _rel(data["identification"]["parameters"]["F_c"]["value"], 1.0) < 0.01
+
+
+def test_cli_report(stribeck_run: Any, tmp_path: Path) -> None:
+    """--report writes an HTML page with the estimates and its two figures (PNG files)."""
+    scen, run = stribeck_run
+    k = slice(0, 12000)   # 60 s: a few cycles, enough windows for a held-out quarter
+    part = type("R", (), {"t": run.t[k], "stamp_ns": run.stamp_ns[k], "v": run.v[k],
+                          "u": run.u[k]})()
+    bag = _write_bag(tmp_path / "rep", scen, part, run.x[k])
+    rep = tmp_path / "report"
+    code, out, err = _cli(["identify", str(bag), "--json", "--bootstrap", "0", "--report",
+                           str(rep)])
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["report"] == str(rep / "index.html")
+    page = (rep / "index.html").read_text()
+    for png in ("holdout.png", "friction_curve.png"):
+        assert (rep / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert f'src="{png}"' in page
+    for name, e in data["identification"]["parameters"].items():
+        assert f"<td>{name}</td>" in page
+        if not e["identifiable"]:
+            assert "not identifiable" in page
+    assert "Held-out slip windows" in page and "95 % band" in page
+    assert "Closed-loop check" in page and "identified model's orbit" in page
+    assert data["closed_loop"]["agrees"] is (">agrees<" in page.replace("<b>", ">")
+                                             .replace("</b>", "<"))
+    # a file where the folder should go: one line, exit 2
+    code, _, err = _cli(["identify", str(bag), "--report", str(rep / "index.html")])
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "not a folder" in err, err

@@ -106,6 +106,11 @@ class IdentificationResult:
     assumed: dict[str, str] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
     wall_time: float = 0.0
+    # For plots (not in to_dict): the held-out windows as (t, measured x, x simulated with the
+    # parameters fitted on the other windows), and the (|u| before, |u| at) breakaway brackets.
+    holdout_curves: list[tuple[NDArray[np.float64], NDArray[np.float64],
+                               NDArray[np.float64]]] = field(default_factory=list, repr=False)
+    breakaway_brackets: list[tuple[float, float]] = field(default_factory=list, repr=False)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data (JSON)."""
@@ -571,6 +576,11 @@ def identify(
     hold = problem(written, ph.windows[n_win - n_hold:])
     q_train = _fit(train, free, fixed, q, 100)
     nrmse_hold = hold.nrmse(q_train)
+    sim_hold = hold.simulate(q_train).copy()
+    curves, pos = [], 0
+    for a, b in zip(hold.starts, hold.ends, strict=True):
+        curves.append((t[a:b].copy(), x[a:b].copy(), sim_hold[pos:pos + b - a]))
+        pos += b - a
     q = _fit(full, free, fixed, q_train, 100)
     rng = np.random.default_rng(seed)
     boots: list[dict[str, float]] = []
@@ -604,7 +614,8 @@ def identify(
         nrmse_holdout=nrmse_hold, nrmse_fit=nrmse_fit, windows=n_win,
         breakaways=len(ph.breakaway), samples=int(t.size), velocity_source=vsrc,
         position_resolution=resolution, assumed=assumed, notes=notes,
-        wall_time=time.perf_counter() - wall0)
+        wall_time=time.perf_counter() - wall0, holdout_curves=curves,
+        breakaway_brackets=list(ph.breakaway))
 
 
 _UNITS = {"m": "kg (kg·m² revolute)", "F_c": "N (N·m)", "F_s": "N (N·m)", "v_s": "m/s (rad/s)",

@@ -39,6 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="bootstrap seed (default 0)")
     parser.add_argument("--no-check", dest="check", action="store_false",
                         help="skip the closed-loop check (the identified loop's orbit)")
+    parser.add_argument("--report", default=None, metavar="DIR",
+                        help="write an HTML report (index.html + PNGs) into DIR")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -93,6 +95,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.bootstrap < 0:
         raise CliError(f"--bootstrap must be >= 0, got {args.bootstrap}")
+    if args.report is not None and Path(args.report).exists() and not Path(args.report).is_dir():
+        raise CliError(f"--report {args.report} exists and is not a folder")
     try:
         res = analyze_bag(args.bag, topic=args.topic, joint=args.joint, predict=False)
     except OSError as err:   # e.g. a name too long for the file system: not a bag we can open
@@ -139,6 +143,14 @@ def run(args: argparse.Namespace) -> int:
         chk["margin"] = CYCLE_MARGIN
         chk["agrees"] = bool(errs) and max(errs) <= CYCLE_MARGIN
         out["closed_loop"] = chk
+    if args.report:
+        from lc_monitor.app.identify_report import write_identify_report
+
+        try:
+            out["report"] = str(write_identify_report(out, ident, args.report))
+        except OSError as err:
+            raise CliError(f"cannot write the report into {args.report}: "
+                           f"{err.strerror or err}") from None
     if args.json:
         print_json(out)
         return 0
@@ -181,3 +193,5 @@ def _print(out: dict[str, Any], ident: Any) -> None:
               f"{chk['period_rel_error']:+.2%} -> {verdict} (margin {chk['margin']:.0%})\n")
     elif "check_skipped" in out:
         w(f"closed-loop check skipped: {out['check_skipped']}\n")
+    if "report" in out:
+        w(f"report: {out['report']}\n")
