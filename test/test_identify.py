@@ -310,3 +310,65 @@ def test_cli_report(stribeck_run: Any, tmp_path: Path) -> None:
     # a file where the folder should go: one line, exit 2
     code, _, err = _cli(["identify", str(bag), "--report", str(rep / "index.html")])
     assert code == 2 and len(err.strip().splitlines()) == 1 and "not a folder" in err, err
+
+
+def test_cli_multi_joint_bag_identifies_the_asked_joint(tmp_path: Path) -> None:
+    """A 2-joint bag (a multi-joint scenario stored): --joint elbow takes the elbow's position
+    and effort; its truth (unit mass, STRIBECK) differs from the shoulder's (mass 2, weaker
+    friction), so values from the wrong column would miss it by tens of percent."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    from lc_monitor.recording.writer import BagRecorder
+    from lc_monitor.scenario import load_joint_scenarios, sections_yaml
+
+    gains = {"p": 3.0, "i": 4.0, "d": 6.0, "setpoint": 1.0}
+    sections = {
+        "plant": {"ros__parameters": {
+            "joints": ["shoulder", "elbow"], "control_period": 0.005, "mass": 1.0,
+            "friction": dict(STRIBECK),
+            "shoulder": {"mass": 2.0, "friction": {"model": "stribeck", "F_c": 0.8,
+                                                   "F_s": 1.1, "v_s": 0.002, "sigma": 0.3}}}},
+        "pid": {"ros__parameters": {"joints": ["shoulder", "elbow"], "shoulder": dict(gains),
+                                    "elbow": dict(gains)}},
+        "monitor": {"ros__parameters": {"joints": []}},
+        "lcsim": {"ros__parameters": {"duration": 60.0, "description": "two joints"}},
+    }
+    text = sections_yaml(sections, "two")
+    (tmp_path / "two.yaml").write_text(text)
+    scens = load_joint_scenarios(str(tmp_path / "two.yaml"))
+    runs = {j: simulate(s, 60.0) for j, s in scens.items()}
+    with BagRecorder(tmp_path / "bag", scenario_yaml=text) as rec:
+        cid = rec.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+        msg = JointState()
+        msg.name = ["shoulder", "elbow"]
+        ref = runs["elbow"]
+        for k in range(len(ref.t)):
+            ns = int(ref.stamp_ns[k])
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+            msg.position = [float(runs[j].x[k]) for j in msg.name]
+            msg.velocity = [float(runs[j].v[k]) for j in msg.name]
+            msg.effort = [float(runs[j].u[k]) for j in msg.name]
+            rec.write(cid, serialize_message(msg), ns)
+    code, out, err = _cli(["identify", str(tmp_path / "bag"), "--joint", "elbow", "--json",
+                           "--bootstrap", "0", "--no-check"])
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["joint"] == "elbow"
+    assert data["effort_source"] == "/joint_states effort"
+    par = data["identification"]["parameters"]
+    for name in ("m", "F_c", "F_s"):
+        assert _rel(par[name]["value"], TRUE[name]) < 0.02, (name, par[name]["value"])
+    # the controller written is the elbow's, from the stored multi-joint scenario
+    assert data["controller_source"] == "the bag's stored scenario"
+    # and the shoulder, the first joint (the default), is its own truth
+    code, out, err = _cli(["identify", str(tmp_path / "bag"), "--json", "--bootstrap", "0",
+                           "--no-check"])
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["joint"] == "shoulder"
+    par = data["identification"]["parameters"]
+    # (60 s of the heavier joint: fewer, slower cycles, so 5 %; the wrong joint's data would
+    # be 50-100 % off)
+    for name, truth in (("m", 2.0), ("F_c", 0.8), ("F_s", 1.1)):
+        assert _rel(par[name]["value"], truth) < 0.05, (name, par[name]["value"])
