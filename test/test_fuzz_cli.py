@@ -198,6 +198,16 @@ def test_issue_12_bad_inputs_end_in_one_clean_line(argv: list[str], names: list[
 
 
 @pytest.mark.timeout(120)
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("cmd", ["analyze", "identify"])
+@pytest.mark.parametrize("bag", ["b" * 300, "b/" * 3000])
+def test_over_long_bag_path_is_one_clean_line(cmd: str, bag: str) -> None:
+    """A BAG path the file system refuses (ENAMETOOLONG): one line naming it, exit 2."""
+    code, msg = check_outcome([cmd, bag], ["File name too long"])
+    assert code == 2 and ("bbbb" in msg or "b/b/" in msg)
+
+
+@pytest.mark.timeout(120)
 def test_issue_12_cases_that_have_an_answer() -> None:
     # the huge breakaway displacement made predict overflow; it is a (silly) valid loop
     code, _ = check_outcome(["predict", "--scenario", "paper", "--json", "--set",

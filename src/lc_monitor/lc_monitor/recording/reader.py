@@ -562,7 +562,13 @@ def open_bag(path: str | os.PathLike[str], *, recover: bool = False,
     [0, 5000000, 10000000]
     """
     p = Path(path)
-    if not p.exists():
+    try:
+        exists = p.exists()
+    except OSError as err:   # e.g. a name too long for the file system: no such bag either
+        raise BagError(f"cannot open bag {str(p)[:80]!r}"
+                       f"{f' ({len(str(p))} characters)' if len(str(p)) > 80 else ''}: "
+                       f"{err.strerror or err}") from None
+    if not exists:
         raise BagError(f"bag {p} does not exist")
     metadata = recording = None
     if p.is_dir():
