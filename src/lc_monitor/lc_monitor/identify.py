@@ -363,10 +363,12 @@ def _linear_start(x: NDArray[np.float64], v: NDArray[np.float64], u: NDArray[np.
 _PROFILE = (0.5, 0.71, 1.41, 2.0)   # factors of a scale parameter's profile grid
 _F95 = 3.84       # F(1, large) at 95 %: a cost rise of this many window scatters is significant
 _SPAN = 2.0       # a 95 % interval reaching beyond this factor either way: not identifiable
-# The profile interval is statistical only; the window model (each slip simulated from rest
-# _LEAD samples before its onset, commands held over samples) biases v_s by itself: +16 % on
-# the noisy Stribeck truth record with recorded velocity although the profile is sharp there
-# (test_identify.py). The interval is widened by this factor each way to cover that bias.
+# The profile interval is statistical only, and sharp: F_s is chosen within a step of the
+# staircase its cost is (the onset moves only when F_s crosses a recorded command), and v_s
+# makes up for where in the step the truth lies: -7 % on the noisy Stribeck truth record with
+# recorded velocity (+4 % with every step tried), whose profile interval is < 0.1 % wide
+# (test_identify.py). The interval is widened by this factor each way to cover that bias; the
+# factor is a margin over what the truth records showed, not derived.
 _VS_BIAS = 1.25
 
 
@@ -557,12 +559,37 @@ def identify(
             notes.append(f"F_s at the edge of its scan [{grid_fs[0]:.4g}, {grid_fs[-1]:.4g}], "
                          "3 % below the breakaway brackets: the record creeps before breakaway "
                          "(a dynamic model such as lugre may fit it; try --model lugre)")
+        # The scan's points are 0.5 % apart, but the cost's steps are the recorded commands
+        # around the onsets (about 0.7 % apart here): a point in the wrong step is made up for
+        # by v_s and m (on noise-free Stribeck data F_s = 1.4993 gave v_s +16 %, 1.5 the truth
+        # to 0.1 %). So the steps between the scan's neighbours of the best are tried too, at
+        # the midpoints between consecutive breakaway commands (v_s then -7 % on the noisy
+        # record, m +0.2 %: the merged steps below trade accuracy for time). (Not before a LuGre
+        # fit: its
+        # breakaway is smooth in F_s, which it fits freely from this start.)
+        q_best = q_at[j]
+        if 0 < j < len(prof) - 1 and ph.breakaway and written == "stribeck":
+            cmds = np.unique(np.array(ph.breakaway).ravel())
+            cmds = cmds[(cmds > grid_fs[j - 1]) & (cmds < grid_fs[j + 1])]
+            merged: list[float] = []   # steps narrower than 2e-4 F_s: one step
+            for c in cmds.tolist():
+                if not merged or c - merged[-1] > 2e-4 * fs0:
+                    merged.append(c)
+            mids = [0.5 * (a + b) for a, b in itertools.pairwise(merged)]
+            # screened by short fits, the two best fitted as the scan's points are
+            short = sorted((full.cost(_fit(full, free, {"F_s": f}, q_at[j] | {"F_s": f}, 3)), f)
+                           for f in mids)
+            for _c, f in short[:2]:
+                qf = _fit(full, free, {"F_s": f}, q_at[j] | {"F_s": f}, 10)
+                cf = full.cost(qf)
+                if cf < prof[j]:
+                    prof[j], q_best, fs_best = cf, qf, f
         scale_fs = prof[j] / max(n_win - len(free) - 1, 1)
         inside = grid_fs[(np.array(prof) - prof[j]) / scale_fs <= 3.84]
         fs_ci = (float(inside.min()) - step / 2, float(inside.max()) + step / 2)
         fs_spread = 0.5 * (fs_ci[1] - fs_ci[0]) / 1.96
         fixed = {"F_s": fs_best}
-        q = q_at[j] | fixed
+        q = q_best | fixed
     if written == "lugre":
         # The static fit starts the dynamic one; LuGre's breakaway is smooth in F_s (the
         # bristles creep), so F_s is fitted with the rest.
@@ -666,7 +693,8 @@ def _estimates(model: str, q: Mapping[str, float], boots: Sequence[Mapping[str, 
             # friction drop allows) moves the joint by about m v_s^2 / (2 (F_s - F_c)). Below
             # the position resolution and without recorded velocity, only the timing of a few
             # samples carries v_s, and the window model's bias dominates it (+78 % on the
-            # quantized position-only truth record with a sharp profile).
+            # quantized position-only truth record before the F_s steps were refined, +14 %
+            # after, each with a sharp profile).
             drop = max(q["F_s"] - q["F_c"], 1e-12)
             transient = q["m"] * val**2 / (2.0 * drop)
             if not v_recorded and transient < resolution:
