@@ -21,10 +21,12 @@ windows, simulated with the parameters fitted on the first three quarters.
 
 What these data cannot give is said, not guessed. ``v_s`` trades off against ``F_s`` (both shape
 the first milliseconds of a slip), so its interval is a profile likelihood (``v_s`` moved over a
-log grid, ``m, F_c, σ2`` refitted, ``F_s`` re-chosen within its interval), widened by the window
-model's own bias; it is "not identifiable from these data" when that interval reaches beyond a
-factor 2 either way, when the Stribeck transient (``m v_s² / 2(F_s - F_c)``) is below the
-position resolution and no velocity is recorded, or at its search bound. ``--model lugre``
+log grid, ``m, F_c, σ2`` refitted, ``F_s`` re-chosen within its interval), widened by a margin
+for the bias left by ``F_s``'s staircase (the onset moves only when ``F_s`` crosses a recorded
+command, so ``F_s`` is also tried in the steps between the scan's points). ``v_s`` is "not
+identifiable from these data" when that interval reaches beyond a factor 2 either way, when the
+Stribeck transient (``m v_s² / 2(F_s - F_c)``) is below the position resolution and no velocity
+is recorded, or at its search bound. ``--model lugre``
 fits the sliding parameters (m, F_c, F_s, sigma2) well on LuGre data, but its ``v_s``, ``σ0``
 and ``σ1`` absorb the bristle state assumed at each window's start (truth tests: 7x, 13x and
 1/10 of the truth with tight bootstraps), so they are reported as not determined; their fit
