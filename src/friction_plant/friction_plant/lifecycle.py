@@ -25,11 +25,12 @@ import math
 import re
 import signal
 import sys
-from collections.abc import Callable, Collection, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from typing import Any
 
 __all__ = ["WarningThrottle", "ignore_stop_signals", "missing_parameters",
-           "missing_parameters_message", "run_node", "stop_quietly_while_importing"]
+           "missing_parameters_message", "required_joints", "run_node",
+           "stop_quietly_while_importing"]
 
 _NUMBER = re.compile(r"[-+]?(?:\d[\d_]*\.?\d*(?:e[-+]?\d+)?|nan|inf)\b")
 
@@ -106,6 +107,33 @@ def missing_parameters_message(node: str, missing: Sequence[str], required: Sequ
     return (f"missing required parameters {', '.join(missing)} (required: {need}; no default is "
             f"assumed): give them in the params file, keyed for this node ({node}; /**/{name} "
             "matches it in any namespace), or with -p")
+
+
+def required_joints(node: str, given: Mapping[str, Any],
+                    required: Sequence[str]) -> tuple[str, ...]:
+    """The joints a node was started with (its ``joints`` value; ``()`` for one joint), after
+    checking it was given every ``required`` parameter.
+
+    Parameters
+    ----------
+    node : str
+        The node's fully qualified name (for the message).
+    given : mapping
+        The parameters the params file and ``-p`` gave it (name -> rclpy ``Parameter``).
+    required : sequence of str
+        The names it needs, each per joint for a multi-joint node.
+
+    Raises
+    ------
+    ValueError
+        One line naming the missing parameters (:func:`missing_parameters_message`).
+    """
+    listed = given.get("joints")
+    joints = tuple(str(j) for j in (listed.value or ())) if listed is not None else ()
+    missing = missing_parameters(given, required, joints)
+    if missing:
+        raise ValueError(missing_parameters_message(node, missing, required, joints))
+    return joints
 
 
 def _exit_quietly(signum: int, frame: object) -> None:

@@ -67,8 +67,7 @@ from __future__ import annotations
 
 from friction_plant.lifecycle import (
     WarningThrottle,
-    missing_parameters,
-    missing_parameters_message,
+    required_joints,
     run_node,
     stop_quietly_while_importing,
 )
@@ -227,12 +226,7 @@ class PlantNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("plant", **kwargs)
         given = parameter_overrides(self)
-        listed = given.get("joints")
-        joints = tuple(str(j) for j in (listed.value or ())) if listed is not None else ()
-        missing = missing_parameters(given, REQUIRED_PARAMETERS, joints)
-        if missing:
-            raise ValueError(missing_parameters_message(
-                self.get_fully_qualified_name(), missing, REQUIRED_PARAMETERS, joints))
+        joints = required_joints(self.get_fully_qualified_name(), given, REQUIRED_PARAMETERS)
         self._multi = bool(joints)
         d = self.declare_parameter
         for name, default, desc in _SHARED:

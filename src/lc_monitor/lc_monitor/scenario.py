@@ -748,6 +748,20 @@ def _structured(cli: Mapping[str, Any]) -> tuple[Any, Any, Any]:
     return linear_plant, nonlinearity, box
 
 
+def _typed_sections(sections: Mapping[str, Any], name: str) -> dict[str, Any]:
+    """Sections with ROS-typed values (numbers as doubles), nested or dotted keys accepted,
+    structure checked (:func:`check_sections`)."""
+    typed: dict[str, Any] = {}
+    for sec, body in sections.items():
+        params = body.get("ros__parameters", body) if isinstance(body, Mapping) else {}
+        if not isinstance(params, Mapping):
+            raise ValueError(f"scenario {name}: section {show(sec)} needs a 'ros__parameters' "
+                             f"map, got {show(params)}")
+        flat = {k: _coerce(f"{sec}.{k}", v) for k, v in flatten_params(params).items()}
+        typed[sec] = {"ros__parameters": nest_params(flat)}
+    return check_sections(typed, name)
+
+
 def scenario_from_sections(sections: Mapping[str, Any], name: str) -> Scenario:
     """Build and validate a :class:`Scenario` from parameter sections.
 
@@ -767,15 +781,7 @@ def scenario_from_sections(sections: Mapping[str, Any], name: str) -> Scenario:
     ValueError
         Naming the first missing or invalid value (``section.key`` and the value).
     """
-    secs: dict[str, Any] = {}
-    for sec, body in sections.items():
-        params = body.get("ros__parameters", body) if isinstance(body, Mapping) else {}
-        if not isinstance(params, Mapping):
-            raise ValueError(f"scenario {name}: section {show(sec)} needs a 'ros__parameters' "
-                             f"map, got {show(params)}")
-        flat = {k: _coerce(f"{sec}.{k}", v) for k, v in flatten_params(params).items()}
-        secs[sec] = {"ros__parameters": nest_params(flat)}
-    secs = check_sections(secs, name)
+    secs = _typed_sections(sections, name)
     joints = joint_names(secs)
     if joints:
         raise ValueError(f"scenario {name} has {len(joints)} joints ({', '.join(joints)}): "
@@ -893,15 +899,7 @@ def scenario_file_from_sections(sections: Mapping[str, Any], name: str) -> Scena
     ValueError
         As :func:`scenario_from_sections`, naming the joint whose values are invalid.
     """
-    typed: dict[str, Any] = {}
-    for sec, body in sections.items():
-        params = body.get("ros__parameters", body) if isinstance(body, Mapping) else {}
-        if not isinstance(params, Mapping):
-            raise ValueError(f"scenario {name}: section {show(sec)} needs a 'ros__parameters' "
-                             f"map, got {show(params)}")
-        flat = {k: _coerce(f"{sec}.{k}", v) for k, v in flatten_params(params).items()}
-        typed[sec] = {"ros__parameters": nest_params(flat)}
-    typed = check_sections(typed, name)
+    typed = _typed_sections(sections, name)
     joints = joint_names(typed)
     if not joints:
         scen = scenario_from_sections(typed, name)

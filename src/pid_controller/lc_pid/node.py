@@ -40,8 +40,7 @@ from __future__ import annotations
 
 from lc_pid.lifecycle import (
     WarningThrottle,
-    missing_parameters,
-    missing_parameters_message,
+    required_joints,
     run_node,
     stop_quietly_while_importing,
 )
@@ -123,12 +122,7 @@ class PidNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("pid", **kwargs)
         given = parameter_overrides(self)
-        listed = given.get("joints")
-        joints = tuple(str(j) for j in (listed.value or ())) if listed is not None else ()
-        missing = missing_parameters(given, REQUIRED_PARAMETERS, joints)
-        if missing:
-            raise ValueError(missing_parameters_message(
-                self.get_fully_qualified_name(), missing, REQUIRED_PARAMETERS, joints))
+        joints = required_joints(self.get_fully_qualified_name(), given, REQUIRED_PARAMETERS)
         self._multi = bool(joints)
         d = self.declare_parameter
         if joints:
