@@ -8,6 +8,7 @@ beside the project's ROS wheels (README, "The real ROS 2 command-line tools") an
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -54,9 +55,18 @@ def _launch(tmp: Path, *args: str) -> subprocess.CompletedProcess[str]:
     with DomainLease() as lease:
         env = dict(os.environ, ROS_DOMAIN_ID=str(lease.domain_id),
                    ROS_LOG_DIR=str(tmp / "roslog"))
-        return subprocess.run([TOOLS, "-c", RUNNER, str(LAUNCH_FILE), *args], env=env,
-                              capture_output=True, text=True, timeout=300,
-                              start_new_session=True)
+        p = subprocess.Popen([TOOLS, "-c", RUNNER, str(LAUNCH_FILE), *args], env=env,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             start_new_session=True)
+        try:
+            out, err = p.communicate(timeout=300)
+        finally:
+            # A launch that fails part way leaves the nodes it had started running (seen: an
+            # orphaned node kept a leased domain busy after the lease ended): end the group.
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+        return subprocess.CompletedProcess(p.args, p.returncode, out, err)
 
 
 def test_a_namespaced_recorded_run_ends_with_its_duration_and_analyses_offline_equal_online(

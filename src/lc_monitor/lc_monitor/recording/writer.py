@@ -30,8 +30,10 @@ import bisect
 import json
 import os
 import re
+import signal
 import struct
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -395,6 +397,7 @@ class BagRecorder:
         self._max_age_s = float(max_chunk_age)
         self._chunk_open_since: float | None = None
         self._closed = False
+        self._lock = threading.Lock()
         self.message_count = 0
 
     # -- topics ---------------------------------------------------------------------------------
@@ -508,6 +511,19 @@ class BagRecorder:
         ValueError
             For an unknown channel id or a negative time.
         """
+        # A stop signal between the file write and the count below would leave a message in the
+        # file that metadata.yaml does not count (seen under a double Ctrl-C): signals wait
+        # until the message is written and counted (two cheap syscalls), and close() takes the
+        # same lock as writes from other threads.
+        old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, _DEFERRED_SIGNALS)
+        try:
+            with self._lock:
+                self._write(channel_id, data, log_time_ns, publish_time_ns, sequence)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+
+    def _write(self, channel_id: int, data: bytes, log_time_ns: int,
+               publish_time_ns: int | None, sequence: int) -> None:
         if self._closed:
             raise ValueError("write on a closed BagRecorder")
         if not 0 < channel_id < len(self._counts) or log_time_ns < 0:
@@ -682,10 +698,11 @@ class BagRecorder:
         dict
             The ``rosbag2_bagfile_information`` mapping written.
         """
-        meta = self.metadata()
-        if self._closed:
-            return meta
-        self._closed = True
+        with self._lock:
+            meta = self.metadata()
+            if self._closed:
+                return meta
+            self._closed = True
         text = dump_metadata_yaml(meta, self.drops())
         try:
             # rosbag2 embeds the BagMetadata mapping itself (no top-level key) in the file.
@@ -713,6 +730,9 @@ class BagRecorder:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+_DEFERRED_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 
 
 def clock_payload_ns(data: bytes) -> int | None:
