@@ -30,7 +30,6 @@ import bisect
 import json
 import os
 import re
-import signal
 import struct
 import sys
 import threading
@@ -511,16 +510,10 @@ class BagRecorder:
         ValueError
             For an unknown channel id or a negative time.
         """
-        # A stop signal between the file write and the count below would leave a message in the
-        # file that metadata.yaml does not count (seen under a double Ctrl-C): signals wait
-        # until the message is written and counted (two cheap syscalls), and close() takes the
-        # same lock as writes from other threads.
-        old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, _DEFERRED_SIGNALS)
-        try:
-            with self._lock:
-                self._write(channel_id, data, log_time_ns, publish_time_ns, sequence)
-        finally:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+        # close() takes the same lock: a message written from another thread while it counts
+        # would be in the file but not in metadata.yaml.
+        with self._lock:
+            self._write(channel_id, data, log_time_ns, publish_time_ns, sequence)
 
     def _write(self, channel_id: int, data: bytes, log_time_ns: int,
                publish_time_ns: int | None, sequence: int) -> None:
@@ -730,9 +723,6 @@ class BagRecorder:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-_DEFERRED_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 
 
 def clock_payload_ns(data: bytes) -> int | None:
