@@ -102,6 +102,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
+from friction_plant.models import check_finite
 from lc_monitor.measure import CycleSummary, LimitCycleDetector, LimitCycleMeasurement
 
 __all__ = [
@@ -144,32 +145,13 @@ HUNTING_KEYS: tuple[str, ...] = tuple(HUNTING_DEFAULTS)
 _FRACTIONS = ("dwell_speed", "max_noise_ratio", "hunting_dwell", "commanded_dwell", "min_dwell")
 
 
-def _show(value: object, limit: int = 60) -> str:
-    if isinstance(value, int) and value.bit_length() > 1000:
-        return f"<integer of {value.bit_length()} bits>"
-    text = repr(value)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
-
-
-def _number(key: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise ValueError(f"{key} must be a number, got {key}={_show(value)}")
-    try:
-        v = float(value)
-    except OverflowError:
-        raise ValueError(f"{key} must be finite, got {key}={_show(value)}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{key} must be finite, got {key}={_show(value)}")
-    return v
-
-
 def _validated(settings: Mapping[str, float]) -> dict[str, float]:
     """Full, checked settings (defaults filled in); ValueError naming the key and the value."""
     out = dict(HUNTING_DEFAULTS)
     for key, val in settings.items():
         if key not in HUNTING_DEFAULTS:
             raise ValueError(f"unknown hunting setting {key!r} (known: {', '.join(HUNTING_KEYS)})")
-        out[key] = _number(key, val)
+        out[key] = check_finite(key, val)
     for key in _FRACTIONS:
         if not 0.0 < out[key] < 1.0:
             raise ValueError(f"{key} must be in (0, 1), got {key}={out[key]!r}")
@@ -228,7 +210,7 @@ def hunting_settings(params: Mapping[str, Any]) -> dict[str, float]:
                 raise ValueError(f"unknown key {key!r} (known: hunting."
                                  f"{', hunting.'.join(HUNTING_KEYS)})")
             continue
-        out[leaf] = _number(key, val)
+        out[leaf] = check_finite(key, val)
         names[leaf] = key
     try:
         _validated(out)
