@@ -69,11 +69,14 @@ def test_hunting_record_with_position_noise(stribeck_run: Any) -> None:
         assert e[name].identifiable, name
         assert _rel(e[name].value, TRUE[name]) < tol, (name, e[name].value)
         assert e[name].std is not None and e[name].std >= 0
-    # v_s's interval (profile over v_s, F_s re-chosen, widened by the window model's bias)
-    # holds the truth and is narrower than a factor 2 each way
-    lo, hi = e["v_s"].ci95 or (np.nan, np.nan)
-    assert lo <= TRUE["v_s"] <= hi, (lo, hi)
-    assert hi / lo < 4.0
+    # Every 95 % interval (bootstrap or v_s's profile, joined with the range over F_s's step)
+    # holds the truth, and is informative: narrower than 2 % for m, F_c, F_s and sigma2, a
+    # factor 2 each way for v_s.
+    for name in ("m", "F_c", "F_s", "sigma2", "v_s"):
+        lo, hi = e[name].ci95 or (np.nan, np.nan)
+        assert lo <= TRUE[name] <= hi, (name, lo, hi)
+        assert lo <= e[name].value <= hi, (name, lo, e[name].value, hi)
+        assert hi / lo < (4.0 if name == "v_s" else 1.02), (name, lo, hi)
     assert res.nrmse_holdout < 0.01
     assert "sigma0" not in e  # a static model has no pre-sliding parameters
     # Closed loop: the identified scenario's orbit and, independently, its simulated cycle,

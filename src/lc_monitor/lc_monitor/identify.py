@@ -16,14 +16,16 @@ No rclpy. The data of a hunting PID loop have two kinds of phases, and each give
 
 Uncertainties: a seeded bootstrap over the slip windows (windows are the independent units:
 the residuals inside one are strongly correlated, so a Jacobian over samples would be far too
-optimistic). Fit quality: the NRMSE of the positions on the held-out last quarter of the
-windows, simulated with the parameters fitted on the first three quarters.
+optimistic), joined with the range the parameters take as ``F_s`` moves across the step of
+recorded commands it lies in (the onsets do not locate it inside the step, and ``m`` moves by
+about 3x ``F_s``'s relative shift, so a bootstrap at one ``F_s`` misses the truth).
+Fit quality: the NRMSE of the positions on the held-out last quarter of the windows, simulated
+with the parameters fitted on the first three quarters.
 
 What these data cannot give is said, not guessed. ``v_s`` trades off against ``F_s`` (both shape
 the first milliseconds of a slip), so its interval is a profile likelihood (``v_s`` moved over a
-log grid, ``m, F_c, σ2`` refitted, ``F_s`` re-chosen within its interval), widened by a margin
-for the bias left by ``F_s``'s staircase (the onset moves only when ``F_s`` crosses a recorded
-command, so ``F_s`` is also tried in the steps between the scan's points). ``v_s`` is "not
+log grid, ``m, F_c, σ2`` refitted, ``F_s`` re-chosen within its interval), joined with its
+range across ``F_s``'s step as above. ``v_s`` is "not
 identifiable from these data" when that interval reaches beyond a factor 2 either way, when the
 Stribeck transient (``m v_s² / 2(F_s - F_c)``) is below the position resolution and no velocity
 is recorded, or at its search bound. ``--model lugre``
@@ -365,13 +367,10 @@ def _linear_start(x: NDArray[np.float64], v: NDArray[np.float64], u: NDArray[np.
 _PROFILE = (0.5, 0.71, 1.41, 2.0)   # factors of a scale parameter's profile grid
 _F95 = 3.84       # F(1, large) at 95 %: a cost rise of this many window scatters is significant
 _SPAN = 2.0       # a 95 % interval reaching beyond this factor either way: not identifiable
-# The profile interval is statistical only, and sharp: F_s is chosen within a step of the
-# staircase its cost is (the onset moves only when F_s crosses a recorded command), and v_s
-# makes up for where in the step the truth lies: -7 % on the noisy Stribeck truth record with
-# recorded velocity (+4 % with every step tried), whose profile interval is < 0.1 % wide
-# (test_identify.py). The interval is widened by this factor each way to cover that bias; the
-# factor is a margin over what the truth records showed, not derived.
-_VS_BIAS = 1.25
+# The profile interval is statistical only, and sharp (< 0.1 % wide on the test records): F_s
+# is chosen within a step of the staircase its cost is (the onset moves only when F_s crosses a
+# recorded command), and v_s makes up for where in the step the truth lies. The range of v_s
+# over the step (fits near its two ends) is joined to it, as for m, F_c and sigma2.
 
 
 def _profile_interval(prob: _Problem, q: Mapping[str, float], name: str, rest: Sequence[str],
@@ -529,6 +528,7 @@ def identify(
     full = problem(static, ph.windows)
     fs_ci: tuple[float, float] | None = None
     fs_spread: float | None = None
+    step_ends: list[dict[str, float]] = []   # fits with F_s near the ends of its step
     if static == "coulomb":
         free, fixed = ["m", "F_c", "sigma2"], {}
     else:
@@ -586,6 +586,22 @@ def identify(
                 cf = full.cost(qf)
                 if cf < prof[j]:
                     prof[j], q_best, fs_best = cf, qf, f
+            # Inside its step F_s is not located by the onsets, and m, F_c, sigma2 (and
+            # v_s) trade against where in the step it is put: m moves by about 3x F_s's
+            # relative shift on the test records, so an interval that holds F_s at the step's
+            # midpoint misses the truth (m [1.0011, 1.0030], truth 1). Fits near both ends of
+            # the step give how far the others move; their intervals cover that range.
+            k = int(np.searchsorted(merged, fs_best))
+            if 0 < k < len(merged):
+                a, b = merged[k - 1], merged[k]
+                for f in (a + 0.05 * (b - a), b - 0.05 * (b - a)):
+                    step_ends.append(_fit(full, free, {"F_s": f}, q_best | {"F_s": f}, 10))
+                # the cost is not flat inside the step (the Stribeck peak acts after the
+                # onset): an end may fit better than the midpoint (it did, nearer the truth)
+                for qe in step_ends:
+                    ce = full.cost(qe)
+                    if ce < prof[j]:
+                        prof[j], q_best, fs_best = ce, qe, qe["F_s"]
         scale_fs = prof[j] / max(n_win - len(free) - 1, 1)
         inside = grid_fs[(np.array(prof) - prof[j]) / scale_fs <= 3.84]
         fs_ci = (float(inside.min()) - step / 2, float(inside.max()) + step / 2)
@@ -628,11 +644,11 @@ def identify(
     profiles: dict[str, tuple[float, float, bool, bool]] = {}
     if written == "stribeck":
         fs_cands = [float(f) for f in grid_fs[(np.array(prof) - prof[j]) / scale_fs <= 3.84]]
-        fs_cands = sorted(set(fs_cands) | {q["F_s"]})
+        fs_cands = sorted(set(fs_cands) | {q["F_s"]} | {e["F_s"] for e in step_ends})
         profiles["v_s"] = _profile_interval(full, q, "v_s", ["m", "F_c", "sigma2"],
                                             {"F_s": fs_cands}, j0, scale)
     est = _estimates(written, q, boots, free, ph, resolution, fs_spread, fs_ci, profiles,
-                     v_recorded=vsrc == "recorded")
+                     v_recorded=vsrc == "recorded", step_ends=step_ends)
     friction = _friction_params(written, q)
     assumed: dict[str, str] = {}
     for name, e in est.items():
@@ -657,7 +673,8 @@ def _estimates(model: str, q: Mapping[str, float], boots: Sequence[Mapping[str, 
                free: Sequence[str], ph: _Phases, resolution: float, fs_spread: float | None,
                fs_ci: tuple[float, float] | None,
                profiles: Mapping[str, tuple[float, float, bool, bool]],
-               v_recorded: bool = True) -> dict[str, Estimate]:
+               v_recorded: bool = True,
+               step_ends: Sequence[Mapping[str, float]] = ()) -> dict[str, Estimate]:
     names = ["m", "F_c", "sigma2"]
     if model != "coulomb":
         names[2:2] = ["F_s", "v_s"]
@@ -672,13 +689,21 @@ def _estimates(model: str, q: Mapping[str, float], boots: Sequence[Mapping[str, 
             std = float(np.std(col, ddof=1))
             ci = (float(np.percentile(col, 2.5)), float(np.percentile(col, 97.5)))
         method = "output error over slip windows, bootstrap over windows"
+        if ci is not None and std is not None and step_ends and n in free:
+            # the range over F_s's step joins the bootstrap's (treated as uniform in std)
+            ends = [float(e[n]) for e in step_ends]
+            ci = (min(ci[0], *ends), max(ci[1], *ends))
+            std = math.hypot(std, (max(ends) - min(ends)) / math.sqrt(12.0))
+            method += ", joined with the range as F_s moves across its step"
         if n == "F_s" and n not in free:
             method = (f"breakaway brackets of {len(ph.breakaway)} slip onsets, then the output "
                       "error's profile (the others refitted), F test over windows")
             std, ci = fs_spread, fs_ci
         if n in profiles:
             lo, hi, lo_open, hi_open = profiles[n]
-            lo, hi = lo / _VS_BIAS, hi * _VS_BIAS
+            if step_ends:
+                ends = [float(e[n]) for e in step_ends]
+                lo, hi = min(lo, *ends), max(hi, *ends)
             ci = (lo, hi)
             std = val * (math.log(hi) - math.log(lo)) / (2.0 * 1.96)   # log-normal equivalent
             method = ("output error over slip windows; 95 % profile-likelihood interval (the "
