@@ -247,6 +247,14 @@ def test_cli_bag_to_scenario_to_prediction(stribeck_run: Any, tmp_path: Path) ->
     assert written.gains.p == scen.gains.p and written.setpoint == scen.setpoint
     code, out, err = _cli(["predict", "--scenario", str(out_file), "--json"])
     assert code == 0, err
+    # a written model that does not reproduce the bag (the inertia doubled by --set) fails its
+    # check: exit 1, as analyze --scenario for a difference
+    code, out, err = _cli(["identify", str(bag), "--json", "--bootstrap", "0", "--set",
+                           "plant.mass=2.0"])
+    assert code == 1, err
+    chk = json.loads(out)["closed_loop"]
+    assert chk["agrees"] is False
+    assert max(abs(chk["amplitude_rel_error"]), abs(chk["period_rel_error"])) > chk["margin"]
     # lcsim analyze with the identified model agrees with the bag; with twice the mass it warns
     code, out, err = _cli(["analyze", str(bag), "--scenario", str(out_file), "--json"])
     assert code == 0, err
@@ -295,8 +303,8 @@ def test_cli_report(stribeck_run: Any, tmp_path: Path) -> None:
     rep = tmp_path / "report"
     code, out, err = _cli(["identify", str(bag), "--json", "--bootstrap", "0", "--report",
                            str(rep)])
-    assert code == 0, err
     data = json.loads(out)
+    assert code == (0 if data["closed_loop"]["agrees"] else 1), err
     assert data["report"] == str(rep / "index.html")
     page = (rep / "index.html").read_text()
     for png in ("holdout.png", "friction_curve.png"):

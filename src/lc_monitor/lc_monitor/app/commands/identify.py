@@ -15,9 +15,22 @@ HELP = ("identify a joint's inertia and friction from a recorded bag (position, 
         "uncertainties; write a scenario; check the cycle it predicts against the recorded one")
 
 
+EPILOG = """exit status:
+  0  identified; the identified loop's cycle (exact orbit) agrees with the one in the bag within
+     the margin, neither has a cycle, or the check was skipped (--no-check, no complete loop)
+  1  identified (and written with --out), but the check disagrees: the cycle differs by more
+     than the margin in amplitude or period, or one of the two has a cycle and the other none
+     (as lcsim analyze --scenario uses 1 for a difference)
+  2  bad input: missing/damaged bag, no joint, position or effort, too few slip phases, bad
+     options"""
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``lcsim identify``."""
     from lc_monitor.identify import IDENT_MODELS
+
+    parser.epilog = EPILOG
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
 
     parser.add_argument("bag", metavar="BAG", help="bag folder (with metadata.yaml) or .mcap file")
     parser.add_argument("--topic", default=None, metavar="T",
@@ -141,7 +154,10 @@ def run(args: argparse.Namespace) -> int:
         chk = closed_loop_check(scenario, res.t, res.x)
         errs = [abs(chk[k]) for k in ("amplitude_rel_error", "period_rel_error") if k in chk]
         chk["margin"] = CYCLE_MARGIN
-        chk["agrees"] = bool(errs) and max(errs) <= CYCLE_MARGIN
+        if errs:
+            chk["agrees"] = max(errs) <= CYCLE_MARGIN
+        else:   # compared only as "a cycle or none" (a step response: neither should have one)
+            chk["agrees"] = not chk["measured"]["detected"] and not chk["predicted"]["found"]
         out["closed_loop"] = chk
     if args.report:
         from lc_monitor.app.identify_report import write_identify_report
@@ -151,11 +167,12 @@ def run(args: argparse.Namespace) -> int:
         except OSError as err:
             raise CliError(f"cannot write the report into {args.report}: "
                            f"{err.strerror or err}") from None
+    status = 1 if out.get("closed_loop", {}).get("agrees") is False else 0
     if args.json:
         print_json(out)
-        return 0
+        return status
     _print(out, ident)
-    return 0
+    return status
 
 
 def _print(out: dict[str, Any], ident: Any) -> None:
