@@ -744,11 +744,16 @@ def _estimates(model: str, q: Mapping[str, float], boots: Sequence[Mapping[str, 
             # Known from truth tests: on noise-free canudas1995 (LuGre) data these come out
             # 7x, 13x and 1/10 of the truth with tight bootstraps while m, F_c, F_s and sigma2
             # are within 0.6 %: they absorb the assumed bristle state at each window's start.
-            out[n] = Estimate(n, None, std, ci, _UNITS[n], False,
-                              f"not determined by this method (fit value {val:.3g} written, not "
-                              "a physical estimate): each slip window starts from an assumed "
-                              "bristle state, and these parameters absorb that assumption; the "
-                              "pre-sliding motion needs a dedicated experiment", method)
+            why = (f"not determined by this method (fit value {val:.3g} written, not "
+                   "a physical estimate): each slip window starts from an assumed "
+                   "bristle state, and these parameters absorb that assumption; the "
+                   "pre-sliding motion needs a dedicated experiment")
+            if n == "sigma0" and val > 0:
+                pre = q["F_s"] / val   # bristle deflection at breakaway
+                if pre < 10.0 * resolution:
+                    why += (f" (and the pre-slide F_s/sigma0 = {pre:.2g} is within 10x the "
+                            f"position resolution {resolution:.2g}: the encoder barely sees it)")
+            out[n] = Estimate(n, None, std, ci, _UNITS[n], False, why, method)
             continue
         if n in _LOG and val <= 1.01e-7:
             out[n] = Estimate(n, None, std, ci, _UNITS[n], False,
