@@ -57,6 +57,22 @@ def test_nodes_exit_0_without_traceback(dds, signals):
     for name, p in procs.items():
         text = dds.log_of(p)
         assert "Traceback" not in text, f"{name}:\n{text[-3000:]}"
+    # The recorder's bag is finished and its metadata counts what the file holds: a signal
+    # never lands between a message's write and its count.
+    import yaml
+    from mcap.reader import make_reader
+
+    meta = yaml.safe_load((dds.tmp / "bag" / "metadata.yaml").read_text())
+    info = meta["rosbag2_bagfile_information"]
+    counted: dict[str, int] = {}
+    for f in info["relative_file_paths"]:
+        with open(dds.tmp / "bag" / f, "rb") as fh:
+            for _schema, channel, _msg in make_reader(fh).iter_messages():
+                counted[channel.topic] = counted.get(channel.topic, 0) + 1
+    assert sum(counted.values()) == info["message_count"] > 0
+    for entry in info["topics_with_message_count"]:
+        name = entry["topic_metadata"]["name"]
+        assert counted.get(name, 0) == entry["message_count"], name
 
 
 def test_monitor_exits_0_while_its_prediction_is_still_running(dds):

@@ -157,7 +157,8 @@ def ignore_stop_signals() -> None:
 
 
 def run_node(name: str, args: list[str] | None, make: Callable[[], Any],
-             spin: Callable[[Any], None], *, cleanup: Callable[[Any], None] | None = None) -> None:
+             spin: Callable[[Any], None], *, cleanup: Callable[[Any], None] | None = None,
+             interrupt_callbacks: bool = True) -> None:
     """Initialise rclpy, build the node with ``make()``, ``spin(node)`` until stopped, clean up.
 
     A stop (SIGINT, SIGTERM, rclpy's shutdown, a context shut down under a call) is not a
@@ -166,24 +167,33 @@ def run_node(name: str, args: list[str] | None, make: Callable[[], Any],
     the wrong type or outside a declared range (``mass: 1`` for a double), prints one line
     ``<name>: error: ...`` and exits 2. ``cleanup(node)`` runs before ``destroy_node`` with
     further signals ignored.
+
+    With ``interrupt_callbacks=False`` SIGINT raises no ``KeyboardInterrupt``: rclpy's own
+    handler shuts the context down and the spin ends at its next wait, so a callback is never
+    cut off half-way (the recorder: a message written to the file but not yet counted).
     """
     try:
-        _run(name, args, make, spin, cleanup)
+        _run(name, args, make, spin, cleanup, interrupt_callbacks)
     except KeyboardInterrupt:
         # A second SIGINT that lands after the first one's handling began but before the
         # cleanup ignores further signals: the stop was asked for twice, nothing failed.
         pass
 
 
+def _ignore(signum: int, frame: object) -> None:
+    """A Python-level SIGINT handler that does nothing (rclpy's C handler stops the spin)."""
+
+
 def _run(name: str, args: list[str] | None, make: Callable[[], Any],
-         spin: Callable[[Any], None], cleanup: Callable[[Any], None] | None) -> None:
+         spin: Callable[[Any], None], cleanup: Callable[[Any], None] | None,
+         interrupt_callbacks: bool = True) -> None:
     import rclpy
     from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
     from rclpy.executors import ExternalShutdownException
 
     from .transport import RCLError
 
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGINT, signal.default_int_handler if interrupt_callbacks else _ignore)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     rclpy.init(args=args)
     node = None

@@ -325,7 +325,10 @@ def main(args: list[str] | None = None) -> None:
     profiles = tempfile.TemporaryDirectory(prefix="lcsim-recorder-")
     try:
         use_reader_profiles(Path(profiles.name))
-        run_node("recorder", args, RecorderNode, rclpy.spin, cleanup=RecorderNode.finish)
+        # No KeyboardInterrupt inside a write: it could land between a message's write and
+        # its count (metadata.yaml then said one message less than the file held).
+        run_node("recorder", args, RecorderNode, rclpy.spin, cleanup=RecorderNode.finish,
+                 interrupt_callbacks=False)
     finally:
         profiles.cleanup()
 
