@@ -80,3 +80,47 @@ def test_linear_plant_and_bad_values():
         sampled_pid_loop(1.0, 1.0, 1.0, 1.0, 0.0)
     with pytest.raises(ValueError, match="den"):
         linear_plant_loop([1.0], [0.0])
+
+
+def _evaluate_written(text: str, s: complex) -> complex:
+    """Evaluate a polynomial as format_polynomial writes it, by reading the text back (an
+    independent parser: implicit products, superscript powers, signs between terms)."""
+    sup = str.maketrans("⁰¹²³⁴⁵⁶⁷⁸⁹", "0123456789")
+    total = 0j
+    for raw in text.replace(" - ", " + -").split(" + "):
+        neg = raw.startswith("-")
+        body = raw[1:] if neg else raw
+        if "s" in body:
+            coef, _, power = body.partition("s")
+            value = (float(coef) if coef else 1.0) * s ** (int(power.translate(sup)) if power
+                                                           else 1)
+        else:
+            value = float(body)
+        total += -value if neg else value
+    return total
+
+
+@pytest.mark.parametrize("coef", [
+    [1.0, 2.0, 2.0, 1.0], [8.0], [-1.0, 0.0, 0.5], [2.5, -3.0, 0.0, 0.0], [1.0, 0.0],
+    [0.001234, 10.0, -1.0, 7.0, 0.0, 12.0, -1.0, 1.0, 2.0, 3.0, 4.0],
+])
+def test_format_polynomial_reads_back_as_the_same_polynomial(coef):
+    from lc_monitor.loop import format_polynomial
+
+    text = format_polynomial(coef)
+    for s in (0.7 + 0.3j, -1.9 + 2.0j):
+        assert _evaluate_written(text, s) == pytest.approx(np.polyval(coef, s), rel=1e-3)
+    assert "[" not in text and "1s" not in text.replace("0.001s", "")  # no lists, no "1s"
+
+
+def test_transfer_function_formula_of_the_loops():
+    from lc_monitor.loop import format_transfer_function
+
+    # the pid loop's own coefficients, written out: s / (m s³ + d s² + p s + i), monic
+    assert pid_loop(2.0, 3.0, 4.0, 6.0).formula == "G_x(s) = 0.5s / (s³ + 3s² + 1.5s + 2)"
+    assert pid_loop(1.0, 3.0, 4.0, 6.0, input="velocity").formula == \
+        "G_v(s) = s² / (s³ + 6s² + 3s + 4)"
+    assert linear_plant_loop([8.0], [1.0, 2.0, 2.0, 1.0]).label == "H(s) = 8 / (s³ + 2s² + 2s + 1)"
+    assert format_transfer_function([1.0], [1.0]) == "1"
+    with pytest.raises(ValueError, match="finite"):
+        format_transfer_function([np.nan], [1.0])

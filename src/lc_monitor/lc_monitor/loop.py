@@ -42,6 +42,85 @@ from numpy.typing import ArrayLike, NDArray
 
 from lc_monitor.describing import Input, check_input
 
+_SUPERSCRIPT = str.maketrans("0123456789", "⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def format_polynomial(coefficients: ArrayLike, var: str = "s", digits: int = 4) -> str:
+    """A polynomial written out, highest power first (``s³ + 2s² + 2s + 1``).
+
+    Zero terms are left out, unit coefficients are implicit (``s``, ``-s²``) and the powers are
+    superscripts, as a control engineer writes a transfer function by hand.
+
+    Parameters
+    ----------
+    coefficients
+        Highest power first (numpy's ``polyval`` order).
+    var
+        The variable (``"s"`` or ``"z"``).
+    digits
+        Significant digits of each coefficient.
+
+    Returns
+    -------
+    str
+        ``"0"`` for the zero polynomial.
+
+    Raises
+    ------
+    ValueError
+        On a non-finite coefficient.
+
+    Examples
+    --------
+    >>> format_polynomial([1.0, 2.0, 2.0, 1.0])
+    's³ + 2s² + 2s + 1'
+    >>> format_polynomial([-1.0, 0.0, 0.5], var="z")
+    '-z² + 0.5'
+    """
+    c = np.atleast_1d(np.asarray(coefficients, dtype=float))
+    if not np.all(np.isfinite(c)):
+        raise ValueError(f"polynomial coefficients must be finite, got {list(c)}")
+    terms: list[tuple[bool, str]] = []  # (negative, magnitude text)
+    for k, a in enumerate(c):
+        power = c.size - 1 - k
+        if a == 0.0:
+            continue
+        mag = f"{abs(a):.{digits}g}"
+        if power == 0:
+            body = mag
+        else:
+            body = ("" if mag == "1" else mag) + var + ("" if power == 1 else
+                                                         str(power).translate(_SUPERSCRIPT))
+        terms.append((a < 0, body))
+    if not terms:
+        return "0"
+    out = ("-" if terms[0][0] else "") + terms[0][1]
+    for neg, body in terms[1:]:
+        out += (" - " if neg else " + ") + body
+    return out
+
+
+def format_transfer_function(num: ArrayLike, den: ArrayLike, var: str = "s",
+                             digits: int = 4) -> str:
+    """``num / den`` as polynomials (``8 / (s³ + 2s² + 2s + 1)``), brackets only where needed.
+
+    Examples
+    --------
+    >>> format_transfer_function([8.0], [1.0, 2.0, 2.0, 1.0])
+    '8 / (s³ + 2s² + 2s + 1)'
+    >>> format_transfer_function([1.0, 0.0], [2.0])
+    's / 2'
+    """
+    def wrap(text: str) -> str:
+        return f"({text})" if (" + " in text or " - " in text) else text
+
+    n = format_polynomial(np.trim_zeros(np.asarray(num, float), "f") if np.any(num) else [0.0],
+                          var, digits)
+    d = format_polynomial(np.trim_zeros(np.asarray(den, float), "f"), var, digits)
+    if d == "1":
+        return n
+    return f"{wrap(n)} / {wrap(d)}"
+
 
 @dataclass(frozen=True)
 class LoopModel:
@@ -128,6 +207,14 @@ class LoopModel:
         ds_dw = 1j if self.dt is None else 1j * self.dt * s
         # real coefficients evaluated at complex128 points: complex128
         return cast(NDArray[np.complex128], (dn * d - n * dd) / (d * d) * ds_dw)
+
+    @property
+    def formula(self) -> str:
+        """``G_x(s) = s / (s³ + 6s² + 3s + 4)``: the name and the polynomials of the model."""
+        var = "s" if self.dt is None else "z"
+        name = "H" if self.label.startswith("H(") else \
+            ("G_x" if self.input == "position" else "G_v")
+        return f"{name}({var}) = {format_transfer_function(self._num, self._den, var)}"
 
     @property
     def nyquist_omega(self) -> float:
@@ -281,7 +368,7 @@ def linear_plant_loop(num: ArrayLike, den: ArrayLike) -> LoopModel:
     if not d or not any(d):
         raise ValueError(f"linear_plant.den must have a nonzero coefficient, got den={list(d)}")
     return LoopModel(input="position", num=n, den=d,
-                     label=f"H(s) = {list(n)} / {list(d)}")
+                     label=f"H(s) = {format_transfer_function(n, d)}")
 
 
 def scenario_loops(scenario: Any, *, inputs: tuple[str, ...] = ("position", "velocity"),

@@ -385,6 +385,10 @@ class PredictionResult:
     elapsed: float = 0.0
     position_unit: str = ""
     """Unit of the position amplitudes (``m``, ``rad``; ``""`` for a dimensionless loop)."""
+    velocity_unit: str = ""
+    """Unit of velocity (``m/s``, ``rad/s``; ``""`` for a dimensionless loop)."""
+    force_unit: str = ""
+    """Unit of the friction force (``N``, ``N·m``; ``""`` for a dimensionless loop)."""
 
     def to_dict(self) -> dict[str, Any]:
         """``{"scenario", "predictions": [...], "no_intersection": [...], "box", ...}``."""
@@ -822,6 +826,7 @@ def predict_scenario(scenario: Any, *, inputs: Sequence[str] = ("position", "vel
         scenario=scenario.name, estimates=tuple(estimates),
         no_intersection=tuple(misses), box=bx, loops=loops, sources=tuple(sources),
         elapsed=time.perf_counter() - t0, position_unit=unit,
+        velocity_unit=scenario.units.velocity, force_unit=scenario.units.force,
     )
 
 
@@ -935,6 +940,11 @@ def plot_prediction(result: PredictionResult, path: str | None = None, *, ax: An
                     input: str | None = None, n_marks: int = 6) -> Any:
     """Nyquist plot of ``G`` with the ``-1/N`` locus (amplitude marks) and the intersections.
 
+    The loop is written as its polynomials in the legend (under the plot); a few amplitudes of
+    each locus (the decades of the box, at most ``n_marks``) are marked and labelled with their
+    unit where a label fits without covering another (:func:`lc_monitor.plotting.place_labels`);
+    the predicted cycles are marked (square, red = stable, blue = unstable) and labelled first.
+
     Parameters
     ----------
     result
@@ -946,7 +956,7 @@ def plot_prediction(result: PredictionResult, path: str | None = None, *, ax: An
     input
         Only this input's loop and loci (default: all, one subplot per input).
     n_marks
-        Amplitude marks per locus.
+        Largest number of amplitude marks per locus.
 
     Returns
     -------
@@ -958,59 +968,85 @@ def plot_prediction(result: PredictionResult, path: str | None = None, *, ax: An
         matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
+    from lc_monitor.plotting import label, legend_below, place_labels, unit_ratio
+
     inputs = [input] if input else list(result.loops)
     axes: list[Any]
     if ax is None:
-        fig, grid = plt.subplots(1, len(inputs), figsize=(6.4 * len(inputs), 5.6), squeeze=False)
+        fig, grid = plt.subplots(1, len(inputs), figsize=(6.4 * len(inputs), 6.6), squeeze=False,
+                                 layout="constrained")
         axes = list(grid[0])
     else:
         fig, axes = ax.figure, [ax]
     w_lo, w_hi = result.box["omega"]
     a_lo, a_hi = result.box["amplitude"]
+    xu = result.position_unit
+    unit = f" {xu}" if xu else ""
+    # decades of the box, thinned to at most n_marks
+    decades = [10.0 ** k for k in range(math.ceil(math.log10(a_lo) - 1e-9),
+                                        math.floor(math.log10(a_hi) + 1e-9) + 1)]
+    if len(decades) < 2:
+        decades = list(np.geomspace(a_lo, a_hi, 3))
+    stride = max(1, math.ceil(len(decades) / max(n_marks, 1)))
+    marks = np.asarray(decades[::stride], float)
+    pending: list[tuple[Any, list[tuple[float, float]], list[str], str]] = []
     for a_, inp in zip(axes, inputs, strict=False):
         G = result.loops[inp]
         w = np.geomspace(w_lo, min(w_hi, 0.999 * G.nyquist_omega), 800)
         g = G(w)
-        a_.plot(g.real, g.imag, "k-", lw=1.5, label=f"{G.label}")
+        name = G.formula if G.dt is None else G.label
+        a_.plot(g.real, g.imag, "k-", lw=1.5, label=name)
         pts = [e for e in result.estimates if e.input == inp]
         extent = [np.abs(g)]
+        r = float(np.nanmax(np.concatenate(extent))) * 1.2 or 1.0
         for src in (s for s in result.sources if s.input == inp):
             ws = sorted({e.omega for e in pts if e.method == src.method})
             ws = ws or [math.sqrt(w_lo * w_hi)]
             for wv in ws[:3]:
                 X = np.geomspace(a_lo, a_hi, 400)
                 A = X * wv if inp == "velocity" else X
-                n = src.N(A, np.full_like(A, wv))
-                loc = -1.0 / n
+                # N = 0 (no force) or NaN (outside the table) has no -1/N: those points are left
+                # out of the locus, not warned about
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    loc = -1.0 / src.N(A, np.full_like(A, wv))
+                    nm = src.N(marks * wv if inp == "velocity" else marks,
+                               np.full(marks.size, wv))
+                    lm = -1.0 / nm
                 ok = np.isfinite(loc)
-                lab = f"-1/N {src.method}" + ("" if src.rate_independent else f" (w={wv:.3g})")
+                lab = f"-1/N, {src.method}" + ("" if src.rate_independent
+                                                else f" at ω = {wv:.3g} rad/s")
                 (line,) = a_.plot(loc.real[ok], loc.imag[ok], "--", lw=1.2, label=lab)
-                marks = np.geomspace(a_lo, a_hi, n_marks)
-                nm = src.N(marks * wv if inp == "velocity" else marks, np.full(n_marks, wv))
-                lm = -1.0 / nm
-                a_.plot(lm.real, lm.imag, "o", ms=3, color=line.get_color())
-                for xm, z in zip(marks, lm, strict=True):
-                    if np.isfinite(z):
-                        a_.annotate(f"A={xm:.2g}", (z.real, z.imag), fontsize=7,
-                                    color=line.get_color())
+                seen = [(xm, z) for xm, z in zip(marks, lm, strict=True)
+                        if np.isfinite(z) and abs(z.real) < r and abs(z.imag) < r]
+                pending.append((a_, [(z.real, z.imag) for _, z in seen],
+                                [f"A = {xm:.2g}{unit}" for xm, _ in seen], line.get_color()))
         for e in pts:
             z = e.G
             a_.plot(z.real, z.imag, "s", ms=7, mfc="none", mec="red" if e.stable else "blue")
-            unit = f" {result.position_unit}" if result.position_unit else ""
-            a_.annotate(f"{e.method}: A={e.position_amplitude:.4g}{unit}, w={e.omega:.4g}\n"
-                        f"{'stable' if e.stable else 'unstable'}"
-                        f"{'' if e.reliable else ', unreliable'}"
-                        f"{'' if e.valid else ', INVALID'}",
-                        (z.real, z.imag), fontsize=8, xytext=(6, 6), textcoords="offset points")
-        r = float(np.nanmax(np.concatenate(extent))) * 1.2 or 1.0
         a_.set_xlim(-r, r)
         a_.set_ylim(-r, r)
         a_.axhline(0, color="0.8", lw=0.8)
         a_.axvline(0, color="0.8", lw=0.8)
-        a_.set_xlabel("Re")
-        a_.set_ylabel("Im")
+        gu = unit_ratio(xu if inp == "position" else result.velocity_unit, result.force_unit)
+        sym = "G" if G.label.startswith("H(") else ("G_x" if inp == "position" else "G_v")
+        a_.set_xlabel(label(f"Re {sym}(jω)", gu))
+        a_.set_ylabel(label(f"Im {sym}(jω)", gu))
         a_.set_title(f"{result.scenario}: {inp} input")
-        a_.legend(fontsize=7, loc="best")
+        a_.plot([], [], "s", ms=7, mfc="none", mec="red", label="predicted cycle, stable")
+        if any(not e.stable for e in pts):
+            a_.plot([], [], "s", ms=7, mfc="none", mec="blue", label="predicted cycle, unstable")
+        legend_below(a_)
+    for a_, inp in zip(axes, inputs, strict=False):
+        pts = [e for e in result.estimates if e.input == inp]
+        place_labels(a_, [(e.G.real, e.G.imag) for e in pts],
+                     [f"{e.method}\nA = {e.position_amplitude:.4g}{unit}, ω = {e.omega:.4g} "
+                      f"rad/s\n{'stable' if e.stable else 'unstable'}"
+                      f"{'' if e.reliable else ', unreliable'}{'' if e.valid else ', INVALID'}"
+                      for e in pts], fontsize=8)
+    for a_, xy, texts, color in pending:
+        placed = place_labels(a_, xy, texts, fontsize=7, color=color)
+        for ann in placed:  # a mark only where its amplitude is labelled
+            a_.plot(*ann.xy, "o", ms=3.5, color=color)
     if path is not None:
         fig.savefig(path, dpi=120, bbox_inches="tight")
     return fig
