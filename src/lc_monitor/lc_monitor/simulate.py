@@ -19,7 +19,7 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -209,40 +209,76 @@ def stderr_lines(every: float | None = None) -> Callable[[str], None]:
     return write
 
 
-def plot_simulation(result: SimResult, path: str) -> None:
-    """Write a PNG of x, v, u and friction versus time plus the friction–displacement loop."""
+def plot_simulation(result: SimResult, path: str, measurement: Any = None) -> None:
+    """Write a PNG of x, v, u and friction versus time plus the friction–displacement loop.
+
+    Parameters
+    ----------
+    result
+        The run.
+    path
+        The PNG to write.
+    measurement
+        Its :class:`lc_monitor.measure.LimitCycleMeasurement`: when a cycle was detected, its
+        band (mean ± amplitude) and one period are marked on the position plot.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from lc_monitor.plotting import label
+
+    u = result.scenario.units
     fig = plt.figure(figsize=(11, 9), constrained_layout=True)
     grid = fig.add_gridspec(4, 2, width_ratios=(2.2, 1))
     series = (
-        ("position x [m]", result.x),
-        ("velocity v [m/s]", result.v),
-        ("control u [N]", result.u),
-        ("friction F [N]", result.friction),
+        (label("position x", u.position), result.x),
+        (label("velocity v", u.velocity), result.v),
+        (label("control u", u.force), result.u),
+        (label("friction F", u.force), result.friction),
     )
     first = None
-    for row, (label, y) in enumerate(series):
+    for row, (text, y) in enumerate(series):
         ax = fig.add_subplot(grid[row, 0], sharex=first)
         first = first or ax
         ax.plot(result.t, y, lw=0.8)
         if row == 0:
             ax.plot(result.t, result.reference, "k--", lw=0.6, label="setpoint")
-            ax.legend(loc="best", fontsize=8)
-        ax.set_ylabel(label)
+            _mark_cycle(ax, result, measurement, u.position)
+            ax.legend(loc="lower right", fontsize=8)
+        ax.set_ylabel(text)
         ax.grid(alpha=0.3)
     assert first is not None  # series is not empty
     first.set_title(f"scenario '{result.scenario.name}'")
-    ax.set_xlabel("time t [s]")
+    ax.set_xlabel(label("time t", "s"))
     loop = fig.add_subplot(grid[:, 1])
     half = len(result.t) // 2  # the steady part shows the cycle, not the transient
     loop.plot(result.x[half:], result.friction[half:], lw=0.7)
-    loop.set_xlabel("position x [m]")
-    loop.set_ylabel("friction F [N]")
+    loop.set_xlabel(label("position x", u.position))
+    loop.set_ylabel(label("friction F", u.force))
     loop.set_title("friction vs displacement (second half)")
     loop.grid(alpha=0.3)
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def _mark_cycle(ax: Any, result: SimResult, lc: Any, unit: str) -> None:
+    """The measured cycle on the position plot: mean ± amplitude and one period, labelled."""
+    if lc is None or not getattr(lc, "detected", False):
+        return
+    A, mean, T = float(lc.amplitude), float(lc.mean), float(lc.period)
+    xu = f" {unit}" if unit else ""
+    ax.axhspan(mean - A, mean + A, color="tab:red", alpha=0.12,
+               label=f"measured cycle: mean ± A, A = {A:.4g}{xu}")
+    t = result.t
+    # one period from the last peak that has a full period after it
+    window = (t >= t[-1] - 2.2 * T) & (t <= t[-1] - 1.05 * T)
+    if not np.any(window):
+        return
+    k = int(np.flatnonzero(window)[np.argmax(result.x[window])])
+    t0, y = float(t[k]), mean + 1.6 * A
+    ax.annotate("", (t0, y), xytext=(t0 + T, y),
+                arrowprops={"arrowstyle": "<->", "color": "tab:red", "lw": 1.0})
+    ax.text(t0 + T / 2, y, f"T = {T:.4g} s", color="tab:red", ha="center", va="bottom",
+            fontsize=8)

@@ -34,9 +34,10 @@ def run(args: argparse.Namespace) -> int:
 
     scenario = load_loop(args)
     result = simulate(scenario, args.duration, progress=stderr_progress())
-    lc = measure_limit_cycle(result.t, result.x).to_dict()
+    measured = measure_limit_cycle(result.t, result.x)
+    lc = measured.to_dict()
     if args.plot:
-        plot_simulation(result, args.plot)
+        plot_simulation(result, args.plot, measured)
     final = {"x": float(result.x[-1]), "v": float(result.v[-1]), "u": float(result.u[-1])}
     out = {
         "scenario": scenario.name,
