@@ -157,34 +157,43 @@ def _fig_hysteresis(sc: Scenario, path: Path, scale: float, label: str) -> None:
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
+    u = sc.units
+    # x is drawn in milli-units (mm, mrad)
+    xm, fu = (f"m{u.position}" if u.position else "10⁻³"), u.force or "-"
     fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), constrained_layout=True)
     for row, (fac, title) in enumerate(((3.0, f"A = 3 {label} > {label}"),
                                         (0.6, f"A = 0.6 {label} < {label}"))):
         t, x, F = _hysteresis(sc, fac * scale)
         ax = axes[row, 0]
         ax.plot(x * 1e3, F, lw=1.0)
-        ax.set_xlabel("displacement x [mm]")
-        ax.set_ylabel("friction F [N]")
+        ax.set_xlabel(f"displacement x [{xm}]")
+        ax.set_ylabel(f"friction F [{fu}]")
         ax.set_title(f"{sc.friction_model} friction-displacement loop, {title}")
         ax.grid(alpha=0.3)
         ax = axes[row, 1]
-        ax.plot(t, x * 1e3, lw=1.0, label="x [mm]")
-        ax.plot(t, F, lw=1.0, label="F [N]")
+        (lx,) = ax.plot(t, x * 1e3, lw=1.0, color="tab:blue", label="displacement x")
+        ax.set_ylabel(f"displacement x [{xm}]", color="tab:blue")
         ax.set_xlabel("time t [s]")
+        twin = ax.twinx()  # x and F have different units: one axis each
+        (lf,) = twin.plot(t, F, lw=1.0, color="tab:orange", label="friction F")
+        twin.set_ylabel(f"friction F [{fu}]", color="tab:orange")
         ax.set_title("input x = A sin(t) and friction vs time")
-        ax.legend(fontsize=8)
+        ax.legend(handles=[lx, lf], fontsize=8, loc="lower right")
         ax.grid(alpha=0.3)
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
-def plot_nyquist(sc: Scenario, path: Path, orbit_omega: float | None) -> None:
+def plot_nyquist(sc: Scenario, path: Path, orbit_omega: float | None, *,
+                 title: str | None = None) -> None:
     """Nyquist plot of the scenario's ``G_x`` with the ``-1/N`` locus of its friction.
 
     The locus is the tabulated numerical DF that :func:`lc_monitor.predict.predict_scenario`
     solves with (:func:`lc_monitor.predict.table_source`, at ``w = orbit_omega`` or 1 rad/s); for
     the paper model also eq. 23 as printed (:func:`lc_monitor.paper_audit.eq23_printed`) and the
-    paper's published point.
+    paper's published point. ``G_x`` is written as its polynomials; a few frequencies of ``G_x``
+    and the decades of amplitude on the locus are labelled with their units where the labels
+    fit without overlapping (:func:`lc_monitor.plotting.place_labels`).
 
     Parameters
     ----------
@@ -194,13 +203,18 @@ def plot_nyquist(sc: Scenario, path: Path, orbit_omega: float | None) -> None:
         Where to write the PNG.
     orbit_omega
         Frequency of the DF locus [rad/s] (the orbit's, when known).
+    title
+        The left panel's title (default: the paper's fig. 4 for the paper model, else the
+        scenario's name).
     """
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(13, 6.2), constrained_layout=True)
+    from lc_monitor.plotting import label, legend_below, place_labels, unit_ratio
+
+    fig, axes = plt.subplots(1, 2, figsize=(13, 7.0), layout="constrained")
     G = _gx(sc)
     w = np.geomspace(0.02, 50.0, 1500)
     g = G(w)
@@ -209,53 +223,72 @@ def plot_nyquist(sc: Scenario, path: Path, orbit_omega: float | None) -> None:
     src = table_source(model, "position", box)
     A = np.geomspace(*box["amplitude"], 60)
     wd = orbit_omega if orbit_omega else 1.0
-    loc = -1.0 / src.N(A, np.full_like(A, wd))
-    ext = 1.3 * float(np.max(np.abs(g)))
+    with np.errstate(divide="ignore", invalid="ignore"):  # N = 0: no point on the locus
+        loc = -1.0 / src.N(A, np.full_like(A, wd))
+    u = sc.units
+    xu = f" {u.position}" if u.position else ""
+    decades = [10.0 ** k for k in range(math.ceil(math.log10(box["amplitude"][0]) - 1e-9),
+                                        math.floor(math.log10(box["amplitude"][1]) + 1e-9) + 1)]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        loc_marks = -1.0 / src.N(np.asarray(decades), np.full(len(decades), wd))
+    is_paper = model.kind == kernels.PAPER
     pn = PAPER_NUMBERS
-    for ax, lim, marks in ((axes[0], ext, True), (axes[1], 0.1 * ext, False)):
-        ax.plot(g.real, g.imag, "k-", lw=1.5, label=f"{G.label} = X/(-F)")
-        for wm in (0.1, 0.3, 1.0, pn["predicted_omega"], 5.0):
-            gm = complex(G(wm))
-            ax.plot(gm.real, gm.imag, "k.", ms=5)
-            if marks or abs(gm) < lim:
-                ax.annotate(f"w={wm:g}", (gm.real, gm.imag), fontsize=7)
+    labels: list[tuple[Any, list[tuple[float, float]], list[str], str]] = []
+    for ax, lim in ((axes[0], 1.3 * float(np.max(np.abs(g)))),
+                    (axes[1], 0.13 * float(np.max(np.abs(g))))):
+        ax.plot(g.real, g.imag, "k-", lw=1.5, label=f"{G.formula} = X/(-F)")
+        w_marks = [wm for wm in (0.1, 0.3, 1.0, 5.0) if abs(complex(G(wm))) < lim]
+        gm = G(np.asarray(w_marks, float))
+        ax.plot(gm.real, gm.imag, "k.", ms=5)
+        labels.append((ax, [(z.real, z.imag) for z in gm],
+                       [f"ω = {wm:g} rad/s" for wm in w_marks], "k"))
         ax.plot(loc.real, loc.imag, "b--", lw=1.2,
-                label=f"-1/N, numerical DF of the {sc.friction_model} model (w = {wd:.3g}), "
-                      "as lcsim predict")
-        for k in range(0, A.size, 8):
-            if abs(loc[k]) < lim:
-                ax.annotate(f"A={A[k]:.0e}", (loc.real[k], loc.imag[k]), fontsize=6, color="b")
-        if model.kind == kernels.PAPER:
+                label=f"-1/N, numerical DF of the {sc.friction_model} model (ω = {wd:.3g} "
+                      "rad/s), as lcsim predict")
+        keep = [(a, z) for a, z in zip(decades, loc_marks, strict=True)
+                if np.isfinite(z) and abs(z.real) < lim and abs(z.imag) < lim]
+        labels.append((ax, [(z.real, z.imag) for _, z in keep],
+                       [f"A = {a:g}{xu}" for a, _ in keep], "b"))
+        if is_paper:
             Zb, Fs = float(model.params["Z_b"]), float(model.params["F_s"])
             Ap = np.geomspace(1.001 * Zb, box["amplitude"][1], 300)
             lp = -1.0 / eq23_printed(Ap, F_s=Fs, Z_b=Zb)
             ax.plot(lp.real, lp.imag, "r:", lw=1.5, label="-1/N, eq. 23 as printed")
             zp = complex(-1.0 / eq23_printed(pn["predicted_amplitude"], F_s=Fs, Z_b=Zb))
             ax.plot(zp.real, zp.imag, "r^", ms=7, label=f"eq. 23 at the paper's A = "
-                    f"{pn['predicted_amplitude']}")
+                    f"{pn['predicted_amplitude']}{xu}")
             gp = complex(G(pn["predicted_omega"]))
             ax.plot(gp.real, gp.imag, "ks", ms=6, mfc="none",
-                    label=f"G_x at the paper's w = {pn['predicted_omega']} rad/s")
+                    label=f"G_x at the paper's ω = {pn['predicted_omega']} rad/s")
         ax.set_xlim(-lim, lim)
         ax.set_ylim(-lim, lim)
         ax.axhline(0, color="0.6", lw=0.6)
         ax.axvline(0, color="0.6", lw=0.6)
-        ax.set_xlabel("Re")
-        ax.set_ylabel("Im")
+        gu = unit_ratio(u.position, u.force)
+        ax.set_xlabel(label("Re G_x(jω)", gu))
+        ax.set_ylabel(label("Im G_x(jω)", gu))
         ax.grid(alpha=0.3)
-    axes[0].set_title("Nyquist plot of G_x and the -1/N loci (the paper's fig. 4, redone)")
+    if title is None:
+        title = ("Nyquist plot of G_x and the -1/N loci (the paper's fig. 4, redone)"
+                 if is_paper else f"Nyquist plot of G_x and -1/N: scenario {sc.name}")
+    axes[0].set_title(title)
     axes[1].set_title("zoom on the origin (10x)")
-    axes[0].legend(fontsize=7, loc="lower left")
+    legend_below(axes[0])
+    for ax, xy, texts, color in labels:
+        place_labels(ax, xy, texts, fontsize=7, color=color)
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
-def _fig_response(sim: Any, orbit: Any, path: Path) -> None:
+def _fig_response(sim: Any, orbit: Any, path: Path, units: Any) -> None:
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
+    from lc_monitor.plotting import label
+
+    xu = f" {units.position}" if units.position else ""
     fig, axes = plt.subplots(2, 1, figsize=(11, 6.5), constrained_layout=True)
     ax = axes[0]
     ax.plot(sim.t, sim.x, lw=0.9, label="x(t), sampled lock-step simulation")
@@ -263,19 +296,26 @@ def _fig_response(sim: Any, orbit: Any, path: Path) -> None:
     if orbit is not None and orbit.found:
         for y in (orbit.x_max, orbit.x_min):
             ax.axhline(y, color="r", lw=0.6, ls=":")
-        ax.plot([], [], "r:", label="exact orbit: max / min of x")
-    ax.set_ylabel("position x [m]")
+        ax.plot([], [], "r:", label=f"exact orbit: max / min of x (A = {orbit.amplitude:.4g}"
+                f"{xu}, T = {orbit.period:.4g} s)")
+    ax.set_ylabel(label("position x", units.position))
+    ax.set_xlabel(label("time t", "s"))
     ax.set_title("closed-loop time response (the paper's fig. 5, redone)")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="lower right")
     ax.grid(alpha=0.3)
     ax = axes[1]
     if orbit is not None and orbit.found and orbit.waveform_x.size:
         ax.plot(orbit.waveform_t, orbit.waveform_x, "r-", lw=1.0,
                 label="exact periodic orbit, one period from the section")
-        ax.set_xlabel("time from the Poincare section [s]")
+        ax.set_xlabel(label("time from the Poincaré section", "s"))
+        ax.set_ylabel(label("position x", units.position))
+        ax.set_title(f"one period of the exact orbit: A = {orbit.amplitude:.4g}{xu}, "
+                     f"T = {orbit.period:.4g} s")
     else:
-        ax.plot(sim.t, sim.v, lw=0.8, label="velocity v [m/s]")
-        ax.set_xlabel("time t [s]")
+        ax.plot(sim.t, sim.v, lw=0.8, label="velocity v")
+        ax.set_xlabel(label("time t", "s"))
+        ax.set_ylabel(label("velocity v", units.velocity))
+        ax.set_title("velocity (no periodic orbit found)")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.savefig(path, dpi=100)
@@ -319,14 +359,17 @@ def _html(sc: Scenario, rows: list[dict[str, Any]], figs: list[tuple[str, str]],
         "<body>",
         f"<h1>lcsim report: scenario <code>{html.escape(sc.name)}</code></h1>",
         f"<p>{html.escape(sc.friction_model)} friction {html.escape(str(dict(sc.friction_params)))}"
-        f", m = {sc.mass:g} kg, PID p = {sc.gains.p:g}, i = {sc.gains.i:g}, d = {sc.gains.d:g} "
-        f"(derivative on {html.escape(sc.gains.derivative_on)}), setpoint {sc.setpoint:g} m, "
+        f", m = {sc.mass:g}{sc.units.suffix('mass')}, PID p = {sc.gains.p:g}, "
+        f"i = {sc.gains.i:g}, d = {sc.gains.d:g} "
+        f"(derivative on {html.escape(sc.gains.derivative_on)}), setpoint "
+        f"{sc.setpoint:g}{sc.units.suffix('position')}, "
         f"control period {sc.control_period:g} s.</p>",
         f"<p><b>Amplitude convention:</b> {html.escape(AMPLITUDE_CONVENTION)}.</p>",
         "<h2>Results side by side</h2>",
         '<table id="results">',
-        "<tr><th>source</th><th>amplitude A (half peak-to-peak) [m]</th>"
-        "<th>peak-to-peak [m]</th><th>&omega; [rad/s]</th><th>period [s]</th><th>stable</th>"
+        f"<tr><th>source</th><th>amplitude A (half peak-to-peak) [{sc.units.position or '-'}]"
+        f"</th><th>peak-to-peak [{sc.units.position or '-'}]</th><th>&omega; [rad/s]</th>"
+        "<th>period [s]</th><th>stable</th>"
         "<th>note</th></tr>",
     ]
     for r in rows:
@@ -687,7 +730,7 @@ def build_report(scenario: Scenario, out_dir: str | Path) -> Report:
                      "pre-slide displacement scale")
     plot_nyquist(sc, out / "nyquist.png", orbit.omega if orbit.found else None)
     figs.append(("nyquist.png", "Nyquist plot of G_x with the -1/N loci (the paper's fig. 4)"))
-    _fig_response(sim, orbit, out / "response.png")
+    _fig_response(sim, orbit, out / "response.png", sc.units)
     figs.append(("response.png", "closed-loop response and the exact orbit (the paper's fig. 5)"))
     if not orbit.found:
         notes.append(f"no periodic orbit: {orbit.reason}")
