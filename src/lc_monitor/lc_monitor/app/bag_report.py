@@ -171,6 +171,11 @@ def _units(result: AnalysisResult) -> Any:
     return Units.of(jt) if jt else Units.unknown()
 
 
+def _unit(units: Any, quantity: str) -> str:
+    """The unit to print in brackets: ``unit unknown`` for a joint of unknown type, not ``-``."""
+    return str(getattr(units, quantity)) if units.known else "unit unknown"
+
+
 def verdict(result: AnalysisResult) -> str:
     """One sentence: what the joint did and whether the offline analysis equals the monitor."""
     off, _ = _typed(result)
@@ -203,7 +208,7 @@ def _table(result: AnalysisResult) -> str:
         ("<th>online monitor (last status)</th>" if on is not None else "") + "</tr>"
     body = []
     for text, key, how in rows:
-        name = text.format(pos=u.position or "-", vel=u.velocity or "-")
+        name = text.format(pos=_unit(u, "position") or "-", vel=_unit(u, "velocity") or "-")
         cells = f"<td>{_show(off.get(key), how)}</td>"
         if on is not None:
             cells += f"<td>{_show(on.get(key), how)}</td>"
@@ -241,7 +246,7 @@ def _figures(result: AnalysisResult, out: Path, prefix: str) -> list[tuple[str, 
     off, _ = _typed(result)
     u = _units(result)
     xu = u.suffix("position") if u.known else ""
-    pos = label(f"{result.joint} position x", u.position)
+    pos = label(f"{result.joint} position x", _unit(u, "position"))
 
     def save(fig: Any, name: str, caption: str) -> None:
         fig.tight_layout()
@@ -274,7 +279,7 @@ def _figures(result: AnalysisResult, out: Path, prefix: str) -> list[tuple[str, 
         ax.plot(broken(x), broken(v), lw=0.5)
         ax.set_xlabel(pos)
         ax.set_ylabel(label("velocity v" if result.v is not None else "dx/dt (numerical)",
-                            u.velocity))
+                            _unit(u, "velocity")))
         ax.set_title(f"{result.joint}: phase portrait")
         ax.grid(True, alpha=0.3)
         save(fig, "phase.png", "Phase portrait")
@@ -290,7 +295,7 @@ def _figures(result: AnalysisResult, out: Path, prefix: str) -> list[tuple[str, 
         ax.plot(broken(x)[half:] if not len(cut) else broken(x), broken(arr)[half:]
                 if not len(cut) else broken(arr), lw=0.5)
         ax.set_xlabel(pos)
-        ax.set_ylabel(label(name, u.force))
+        ax.set_ylabel(label(name, _unit(u, "force")))
         ax.set_title(f"{result.joint}: {name.split()[0]} vs position"
                      + ("" if len(cut) else " (second half)"))
         ax.grid(True, alpha=0.3)
@@ -311,7 +316,7 @@ def _figures(result: AnalysisResult, out: Path, prefix: str) -> list[tuple[str, 
             if isinstance(val, int | float) and math.isfinite(val):
                 ax.axvline(val, ls=style, color="k", label=f"{text} = {val:.4g} rad/s")
         ax.set_xlabel(label("angular frequency ω", "rad/s"))
-        ax.set_ylabel(label("amplitude |X(ω)|", u.position))
+        ax.set_ylabel(label("amplitude |X(ω)|", _unit(u, "position")))
         top = float(np.max(spec[1:])) if len(spec) > 1 else 0.0
         if top > 0:
             ax.set_ylim(top * 1e-6, top * 3)
