@@ -162,15 +162,6 @@ def _typed(result: AnalysisResult) -> tuple[dict[str, Any], dict[str, Any] | Non
     return off, on
 
 
-def _units(result: AnalysisResult) -> Any:
-    from lc_monitor.units import Units, joint_type_of
-
-    if result.scenario is not None:
-        return result.scenario.units
-    jt = joint_type_of(str(result.offline.get("joint_type") or ""))
-    return Units.of(jt) if jt else Units.unknown()
-
-
 def _unit(units: Any, quantity: str) -> str:
     """The unit to print in brackets: ``unit unknown`` for a joint of unknown type, not ``-``."""
     return str(getattr(units, quantity)) if units.known else "unit unknown"
@@ -179,7 +170,7 @@ def _unit(units: Any, quantity: str) -> str:
 def verdict(result: AnalysisResult) -> str:
     """One sentence: what the joint did and whether the offline analysis equals the monitor."""
     off, _ = _typed(result)
-    u = _units(result)
+    u = result.units
     xu = u.suffix("position")
     amp = f"{off.get('measured_amplitude') or math.nan:.4g}{xu}"
     if off.get("detected") and off.get("hunting_verdict") == "hunting":
@@ -200,7 +191,7 @@ def verdict(result: AnalysisResult) -> str:
 
 def _table(result: AnalysisResult) -> str:
     off, on = _typed(result)
-    u = _units(result)
+    u = result.units
     rows = list(_ROWS)
     if off.get("hunting_verdict") == "hunting":
         rows += _STICK_SLIP_ROWS
@@ -244,7 +235,7 @@ def _figures(result: AnalysisResult, out: Path, prefix: str) -> list[tuple[str, 
     figs: list[tuple[str, str]] = []
     t, x = result.t, result.x
     off, _ = _typed(result)
-    u = _units(result)
+    u = result.units
     xu = u.suffix("position") if u.known else ""
     pos = label(f"{result.joint} position x", _unit(u, "position"))
 

@@ -34,7 +34,7 @@ def _fmt(v: Any) -> str:
 
 
 def write_identify_report(out: Mapping[str, Any], ident: IdentificationResult,
-                          directory: str | Path) -> Path:
+                          directory: str | Path, units: Any = None) -> Path:
     """Write ``index.html`` and its PNGs into ``directory``; return the HTML path.
 
     Parameters
@@ -45,6 +45,8 @@ def write_identify_report(out: Mapping[str, Any], ident: IdentificationResult,
         What :func:`lc_monitor.identify.identify` found.
     directory : str or Path
         Created if missing.
+    units : lc_monitor.units.Units, optional
+        The joint's units (from its type); unknown: the axes name both (m or rad).
     """
     import matplotlib
 
@@ -52,8 +54,11 @@ def write_identify_report(out: Mapping[str, Any], ident: IdentificationResult,
 
     path = Path(directory)
     path.mkdir(parents=True, exist_ok=True)
-    figs = [_fig_holdout(ident, path / FIG_HOLDOUT, str(out.get("joint", ""))),
-            _fig_friction(ident, path / FIG_FRICTION)]
+    known = units is not None and units.known and units.position
+    x_u, v_u, f_u = ((units.position, units.velocity, units.force) if known
+                     else ("m or rad", "m/s or rad/s", "N or N·m"))
+    figs = [_fig_holdout(ident, path / FIG_HOLDOUT, str(out.get("joint", "")), x_u),
+            _fig_friction(ident, path / FIG_FRICTION, v_u, f_u)]
     rows = []
     for name, e in ident.estimates.items():
         ci = f"[{_fmt(e.ci95[0])}, {_fmt(e.ci95[1])}]" if e.ci95 else "-"
@@ -113,7 +118,8 @@ def _check_html(chk: Mapping[str, Any] | None, skipped: str | None) -> str:
             f"{rows}</table>{verdict}")
 
 
-def _fig_holdout(ident: IdentificationResult, path: Path, joint: str) -> tuple[str, str]:
+def _fig_holdout(ident: IdentificationResult, path: Path, joint: str, x_unit: str
+                 ) -> tuple[str, str]:
     import matplotlib.pyplot as plt
 
     curves = ident.holdout_curves
@@ -122,9 +128,10 @@ def _fig_holdout(ident: IdentificationResult, path: Path, joint: str) -> tuple[s
     for ax, (t, xm, xs) in zip(axes[0], curves[:n], strict=False):
         ax.plot(t, xm, ".", ms=2, label="measured")
         ax.plot(t, xs, "-", lw=1.0, label="simulated")
-        ax.set_xlabel("t [s]")
+        ax.set_xlabel("time t [s]")
+        ax.set_ylabel(f"{joint} position x [{x_unit}]")
+        ax.set_title(f"held-out slip at t = {t[0]:.4g} s", fontsize=9)
         ax.grid(True, alpha=0.3)
-    axes[0][0].set_ylabel(f"{joint} position")
     axes[0][0].legend(loc="best", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -142,7 +149,8 @@ def _curve(model: str, params: Mapping[str, float], v: np.ndarray) -> np.ndarray
     return make_model(model, **p).steady_state_force(v)
 
 
-def _fig_friction(ident: IdentificationResult, path: Path) -> tuple[str, str]:
+def _fig_friction(ident: IdentificationResult, path: Path, v_unit: str, f_unit: str
+                  ) -> tuple[str, str]:
     """F(v) at the estimate; the band is the envelope over the corners of the identifiable
     parameters' 95 % intervals (the others at their written values)."""
     import matplotlib.pyplot as plt
@@ -175,8 +183,9 @@ def _fig_friction(ident: IdentificationResult, path: Path) -> tuple[str, str]:
         ax.plot(np.full(len(br), v[0]), br.mean(axis=1), "x", color="C3",
                 label="breakaway commands |u| (v = 0, drawn at the left edge)")
     ax.set_xscale("log")
-    ax.set_xlabel("v [m/s or rad/s]")
-    ax.set_ylabel("friction [N or N·m]")
+    ax.set_xlabel(f"sliding velocity v [{v_unit}]")
+    ax.set_ylabel(f"friction F [{f_unit}]")
+    ax.set_title(f"identified sliding friction ({ident.model})")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()

@@ -178,6 +178,17 @@ class AnalysisResult:
         return not self.mismatches
 
     @property
+    def units(self) -> Any:
+        """The joint's :class:`~lc_monitor.units.Units`: its scenario's, else those of the joint
+        type the analysis found, else unknown."""
+        from lc_monitor.units import Units, joint_type_of
+
+        if self.scenario is not None:
+            return self.scenario.units
+        jt = joint_type_of(str(self.offline.get("joint_type") or ""))
+        return Units.of(jt) if jt else Units.unknown()
+
+    @property
     def dropped(self) -> int:
         """Messages the recorder counted as dropped (all topics; 0 without its accounting)."""
         return int(self.recording.get("dropped_total", 0)) if self.recording else 0

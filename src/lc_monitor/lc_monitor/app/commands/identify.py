@@ -147,7 +147,8 @@ def run(args: argparse.Namespace) -> int:
         from lc_monitor.app.identify_report import write_identify_report
 
         try:
-            out["report"] = str(write_identify_report(out, ident, args.report))
+            out["report"] = str(write_identify_report(out, ident, args.report,
+                                                      res.units))
         except OSError as err:
             raise CliError(f"cannot write the report into {args.report}: "
                            f"{err.strerror or err}") from None
@@ -195,3 +196,4 @@ def _print(out: dict[str, Any], ident: Any) -> None:
         w(f"closed-loop check skipped: {out['check_skipped']}\n")
     if "report" in out:
         w(f"report: {out['report']}\n")
+
