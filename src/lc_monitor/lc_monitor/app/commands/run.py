@@ -32,6 +32,8 @@ from lc_monitor.app.commands._common import add_scenario_arguments, fmt, print_j
 NAME = "run"
 HELP = "run plant, PID and monitor as ROS 2 nodes over DDS and compare with the in-process loop"
 
+#: s of wall time between progress lines when stderr is not a terminal (CI logs, ``| tee``)
+PROGRESS_EVERY = 5.0
 START_TIMEOUT = 60.0  # s of wall time for the nodes to come up and the first sample to flow
 #: s of wall time the monitor may go without a new sample after the plant logged end_time before
 #: the run ends anyway (a monitor watching a joint the plant does not have never reports one)
@@ -73,6 +75,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="skip the in-process reference simulation")
     parser.add_argument("--log-dir", metavar="DIR",
                         help="node logs and the params file (default: log/runs/<scenario>-...)")
+    parser.add_argument("--verbose", action="store_true",
+                        help="also print each prediction method's details (the describing "
+                        "function's closest approach, the orbit's Floquet multiplier)")
 
 
 class _Stop(Exception):
@@ -101,6 +106,7 @@ class _LogWatch:
         self._tail = ""
         self.found = False
         self.line = ""  # the line that matched
+        self.wall: float | None = None  # time.monotonic() when the match was seen
 
     def poll(self) -> bool:
         if self.found or self._path is None or not self._path.exists():
@@ -113,7 +119,7 @@ class _LogWatch:
         self._tail = lines.pop()  # an unfinished line waits for its end
         for line in lines:
             if all(w in line for w in self._words):
-                self.found, self.line = True, line
+                self.found, self.line, self.wall = True, line, time.monotonic()
                 break
         return self.found
 
@@ -150,6 +156,7 @@ class _Watcher:
         self.messages: dict[str, str] = {}
         self.level = 0
         self.message = ""
+        self.data_message = ""  # the last OK/WARN message: what the data said, not staleness
         self.count = 0
         self.first_wall: float | None = None
         self.first_samples = 0
@@ -174,6 +181,8 @@ class _Watcher:
             if joint != self.primary:
                 continue
             self.values, self.level, self.message = values, level, st.message
+            if level in (0, 1):
+                self.data_message = st.message
             self.count += 1
             now = time.monotonic()
             if self.first_wall is None and self.samples > 0:
@@ -211,6 +220,55 @@ class _Watcher:
         self.node.destroy_node()
         self.executor.shutdown()
         self._rclpy.try_shutdown(context=self.context)
+
+
+class _Progress:
+    """The run's progress on stderr: a rich progress bar on a terminal, else one plain line every
+    :data:`PROGRESS_EVERY` s (no carriage returns: CI logs and ``| tee`` read it line by line).
+
+    ``steps/s`` is the one speed measure of ``lcsim run``: simulated control steps per second of
+    wall time since sample 0 (during the run from the monitor's latest sample, at the end the
+    plant's own count between t = 0 and end_time).
+    """
+
+    def __init__(self, duration: float, tty: bool) -> None:
+        self.duration = duration
+        self._last = time.monotonic()
+        self._bar: Any = None
+        self._task: Any = None
+        if tty:
+            from rich.console import Console
+            from rich.progress import BarColumn, Progress, TextColumn
+
+            self._bar = Progress(TextColumn("  lcsim run"), BarColumn(),
+                                 TextColumn("t = {task.completed:8.2f} / {task.total:.2f} s"),
+                                 TextColumn("{task.fields[rate]}"),
+                                 TextColumn("{task.fields[cycle]}"),
+                                 console=Console(stderr=True), transient=False)
+            self._task = self._bar.add_task("run", total=duration, rate="starting",
+                                            cycle="")
+            self._bar.start()
+
+    def update(self, t: float, rate: float, cycle: bool) -> None:
+        """The simulated time reached, the speed so far and whether a cycle is detected."""
+        rtxt = f"{rate:,.0f} steps/s" if math.isfinite(rate) else "starting"
+        ctxt = "limit cycle detected" if cycle else "no limit cycle yet"
+        if self._bar is not None:
+            self._bar.update(self._task, completed=min(t, self.duration), rate=rtxt, cycle=ctxt)
+            return
+        now = time.monotonic()
+        if now - self._last >= PROGRESS_EVERY:
+            self._last = now
+            frac = t / self.duration if self.duration > 0 else 1.0
+            sys.stderr.write(f"lcsim run: t = {t:.1f} / {self.duration:.1f} s simulated "
+                             f"({frac:.0%}), {rtxt}, {ctxt}\n")
+            sys.stderr.flush()
+
+    def close(self) -> None:
+        """End the bar (idempotent)."""
+        if self._bar is not None:
+            self._bar.stop()
+            self._bar = None
 
 
 _LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
@@ -281,6 +339,7 @@ def run(args: argparse.Namespace) -> int:
     wall0 = time.monotonic()
     codes: dict[str, int | None] = {}
     plant_end: _LogWatch | None = None
+    bar: _Progress | None = None
     try:
         primary = next(iter(sf.joints)) if sf.multi_joint else _monitored_joint(scenario)
         watcher = _Watcher(lease.domain_id, "/monitor", primary)
@@ -292,11 +351,12 @@ def run(args: argparse.Namespace) -> int:
         plant = group.start_node("plant", "friction_plant", "plant", ros,
                                  env=None if args.realtime else plant_profiles_env(run_dir))
         plant_end = _LogWatch(plant.log_path, "end_time", "reached")
+        plant_start = _LogWatch(plant.log_path, "subscribers matched", "t = 0")
+        bar = _Progress(duration, tty)
         drain_until: float | None = None
         drained_at = -1  # the monitor's sample count when the drain (re)started
         budget = START_TIMEOUT + (duration * 1.5 if args.realtime else duration * 2.0)
         deadline = time.monotonic() + budget
-        last_progress = 0.0
         while True:
             watcher.spin(0.1)
             died = [p for p in group if not p.alive()]
@@ -318,16 +378,16 @@ def run(args: argparse.Namespace) -> int:
             if time.monotonic() > deadline:
                 raise CliError(f"run did not finish within {budget:.0f} s wall "
                                f"(monitor at {(stamp or 0) * 1e-9:.2f} s); logs in {run_dir}")
-            if tty and time.monotonic() - last_progress > 0.25:
-                last_progress = time.monotonic()
-                t = watcher.samples * scenario.control_period if args.realtime \
-                    else (stamp or 0) * 1e-9
-                cyc = "CYCLE" if watcher.values.get("detected") == "true" else "no cycle"
-                rate = watcher.rate()
-                rtxt = f"{rate:7.0f} steps/s" if math.isfinite(rate) else "starting"
-                sys.stderr.write(f"\r  lcsim run: t = {t:8.2f} / {duration:.2f} s  {cyc:<9}"
-                                 f" {rtxt:<16}")
-                sys.stderr.flush()
+            if args.realtime:
+                t, rate = watcher.samples * scenario.control_period, watcher.rate()
+            else:
+                t = (stamp or 0) * 1e-9
+                if plant_start.poll() and plant_start.wall is not None:
+                    rate = round(t / scenario.control_period) / max(
+                        time.monotonic() - plant_start.wall, 1e-9)
+                else:
+                    rate = math.nan
+            bar.update(t, rate, watcher.values.get("detected") == "true")
         if record and not args.realtime:
             # Lock-step: the recorder may be behind (back-pressure bounds it); the plant's
             # samples it has not acknowledged die with the plant, so wait for the final one.
@@ -341,11 +401,12 @@ def run(args: argparse.Namespace) -> int:
         while not died and watcher.values.get("predicted_state") in ("pending", "no_model") \
                 and time.monotonic() < wait_end:
             watcher.spin(0.1)
-        if tty:
-            sys.stderr.write("\n")
+        bar.close()
     except (KeyboardInterrupt, _Stop):
         interrupted = True
     finally:
+        if progress is not None:
+            bar.close()
         signal.signal(signal.SIGTERM, old_term)
         signal.signal(signal.SIGINT, old_int)
         codes = group.stop(grace=5.0)
@@ -359,7 +420,7 @@ def run(args: argparse.Namespace) -> int:
             # only sample it, and see nothing when it watches a joint the plant lacks)
             found = re.search(r"\(([\d.]+) steps/s\)", plant_end.line)
             rate = float(found.group(1)) if found else rate
-        message = watcher.message if watcher is not None else ""
+        message = (watcher.data_message or watcher.message) if watcher is not None else ""
         if watcher is not None:
             watcher.close()
         lease.release()
@@ -378,16 +439,26 @@ def run(args: argparse.Namespace) -> int:
 
     online = parse_key_values(raw)  # the monitor's key/values, typed as in `lcsim simulate`
     references: dict[str, dict[str, Any]] = {}
+    ref_views: dict[str, dict[str, Any]] = {}  # the reference as the monitor sees it
     if not args.no_reference:
         from lc_monitor.measure import measure_limit_cycle
         from lc_monitor.simulate import simulate
 
+        monitor_params = sf.sections.get("monitor", {}).get("ros__parameters", {})
         for joint, loop in sf.joints.items():  # the joints are independent loops
             ref = simulate(loop, duration)
             references[joint] = measure_limit_cycle(ref.t, ref.x).to_dict()
             references[joint]["samples"] = len(ref.t)
             references[joint]["final_x"] = float(ref.x[-1])
+            ref_views[joint] = _monitor_view(ref, monitor_params)
     reference = references.get(next(iter(sf.joints))) if references else None
+    ref_view = ref_views.get(next(iter(sf.joints))) if ref_views else None
+    predicted, prediction_source = online, "monitor"
+    if (not sf.multi_joint and not args.no_reference
+            and online.get("predicted_state") in (None, "pending", "no_model")):
+        # the monitor's worker had not finished (a loaded machine, a first DF table): the same
+        # computation here, so the table and the accuracy sentences still have a prediction
+        predicted, prediction_source = _in_process_prediction(scenario), "in-process"
     out = {
         "scenario": sf.name,
         "duration": duration,
@@ -398,6 +469,10 @@ def run(args: argparse.Namespace) -> int:
         "samples": int(online.get("samples", 0)),
         "online": {"message": message, **online},
         "reference": reference,
+        "prediction_source": prediction_source,
+        "prediction": {k: v for k, v in predicted.items() if k.startswith("predicted_")},
+        "matches_reference": (None if ref_view is None or args.realtime
+                              else _matches(online, ref_view)[0]),
         "record": str(Path(args.record).resolve()) if record else None,
         "log_dir": str(run_dir),
         "exit_codes": codes,
@@ -410,115 +485,282 @@ def run(args: argparse.Namespace) -> int:
         out["online_by_joint"] = {j: parse_key_values(v) for j, v in by_joint.items()}
         out["online_levels"] = {j: _LEVELS.get(v, str(v)) for j, v in levels.items()}
         out["online_messages"] = messages
+        out["matches_reference"] = {
+            j: None if j not in ref_views or j not in out["online_by_joint"] or args.realtime
+            else _matches(out["online_by_joint"][j], ref_views[j])[0] for j in sf.joints}
     if args.json:
         print_json(out)
         return 0
     if sf.multi_joint:
-        _print_joints(out, references, scenario.units)
+        _print_joints(out, references, ref_views, scenario.units, realtime=args.realtime)
         return 0
-    _print_summary(out, online, reference, scenario.units)
+    _print_summary(out, online, reference, ref_view, scenario, verbose=args.verbose)
     return 0
 
 
+def _in_process_prediction(scenario: Any) -> dict[str, Any]:
+    """The monitor's prediction of the loop, computed here (:func:`predict_sections`, as the
+    monitor's worker does), as its typed ``predicted_*`` key/values."""
+    from lc_monitor.measure import measure_limit_cycle
+    from lc_monitor.monitor.core import (
+        MonitorStatus,
+        parse_key_values,
+        predict_sections,
+        status_key_values,
+    )
+
+    sections = {sec: dict(body.get("ros__parameters", {}))
+                for sec, body in scenario.sections.items() if isinstance(body, dict)}
+    pred = predict_sections(sections, scenario.name)
+    none = measure_limit_cycle([0.0], [0.0])  # the status needs a measurement; not used
+    status = MonitorStatus(level="OK", message="", samples=0, last_stamp_ns=None,
+                           detected=False, measured=none, predicted=pred)
+    kv = parse_key_values(status_key_values(status))
+    return {k: v for k, v in kv.items() if k.startswith("predicted_")}
+
+
+def _monitor_view(ref: Any, monitor_params: dict[str, Any]) -> dict[str, Any]:
+    """The in-process run as the monitor sees it: its samples through a
+    :class:`~lc_monitor.monitor.core.MonitorCore` with the monitor node's detector and
+    classifier settings (the scenario's ``monitor`` section over the node's defaults), as typed
+    key/values, so the comparison with the monitor is like for like (its early "sustained"
+    detection included)."""
+    from lc_monitor.hunting import hunting_settings
+    from lc_monitor.monitor.core import (
+        NODE_DETECTOR_DEFAULTS,
+        NODE_HUNTING_DEFAULTS,
+        MonitorCore,
+        detector_config,
+        parse_key_values,
+        status_key_values,
+    )
+    from lc_monitor.params import flatten_params
+
+    flat = flatten_params(monitor_params)
+    det = {**NODE_DETECTOR_DEFAULTS,
+           **detector_config({k: v for k, v in flat.items() if k.startswith("detector.")})}
+    hunt = {**NODE_HUNTING_DEFAULTS,
+            **hunting_settings({k: v for k, v in flat.items() if k.startswith("hunting.")})}
+    core = MonitorCore(detector=det, hunting=hunt, auto_predict=False, name="reference")
+    for k in range(len(ref.t)):
+        core.on_sample(int(ref.stamp_ns[k]), float(ref.x[k]), float(ref.v[k]))
+    return parse_key_values(status_key_values(core.status()))
+
+
+def _matches(online: dict[str, Any], reference: dict[str, Any]) -> tuple[bool, list[str]]:
+    """Whether the monitor measured what the in-process loop gives (a lock-step run reproduces
+    it sample for sample), both as the monitor's typed key/values (:func:`_monitor_view`):
+    samples, cycle verdict, amplitude and period, numbers to the tolerance ``lcsim analyze``
+    compares the monitor's published numbers with (:data:`lc_monitor.monitor.offline.TEXT_RTOL`).
+    Returns the verdict and what differs."""
+    from lc_monitor.monitor.offline import TEXT_RTOL
+
+    diffs: list[str] = []
+    for key in ("samples", "detected", "measured_amplitude", "measured_period"):
+        a, b = online.get(key), reference.get(key)
+        if isinstance(a, float) and isinstance(b, float):
+            same = (math.isnan(a) and math.isnan(b)) or math.isclose(a, b, rel_tol=TEXT_RTOL)
+        else:
+            same = a == b
+        if not same:
+            diffs.append(f"{key.replace('measured_', '')} {fmt(a)} online vs {fmt(b)}")
+    return not diffs, diffs
+
+
+def _rel(a: Any, b: Any) -> float | None:
+    """``a / b - 1`` when both are finite numbers and ``b`` is not 0."""
+    if not isinstance(a, int | float) or not isinstance(b, int | float) or not b:
+        return None
+    r = a / b - 1
+    return r if math.isfinite(r) else None
+
+
+def _console() -> Any:
+    from rich.console import Console
+
+    # a log or a pipe gets plain text; a terminal gets the table's box drawing and colour
+    return Console(file=sys.stdout, highlight=False, markup=False, soft_wrap=True,
+                   width=None if sys.stdout.isatty() else 100)
+
+
 def _print_joints(out: dict[str, Any], references: dict[str, dict[str, Any]],
-                  units: Any) -> None:
+                  views: dict[str, dict[str, Any]], units: Any, *, realtime: bool) -> None:
     """The summary of a multi-joint run: one row per joint, monitor beside reference."""
-    w = sys.stdout.write
-    w(f"lcsim run {out['scenario']}: {len(out['joints'])} joints, {out['duration']:.2f} s sim "
-      f"({out['mode']}) in {out['wall_time']:.1f} s wall, "
-      f"~{fmt(out['steps_per_second'], digits=4)} steps/s, ROS_DOMAIN_ID {out['domain_id']}\n")
+    from rich import box
+    from rich.table import Table
+
+    con = _console()
+    con.print(f"lcsim run {out['scenario']}: {len(out['joints'])} joints, "
+              f"{out['duration']:.6g} s simulated ({out['mode']}) in {out['wall_time']:.1f} s "
+              f"wall, {fmt(out['steps_per_second'], digits=4)} steps/s (simulated control steps "
+              f"per wall second), ROS_DOMAIN_ID {out['domain_id']}")
     pos = f" [{units.position}]" if units.position else ""
-    rows = [("joint", "monitor", "cycle (monitor)", "cycle (reference)", f"amplitude{pos}",
-             "period [s]", f"final position{pos}")]
-    yes_no = {True: "yes", False: "no", None: "-"}
+    table = Table(box=box.SIMPLE_HEAD, show_edge=False, pad_edge=False)
+    for head in ("joint", "monitor", "cycle: online / reference",
+                 f"amplitude{pos}: online / reference", "period [s]: online / reference",
+                 f"final position{pos} (reference)", "online = reference"):
+        table.add_column(head, justify="left", overflow="fold")
+    yes_no = {True: "yes", False: "no", None: "—"}
     for joint in out["joints"]:
         on = out["online_by_joint"].get(joint, {})
-        ref = references.get(joint, {})
-        rows.append((joint, out["online_levels"].get(joint, "-"),
-                     yes_no[on.get("detected")] if on else "not watched",
-                     yes_no[ref.get("detected")] if ref else "-",
-                     f"{fmt(on.get('measured_amplitude'))} / {fmt(ref.get('amplitude'))}",
-                     f"{fmt(on.get('measured_period'))} / {fmt(ref.get('period'))}",
-                     fmt(ref.get("final_x"))))
-    widths = [max(len(str(r[i])) for r in rows) for i in range(len(rows[0]))]
-    for r in rows:
-        w("  " + "  ".join(str(c).ljust(widths[i]) for i, c in enumerate(r)).rstrip() + "\n")
-    w("  (amplitude and period: monitor / in-process reference)\n")
+        ref, view = references.get(joint, {}), views.get(joint, {})
+        table.add_row(joint, out["online_levels"].get(joint, "—"),
+                      f"{yes_no[on.get('detected')] if on else 'not watched'} / "
+                      f"{yes_no[view.get('detected')] if view else '—'}",
+                      f"{_dash(on.get('measured_amplitude'))} / "
+                      f"{_dash(view.get('measured_amplitude'))}",
+                      f"{_dash(on.get('measured_period'))} / {_dash(view.get('measured_period'))}",
+                      _dash(ref.get("final_x")),
+                      yes_no[out["matches_reference"].get(joint)])
+    con.print(table)
+    verdicts = [v for v in out["matches_reference"].values() if v is not None]
+    if verdicts:
+        con.print(f"online matches the in-process reference: "
+                  f"{'yes' if all(verdicts) else 'no'} ({sum(verdicts)} of {len(verdicts)} "
+                  "watched joints)")
+    elif realtime:
+        con.print("online vs the in-process reference: not compared (--realtime runs on the "
+                  "wall clock, not sample for sample)")
     for joint in out["joints"]:
         if joint in out["online_messages"]:
-            w(f"  {joint}: {out['online_messages'][joint]}\n")
+            con.print(f"  {joint}: {out['online_messages'][joint]}")
     if out["record"]:
-        w(f"  recorded to {out['record']}\n")
-    w(f"  logs: {out['log_dir']}\n")
+        con.print(f"recorded to {out['record']}")
+    con.print(f"logs: {out['log_dir']}")
+
+
+def _dash(value: Any, unit: str = "") -> str:
+    """A number for the summary tables, "—" when there is none."""
+    text = fmt(value, unit)
+    return "—" if text == "-" else text
+
+
+_METHOD_NAMES = {"exact-orbit": "exact orbit", "stick-slip-map": "stick-slip map",
+                 "df-numerical": "describing function", "df-analytic": "describing function"}
 
 
 def _print_summary(out: dict[str, Any], online: dict[str, Any],
-                   reference: dict[str, Any] | None, units: Any) -> None:
-    w = sys.stdout.write
-    w(f"lcsim run {out['scenario']}: {out['duration']:.2f} s sim ({out['mode']}) in "
-      f"{out['wall_time']:.1f} s wall, ~{fmt(out['steps_per_second'], digits=4)} steps/s, "
-      f"{out['samples']} samples, ROS_DOMAIN_ID {out['domain_id']}\n")
-    w(f"  monitor: {out['online'].get('message', '')}\n")
-    method = online.get("predicted_method") or ""
-    rows = [("", "online (monitor)", f"predicted ({method or 'monitor'})",
-             "in-process reference")]
-    ref = reference or {}
-    yes_no = {True: "true", False: "false", None: "?"}
-    rows.append(("cycle", yes_no[online.get("detected")],
-                 str(online.get("predicted_state", "?")),
-                 str(ref.get("detected", "-")).lower() if reference else "-"))
-    pos = f" [{units.position}]" if units.position else ""
-    rows.append((f"amplitude{pos}", fmt(online.get("measured_amplitude")),
-                 fmt(online.get("predicted_amplitude")), fmt(ref.get("amplitude"))))
-    rows.append(("period [s]", fmt(online.get("measured_period")),
-                 fmt(online.get("predicted_period")), fmt(ref.get("period"))))
-    rows.append(("omega [rad/s]", fmt(online.get("measured_omega")),
-                 fmt(online.get("predicted_omega")), fmt(ref.get("omega"))))
-    rows.append(("stability / method", "", f"{online.get('predicted_stability') or ''} "
-                 f"{method}".strip(), ""))
-    widths = [max(len(str(r[i])) for r in rows) for i in range(4)]
-    for r in rows:
-        w("  " + "  ".join(str(c).ljust(widths[i]) for i, c in enumerate(r)).rstrip() + "\n")
-    state = online.get("predicted_state")
-    if state == "pending":
-        w("  prediction: still computing when the run ended (the first DF table of a friction "
-          "model can take minutes); `lcsim predict` gives it offline\n")
-    elif state in ("none", "error", "no_model"):
-        w(f"  prediction: {state}: {online.get('predicted_reason', '')}\n")
-    else:
-        if online.get("predicted_reason"):
-            w(f"  prediction by {method}: {online['predicted_reason']}\n")
-        meas, pa = online.get("measured_amplitude"), online.get("predicted_amplitude")
-        mp, pp = online.get("measured_period"), online.get("predicted_period")
-        if None not in (meas, pa, mp, pp) and meas > 0 and mp > 0:
-            w(f"  {method} vs measured: amplitude {pa / meas - 1:+.2%}, period "
-              f"{pp / mp - 1:+.2%}\n")
-    if state == "ok":
-        _print_other_methods(w, online, units.suffix("position"))
-    if reference and not reference.get("detected") and reference.get("reason"):
-        w(f"  reference: {reference['reason']}\n")
+                   reference: dict[str, Any] | None, view: dict[str, Any] | None,
+                   scenario: Any, *, verbose: bool = False) -> None:
+    """The summary of a one-joint run: a table (measured online, predicted, in-process
+    reference), the verdict, one sentence per prediction method on its accuracy here."""
+    from rich import box
+    from rich.table import Table
+
+    units = scenario.units
+    con = _console()
+    con.print(f"lcsim run {out['scenario']}: {out['duration']:.6g} s simulated "
+              f"({out['mode']}) in {out['wall_time']:.1f} s wall, "
+              f"{fmt(out['steps_per_second'], digits=4)} steps/s (simulated control steps per "
+              f"wall second), {out['samples']} samples, ROS_DOMAIN_ID {out['domain_id']}")
+    pred = out["prediction"]
+    state = pred.get("predicted_state")
+    method = pred.get("predicted_method") or ""
+    ref = view or {}
+    pos = units.position
+    table = Table(box=box.SIMPLE_HEAD, show_edge=False, pad_edge=False)
+    table.add_column("")
+    table.add_column("measured online\n(monitor)", justify="right")
+    table.add_column(f"predicted\n({_METHOD_NAMES.get(method, method or '—')})",
+                     justify="right")
+    table.add_column("in-process reference\n(lcsim simulate)", justify="right")
+    yes_no = {True: "yes", False: "no", None: "—"}
+    pred_cycle = {"ok": "yes", "none": "no", "pending": "still computing",
+                  "no_model": "no model", "error": "error"}.get(str(state), "—")
+    if state == "ok" and pred.get("predicted_stability"):
+        pred_cycle += f", {pred['predicted_stability']}"
+    table.add_row("limit cycle", yes_no[online.get("detected")], pred_cycle,
+                  yes_no[ref.get("detected")] if view else "—")
+    table.add_row(f"amplitude, half peak-to-peak [{pos or '-'}]",
+                  _dash(online.get("measured_amplitude")), _dash(pred.get("predicted_amplitude")),
+                  _dash(ref.get("measured_amplitude")))
+    table.add_row("period [s]", _dash(online.get("measured_period")),
+                  _dash(pred.get("predicted_period")), _dash(ref.get("measured_period")))
+    table.add_row("ω [rad/s]", _dash(online.get("measured_omega")),
+                  _dash(pred.get("predicted_omega")), _dash(ref.get("measured_omega")))
+    con.print(table)
+    if out["prediction_source"] == "in-process":
+        con.print("(the prediction was computed here, as the monitor does: the monitor's was "
+                  "still computing when the run ended)")
+    match = out.get("matches_reference")
+    if match is not None and view is not None:
+        _, diffs = _matches(online, view)
+        con.print(f"online matches the in-process reference: {'yes' if match else 'no'}"
+                  + (" (same samples, cycle, amplitude and period)" if match
+                     else f" ({'; '.join(diffs)})"))
+    elif out["mode"] == "realtime":
+        con.print("online vs the in-process reference: not compared (--realtime runs on the "
+                  "wall clock, not sample for sample)")
+    if out["online"].get("message"):
+        con.print(f"monitor: {out['online']['message']}")
+    for line in _accuracy(pred, online, reference or {}, scenario, verbose=verbose):
+        con.print(line)
+    if view is not None and not view.get("detected") and reference and reference.get("reason"):
+        con.print(f"reference: {reference['reason']}")
     if out["record"]:
-        w(f"  recorded to {out['record']}\n")
-    w(f"  logs: {out['log_dir']}\n")
+        con.print(f"recorded to {out['record']}")
+    con.print(f"logs: {out['log_dir']}")
 
 
-def _print_other_methods(w: Any, online: dict[str, Any], u: str) -> None:
-    """The stick-slip map and DF lines beside a headline (a ``none`` reason has them already)."""
-    ssa = online.get("predicted_stick_slip_amplitude")
+def _accuracy(pred: dict[str, Any], online: dict[str, Any], ref: dict[str, Any],
+              scenario: Any, *, verbose: bool) -> list[str]:
+    """One plain sentence per prediction method: what it is and how far off it is on this loop,
+    from this run's numbers (the orbit against the measured cycle, the stick-slip map and the
+    describing function against the orbit); ``verbose`` adds each method's own details."""
+    state = pred.get("predicted_state")
+    lines: list[str] = []
+    if state == "pending":
+        return ["prediction: still computing when the run ended; `lcsim predict` gives it"]
+    if state in ("none", "error", "no_model"):
+        lines.append(f"prediction: {state}: {pred.get('predicted_reason', '')}")
+    u = scenario.units.suffix("position")
+    meas_a = online.get("measured_amplitude") if online.get("detected") else None
+    meas_t = online.get("measured_period") if online.get("detected") else None
+    orbit = pred.get("predicted_method") == "exact-orbit"
+    pa, pt = pred.get("predicted_amplitude"), pred.get("predicted_period")
+    lines.append("how good each prediction is, on this loop:")
+    if orbit:
+        da, dt = _rel(pa, meas_a), _rel(pt, meas_t)
+        diff = (f"it is {da:+.1%} in amplitude and {dt:+.1%} in period off the measured cycle"
+                if da is not None and dt is not None else "there is no measured cycle to hold "
+                "it against")
+        lines.append(f"  exact orbit: the periodic solution of the continuous-time loop, with "
+                     f"no approximation of the friction or of the waveform; {diff} (the run "
+                     f"samples the controller every {scenario.control_period * 1e3:g} ms).")
+        if verbose and pred.get("predicted_reason"):
+            lines.append(f"    ({pred['predicted_reason']})")
+    elif state == "ok":
+        lines.append(f"  {pred.get('predicted_method')}: the headline, as the exact orbit was not "
+                     f"found ({pred.get('predicted_orbit_reason') or 'no reason given'}).")
+    ssa = pred.get("predicted_stick_slip_amplitude")
     if ssa is not None:
-        err = online.get("predicted_stick_slip_amplitude_error_vs_orbit")
-        perr = online.get("predicted_stick_slip_period_error_vs_orbit")
-        vs = ("" if err is None or perr is None
-              else f", error vs orbit: amplitude {err:+.1%}, period {perr:+.1%}")
-        w(f"  stick-slip map (fast estimate): amplitude {fmt(ssa)}{u}, period "
-          f"{fmt(online.get('predicted_stick_slip_period'))} s{vs}\n")
-    elif online.get("predicted_stick_slip_reason"):
-        w(f"  stick-slip map: none: {online['predicted_stick_slip_reason']}\n")
-    df_state = online.get("predicted_df_state")
-    if df_state == "roots":
-        w(f"  describing function ({online.get('predicted_df_method')}): "
-          f"{online.get('predicted_df_count')} root(s), best amplitude "
-          f"{fmt(online.get('predicted_df_amplitude'))}{u}, period "
-          f"{fmt(online.get('predicted_df_period'))} s\n")
-    elif df_state == "none":
-        w(f"  describing function: no intersection: {online.get('predicted_df_reason', '')}\n")
+        ea = pred.get("predicted_stick_slip_amplitude_error_vs_orbit")
+        et = pred.get("predicted_stick_slip_period_error_vs_orbit")
+        vs = (f"here it is {ea:+.1%} in amplitude and {et:+.1%} in period off the exact orbit"
+              if ea is not None and et is not None else "the orbit was not found to hold it "
+              "against")
+        lines.append(f"  stick-slip map: a fast estimate (static friction, exact slip phases, "
+                     f"A = {fmt(ssa)}{u}, T = {fmt(pred.get('predicted_stick_slip_period'))} s); "
+                     f"{vs}.")
+    elif pred.get("predicted_stick_slip_reason"):
+        lines.append(f"  stick-slip map: no estimate ({pred['predicted_stick_slip_reason']}).")
+    df = pred.get("predicted_df_state")
+    hr = ref.get("harmonic_ratio") if ref else None
+    shape = (f" (the measured motion's harmonics are {hr:.0%} of its fundamental)"
+             if isinstance(hr, float) and math.isfinite(hr) else "")
+    if df == "roots":
+        da = _rel(pred.get("predicted_df_amplitude"), pa) if orbit else None
+        dt = _rel(pred.get("predicted_df_period"), pt) if orbit else None
+        vs = (f"here it is {da:+.1%} in amplitude and {dt:+.1%} in period off the exact orbit"
+              if da is not None and dt is not None else "no exact orbit to hold it against")
+        lines.append(f"  describing function: the classic approximation, which assumes the "
+                     f"motion is a sine{shape}; A = {fmt(pred.get('predicted_df_amplitude'))}{u}, "
+                     f"T = {fmt(pred.get('predicted_df_period'))} s; {vs}.")
+    elif df == "none":
+        far = ", and a stick-slip cycle is far from one" \
+            if online.get("hunting_verdict") == "hunting" else ""
+        lines.append(f"  describing function: finds no cycle on this loop: it assumes the motion "
+                     f"is a sine{shape}{far}" + (" (details: --verbose)." if not verbose else "."))
+    if verbose and pred.get("predicted_df_reason"):
+        lines.append(f"    describing function detail: {pred['predicted_df_reason']}")
+    return lines
