@@ -147,8 +147,10 @@ def test_a_node_that_dies_ends_the_run_with_one_line_and_status_3(tmp_path, exe)
     text = err.decode()
     name = exe.split("/")[1]
     assert p.returncode == 3, text[-1000:]
-    assert len(text.strip().splitlines()) == 1, text
-    assert f"node {name} (exit code -9, log {log_dir / (name + '.log')})" in text, text
+    # the progress lines aside (one every few seconds when stderr is not a terminal): one line
+    lines = [ln for ln in text.strip().splitlines() if not ln.startswith("lcsim run: t = ")]
+    assert len(lines) == 1, text
+    assert f"node {name} (exit code -9, log {log_dir / (name + '.log')})" in lines[0], text
     assert _processes_mentioning(str(log_dir)) == []
     assert _live_in_groups(groups) == []  # nor anything they spawned (the prediction worker)
 

@@ -353,6 +353,20 @@ def run(args: argparse.Namespace) -> int:
         plant_end = _LogWatch(plant.log_path, "end_time", "reached")
         plant_start = _LogWatch(plant.log_path, "subscribers matched", "t = 0")
         bar = _Progress(duration, tty)
+
+        def show_progress() -> None:
+            assert bar is not None and watcher is not None and plant_start is not None
+            if args.realtime:
+                t, rate = watcher.samples * scenario.control_period, watcher.rate()
+            else:
+                t = (watcher.last_stamp_ns or 0) * 1e-9
+                if plant_start.poll() and plant_start.wall is not None:
+                    rate = round(t / scenario.control_period) / max(
+                        time.monotonic() - plant_start.wall, 1e-9)
+                else:
+                    rate = math.nan
+            bar.update(t, rate, watcher.values.get("detected") == "true")
+
         drain_until: float | None = None
         drained_at = -1  # the monitor's sample count when the drain (re)started
         budget = START_TIMEOUT + (duration * 1.5 if args.realtime else duration * 2.0)
@@ -378,16 +392,7 @@ def run(args: argparse.Namespace) -> int:
             if time.monotonic() > deadline:
                 raise CliError(f"run did not finish within {budget:.0f} s wall "
                                f"(monitor at {(stamp or 0) * 1e-9:.2f} s); logs in {run_dir}")
-            if args.realtime:
-                t, rate = watcher.samples * scenario.control_period, watcher.rate()
-            else:
-                t = (stamp or 0) * 1e-9
-                if plant_start.poll() and plant_start.wall is not None:
-                    rate = round(t / scenario.control_period) / max(
-                        time.monotonic() - plant_start.wall, 1e-9)
-                else:
-                    rate = math.nan
-            bar.update(t, rate, watcher.values.get("detected") == "true")
+            show_progress()
         if record and not args.realtime:
             # Lock-step: the recorder may be behind (back-pressure bounds it); the plant's
             # samples it has not acknowledged die with the plant, so wait for the final one.
@@ -401,11 +406,12 @@ def run(args: argparse.Namespace) -> int:
         while not died and watcher.values.get("predicted_state") in ("pending", "no_model") \
                 and time.monotonic() < wait_end:
             watcher.spin(0.1)
+        show_progress()  # the last sample's
         bar.close()
     except (KeyboardInterrupt, _Stop):
         interrupted = True
     finally:
-        if progress is not None:
+        if bar is not None:
             bar.close()
         signal.signal(signal.SIGTERM, old_term)
         signal.signal(signal.SIGINT, old_int)
