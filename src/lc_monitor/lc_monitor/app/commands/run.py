@@ -154,6 +154,8 @@ class _Watcher:
         self.by_joint: dict[str, dict[str, str]] = {}  # the last status of each joint
         self.levels: dict[str, int] = {}
         self.messages: dict[str, str] = {}
+        self.data_levels: dict[str, int] = {}
+        self.data_messages: dict[str, str] = {}
         self.level = 0
         self.message = ""
         self.data_message = ""  # the last OK/WARN message: what the data said, not staleness
@@ -178,6 +180,8 @@ class _Watcher:
                 else int(st.level)
             self.by_joint[joint], self.levels[joint] = values, level
             self.messages[joint] = st.message
+            if level in (0, 1):  # what the data said, not a staleness after the end
+                self.data_levels[joint], self.data_messages[joint] = level, st.message
             if joint != self.primary:
                 continue
             self.values, self.level, self.message = values, level, st.message
@@ -361,11 +365,16 @@ def run(args: argparse.Namespace) -> int:
             else:
                 t = (watcher.last_stamp_ns or 0) * 1e-9
                 if plant_start.poll() and plant_start.wall is not None:
+                    # the plant's end is the end of its steps (not of the drain after it)
+                    end = plant_end.wall if plant_end is not None and plant_end.found \
+                        else time.monotonic()
                     rate = round(t / scenario.control_period) / max(
-                        time.monotonic() - plant_start.wall, 1e-9)
+                        (end or time.monotonic()) - plant_start.wall, 1e-9)
                 else:
                     rate = math.nan
-            bar.update(t, rate, watcher.values.get("detected") == "true")
+            # a cycle in any joint the monitor watches (one joint: the run's)
+            bar.update(t, rate, any(v.get("detected") == "true"
+                                    for v in [watcher.values, *watcher.by_joint.values()]))
 
         drain_until: float | None = None
         drained_at = -1  # the monitor's sample count when the drain (re)started
@@ -420,6 +429,8 @@ def run(args: argparse.Namespace) -> int:
         by_joint = dict(watcher.by_joint) if watcher is not None else {}
         levels = dict(watcher.levels) if watcher is not None else {}
         messages = dict(watcher.messages) if watcher is not None else {}
+        data_levels = dict(watcher.data_levels) if watcher is not None else {}
+        data_messages = dict(watcher.data_messages) if watcher is not None else {}
         rate = watcher.rate() if watcher is not None else math.nan
         if plant_end is not None and plant_end.poll():
             # lock-step: the plant's own count between t = 0 and end_time (the monitor's statuses
@@ -498,7 +509,9 @@ def run(args: argparse.Namespace) -> int:
         print_json(out)
         return 0
     if sf.multi_joint:
-        _print_joints(out, references, ref_views, scenario.units, realtime=args.realtime)
+        _print_joints(out, references, ref_views, scenario.units, realtime=args.realtime,
+                      levels={j: _LEVELS.get(v, str(v)) for j, v in data_levels.items()},
+                      messages=data_messages)
         return 0
     _print_summary(out, online, reference, ref_view, scenario, verbose=args.verbose)
     return 0
@@ -590,8 +603,10 @@ def _console() -> Any:
 
 
 def _print_joints(out: dict[str, Any], references: dict[str, dict[str, Any]],
-                  views: dict[str, dict[str, Any]], units: Any, *, realtime: bool) -> None:
-    """The summary of a multi-joint run: one row per joint, monitor beside reference."""
+                  views: dict[str, dict[str, Any]], units: Any, *, realtime: bool,
+                  levels: dict[str, str], messages: dict[str, str]) -> None:
+    """The summary of a multi-joint run: one row per joint, monitor beside reference; the
+    monitor's level and message are its last OK/WARN ones (not the staleness after the end)."""
     from rich import box
     from rich.table import Table
 
@@ -602,15 +617,14 @@ def _print_joints(out: dict[str, Any], references: dict[str, dict[str, Any]],
               f"per wall second), ROS_DOMAIN_ID {out['domain_id']}")
     pos = f" [{units.position}]" if units.position else ""
     table = Table(box=box.SIMPLE_HEAD, show_edge=False, pad_edge=False)
-    for head in ("joint", "monitor", "cycle: online / reference",
-                 f"amplitude{pos}: online / reference", "period [s]: online / reference",
-                 f"final position{pos} (reference)", "online = reference"):
+    for head in ("joint", "monitor", "cycle", f"amplitude{pos}", "period [s]",
+                 f"final x{pos}", "same"):
         table.add_column(head, justify="left", overflow="fold")
     yes_no = {True: "yes", False: "no", None: "—"}
     for joint in out["joints"]:
         on = out["online_by_joint"].get(joint, {})
         ref, view = references.get(joint, {}), views.get(joint, {})
-        table.add_row(joint, out["online_levels"].get(joint, "—"),
+        table.add_row(joint, levels.get(joint, out["online_levels"].get(joint, "—")),
                       f"{yes_no[on.get('detected')] if on else 'not watched'} / "
                       f"{yes_no[view.get('detected')] if view else '—'}",
                       f"{_dash(on.get('measured_amplitude'))} / "
@@ -619,6 +633,8 @@ def _print_joints(out: dict[str, Any], references: dict[str, dict[str, Any]],
                       _dash(ref.get("final_x")),
                       yes_no[out["matches_reference"].get(joint)])
     con.print(table)
+    con.print("(cycle, amplitude, period: measured online / in-process reference; final x: the "
+              "reference's; same: online matches the reference)")
     verdicts = [v for v in out["matches_reference"].values() if v is not None]
     if verdicts:
         con.print(f"online matches the in-process reference: "
@@ -628,8 +644,9 @@ def _print_joints(out: dict[str, Any], references: dict[str, dict[str, Any]],
         con.print("online vs the in-process reference: not compared (--realtime runs on the "
                   "wall clock, not sample for sample)")
     for joint in out["joints"]:
-        if joint in out["online_messages"]:
-            con.print(f"  {joint}: {out['online_messages'][joint]}")
+        text = messages.get(joint) or out["online_messages"].get(joint)
+        if text:
+            con.print(f"  {joint}: {text}")
     if out["record"]:
         con.print(f"recorded to {out['record']}")
     con.print(f"logs: {out['log_dir']}")
