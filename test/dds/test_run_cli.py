@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -17,6 +18,7 @@ import time
 
 import pytest
 
+from lc_monitor.app.commands import run as run_cmd
 from lc_monitor.scenario import load_scenario
 from lc_monitor.simulate import n_samples
 
@@ -196,3 +198,8 @@ def test_arm_run_warns_for_the_hunting_joint_only(tmp_path):
             assert on["measured_period"] == pytest.approx(truth.period, rel=0.02)
             assert on["measured_amplitude"] == pytest.approx(truth.amplitude, rel=0.02)
     assert list(r["online_levels"].values()).count("WARN") == 1, r["online_levels"]
+    # stderr is not a terminal here: progress as plain lines, no carriage-return spinner
+    assert "\r" not in p.stderr and "\x1b" not in p.stderr
+    if r["wall_time"] > 2 * run_cmd.PROGRESS_EVERY:
+        assert re.search(rf"^lcsim run: t = [\d.]+ / {duration:.1f} s simulated", p.stderr,
+                         re.M), p.stderr[-2000:]
