@@ -141,9 +141,10 @@ def test_simulate_plot(name: str, joint: str | None, tmp_path: Path, saved: list
     check_labels(fig)
     labels = " ".join(ax.get_ylabel() for ax in fig.axes)
     assert f"[{sc.units.position}]" in labels and f"[{sc.units.force}]" in labels, labels
-    if lc.detected:  # the measured amplitude and period are on the position plot
-        marks = [t.get_text() for t in fig.axes[0].texts] + \
-            [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    if lc.detected:  # the measured amplitude and period are marked
+        marks = [t.get_text() for ax in fig.axes for t in ax.texts] + \
+            [t.get_text() for ax in fig.axes if ax.get_legend()
+             for t in ax.get_legend().get_texts()]
         assert any(f"A = {lc.amplitude:.4g}" in t for t in marks), marks
         assert any(f"T = {lc.period:.4g} s" in t for t in marks), marks
 

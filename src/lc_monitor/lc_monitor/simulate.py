@@ -245,14 +245,18 @@ def plot_simulation(result: SimResult, path: str, measurement: Any = None) -> No
         ax.plot(result.t, y, lw=0.8)
         if row == 0:
             ax.plot(result.t, result.reference, "k--", lw=0.6, label="setpoint")
-            _mark_cycle(ax, result, measurement, u.position)
+            _band(ax, measurement, u.position)
             ax.legend(loc="lower right", fontsize=8)
         ax.set_ylabel(text)
         ax.grid(alpha=0.3)
     assert first is not None  # series is not empty
     first.set_title(f"scenario '{result.scenario.name}'")
     ax.set_xlabel(label("time t", "s"))
-    loop = fig.add_subplot(grid[:, 1])
+    detected = measurement is not None and getattr(measurement, "detected", False)
+    if detected:  # the cycle is small beside the transient: its last periods, zoomed
+        zoom = fig.add_subplot(grid[:2, 1])
+        _zoom_cycle(zoom, result, measurement, u.position)
+    loop = fig.add_subplot(grid[2:, 1] if detected else grid[:, 1])
     half = len(result.t) // 2  # the steady part shows the cycle, not the transient
     loop.plot(result.x[half:], result.friction[half:], lw=0.7)
     loop.set_xlabel(label("position x", u.position))
@@ -263,22 +267,36 @@ def plot_simulation(result: SimResult, path: str, measurement: Any = None) -> No
     plt.close(fig)
 
 
-def _mark_cycle(ax: Any, result: SimResult, lc: Any, unit: str) -> None:
-    """The measured cycle on the position plot: mean ± amplitude and one period, labelled."""
+def _band(ax: Any, lc: Any, unit: str) -> None:
+    """The measured cycle's band, mean ± amplitude, labelled with the amplitude."""
     if lc is None or not getattr(lc, "detected", False):
         return
-    A, mean, T = float(lc.amplitude), float(lc.mean), float(lc.period)
     xu = f" {unit}" if unit else ""
-    ax.axhspan(mean - A, mean + A, color="tab:red", alpha=0.12,
-               label=f"measured cycle: mean ± A, A = {A:.4g}{xu}")
-    t = result.t
+    ax.axhspan(lc.mean - lc.amplitude, lc.mean + lc.amplitude, color="tab:red", alpha=0.12,
+               label=f"measured cycle: mean ± A, A = {lc.amplitude:.4g}{xu}")
+
+
+def _zoom_cycle(ax: Any, result: SimResult, lc: Any, unit: str) -> None:
+    """The last 2.5 periods of the position with the measured band and one period marked."""
+    from lc_monitor.plotting import label
+
+    A, mean, T = float(lc.amplitude), float(lc.mean), float(lc.period)
+    t, x = result.t, result.x
+    keep = t >= t[-1] - 2.5 * T
+    ax.plot(t[keep], x[keep], lw=0.9)
+    _band(ax, lc, unit)
+    ax.set_ylim(mean - 2.2 * A, mean + 2.2 * A)
     # one period from the last peak that has a full period after it
     window = (t >= t[-1] - 2.2 * T) & (t <= t[-1] - 1.05 * T)
-    if not np.any(window):
-        return
-    k = int(np.flatnonzero(window)[np.argmax(result.x[window])])
-    t0, y = float(t[k]), mean + 1.6 * A
-    ax.annotate("", (t0, y), xytext=(t0 + T, y),
-                arrowprops={"arrowstyle": "<->", "color": "tab:red", "lw": 1.0})
-    ax.text(t0 + T / 2, y, f"T = {T:.4g} s", color="tab:red", ha="center", va="bottom",
-            fontsize=8)
+    if np.any(window):
+        k = int(np.flatnonzero(window)[np.argmax(x[window])])
+        t0, y = float(t[k]), mean + 1.5 * A
+        ax.annotate("", (t0, y), xytext=(t0 + T, y),
+                    arrowprops={"arrowstyle": "<->", "color": "tab:red", "lw": 1.0})
+        ax.text(t0 + T / 2, y + 0.1 * A, f"T = {T:.4g} s", color="tab:red", ha="center",
+                va="bottom", fontsize=9)
+    ax.set_xlabel(label("time t", "s"))
+    ax.set_ylabel(label("position x", unit))
+    ax.set_title("the measured cycle (last periods, zoomed)")
+    ax.legend(loc="lower right", fontsize=8)
+    ax.grid(alpha=0.3)
