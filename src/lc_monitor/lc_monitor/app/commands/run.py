@@ -364,7 +364,7 @@ def run(args: argparse.Namespace) -> int:
                 t, rate = watcher.samples * scenario.control_period, watcher.rate()
             else:
                 t = (watcher.last_stamp_ns or 0) * 1e-9
-                if plant_start.poll() and plant_start.wall is not None:
+                if t > 0 and plant_start.poll() and plant_start.wall is not None:
                     # the plant's end is the end of its steps (not of the drain after it)
                     end = plant_end.wall if plant_end is not None and plant_end.found \
                         else time.monotonic()
