@@ -69,27 +69,29 @@ figure{{display:inline-block;margin:8px}}img{{max-width:100%}}</style></head><bo
     return path
 
 
-_VERDICT = {None: "no online monitor statuses to compare", True: "offline == online",
-            False: "offline differs from online"}
-
-
 def _joint_table(analysis: BagAnalysis) -> str:
-    """One row per joint: samples, offline verdict, the online monitor's last status."""
+    """One row per joint: samples, offline level and cycle (with units), the online monitor's
+    last status, and whether the two agree."""
     rows: list[tuple[Any, ...]] = []
+    same = {None: "— (no online statuses)", True: "yes", False: "no"}
     for joint, r in analysis.joints.items():
         st = r.status_object
         online = r.online or {}
-        level = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}.get(online.get("level"), "-")
-        rows.append((joint, r.samples, st.level, st.measured.amplitude, st.measured.period,
-                     f"{level} {online.get('message', '')}".strip(), r.compared,
-                     _VERDICT[r.equal]))
+        level = _LEVEL_NAMES.get(online.get("level"), _DASH)
+        xu = r.units.suffix("position")
+        amp = st.measured.amplitude
+        rows.append((joint, r.samples, st.level,
+                     _DASH if not math.isfinite(amp) else f"{amp:.5g}{xu}",
+                     _show(st.measured.period, "num"),
+                     f"{level} {online.get('message', '')}".strip(),
+                     f"{same[r.equal]} ({r.compared} statuses)" if r.compared else same[r.equal]))
     for joint in analysis.without_samples:
-        rows.append((joint, 0, "-", "-", "-", "-", 0, "no usable sample"))
+        rows.append((joint, 0, _DASH, _DASH, _DASH, _DASH, "no usable sample"))
     for joint, sts in analysis.online_only.items():
-        rows.append((joint, "-", f"not in {analysis.topic}", "-", "-",
-                     f"{sts[-1].level_name} {sts[-1].message}", 0, "-"))
-    head = ("joint", "samples", "offline", "amplitude", "period [s]", "online (last)",
-            "compared", "verdict")
+        rows.append((joint, _DASH, f"not in {analysis.topic}", _DASH, _DASH,
+                     f"{sts[-1].level_name} {sts[-1].message}", _DASH))
+    head = ("joint", "samples", "offline status", "measured amplitude", "period [s]",
+            "online monitor (last status)", "offline analysis = online monitor")
     cells = "".join("<tr>" + "".join(f"<td>{_fmt(c)}</td>" for c in row) + "</tr>"
                     for row in rows)
     return "<table><tr>" + "".join(f"<th>{h}</th>" for h in head) + f"</tr>{cells}</table>"
