@@ -184,6 +184,7 @@ class _Watcher:
                 self.data_levels[joint], self.data_messages[joint] = level, st.message
             if joint != self.primary:
                 continue
+            before = self.samples
             self.values, self.level, self.message = values, level, st.message
             if level in (0, 1):
                 self.data_message = st.message
@@ -191,7 +192,8 @@ class _Watcher:
             now = time.monotonic()
             if self.first_wall is None and self.samples > 0:
                 self.first_wall, self.first_samples = now, self.samples
-            self.last_wall = now
+            if self.samples != before:  # statuses after the last sample are not stepping
+                self.last_wall = now
 
     @property
     def samples(self) -> int:
