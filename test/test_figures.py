@@ -136,7 +136,10 @@ def test_simulate_plot(name: str, joint: str | None, tmp_path: Path, saved: list
     sc = load_scenario_file(name).joint(joint)
     res = simulate(sc, 80.0)
     lc = measure_limit_cycle(res.t, res.x, cycles=2)
-    plot_simulation(res, str(tmp_path / "sim.png"), lc)
+    from lc_monitor.orbit import find_orbit
+
+    orbit = find_orbit(sc, waveform_points=0) if lc.detected else None
+    plot_simulation(res, str(tmp_path / "sim.png"), lc, orbit)
     (fig,) = saved
     check_labels(fig)
     labels = " ".join(ax.get_ylabel() for ax in fig.axes)
@@ -147,6 +150,9 @@ def test_simulate_plot(name: str, joint: str | None, tmp_path: Path, saved: list
              for t in ax.get_legend().get_texts()]
         assert any(f"A = {lc.amplitude:.4g}" in t for t in marks), marks
         assert any(f"T = {lc.period:.4g} s" in t for t in marks), marks
+        if orbit is not None and orbit.found:   # and the prediction beside it
+            assert any(t.startswith("predicted (exact orbit)")
+                       and f"A = {orbit.amplitude:.4g}" in t for t in marks), marks
 
 
 # ---------------------------------------------------------------------------- lcsim report

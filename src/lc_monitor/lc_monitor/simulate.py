@@ -209,7 +209,8 @@ def stderr_lines(every: float | None = None) -> Callable[[str], None]:
     return write
 
 
-def plot_simulation(result: SimResult, path: str, measurement: Any = None) -> None:
+def plot_simulation(result: SimResult, path: str, measurement: Any = None,
+                    orbit: Any = None) -> None:
     """Write a PNG of x, v, u and friction versus time plus the friction–displacement loop.
 
     Parameters
@@ -221,6 +222,9 @@ def plot_simulation(result: SimResult, path: str, measurement: Any = None) -> No
     measurement
         Its :class:`lc_monitor.measure.LimitCycleMeasurement`: when a cycle was detected, its
         band (mean ± amplitude) and one period are marked on the position plot.
+    orbit
+        The loop's :class:`lc_monitor.orbit.OrbitResult`: when found, its extremes are drawn
+        over the zoomed cycle (the prediction beside the measurement).
     """
     import matplotlib
 
@@ -255,7 +259,7 @@ def plot_simulation(result: SimResult, path: str, measurement: Any = None) -> No
     detected = measurement is not None and getattr(measurement, "detected", False)
     if detected:  # the cycle is small beside the transient: its last periods, zoomed
         zoom = fig.add_subplot(grid[:2, 1])
-        _zoom_cycle(zoom, result, measurement, u.position)
+        _zoom_cycle(zoom, result, measurement, u.position, orbit)
     loop = fig.add_subplot(grid[2:, 1] if detected else grid[:, 1])
     half = len(result.t) // 2  # the steady part shows the cycle, not the transient
     loop.plot(result.x[half:], result.friction[half:], lw=0.7)
@@ -276,8 +280,9 @@ def _band(ax: Any, lc: Any, unit: str) -> None:
                label=f"measured cycle: mean ± A, A = {lc.amplitude:.4g}{xu}")
 
 
-def _zoom_cycle(ax: Any, result: SimResult, lc: Any, unit: str) -> None:
-    """The last 2.5 periods of the position with the measured band and one period marked."""
+def _zoom_cycle(ax: Any, result: SimResult, lc: Any, unit: str, orbit: Any = None) -> None:
+    """The last 2.5 periods of the position with the measured band and one period marked,
+    and the exact orbit's extremes when one was found."""
     from lc_monitor.plotting import label
 
     A, mean, T = float(lc.amplitude), float(lc.mean), float(lc.period)
@@ -285,6 +290,12 @@ def _zoom_cycle(ax: Any, result: SimResult, lc: Any, unit: str) -> None:
     keep = t >= t[-1] - 2.5 * T
     ax.plot(t[keep], x[keep], lw=0.9)
     _band(ax, lc, unit)
+    if orbit is not None and getattr(orbit, "found", False):
+        xu = f" {unit}" if unit else ""
+        for k, y in enumerate((orbit.x_max, orbit.x_min)):
+            ax.axhline(y, color="k", ls="--", lw=0.9,
+                       label=(f"predicted (exact orbit): A = {orbit.amplitude:.4g}{xu}, "
+                              f"T = {orbit.period:.4g} s") if k == 0 else None)
     ax.set_ylim(mean - 2.2 * A, mean + 2.2 * A)
     # one period from the last peak that has a full period after it
     window = (t >= t[-1] - 2.2 * T) & (t <= t[-1] - 1.05 * T)
@@ -297,6 +308,7 @@ def _zoom_cycle(ax: Any, result: SimResult, lc: Any, unit: str) -> None:
                 va="bottom", fontsize=9)
     ax.set_xlabel(label("time t", "s"))
     ax.set_ylabel(label("position x", unit))
-    ax.set_title("measured cycle, zoomed")
+    found = orbit is not None and getattr(orbit, "found", False)
+    ax.set_title("measured and predicted cycle, zoomed" if found else "measured cycle, zoomed")
     ax.legend(loc="lower right", fontsize=8)
     ax.grid(alpha=0.3)

@@ -37,7 +37,12 @@ def run(args: argparse.Namespace) -> int:
     measured = measure_limit_cycle(result.t, result.x)
     lc = measured.to_dict()
     if args.plot:
-        plot_simulation(result, args.plot, measured)
+        orbit = None
+        if measured.detected:   # the prediction beside the measurement (well under a second)
+            from lc_monitor.orbit import find_orbit
+
+            orbit = find_orbit(scenario, waveform_points=0)
+        plot_simulation(result, args.plot, measured, orbit)
     final = {"x": float(result.x[-1]), "v": float(result.v[-1]), "u": float(result.u[-1])}
     out = {
         "scenario": scenario.name,
