@@ -14,7 +14,7 @@ import pytest
 from lc_monitor.app import cli
 from lc_monitor.orbit import (
     ClosedLoop,
-    _ReturnMap,
+    ReturnMap,
     compare_sampled,
     find_orbit,
     simulate_continuous,
@@ -64,7 +64,7 @@ def test_floquet_verdict_matches_perturbed_simulation(name: str) -> None:
     assert 0.0 <= mu < 1.0
     loop = ClosedLoop(sc)
     # rebuild the return map on the converged section and perturb the velocity by 1 %
-    pm = _ReturnMap(loop, _section_state(loop, orb), orb.section_level, orb.period)
+    pm = ReturnMap(loop, _section_state(loop, orb), orb.section_level, orb.period)
     q = np.array(list(orb.section_state.values()))
     d0 = np.zeros_like(q)
     d0[0] = 0.01 * q[0]

@@ -98,9 +98,13 @@ __all__ = [
     "REFERENCE_MODELS",
     "ClosedLoop",
     "ContinuousRun",
+    "LoopState",
     "OrbitCheck",
     "OrbitResult",
+    "OverBudget",
     "ReferenceLoop",
+    "ReturnMap",
+    "SectionMissed",
     "check_orbit",
     "compare_sampled",
     "find_orbit",
@@ -360,11 +364,11 @@ class ClosedLoop:
         """
         nmax = max(1, math.ceil(duration / self.h))
         if nmax > MAX_PERIOD_SUBSTEPS:
-            raise _OverBudget(f"one run of {duration:.4g} s at substep {self.h:g} s is {nmax:.3g} "
+            raise OverBudget(f"one run of {duration:.4g} s at substep {self.h:g} s is {nmax:.3g} "
                               f"substeps (limit {MAX_PERIOD_SUBSTEPS:.3g})")
         with self._spend:
             if self.spent + nmax > MAX_SUBSTEPS:
-                raise _OverBudget(f"{self.spent:.3g} substeps integrated, the next run needs up "
+                raise OverBudget(f"{self.spent:.3g} substeps integrated, the next run needs up "
                                   f"to {nmax:.3g} more (limit {MAX_SUBSTEPS:.3g})")
             self.spent += nmax  # reserved; what the run does not use is given back below
         dec = round(record_every / self.h) if record_every > 0 else 0
@@ -462,7 +466,27 @@ def _interpolate(
     return st
 
 
-class _ReturnMap:
+class ReturnMap:
+    """The Poincaré return map ``P`` of a loop on the section ``x = level`` (upward).
+
+    ``P(q)`` integrates one period from the section state ``q`` (the continuous unknowns of
+    :attr:`layout`, e.g. ``v, I, z`` for LuGre), with the discrete friction memory of
+    ``template``; :func:`find_orbit` solves ``P(q) = q`` and :mod:`lc_monitor.continuation`
+    follows that fixed point in a parameter.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        The loop (its parameters fix the map).
+    template : LoopState
+        A state on the section: its discrete memory is held, its continuous part is ``q``.
+    level : float
+        Section position, m (or rad).
+    t_guess : float
+        Period estimate, s: a return is sought after ``0.3 t_guess`` and within
+        ``4 t_guess + 10`` s (else :class:`SectionMissed`).
+    """
+
     def __init__(self, loop: ClosedLoop, template: LoopState, level: float, t_guess: float):
         self.loop = loop
         self.template = template.copy()
@@ -479,6 +503,7 @@ class _ReturnMap:
         self.fd_step = 1e-6 if smooth else 1e-3
 
     def pack(self, st: LoopState) -> NDArray[np.float64]:
+        """The section unknowns ``q`` of a loop state."""
         lay = self.layout
         q = [st.y[kernels.Y_V], st.c[_C_I]]
         if lay.n_ctrl == 3:
@@ -487,6 +512,7 @@ class _ReturnMap:
         return np.array(q, dtype=np.float64)
 
     def unpack(self, q: NDArray[np.float64]) -> LoopState:
+        """The loop state on the section with unknowns ``q`` (discrete memory of the template)."""
         lay = self.layout
         st = self.template.copy()
         st.t = 0.0
@@ -516,7 +542,7 @@ class _ReturnMap:
             record_every=record_every,
         )
         if not res["crossed"]:
-            raise _NoReturn(f"no return to the section x = {self.level:.6g} m within "
+            raise SectionMissed(f"no return to the section x = {self.level:.6g} m within "
                             f"{4.0 * self.t_guess + 10.0:.3g} s")
         cross = _interpolate(res["state_prev"], st, res["theta"], self.level,
                              self.loop.kind == kernels.PAPER)
@@ -529,6 +555,13 @@ class _ReturnMap:
         res["start"] = start
         return res
 
+    def jacobian(
+        self, q: NDArray[np.float64], base: dict[str, Any]
+    ) -> tuple[NDArray[np.float64], bool]:
+        """Forward-difference ``dP/dq`` at ``q`` (``base`` = ``self(q)``) and whether a
+        difference quotient could not avoid straddling a switching surface."""
+        return _jacobian(self, q, base)
+
     def _same_discrete(self, st: LoopState) -> bool:
         if self.loop.kind != kernels.PAPER:
             return True
@@ -536,11 +569,11 @@ class _ReturnMap:
         return bool(np.array_equal(a, b))
 
 
-class _NoReturn(Exception):
-    pass
+class SectionMissed(Exception):
+    """A return-map evaluation did not come back to the section (the message says where)."""
 
 
-class _OverBudget(Exception):
+class OverBudget(Exception):
     """A run of the search would exceed the work budget (the message says by how much)."""
 
 
@@ -601,6 +634,9 @@ class OrbitResult:
     """Return-map Jacobian ``dP/dq`` at the orbit (unknowns in :attr:`section_state` order)."""
     tol: float = math.nan
     """The Newton target the orbit was solved to."""
+    section_template: LoopState | None = field(default=None, repr=False)
+    """The loop state on the section (its discrete friction memory is the orbit's): with
+    :attr:`section_level` and :attr:`period` it rebuilds the orbit's :class:`ReturnMap`."""
 
     @property
     def max_multiplier(self) -> float:
@@ -817,7 +853,7 @@ def find_orbit(
     try:
         return _find_orbit(loop, scenario, tol, accept_tol, int(max_iterations), horizon,
                            waveform_points, seed, t_wall)
-    except _OverBudget as err:
+    except OverBudget as err:
         return OrbitResult(scenario.name, False, f"work budget exhausted: {err}", substep=loop.h,
                            wall_time=time.perf_counter() - t_wall)
 
@@ -835,12 +871,12 @@ def _find_orbit(loop: ClosedLoop, scenario: Scenario, tol: float, accept_tol: fl
         if why:
             return OrbitResult(scenario.name, False, f"stick-slip map seed: {why}",
                                substep=loop.h, wall_time=time.perf_counter() - t_wall)
-        pmap = _ReturnMap(loop, template, level, t_guess)
+        pmap = ReturnMap(loop, template, level, t_guess)
         try:
             q, info = _newton(pmap, pmap.pack(template), tol, max_iterations, accept_tol)
             if info["residual"] > accept_tol or not info["final"]["discrete_ok"]:
                 info = None
-        except _NoReturn:
+        except SectionMissed:
             info = None
     if info is None:
         start_method = "simulation"
@@ -860,10 +896,10 @@ def _find_orbit(loop: ClosedLoop, scenario: Scenario, tol: float, accept_tol: fl
                                substep=loop.h, wall_time=time.perf_counter() - t_wall)
         template = _interpolate(res["state_prev"], st, res["theta"], level,
                                loop.kind == kernels.PAPER)
-        pmap = _ReturnMap(loop, template, level, t_guess)
+        pmap = ReturnMap(loop, template, level, t_guess)
         try:
             q, info = _newton(pmap, pmap.pack(template), tol, max_iterations, accept_tol)
-        except _NoReturn as err:
+        except SectionMissed as err:
             return OrbitResult(scenario.name, False, str(err), substep=loop.h,
                                wall_time=time.perf_counter() - t_wall)
     lay = pmap.layout
@@ -917,23 +953,24 @@ def _find_orbit(loop: ClosedLoop, scenario: Scenario, tol: float, accept_tol: fl
         waveform_x=wx,
         jacobian=np.asarray(J, dtype=np.float64) if J is not None else np.empty((0, 0)),
         tol=float(tol),
+        section_template=pmap.unpack(q),
     )
 
 
-def _column(pmap: _ReturnMap, q, j: int, trial: float) -> dict[str, Any]:
+def _column(pmap: ReturnMap, q, j: int, trial: float) -> dict[str, Any]:
     dq = np.zeros(q.size)
     dq[j] = trial
     return pmap(q + dq)
 
 
-def _first_step(pmap: _ReturnMap, j: int) -> float:
+def _first_step(pmap: ReturnMap, j: int) -> float:
     return float(pmap.fd_step * pmap.layout.scales[j])
 
 
 _WORKERS = max(1, min(4, os.cpu_count() or 1))
 
 
-def _jacobian(pmap: _ReturnMap, q, base,
+def _jacobian(pmap: ReturnMap, q, base,
               first0: dict[str, Any] | None = None) -> tuple[NDArray[np.float64], bool]:
     """Forward-difference Jacobian of the return map at ``q`` (``first0``: column 0's first
     trial, if it was already run alongside ``P(q)``)."""
@@ -964,7 +1001,7 @@ def _jacobian(pmap: _ReturnMap, q, base,
 
 
 def _newton(
-    pmap: _ReturnMap, q, tol: float, max_it: int, accept_tol: float = 0.0
+    pmap: ReturnMap, q, tol: float, max_it: int, accept_tol: float = 0.0
 ) -> tuple[NDArray[np.float64], dict]:
     """Chord-Newton on ``P(q) - q``: the Jacobian is rebuilt only when convergence is slow, and
     once more at the accepted point for the Floquet multipliers."""
@@ -985,7 +1022,7 @@ def _newton(
             rn = pmap(qn)
             try:
                 c0 = spec.result() if spec is not None else None
-            except _NoReturn:
+            except SectionMissed:
                 c0 = None
             rn_res = float(np.max(np.abs(rn["q"] - qn) / scales))
             if rn_res > 0.05 * resid:
@@ -1028,7 +1065,7 @@ def _newton(
             qn = q + lam * step
             try:
                 rn = pmap(qn)
-            except _NoReturn:
+            except SectionMissed:
                 lam *= 0.5
                 continue
             rn_res = float(np.max(np.abs(rn["q"] - qn) / scales))

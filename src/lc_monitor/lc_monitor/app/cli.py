@@ -15,12 +15,14 @@ from collections.abc import Sequence
 
 from lc_monitor.app.errors import CliError
 
-# Order is the order shown by ``lcsim --help``.
+# Modules of lc_monitor.app.commands, in the order ``lcsim --help`` shows; each names its
+# command (``continuation`` is ``lcsim continue``: ``continue`` is a Python keyword).
 COMMANDS: tuple[str, ...] = (
     "demo",
     "simulate",
     "predict",
     "orbit",
+    "continuation",
     "report",
     "run",
     "analyze",
@@ -43,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     for name in COMMANDS:
         module = importlib.import_module(f"lc_monitor.app.commands.{name}")
-        p = sub.add_parser(name, help=module.HELP, description=module.HELP)
+        p = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
         module.add_arguments(p)
         p.set_defaults(_run=module.run)
     return parser

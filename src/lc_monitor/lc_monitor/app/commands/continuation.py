@@ -1,0 +1,189 @@
+"""``lcsim continue``: pseudo-arclength continuation of the hunting orbit in one scenario key,
+through folds, with the branch's stability and its bifurcations (module ``continuation``:
+``continue`` is a Python keyword)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from typing import Any
+
+from lc_monitor.app.commands._common import (
+    add_joint_argument,
+    add_scenario_arguments,
+    load_loop,
+    positive_float,
+    print_json,
+)
+
+NAME = "continue"
+HELP = ("follow the periodic orbit in one scenario key (pseudo-arclength continuation through "
+        "folds): the branch, its stability and the bifurcations")
+
+
+def _finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text}")
+    return value
+
+
+def _points(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"must be >= 2, got {text}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``lcsim continue``."""
+    add_scenario_arguments(parser, duration=False)
+    add_joint_argument(parser)
+    parser.add_argument(
+        "--param", required=True, metavar="SECTION.KEY",
+        help="the scalar scenario key to vary, as --set takes it: pid.i, pid.d, plant.mass, "
+        "friction.F_s, pid.setpoint, ... (its scenario value is the start)",
+    )
+    parser.add_argument("--to", required=True, type=_finite_float, metavar="VALUE",
+                        help="the target value of the parameter")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--plot", metavar="FILE",
+                        help="write amplitude vs parameter (stable solid, unstable dashed, "
+                        "bifurcations marked) to FILE (.png, .svg, .pdf)")
+    parser.add_argument("--max-points", type=_points, default=200, metavar="N",
+                        help="branch points at most (default 200)")
+    parser.add_argument("--step", type=positive_float, default=0.05, metavar="DS",
+                        help="initial arclength step in the scaled unknowns (default 0.05: "
+                        "about 5%% of the parameter where the orbit moves little)")
+    parser.add_argument("--tol", type=positive_float, default=1e-8,
+                        help="corrector target for the scaled return-map residual "
+                        "(default 1e-8)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``lcsim continue``."""
+    from lc_monitor.continuation import ParameterFamily, continue_orbit
+    from lc_monitor.simulate import stderr_lines
+
+    scenario = load_loop(args)
+    ParameterFamily(scenario, args.param)  # a bad key is one line before any orbit work
+    if args.plot is not None:
+        _check_plot_path(args.plot)
+    max_step = max(0.5, args.step)
+    branch = continue_orbit(scenario, args.param, args.to, step=args.step, max_step=max_step,
+                            max_points=args.max_points, tol=args.tol, progress=stderr_lines())
+    if args.plot is not None:
+        plot_branch(branch, args.plot, scenario.units)
+    if args.json:
+        print_json(branch.to_dict())
+        return 0
+    _print(branch, scenario)
+    return 0
+
+
+def _check_plot_path(path: str) -> None:
+    from pathlib import Path
+
+    p = Path(path)
+    if p.suffix.lower() not in (".png", ".svg", ".pdf"):
+        raise ValueError(f"--plot must end in .png, .svg or .pdf, got --plot={path}")
+    if not p.parent.exists() and str(p.parent) not in ("", "."):
+        raise ValueError(f"--plot: directory {p.parent} does not exist")
+
+
+def _print(branch: Any, scenario: Any) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console(highlight=False)
+    x_u = branch.position_unit
+    console.print(f"scenario {branch.scenario}: {branch.friction_model} friction; "
+                  f"continuation of the periodic orbit in {branch.key} from {branch.start:g} "
+                  f"towards {branch.to:g}")
+    table = Table(title=f"branch ({len(branch.points)} points; amplitude = half peak-to-peak)")
+    table.add_column(branch.key, justify="right")
+    table.add_column(f"amplitude [{x_u}]", justify="right")
+    table.add_column("period [s]", justify="right")
+    table.add_column("max |mu|", justify="right")
+    table.add_column("stability")
+    table.add_column("note")
+    for p in branch.points:
+        note = {"fold": "fold (refined)", "end": "at the target"}.get(p.refined, "")
+        if not p.smooth:
+            note = (note + "; " if note else "") + "non-smooth Jacobian"
+        table.add_row(f"{p.value:.6g}", f"{p.amplitude:.6g}", f"{p.period:.6g}",
+                      f"{p.max_abs_multiplier:.4g}", "stable" if p.stable else "UNSTABLE", note)
+    console.print(table)
+    if branch.bifurcations:
+        bt = Table(title="bifurcations")
+        bt.add_column("kind")
+        bt.add_column(branch.key, justify="right")
+        bt.add_column(f"amplitude [{x_u}]", justify="right")
+        bt.add_column("period [s]", justify="right")
+        bt.add_column("description")
+        for b in branch.bifurcations:
+            bt.add_row(b.kind, f"{b.value:.6g}", f"{b.amplitude:.5g}", f"{b.period:.5g}",
+                       b.description)
+        console.print(bt)
+    else:
+        console.print("bifurcations: none on this branch")
+    console.print(f"end: {branch.end} ({branch.end_reason}); {branch.evaluations} periods "
+                  f"integrated, wall time {branch.wall_time:.2f} s")
+
+
+def plot_branch(branch: Any, path: str, units: Any) -> None:
+    """Amplitude vs parameter: stable solid, unstable dashed, bifurcations marked (``units``:
+    the loop's :class:`~lc_monitor.units.Units`, for the axis labels)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.0, 4.5))
+    pts = branch.points
+    # one line per run of equal stability, joined at the switch so the curve is unbroken
+    start = 0
+    for k in range(1, len(pts) + 1):
+        if k == len(pts) or pts[k].stable != pts[start].stable:
+            seg = pts[start : min(k + 1, len(pts))]
+            ax.plot([p.value for p in seg], [p.amplitude for p in seg],
+                    "-" if pts[start].stable else "--", color="C0" if pts[start].stable else "C3",
+                    label=None)
+            start = k
+    ax.plot([], [], "-", color="C0", label="stable orbit")
+    ax.plot([], [], "--", color="C3", label="unstable orbit")
+    markers = {"fold": ("o", "k", "fold"), "period_doubling": ("s", "C2", "period doubling"),
+               "neimark_sacker": ("D", "C4", "Neimark-Sacker"), "grazing": ("^", "C1", "grazing"),
+               "nonsmooth_turn": ("v", "C1", "non-smooth turn"), "lost": ("x", "C3", "orbit lost")}
+    seen: set[str] = set()
+    for b in branch.bifurcations:
+        m, c, label = markers[b.kind]
+        amp = b.amplitude if math.isfinite(b.amplitude) else pts[-1].amplitude
+        ax.plot([b.value], [amp], m, color=c, ms=7, ls="none",
+                label=label if b.kind not in seen else None)
+        seen.add(b.kind)
+    ax.set_xlabel(f"{branch.key} [{_param_unit(branch.key, units)}]")
+    ax.set_ylabel(f"amplitude, half peak-to-peak [{branch.position_unit}]")
+    ax.set_title(f"{branch.scenario}: periodic orbit continued in {branch.key}")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _param_unit(key: str, units: Any) -> str:
+    """The parameter's unit for the axis label, from the loop's units (or "scenario units")."""
+    x, v, f, m = units.position, units.velocity, units.force, units.mass
+    table = {"pid.p": f"{f}/{x}", "pid.i": f"{f}/({x}·s)", "pid.d": f"{f}·s/{x}",
+             "pid.setpoint": x, "plant.mass": m, "plant.external_force": f,
+             "plant.friction.F_s": f, "plant.friction.F_c": f, "plant.friction.v_s": v,
+             "plant.friction.sigma0": f"{f}/{x}", "plant.friction.sigma1": f"{f}·s/{x}",
+             "plant.friction.sigma2": f"{f}·s/{x}"}
+    return table.get(key, "scenario units") if units.known and x else "scenario units"
