@@ -17,7 +17,7 @@ in ``n + 1`` unknowns, followed by arclength ``s``:
 * **predictor** ``y + ds t``; **corrector**: chord Newton on ``[G(y); t . (y - y_pred)] = 0`` with
   the last point's ``DG`` (non-singular at a fold, where natural continuation in ``lam`` fails);
 * **step control**: ``ds`` grows 1.5x after a corrector of <= 3 periods, shrinks after a slow
-  one (> 5), halves on a failure or when the tangent turns by more than 60 degrees.
+  one (> 5), halves on a failure or when the tangent turns by more than 25 degrees.
 
 Floquet multipliers are the eigenvalues of ``J``; a point is stable iff max ``|mu| < 1``.
 
@@ -96,7 +96,7 @@ BIFURCATION_KINDS: tuple[str, ...] = ("fold", "period_doubling", "neimark_sacker
                                       "nonsmooth_turn", "lost")
 """What :attr:`Bifurcation.kind` can be (see the module docstring)."""
 
-_MIN_COS = 0.5  # successive tangents turning by more than 60 degrees: the step is too long
+_MIN_COS = 0.9  # successive tangents turning by more than 25 degrees: the step is too long
 _LOOP_CACHE = 8  # loops kept by value (bounded memory; a step uses at most three values)
 
 
@@ -135,13 +135,20 @@ class ParameterFamily:
         if k.startswith("friction."):
             k = "plant." + k
         parts = k.split(".")
+        if len(parts) < 2 or not all(parts):
+            raise ValueError(f"parameter {k} must look like SECTION.KEY (pid.i, plant.mass, "
+                             "friction.F_s, ...)")
         joint = scenario.sections.get("plant", {}).get("ros__parameters", {}).get("joint_name")
         if len(parts) >= 3 and joint is not None and parts[1] == joint:
             k = ".".join([parts[0], *parts[2:]])  # pid.elbow.i on the elbow's own loop
         flat = scenario.flat_parameters()
         if k not in flat:
             # the --set machinery says what is wrong with the key (unknown section or key)
-            apply_overrides(dict(scenario.sections), [f"{k}=0.0"])
+            try:
+                apply_overrides(dict(scenario.sections), [f"{k}=0.0"])
+            except ValueError as err:
+                why = str(err).split(": ", 1)[-1]
+                raise ValueError(f"parameter {k}: {why}") from None
             raise ValueError(f"parameter {k} has no value in scenario {scenario.name}: give its "
                              f"start value with --set {k}=VALUE")
         val = flat[k]
@@ -596,7 +603,7 @@ def continue_orbit(
     if int(max_points) < 2:
         raise ValueError(f"max_points must be >= 2, got max_points={max_points!r}")
     if orbit is None:
-        orbit = find_orbit(scenario, tol=tol, waveform_points=0)
+        orbit = _start_orbit(scenario, tol)
     if not orbit.found:
         raise ValueError(f"no periodic orbit to continue at {family.key}={family.start:g}: "
                          f"{orbit.reason}")
@@ -607,6 +614,17 @@ def continue_orbit(
                        int(max_points), max_period, refine, t_wall)
     finally:
         cont.pool.shutdown(wait=True)
+
+
+def _start_orbit(scenario: Scenario, tol: float) -> OrbitResult:
+    """The hunting orbit to start from: find_orbit's, or when that is unstable (its Newton,
+    seeded by the stick-slip map, can land on the unstable companion) the attractor reached from
+    the scenario's initial state (``seed="simulation"``) if that one is stable."""
+    orbit = find_orbit(scenario, tol=tol, waveform_points=0)
+    if orbit.found and orbit.stable:
+        return orbit
+    other = find_orbit(scenario, tol=tol, waveform_points=0, seed="simulation")
+    return other if other.found and (other.stable or not orbit.found) else orbit
 
 
 def _follow(cont: _Continuation, family: ParameterFamily, orbit: OrbitResult,
@@ -642,8 +660,11 @@ def _follow(cont: _Continuation, family: ParameterFamily, orbit: OrbitResult,
         try:
             y, pm, res, resid, its = cont.correct(yp, prev.tangent, prev.A, prev.template)
             new = cont.point_state(y, pm, res, resid, prev.tangent)
-            if float(new.tangent @ prev.tangent) < _MIN_COS:
-                raise _Failure(f"the tangent turns by more than 60 degrees in one step at "
+            turn = float(new.tangent @ prev.tangent)
+            # at the smallest step a sharp bend is the branch's own (a stick phase coming or
+            # going makes LuGre's map nearly non-smooth): accepted up to a right angle
+            if turn < (_MIN_COS if ds > min_step * 1.000001 else 0.0):
+                raise _Failure(f"the tangent turns by more than 25 degrees in one step at "
                                f"{key}={cont.lam(y):.6g}")
         except (_Failure, OverBudget) as err:
             last_fail = str(err)
@@ -763,7 +784,8 @@ def _find_bifurcations(cont: _Continuation, sa: _State, sb: _State, a: BranchPoi
                 v = a.value + w * (b.value - a.value)
                 bifs.append(Bifurcation(
                     "fold", v, f"saddle-node of cycles near {key}={v:.6g} (interpolated on the "
-                    "tangent, not refined)", a.amplitude + w * (b.amplitude - a.amplitude),
+                    "tangent between the two points: the refinement did not converge)",
+                    a.amplitude + w * (b.amplitude - a.amplitude),
                     a.period + w * (b.period - a.period), math.nan, between))
     for which, kind, what in (("pd", "period_doubling", "a real multiplier crosses -1"),
                               ("ns", "neimark_sacker", "a complex pair of multipliers crosses "
@@ -796,7 +818,8 @@ def _refine_fold(cont: _Continuation, sa: _State, sb: _State) -> _State | None:
         except (_Failure, OverBudget):
             return best
         f = float(st.tangent[-1])
-        best = st
+        if best is None or abs(f) < abs(float(best.tangent[-1])):
+            best = st
         if abs(f) < 1e-5 or abs(hi - lo) < 1e-7:
             break
         if f * flo > 0.0:
@@ -809,4 +832,7 @@ def _refine_fold(cont: _Continuation, sa: _State, sb: _State) -> _State | None:
             if side == 1:
                 flo *= 0.5
             side = 1
+    # accepted only where the tangent is vertical (else the secant lost the fold: a sharp bend)
+    if best is None or abs(float(best.tangent[-1])) > 1e-3:
+        return None
     return best

@@ -6,6 +6,12 @@ A benchmark is a callable returning a dict of measured numbers; by convention it
 
 from __future__ import annotations
 
-__all__ = ["AREAS"]
+__all__ = ["AREAS", "module_of"]
 
-AREAS: tuple[str, ...] = ("plant", "measure", "df", "orbit", "ros", "record", "identify")
+AREAS: tuple[str, ...] = ("plant", "measure", "df", "orbit", "continue", "ros", "record",
+                          "identify")
+
+
+def module_of(area: str) -> str:
+    """The module of an area (``continue`` is ``continuation``: a Python keyword)."""
+    return f"lc_monitor.app.bench.{'continuation' if area == 'continue' else area}"

@@ -8,7 +8,7 @@ import sys
 import time
 import traceback
 
-from lc_monitor.app.bench import AREAS
+from lc_monitor.app.bench import AREAS, module_of
 from lc_monitor.app.commands._common import fmt, print_json
 
 NAME = "bench"
@@ -32,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"unknown benchmark area '{unknown[0]}' (known: {', '.join(AREAS)})")
     results: list[dict] = []
     for area in areas:
-        module = importlib.import_module(f"lc_monitor.app.bench.{area}")
+        module = importlib.import_module(module_of(area))
         for bench in module.BENCHMARKS:
             start = time.perf_counter()
             try:

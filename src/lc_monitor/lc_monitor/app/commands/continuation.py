@@ -21,16 +21,6 @@ HELP = ("follow the periodic orbit in one scenario key (pseudo-arclength continu
         "folds): the branch, its stability and the bifurcations")
 
 
-def _finite_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be finite, got {text}")
-    return value
-
-
 def _points(text: str) -> int:
     try:
         value = int(text)
@@ -50,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the scalar scenario key to vary, as --set takes it: pid.i, pid.d, plant.mass, "
         "friction.F_s, pid.setpoint, ... (its scenario value is the start)",
     )
-    parser.add_argument("--to", required=True, type=_finite_float, metavar="VALUE",
+    parser.add_argument("--to", required=True, metavar="VALUE",
                         help="the target value of the parameter")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--plot", metavar="FILE",
@@ -72,11 +62,13 @@ def run(args: argparse.Namespace) -> int:
     from lc_monitor.simulate import stderr_lines
 
     scenario = load_loop(args)
-    ParameterFamily(scenario, args.param)  # a bad key is one line before any orbit work
+    # a bad key or target is one line before any orbit work
+    family = ParameterFamily(scenario, args.param)
+    to = _target(args.to, family)
     if args.plot is not None:
         _check_plot_path(args.plot)
     max_step = max(0.5, args.step)
-    branch = continue_orbit(scenario, args.param, args.to, step=args.step, max_step=max_step,
+    branch = continue_orbit(scenario, args.param, to, step=args.step, max_step=max_step,
                             max_points=args.max_points, tol=args.tol, progress=stderr_lines())
     if args.plot is not None:
         plot_branch(branch, args.plot, scenario.units)
@@ -85,6 +77,25 @@ def run(args: argparse.Namespace) -> int:
         return 0
     _print(branch, scenario)
     return 0
+
+
+def _target(text: str, family: Any) -> float:
+    """``--to`` as a finite number at which the scenario is valid (ValueError naming it)."""
+    try:
+        to = float(text)
+    except ValueError:
+        raise ValueError(f"--to must be a number, got --to={text!r}") from None
+    if not math.isfinite(to):
+        raise ValueError(f"--to must be finite, got --to={text}")
+    if to == family.start:
+        raise ValueError(f"--to={text} equals the start value {family.key}={family.start:g}: "
+                         "nothing to continue")
+    try:
+        family.scenario(to)
+    except ValueError as err:
+        raise ValueError(f"--to={text}: the scenario is invalid at {family.key}={to:g}: "
+                         f"{err}") from None
+    return to
 
 
 def _check_plot_path(path: str) -> None:
