@@ -43,11 +43,14 @@ measures points per second.
 
 Example
 -------
+paper-lugre in the integral gain, from 1 cm below the setpoint (the start orbit is then the
+attractor, the hunting cycle), up through its fold and back along the unstable companion:
+
 >>> from lc_monitor.scenario import load_scenario
->>> br = continue_orbit(load_scenario("canudas1995", ["pid.i=19"]), "pid.i", 22.0)
->>> fold = br.folds[0]
->>> round(fold.value, 2), br.points[0].stable
-(20.55, True)
+>>> sc = load_scenario("paper-lugre", ["pid.i=19.5", "plant.substep=0.0005", "plant.x0=0.99"])
+>>> br = continue_orbit(sc, "pid.i", 20.0, max_points=60)
+>>> [(b.kind, round(b.value, 3)) for b in br.bifurcations], br.points[0].stable, br.end
+([('fold', 19.818)], True, 'left')
 """
 
 from __future__ import annotations

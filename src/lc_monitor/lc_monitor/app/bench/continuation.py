@@ -1,7 +1,7 @@
 """Benchmarks of the continuation area: ``lcsim continue``'s cost per branch point.
 
 ``canudas1995`` continued in ``pid.i`` from 20 to 22 (through its three folds and back along the
-unstable branch, 60 points at most): points per second of wall time and periods integrated per
+unstable branch, 150 points at most): points per second of wall time and periods integrated per
 point. The competitor for the stable part is what a user without continuation does: a fresh
 :func:`lc_monitor.orbit.find_orbit` at each value (it cannot reach the unstable points at all).
 ``ratio`` = find_orbit's wall time per value (five stable branch values, same ``tol``) / the
@@ -28,7 +28,7 @@ def continuation_canudas1995_i() -> dict[str, Any]:
     sc = load_scenario(name, [f"{key}={start!r}"])
     orbit = find_orbit(sc, tol=1e-8, waveform_points=0)
     t0 = time.perf_counter()
-    br = continue_orbit(sc, key, to, orbit=orbit, max_points=60)
+    br = continue_orbit(sc, key, to, orbit=orbit, max_points=150)
     wall = time.perf_counter() - t0
     n = len(br.points)
     stable = [p.value for p in br.points if p.stable]
