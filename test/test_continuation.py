@@ -155,6 +155,15 @@ def test_unstable_point_is_a_fixed_point_with_a_multiplier_outside(case: str) ->
     assert not p.stable
 
 
+def test_discrete_memory_is_tracked_and_no_fold_is_claimed() -> None:
+    # the paper model's reversal memory: discrete events on every orbit, a piecewise-smooth map
+    br = continue_orbit(load_scenario("paper"), "pid.i", 4.6, max_points=4)
+    assert br.points and all(p.events > 0 for p in br.points)
+    assert all(p.stable for p in br.points) and not br.folds
+    ev = {p.events for p in br.points}
+    assert ("grazing" in {b.kind for b in br.bifurcations}) == (len(ev) > 1)
+
+
 def test_family_sets_any_scalar_key() -> None:
     sc = load_scenario("canudas1995", [FAST])
     fam = ParameterFamily(sc, "friction.F_s")

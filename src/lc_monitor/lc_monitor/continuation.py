@@ -484,8 +484,14 @@ class _Continuation:
             except np.linalg.LinAlgError:
                 dy = np.linalg.lstsq(M, rhs, rcond=None)[0]
             y = y + dy
+        why = ""
+        if self.fd_step > 1e-6:
+            # models with discrete memory: fixed-step events make P jump (orbit.ReturnMap)
+            why = ("; this model's return map jumps by ~1e-6..1e-5 of the scales where "
+                   "fixed-step events snap to substeps, a residual floor it cannot go below "
+                   "(a smaller plant.substep lowers it)")
         raise _Failure(f"the corrector does not converge at {self.f.key}={self.lam(y):.6g} "
-                       f"(residual {hist[-1]:.3g} after {len(hist)} periods)")
+                       f"(residual {hist[-1]:.3g} after {len(hist)} periods){why}")
 
     def point_state(self, y: NDArray[np.float64], pm: ReturnMap, res: dict[str, Any],
                     resid: float, prev_t: NDArray[np.float64] | None) -> _State:
@@ -726,22 +732,12 @@ def _follow(cont: _Continuation, family: ParameterFamily, orbit: OrbitResult,
                                        f"start side at {key}={pt.value:.6g}")
             break
         ds = min(max_step, ds * (1.5 if its <= 3 else 1.0 if its <= 5 else 0.6))
-    bifs.sort(key=lambda b: _order(b, points))
     return Branch(
         scenario=scenario.name, key=key, start=lam0, to=to, points=tuple(points),
         bifurcations=tuple(bifs), end=end, end_reason=end_reason,
         evaluations=cont.evaluations, wall_time=time.perf_counter() - t_wall,
         friction_model=scenario.friction_model, position_unit=scenario.units.position,
     )
-
-
-def _order(b: Bifurcation, points: list[BranchPoint]) -> int:
-    for i, p in enumerate(points):
-        if b.kind == "lost" and p.value == b.value:
-            return 2 * i + 1
-        if p.value == b.between[1] or (b.refined and p.value == b.value):
-            return 2 * i
-    return 2 * len(points)
 
 
 def _find_bifurcations(cont: _Continuation, sa: _State, sb: _State, a: BranchPoint,
