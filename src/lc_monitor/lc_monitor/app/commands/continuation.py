@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(branch.to_dict())
         return 0
-    _print(branch, scenario)
+    _print(branch)
     return 0
 
 
@@ -108,19 +108,20 @@ def _check_plot_path(path: str) -> None:
         raise ValueError(f"--plot: directory {p.parent} does not exist")
 
 
-def _print(branch: Any, scenario: Any) -> None:
+def _print(branch: Any) -> None:
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     console = Console(highlight=False)
     x_u = branch.position_unit
-    console.print(f"scenario {branch.scenario}: {branch.friction_model} friction; "
-                  f"continuation of the periodic orbit in {branch.key} from {branch.start:g} "
-                  f"towards {branch.to:g}")
+    console.print(escape(f"scenario {branch.scenario}: {branch.friction_model} friction; "
+                         f"continuation of the periodic orbit in {branch.key} from "
+                         f"{branch.start:g} towards {branch.to:g}"))
     table = Table(title=f"branch ({len(branch.points)} points; amplitude = half peak-to-peak)")
     table.add_column(branch.key, justify="right")
-    table.add_column(f"amplitude [{x_u}]", justify="right")
-    table.add_column("period [s]", justify="right")
+    table.add_column(escape(f"amplitude [{x_u}]"), justify="right")
+    table.add_column(escape("period [s]"), justify="right")
     table.add_column("max |mu|", justify="right")
     table.add_column("stability")
     table.add_column("note")
@@ -128,24 +129,26 @@ def _print(branch: Any, scenario: Any) -> None:
         note = {"fold": "fold (refined)", "end": "at the target"}.get(p.refined, "")
         if not p.smooth:
             note = (note + "; " if note else "") + "non-smooth Jacobian"
+        # a refined fold has a multiplier at +1 (to the refinement's accuracy): marginal
+        verdict = ("marginal" if p.refined == "fold" else "stable" if p.stable else "UNSTABLE")
         table.add_row(f"{p.value:.6g}", f"{p.amplitude:.6g}", f"{p.period:.6g}",
-                      f"{p.max_abs_multiplier:.4g}", "stable" if p.stable else "UNSTABLE", note)
+                      f"{p.max_abs_multiplier:.4g}", verdict, escape(note))
     console.print(table)
     if branch.bifurcations:
         bt = Table(title="bifurcations")
         bt.add_column("kind")
         bt.add_column(branch.key, justify="right")
-        bt.add_column(f"amplitude [{x_u}]", justify="right")
-        bt.add_column("period [s]", justify="right")
+        bt.add_column(escape(f"amplitude [{x_u}]"), justify="right")
+        bt.add_column(escape("period [s]"), justify="right")
         bt.add_column("description")
         for b in branch.bifurcations:
             bt.add_row(b.kind, f"{b.value:.6g}", f"{b.amplitude:.5g}", f"{b.period:.5g}",
-                       b.description)
+                       escape(b.description))
         console.print(bt)
     else:
         console.print("bifurcations: none on this branch")
-    console.print(f"end: {branch.end} ({branch.end_reason}); {branch.evaluations} periods "
-                  f"integrated, wall time {branch.wall_time:.2f} s")
+    console.print(escape(f"end: {branch.end} ({branch.end_reason}); {branch.evaluations} "
+                         f"periods integrated, wall time {branch.wall_time:.2f} s"))
 
 
 def plot_branch(branch: Any, path: str, units: Any) -> None:
