@@ -26,16 +26,19 @@ Bifurcations
 * ``fold`` (saddle-node of cycles: the hunting boundary, where the stable hunting cycle meets its
   unstable companion): the ``lam`` component of the tangent changes sign; refined by the secant
   (Illinois) method on that component along the corrector's hyperplanes.
-* ``period_doubling``: a real multiplier crosses -1 (``det(J + 1)`` changes sign); located by
-  linear interpolation of that multiplier.
+* ``period_doubling``: the most negative real multiplier crosses -1; located by linear
+  interpolation of that multiplier.
 * ``neimark_sacker``: a complex pair leaves or enters the unit circle (interpolated).
 * ``grazing``: the orbit's count of discrete friction events per period changes between two points
   (static and paper models: a stick phase or a reversal appears or disappears). The return map
   is only piecewise smooth there; a turn of the branch at such a place is reported as
   ``nonsmooth_turn`` and not as a fold.
-* ``lost``: the corrector fails at the smallest step. The reason says why: the section loses the
-  orbit (no return), the period grows without bound, the amplitude shrinks to the equilibrium,
-  the discrete memory on the section changes, or the scenario is invalid at the next value.
+* ``lost``: the corrector fails at the smallest step, or the orbit leaves the range it can be
+  followed in. The reason says why: the section loses the orbit (no return), the period grows
+  without bound (over ``max_period``), the amplitude shrinks to the equilibrium (below 1e-3 of the
+  start's) or grows without bound (over 100x), the discrete memory on the section changes, the
+  residual stalls at the map's own jumps (models with discrete memory), or the scenario is
+  invalid at the next value.
 
 Cost: a branch point costs about ``n + 4`` integrated periods (``n`` unknowns: 3 for LuGre), the
 Jacobian's columns on threads (the compiled integrator releases the GIL). ``lcsim bench continue``
