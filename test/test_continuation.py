@@ -164,6 +164,19 @@ def test_discrete_memory_is_tracked_and_no_fold_is_claimed() -> None:
     assert ("grazing" in {b.kind for b in br.bifurcations}) == (len(ev) > 1)
 
 
+def test_setpoint_continuation_is_translation_invariant() -> None:
+    # friction and PID see only x - r and its derivatives: moving the setpoint moves the orbit
+    # (and the section with it) without changing its shape, so the branch is flat
+    br = continue_orbit(load_scenario("canudas1995", [FAST]), "pid.setpoint", 1.5, max_points=8)
+    assert br.end == "reached" and br.points[-1].value == 1.5
+    a0, t0 = br.points[0].amplitude, br.points[0].period
+    for p in br.points:
+        assert p.amplitude == pytest.approx(a0, rel=1e-7)
+        assert p.period == pytest.approx(t0, rel=1e-7)
+        assert p.section_level - p.value == pytest.approx(br.points[0].section_level - 1.0)
+    assert not br.bifurcations
+
+
 def test_family_sets_any_scalar_key() -> None:
     sc = load_scenario("canudas1995", [FAST])
     fam = ParameterFamily(sc, "friction.F_s")
