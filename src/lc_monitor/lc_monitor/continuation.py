@@ -36,9 +36,10 @@ Bifurcations
 * ``lost``: the corrector fails at the smallest step, or the orbit leaves the range it can be
   followed in. The reason says why: the section loses the orbit (no return), the period grows
   without bound (over ``max_period``), the amplitude shrinks to the equilibrium (below 1e-3 of the
-  start's) or grows without bound (over 100x), the discrete memory on the section changes, the
-  residual stalls at the map's own jumps (models with discrete memory), or the scenario is
-  invalid at the next value.
+  start's) or grows without bound (over 100x), the crossing velocity at the section falls below
+  1 % of the start's (a stick phase reaches the section level), the discrete memory on the
+  section changes, the residual stalls at the map's own jumps (models with discrete memory), or
+  the scenario is invalid at the next value.
 
 Cost: a branch point costs about ``n + 4`` integrated periods (``n`` unknowns: 3 for LuGre), the
 Jacobian's columns on threads (the compiled integrator releases the GIL). ``lcsim bench continue``
@@ -389,6 +390,7 @@ class _Continuation:
         self.t_guess = orbit.period
         self.start_amplitude = orbit.amplitude
         self.start_period = orbit.period
+        self.start_velocity = float(orbit.section_state["v"])
         self.pool = ThreadPoolExecutor(max_workers=1)
 
     # -- maps
@@ -701,6 +703,11 @@ def _follow(cont: _Continuation, family: ParameterFamily, orbit: OrbitResult,
         elif pt.amplitude > 100.0 * cont.start_amplitude:
             lost = (f"the orbit grows without bound (amplitude {pt.amplitude:.4g} at "
                     f"{key}={pt.value:.6g}, over 100x the start's)")
+        elif abs(pt.section_state["v"]) < 1e-2 * abs(cont.start_velocity):
+            lost = (f"the orbit crosses the section x = {pt.section_level:.6g} ever more slowly "
+                    f"(v = {pt.section_state['v']:.3g} at {key}={pt.value:.6g}, under 1 % of the "
+                    "start's): a stick phase reaches the section level, where the return map "
+                    "becomes singular")
         elif pt.amplitude < 1e-3 * cont.start_amplitude:
             lost = (f"the orbit shrinks onto the equilibrium (amplitude {pt.amplitude:.3g} at "
                     f"{key}={pt.value:.6g})")
