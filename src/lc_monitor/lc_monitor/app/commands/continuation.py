@@ -134,6 +134,11 @@ def _print(branch: Any) -> None:
         table.add_row(f"{p.value:.6g}", f"{p.amplitude:.6g}", f"{p.period:.6g}",
                       f"{p.max_abs_multiplier:.4g}", verdict, escape(note))
     console.print(table)
+    if branch.points and not branch.points[0].stable:
+        console.print("note: the start orbit is unstable (the orbit search's Newton landed on the "
+                      "unstable companion and a simulation from the initial state found no "
+                      "stable cycle); to start from the hunting cycle, start the loop near it, "
+                      "e.g. --set plant.x0=<just below the setpoint>")
     if branch.bifurcations:
         bt = Table(title="bifurcations")
         bt.add_column("kind")
