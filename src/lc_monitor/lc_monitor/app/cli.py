@@ -25,6 +25,7 @@ COMMANDS: tuple[str, ...] = (
     "run",
     "analyze",
     "identify",
+    "map",
     "replay",
     "bench",
 )

@@ -8,4 +8,4 @@ from __future__ import annotations
 
 __all__ = ["AREAS"]
 
-AREAS: tuple[str, ...] = ("plant", "measure", "df", "orbit", "ros", "record", "identify")
+AREAS: tuple[str, ...] = ("plant", "measure", "df", "orbit", "ros", "record", "identify", "map")

@@ -1,0 +1,149 @@
+"""The heatmap PNG of a map: amplitude where the loop hunts, the other statuses in flat colours,
+and the hunting boundary drawn from the grid (the contour between hunting and settled cells).
+
+``overlay`` is the hook for boundaries computed elsewhere (fold points from ``lcsim continue``):
+a sequence of ``(value, value)`` points (``(value,)`` on a 1-D map) drawn as a labelled line, or
+a callable given the matplotlib ``Axes`` to draw whatever it likes. matplotlib is imported here,
+lazily, inside :func:`plot_map`.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from lc_monitor.sweep.grid import Grid
+from lc_monitor.sweep.point import STATUSES
+
+__all__ = ["Overlay", "plot_map"]
+
+Overlay = Sequence[Sequence[float]] | Callable[[Any], None] | None
+"""Extra boundary: points in axis values, or ``draw(ax)``."""
+
+_FLAT = {"settled": "#d9d9d9", "undecided": "#fdd49e", "diverged": "#000000", "error": "#e41a1c"}
+
+
+def plot_map(
+    path: str | os.PathLike[str],
+    grid: Grid,
+    status: np.ndarray,
+    amplitude: np.ndarray,
+    *,
+    title: str = "",
+    boundary: Sequence[Sequence[float]] = (),
+    overlay: Overlay = None,
+    overlay_label: str = "continuation",
+    unit: str = "",
+) -> None:
+    """Write the map's heatmap (2-D) or amplitude curve (1-D) as a PNG.
+
+    Parameters
+    ----------
+    path : path
+        The PNG file.
+    grid : Grid
+    status : ndarray of int
+        Status codes (index into :data:`~lc_monitor.sweep.point.STATUSES`, -1 error), grid shape.
+    amplitude : ndarray
+        Cycle amplitude (NaN where none), grid shape.
+    title : str
+    boundary : sequence of points
+        The grid's boundary points (:func:`lc_monitor.sweep.runner.grid_boundary`), drawn on a
+        1-D map as vertical lines (a 2-D map draws its contour instead).
+    overlay : sequence of points or callable, optional
+        A boundary from elsewhere (see the module docstring).
+    overlay_label : str
+        Legend label of ``overlay`` points.
+    unit : str
+        Position unit for the colour bar.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    fig, ax = plt.subplots(figsize=(7.0, 5.0), dpi=110)
+    try:
+        present = sorted({STATUSES[c] if c >= 0 else "error" for c in status.ravel() if c != -2})
+        handles = [Patch(color=_FLAT[s], label=s) for s in present if s in _FLAT]
+        if len(grid.axes) == 1:
+            x = np.asarray(grid.axes[0].values)
+            hunt = status == STATUSES.index("hunting")
+            ax.plot(x[hunt], amplitude[hunt], "o-", color="#3182bd", label="hunting: amplitude")
+            for s in present:
+                if s in _FLAT:
+                    sel = np.array([(STATUSES[c] if c >= 0 else "error") == s for c in status])
+                    ax.plot(x[sel], np.zeros(int(sel.sum())), "s", color=_FLAT[s],
+                            markeredgecolor="k", label=s)
+            for k, b in enumerate(boundary):
+                ax.axvline(b[0], color="k", ls="--", label="grid boundary" if k == 0 else None)
+            ax.set_xlabel(grid.axes[0].key)
+            ax.set_ylabel(f"amplitude (half peak-to-peak){f' [{unit}]' if unit else ''}")
+            handles = []
+        else:
+            # the first --vary key is horizontal: arrays go (axis 1, axis 0) = (rows, columns)
+            xv = np.asarray(grid.axes[0].values)
+            yv = np.asarray(grid.axes[1].values)
+            status, amplitude = status.T, amplitude.T
+            flat_codes = (STATUSES.index("settled"), STATUSES.index("undecided"),
+                          STATUSES.index("diverged"), -1)
+            flat = np.full(status.shape, np.nan)
+            for k, c in enumerate(flat_codes):
+                flat[status == c] = k
+            cmap = ListedColormap([_FLAT["settled"], _FLAT["undecided"], _FLAT["diverged"],
+                                   _FLAT["error"]])
+            ax.pcolormesh(_edges(xv), _edges(yv), flat, cmap=cmap, vmin=-0.5, vmax=3.5,
+                          shading="flat")
+            amp = np.where(status == STATUSES.index("hunting"), amplitude, np.nan)
+            if np.isfinite(amp).any():
+                mesh = ax.pcolormesh(_edges(xv), _edges(yv), amp, cmap="viridis",
+                                     shading="flat")
+                fig.colorbar(mesh, ax=ax,
+                             label=f"hunting amplitude{f' [{unit}]' if unit else ''}")
+            hunt = (status == STATUSES.index("hunting")).astype(float)
+            # undecided points are no evidence either way: the contour skips them
+            hunt[(status != STATUSES.index("hunting")) & (status != STATUSES.index("settled"))] \
+                = np.nan
+            if len(xv) > 1 and len(yv) > 1 and np.nanmin(hunt) < 0.5 < np.nanmax(hunt):
+                ax.contour(xv, yv, np.ma.masked_invalid(hunt), levels=[0.5], colors="k",
+                           linewidths=1.5)
+                handles.append(plt.Line2D([], [], color="k", label="hunting boundary (grid)"))
+            ax.set_xlabel(grid.axes[0].key)
+            ax.set_ylabel(grid.axes[1].key)
+        if overlay is not None:
+            if callable(overlay):
+                overlay(ax)
+            else:
+                pts = np.asarray(overlay, dtype=float)
+                if pts.size and len(grid.axes) == 1:
+                    for k, v in enumerate(pts[:, 0]):
+                        ax.axvline(v, color="#e6550d", lw=2,
+                                   label=overlay_label if k == 0 else None)
+                elif pts.size:
+                    ax.plot(pts[:, 0], pts[:, 1], "-", color="#e6550d", lw=2,
+                            label=overlay_label)
+                    handles.append(plt.Line2D([], [], color="#e6550d", lw=2,
+                                              label=overlay_label))
+        if handles:
+            ax.legend(handles=handles, loc="best", fontsize=8)
+        elif len(grid.axes) == 1:
+            ax.legend(loc="best", fontsize=8)
+        ax.set_title(title, fontsize=9)
+        fig.tight_layout()
+        fig.savefig(os.fspath(path))
+    finally:
+        plt.close(fig)
+
+
+def _edges(v: np.ndarray) -> np.ndarray:
+    """Cell edges around the values (midpoints; half a step beyond the ends)."""
+    if v.size == 1:
+        half = 0.05 * abs(float(v[0])) or 0.5
+        return np.array([v[0] - half, v[0] + half])
+    mid = 0.5 * (v[1:] + v[:-1])
+    return np.concatenate(([v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]))
