@@ -79,23 +79,26 @@ def parse_axis(text: str) -> Axis:
     if len(parts) < 2 or not all(parts) or key.count("/") > 1 or key.endswith("/"):
         raise ValueError(f"--vary {text!r}: key {key!r} must look like SECTION.KEY "
                          "(or SECTION.NUM/DEN for a ratio)")
-    try:
-        if ":" in spec:
-            fields = spec.split(":")
-            if len(fields) != 3:
-                raise ValueError
-            lo, hi, n_txt = float(fields[0]), float(fields[1]), fields[2]
-            n = int(n_txt)
-            if str(n) != n_txt.strip() or n < 1:
-                raise ValueError(f"--vary {text!r}: N must be an integer >= 1, got {n_txt!r}")
-            values = tuple(float(v) for v in np.linspace(lo, hi, n)) if n > 1 else (lo,)
-        else:
+    bad_values = ValueError(f"--vary {text!r}: values must be LO:HI:N or V1,V2,... (numbers), "
+                            f"got {spec!r}")
+    if ":" in spec:
+        fields = spec.split(":")
+        if len(fields) != 3:
+            raise bad_values
+        n_txt = fields[2].strip()
+        if not n_txt.isdigit() or int(n_txt) < 1:
+            raise ValueError(f"--vary {text!r}: N must be an integer >= 1, got {n_txt!r}")
+        try:
+            lo, hi = float(fields[0]), float(fields[1])
+        except ValueError:
+            raise bad_values from None
+        n = int(n_txt)
+        values = tuple(float(v) for v in np.linspace(lo, hi, n)) if n > 1 else (lo,)
+    else:
+        try:
             values = tuple(float(v) for v in spec.split(","))
-    except ValueError as err:
-        if str(err):
-            raise
-        raise ValueError(f"--vary {text!r}: values must be LO:HI:N or V1,V2,... "
-                         f"(numbers), got {spec!r}") from None
+        except ValueError:
+            raise bad_values from None
     bad = [v for v in values if not math.isfinite(v)]
     if bad:
         raise ValueError(f"--vary {text!r}: values must be finite, got {bad[0]!r}")
