@@ -96,3 +96,41 @@ def test_scheduler_and_two_workers_on_loopback_give_the_local_table(tmp_path):
     assert len(remote) == 6
     assert remote == local
     assert {r["status"] for r in local} == {"settled", "hunting"}
+
+
+def test_ctrl_c_closes_the_cluster_keeps_the_table_and_a_rerun_resumes(tmp_path):
+    out = tmp_path / "m"
+    argv = [sys.executable, "-m", "lc_monitor", "map", "--scenario", "canudas1995",
+            "--vary", "pid.i=0.5:12:40", "--method", "simulate", "--workers", "2", "--out",
+            str(out), "--no-plot"]
+    # SIGINT as a terminal sends it: to the whole process group (the local workers included);
+    # the default disposition is restored for the child (a background job inherits SIG_IGN)
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        end = time.monotonic() + DEADLINE * 3
+        table = out / "map.csv"
+        while time.monotonic() < end and proc.poll() is None:
+            if table.exists() and len(table.read_text().splitlines()) > 3:  # header + 2 rows
+                break
+            time.sleep(0.2)
+        assert proc.poll() is None, "the map ended before it could be interrupted"
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130
+    assert err.strip() == "lcsim map: interrupted"
+    rows = table_rows(out / "map.csv")
+    cached = list((out / "cache").rglob("*.json"))
+    assert 2 <= len(rows) < 40
+    assert len(cached) == len(rows)  # every row written is cached, every cached one written
+    again = subprocess.run([*argv, "--json"], capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr
+    import json
+
+    doc = json.loads(again.stdout)
+    assert (doc["cached"], doc["computed"]) == (len(rows), 40 - len(rows))

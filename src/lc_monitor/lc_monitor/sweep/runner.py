@@ -188,8 +188,11 @@ def open_client(scheduler: str | None = None, workers: int | None = None) -> Ite
     warm()  # compile or load the on-disk numba cache once, before N workers read it
     old = signal.signal(signal.SIGINT, signal.SIG_IGN) if _main_thread() else None
     try:
+        # no dashboard; the scheduler's HTTP server (health, metrics) on a free port, not
+        # 8787, which another cluster on the machine may hold (a warning each run)
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+                               dashboard_address=None, silence_logs=logging.ERROR,
+                               scheduler_kwargs={"dashboard_address": ":0"})
     finally:
         if old is not None:
             signal.signal(signal.SIGINT, old)
