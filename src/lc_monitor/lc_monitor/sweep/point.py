@@ -3,8 +3,10 @@
 Methods (``MapSettings.method``)
 --------------------------------
 * ``orbit``: :func:`lc_monitor.orbit.find_orbit` with ``lcsim orbit``'s defaults (so a point's
-  amplitude is what ``lcsim orbit`` prints for it). A stable orbit is hunting (amplitude =
-  half peak-to-peak, period, max ``|mu|`` of its Floquet multipliers).
+  amplitude is what ``lcsim orbit`` prints for it); when that search gives up for a reason other
+  than the loop settling (a period longer than the scenario's duration), once more over the
+  map's ``horizon``. A stable orbit is hunting (amplitude = half peak-to-peak, period, max
+  ``|mu|`` of its Floquet multipliers).
 * ``stickslip``: :func:`lc_monitor.stickslip.stick_slip_cycle`; a stable fixed point is hunting
   (``max_abs_multiplier`` is ``|P'(y*)|`` of the 1-D cycle map). Fast, approximate.
 * ``simulate``: the sampled lock-step loop of :mod:`lc_monitor.simulate` (same step order), run in
@@ -25,6 +27,10 @@ loop stays stuck (its command is constant), so its settled state, steady-state e
 is exact. Otherwise the point is ``undecided`` (never "no"):
 hunting periods grow like ``1/i`` (80 s at ``i = 1`` in canudas1995), so a short run proves
 nothing. A loop whose state becomes non-finite is ``diverged``.
+
+What "settled" cannot see: a cycle smaller than ``tol`` whose period is longer than the
+method's reach (the orbit's ``horizon``) stays inside the band and is reported settled, "no cycle
+larger than tol" (the reason says so); the stick-slip map has no such limit in period.
 
 The settling time is the last time the position was farther than ``tol`` from its final value
 (0 if never); the steady-state error is ``r - x`` at the end of the settled run (exact without
@@ -52,6 +58,7 @@ RESULT_FIELDS: tuple[str, ...] = (
 )
 """What :func:`evaluate_point` returns, in table order."""
 
+_SETTLES = "no sustained oscillation"  # find_orbit's reason when its start-up run settles
 _CHUNK = 20.0  # s of simulated time per settle-check chunk (bounded memory)
 _RECORD = 0.01  # s between the recorded positions of the continuous loop's settle check
 
@@ -154,7 +161,8 @@ def _settled(result: dict[str, Any], chk: _Band, note: str) -> dict[str, Any]:
     result.update(
         status="settled", hunting=False, steady_state_error=chk.r - chk.x_end,
         settling_time=chk.last_out,
-        reason=f"{note}settled: x within {chk.band:.3g} of its final value for the last "
+        reason=f"{note}settled (no cycle larger than {chk.band:.3g}): x within {chk.band:.3g} "
+        "of its final value for the last "
         f"{chk.t - chk.last_out:.4g} s (needed {chk.hold:.4g} s)",
     )
     return result
@@ -275,6 +283,10 @@ def _cycle_or_settle(sc: Scenario, settings: MapSettings, horizon: float) -> dic
         from lc_monitor.orbit import find_orbit
 
         orb = find_orbit(sc, tol=settings.orbit_tol, waveform_points=0)
+        if not orb.found and horizon > sc.duration and not orb.reason.startswith(_SETTLES):
+            # a cycle slower than lcsim orbit's search (its period over the scenario's
+            # duration: small i, F_s close to F_c): search again over the map's horizon
+            orb = find_orbit(sc, tol=settings.orbit_tol, waveform_points=0, start_time=horizon)
         if orb.found and orb.stable:
             result.update(status="hunting", hunting=True, amplitude=orb.amplitude,
                           period=orb.period, max_abs_multiplier=orb.max_multiplier,
