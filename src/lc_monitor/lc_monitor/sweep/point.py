@@ -315,9 +315,13 @@ def _cycle_or_settle(sc: Scenario, settings: MapSettings, horizon: float) -> dic
 def warm() -> None:
     """Load (or compile once) the compiled kernels a point uses, so a worker's first point is
     not charged for it: numba's on-disk cache (``cache=True``) is then read, not rebuilt."""
+    import importlib
+
     from lc_monitor.orbit import ClosedLoop, simulate_continuous
     from lc_monitor.scenario import load_scenario
 
+    for name in ("lc_monitor.stickslip", "lc_monitor.measure"):  # scipy's imports, once
+        importlib.import_module(name)
     sc = load_scenario("canudas1995")
     loop = ClosedLoop(sc)
     loop.run(loop.initial_state(), 0.01, record_every=0.001)
