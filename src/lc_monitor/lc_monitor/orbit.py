@@ -104,6 +104,7 @@ __all__ = [
     "check_orbit",
     "compare_sampled",
     "find_orbit",
+    "set_threads",
     "simulate_continuous",
 ]
 
@@ -931,6 +932,23 @@ def _first_step(pmap: _ReturnMap, j: int) -> float:
 
 
 _WORKERS = max(1, min(4, os.cpu_count() or 1))
+
+
+def set_threads(n: int) -> None:
+    """Threads a search may run its Jacobian columns on (default ``min(4, cpu_count)``; 1: none).
+
+    A map's workers run one orbit per core already (``lc_monitor.sweep``), so they set 1: more
+    threads there only contend for the same cores.
+
+    Raises
+    ------
+    ValueError
+        ``n`` < 1.
+    """
+    global _WORKERS
+    if int(n) != n or n < 1:
+        raise ValueError(f"threads must be an integer >= 1, got n={n!r}")
+    _WORKERS = int(n)
 
 
 def _jacobian(pmap: _ReturnMap, q, base,

@@ -222,6 +222,9 @@ def _register_warm(client: Any) -> None:
         name = "lcsim-warm-kernels"
 
         def setup(self, worker: Any) -> None:
+            from lc_monitor.orbit import set_threads
+
+            set_threads(1)  # one task per core is the parallelism; threads would contend
             warm()
 
     client.register_plugin(WarmKernels())
