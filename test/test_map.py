@@ -144,6 +144,13 @@ def test_pure_coulomb_friction_does_not_hunt(ratio_map):
     assert doc["boundary"] == [[1.25, 2.0], [1.25, 6.0]]
 
 
+def test_coulomb_scenario_does_not_hunt_at_any_integral_gain(client, tmp_path):
+    plan = MapPlan("coulomb-pid", Grid((parse_axis("pid.i=2,6"),)), MapSettings())
+    doc = read_document(run_map(plan, tmp_path, client).document)
+    assert [p["status"] for p in doc["points"]] == ["settled", "settled"]
+    assert doc["boundary"] == []
+
+
 def test_amplitude_equals_lcsim_orbit_at_the_grid_points(gains_map):
     _, _, doc = gains_map
     hunting = [pt for pt in doc["points"] if pt["hunting"]]
@@ -214,6 +221,7 @@ def test_heatmap_png_and_overlay_hook(gains_map, tmp_path):
     (["--vary", "pid.i=1,2", "--vary", "pid.d=1,2", "--vary", "pid.p=1,2"], "one or two"),
     (["--vary", "friction.F_s/F_x=1,2"], "F_x"),
     (["--vary", "pid.i=1,2", "--workers", "0"], "--workers"),
+    (["--vary", "pid.i=1,2", "--overlay", "/nonexistent.json"], "--overlay"),
 ])
 def test_cli_errors_exit_2_with_one_line(argv, needle, capsys, tmp_path):
     rc = main(["map", "--scenario", SCENARIO, "--out", str(tmp_path / "o"), *argv])

@@ -46,6 +46,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--settle-tolerance", type=positive_float, default=0.02, metavar="F",
                         help="settling band |r - x| <= F |r - x0| (default 0.02)")
     parser.add_argument("--no-plot", action="store_true", help="skip the heatmap PNG")
+    parser.add_argument("--overlay", default=None, metavar="FILE.json",
+                        help="also draw these boundary points on the heatmap (e.g. folds from "
+                        "continuation): a JSON list of [value] or [value, value] in --vary "
+                        "order, or an object with such a list under \"boundary\"")
     parser.add_argument("--json", action="store_true",
                         help="print map.json (every point) on stdout")
 
@@ -64,11 +68,35 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--workers is for the local cluster; the scheduler's cluster has its "
                          "own workers")
     grid = Grid(tuple(parse_axis(v) for v in args.vary))
+    args.overlay_points = _read_overlay(args.overlay, len(grid.axes))
     settings = MapSettings(method=args.method, horizon=args.horizon,
                            settle_tolerance=args.settle_tolerance)
     plan = MapPlan(args.scenario, grid, settings, tuple(args.overrides), args.joint)
     _check_corners(plan)
     return _run(args, plan, next(plan.points()).scenario)
+
+
+def _read_overlay(path: str | None, n_axes: int) -> list[list[float]] | None:
+    """``--overlay``: boundary points from a JSON file (one line naming what is wrong)."""
+    if path is None:
+        return None
+    import json
+    import math
+
+    try:
+        data = json.loads(open(path).read())
+    except (OSError, ValueError) as err:
+        raise ValueError(f"--overlay {path}: cannot read a JSON file ({err})") from None
+    if isinstance(data, dict):
+        data = data.get("boundary")
+    ok = isinstance(data, list) and all(
+        isinstance(p, list) and len(p) == n_axes
+        and all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+                for v in p) for p in data)
+    if not ok:
+        raise ValueError(f"--overlay {path}: expected a list of {n_axes}-number points "
+                         "(or an object with one under \"boundary\")")
+    return [[float(v) for v in p] for p in data]
 
 
 def _check_corners(plan: Any) -> None:
@@ -101,7 +129,8 @@ def _run(args: argparse.Namespace, plan: Any, scenario: Any) -> int:
         plot_map(png, plan.grid, summary.status, summary.amplitude,
                  title=f"{scenario.name.split('/')[0]}: {plan.settings.method}, "
                  f"{' x '.join(f'{a.key} ({len(a.values)})' for a in plan.grid.axes)}",
-                 boundary=doc["boundary"], unit=scenario.units.position)
+                 boundary=doc["boundary"], unit=scenario.units.position,
+                 overlay=args.overlay_points)
     if args.json:
         sys.stdout.write(summary.document.read_text())
         return 0
