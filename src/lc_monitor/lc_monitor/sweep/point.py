@@ -26,7 +26,10 @@ creeping towards its setpoint is not taken as settled early. Without integral ac
 loop stays stuck (its command is constant), so its settled state, steady-state error included,
 is exact. Otherwise the point is ``undecided`` (never "no"):
 hunting periods grow like ``1/i`` (80 s at ``i = 1`` in canudas1995), so a short run proves
-nothing. A loop whose state becomes non-finite is ``diverged``.
+nothing. A loop whose state becomes non-finite, or whose position goes farther than 100 times
+the step ``|r - x0|`` (at least ``tol``) from the setpoint, is ``diverged`` (an oscillation that
+grows without bound: above the linear stability limit ``i > p d / m`` the friction holds a
+bounded cycle only for a while).
 
 What "settled" cannot see: a cycle smaller than ``tol`` whose period is longer than the
 method's reach (the orbit's ``horizon``) stays inside the band and is reported settled, "no cycle
@@ -59,6 +62,7 @@ RESULT_FIELDS: tuple[str, ...] = (
 """What :func:`evaluate_point` returns, in table order."""
 
 _SETTLES = "no sustained oscillation"  # find_orbit's reason when its start-up run settles
+_DIVERGE = 100.0  # an excursion this many steps from the setpoint is instability, not hunting
 _CHUNK = 20.0  # s of simulated time per settle-check chunk (bounded memory)
 _RECORD = 0.01  # s between the recorded positions of the continuous loop's settle check
 
@@ -157,6 +161,18 @@ class _Band:
         return math.isfinite(self.x_end) and self.t - self.last_out >= self.hold
 
 
+def _diverged(sc: Scenario, x: np.ndarray, band: float, t: float) -> str:
+    """Why the positions show a diverging loop, or ``""``."""
+    if not np.all(np.isfinite(x)):
+        return f"the loop diverges (non-finite state by t = {t:.4g} s)"
+    bound = _DIVERGE * max(abs(sc.setpoint - sc.x0), band)
+    far = float(np.max(np.abs(sc.setpoint - x))) if x.size else 0.0
+    if far > bound:
+        return (f"the loop diverges (|r - x| = {far:.3g} > {bound:.3g}, 100 steps, by "
+                f"t = {t:.4g} s)")
+    return ""
+
+
 def _settled(result: dict[str, Any], chk: _Band, note: str) -> dict[str, Any]:
     result.update(
         status="settled", hunting=False, steady_state_error=chk.r - chk.x_end,
@@ -183,9 +199,9 @@ def _settle_continuous(sc: Scenario, settings: MapSettings, horizon: float,
         t0 = st.t
         res = loop.run(st, min(chunk, horizon - t0), record_every=rec)
         x = np.asarray(res["x"])
-        if not (np.all(np.isfinite(x)) and math.isfinite(float(st.y[0]))):
-            result.update(status="diverged", hunting=None,
-                          reason=f"{note}the loop diverges (non-finite state by t = {st.t:.4g} s)")
+        why = _diverged(sc, x, band, st.t)
+        if why:
+            result.update(status="diverged", hunting=None, reason=note + why)
             return result
         chk.feed(t0 + rec * np.arange(1, x.size + 1), x)
         if chk.settled:
@@ -237,6 +253,10 @@ def _simulate(sc: Scenario, settings: MapSettings, horizon: float) -> dict[str, 
                           period=float(m.period),
                           reason=f"sustained cycle ({det.total_cycles} cycles, the detector's "
                           f"last {m.cycles} agree)")
+            return result
+        why = _diverged(sc, xs, band, ts[-1])
+        if why:
+            result.update(status="diverged", hunting=None, reason=why)
             return result
         chk.feed(ts, xs)
         if chk.settled:
