@@ -222,6 +222,7 @@ def test_heatmap_png_and_overlay_hook(gains_map, tmp_path):
     (["--vary", "friction.F_s/F_x=1,2"], "F_x"),
     (["--vary", "pid.i=1,2", "--workers", "0"], "--workers"),
     (["--vary", "pid.i=1,2", "--overlay", "/nonexistent.json"], "--overlay"),
+    (["--vary", "pid.i=1,2", "--scheduler", "nonsense"], "--scheduler nonsense"),
 ])
 def test_cli_errors_exit_2_with_one_line(argv, needle, capsys, tmp_path):
     rc = main(["map", "--scenario", SCENARIO, "--out", str(tmp_path / "o"), *argv])

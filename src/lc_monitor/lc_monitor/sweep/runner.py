@@ -174,7 +174,7 @@ def open_client(scheduler: str | None = None, workers: int | None = None) -> Ite
     if scheduler is not None:
         try:
             client = Client(scheduler, timeout="60s")
-        except (OSError, TimeoutError) as err:
+        except (OSError, TimeoutError, ValueError) as err:  # refused, silent, malformed
             raise ValueError(f"--scheduler {scheduler}: cannot connect ({err})") from None
         try:
             _register_warm(client)
