@@ -27,6 +27,7 @@ COMMANDS: tuple[str, ...] = (
     "run",
     "analyze",
     "identify",
+    "map",
     "replay",
     "bench",
 )

@@ -9,7 +9,7 @@ from __future__ import annotations
 __all__ = ["AREAS", "module_of"]
 
 AREAS: tuple[str, ...] = ("plant", "measure", "df", "orbit", "continue", "ros", "record",
-                          "identify")
+                          "identify", "map")
 
 
 def module_of(area: str) -> str:
