@@ -25,6 +25,8 @@ RCLPY_AT_IMPORT = {
     "lc_monitor.monitor.node", "lc_monitor.recording.node",
     # the monitor's parameter clients and /parameter_events subscription for its model book
     "lc_monitor.monitor.model_feed",
+    # lcsim param / lcsim echo: any node's parameter services, any topic
+    "lc_monitor.app.ros_tools",
 }
 # Private rclpy API (needed for speed on the hot path) is confined to one module per package.
 PRIVATE_RCLPY = re.compile(r"rclpy\._|rclpy\.impl\b|implementation_singleton|_parameter_overrides"

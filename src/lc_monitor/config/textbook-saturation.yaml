@@ -10,7 +10,7 @@
 lcsim:
   ros__parameters:
     duration: 60.0
-    description: "python-control's DF example: 8/(s^3+2s^2+2s+1) with a unit saturation."
+    description: "Textbook describing-function case (python-control's example): 8/(s^3+2s^2+2s+1) with a unit saturation; no mass/PID loop (lcsim predict only)."
     linear_plant:
       num: [8.0]
       den: [1.0, 2.0, 2.0, 1.0]

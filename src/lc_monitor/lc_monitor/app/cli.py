@@ -3,20 +3,30 @@
 Each sub-command lives in :mod:`lc_monitor.app.commands` as a module exposing ``NAME``, ``HELP``,
 ``add_arguments(parser)`` and ``run(args) -> int``. Errors a user can fix (bad scenario, bad value,
 bad file) are raised as :class:`CliError` (or ``ValueError``) and end the program with exit code 2
-and one line on stderr, never a traceback.
+and one line on stderr, never a traceback. A bad option or command prints the usage of the
+sub-command it was given to, one line naming it and, when one is close, ``did you mean ...?``.
+Output paths (``--plot``, ``--out``, ``--report``, ``--record``, ``--log-dir``) are checked before
+any work starts.
 """
 
 from __future__ import annotations
 
 import argparse
+import difflib
 import importlib
+import os
+import re
 import sys
+import tempfile
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, NoReturn
 
 from lc_monitor.app.errors import CliError
 
 # Order is the order shown by ``lcsim --help``.
 COMMANDS: tuple[str, ...] = (
+    "scenarios",
     "demo",
     "simulate",
     "predict",
@@ -26,34 +36,193 @@ COMMANDS: tuple[str, ...] = (
     "analyze",
     "identify",
     "replay",
+    "param",
+    "echo",
     "bench",
 )
 
+# One example per command, shown at the end of its --help (kept here, beside the dispatcher, so
+# that the command modules keep only their arguments and their work).
+EXAMPLES: dict[str, tuple[str, ...]] = {
+    "scenarios": ("lcsim scenarios", "lcsim scenarios --json"),
+    "demo": ("lcsim demo --no-plot",),
+    "simulate": ("lcsim simulate --scenario paper --duration 60 --plot paper.png",
+                 "lcsim simulate --scenario arm --joint elbow --set pid.elbow.p=5"),
+    "predict": ("lcsim predict --scenario paper-lugre",
+                "lcsim predict --scenario textbook-saturation --plot nyquist.png"),
+    "orbit": ("lcsim orbit --scenario paper --check",),
+    "report": ("lcsim report --scenario paper --out report-paper",),
+    "run": ("lcsim run --scenario paper --duration 20 --record bags/paper",),
+    "analyze": ("lcsim analyze bags/paper --report report-bag",),
+    "identify": ("lcsim identify bags/paper --out identified.yaml",),
+    "replay": ("lcsim replay bags/paper --rate 2 --topics /joint_states",),
+    "param": ("lcsim param list /pid", "lcsim param get /pid p",
+              "lcsim param set /pid p 5.0     # like: ros2 param set /pid p 5.0"),
+    "echo": ("lcsim echo /diagnostics --once     # like: ros2 topic echo --once /diagnostics",
+             "lcsim echo /joint_states --count 3"),
+    "bench": ("lcsim bench measure df",),
+}
 
+# Options that name something the command writes: (dest, kind). Checked before the command runs,
+# so a typo in a folder fails in a second, not after a 200 s run.
+OUTPUTS: dict[str, tuple[tuple[str, str], ...]] = {
+    "simulate": (("plot", "file"),),
+    "predict": (("plot", "file"),),
+    "report": (("out", "folder"),),
+    "run": (("record", "folder"), ("log_dir", "folder")),
+    "analyze": (("report", "folder"),),
+    "identify": (("out", "file"), ("report", "folder")),
+}
+
+
+def version() -> str:
+    """``lcsim``'s version: lc_monitor's installed package metadata (from its setup.py)."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as dist_version
+
+    try:
+        return dist_version("lc_monitor")
+    except PackageNotFoundError:
+        return "unknown (lc_monitor is not installed: make build)"
+
+
+def did_you_mean(word: str, choices: Sequence[str]) -> str:
+    """``" (did you mean X?)"`` for the closest of ``choices`` to ``word``, or ``""``.
+
+    A choice ``word`` is a prefix of comes first (argparse abbreviations are off), then
+    :func:`difflib.get_close_matches`.
+
+    Examples
+    --------
+    >>> did_you_mean("--duraton", ["--duration", "--json"])
+    ' (did you mean --duration?)'
+    """
+    prefixed = [c for c in choices if len(word) > 2 and c.startswith(word)]
+    close = prefixed or difflib.get_close_matches(word, list(choices), n=2, cutoff=0.6)
+    return f" (did you mean {' or '.join(close)}?)" if close else ""
+
+
+_INVALID_CHOICE = re.compile(r"invalid choice: '(.*?)' \(choose from (.*)\)")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with suggestions on bad options and choices, and no abbreviations.
+
+    Abbreviations are off so that a script's ``--dur`` never changes meaning when an option
+    ``--durable`` is added; a prefix is suggested instead.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+
+    def _option_strings(self) -> list[str]:
+        return [s for a in self._actions for s in a.option_strings if s.startswith("--")]
+
+    def error(self, message: str) -> NoReturn:
+        """Print the usage, one line with a suggestion when one is close, exit 2."""
+        m = _INVALID_CHOICE.search(message)
+        if m:
+            choices = re.findall(r"'(.*?)'", m.group(2))
+            message += did_you_mean(m.group(1), choices)
+        elif message.startswith("unrecognized arguments: "):
+            options = self._option_strings()
+            for token in message.removeprefix("unrecognized arguments: ").split():
+                if token.startswith("--"):
+                    hint = did_you_mean(token.split("=", 1)[0], options)
+                    if hint:
+                        message += hint
+                        break
+        super().error(message)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Build the argument parser with every available sub-command."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="lcsim",
         description="Friction-induced limit cycles in servo loops: predict, simulate, run, "
         "analyse.",
+        epilog="examples:\n  lcsim scenarios\n  lcsim simulate --scenario paper\n"
+        "  lcsim COMMAND --help     (every command has examples)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    parser.add_argument("--version", action="version", version=f"lcsim {version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
+    commands: dict[str, argparse.ArgumentParser] = {}
     for name in COMMANDS:
         module = importlib.import_module(f"lc_monitor.app.commands.{name}")
-        p = sub.add_parser(name, help=module.HELP, description=module.HELP)
+        p = sub.add_parser(name, help=module.HELP, description=module.HELP,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
         module.add_arguments(p)
+        examples = "examples:\n" + "".join(f"  {e}\n" for e in EXAMPLES[name])
+        p.epilog = f"{p.epilog}\n{examples}" if p.epilog else examples
         p.set_defaults(_run=module.run)
+        commands[name] = p
+    parser.set_defaults(_commands=commands)
     return parser
+
+
+def _probe(folder: Path) -> str | None:
+    """Why nothing can be written into ``folder`` (None: a file was created there)."""
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            return None
+    except OSError as err:
+        return err.strerror or type(err).__name__
+
+
+def check_output(option: str, value: str, kind: str) -> None:
+    """Refuse an output path that cannot be written, before the work starts.
+
+    A ``file`` needs an existing, writable folder; a ``folder`` is created with its parents by
+    the command, so the nearest existing ancestor must be a writable folder.
+
+    Raises
+    ------
+    CliError
+        One line naming the option and the path.
+    """
+    path = Path(value)
+    bad = f"{option} {value}"
+    if kind == "file":
+        if path.is_dir():
+            raise CliError(f"{bad}: is a folder, not a file")
+        parent = path.parent
+        if not parent.is_dir():
+            what = "is not a folder" if parent.exists() else "does not exist"
+            raise CliError(f"{bad}: folder {parent} {what}")
+        why = _probe(parent)
+        if why:
+            raise CliError(f"{bad}: cannot write into {parent}: {why}")
+        return
+    if path.exists() and not path.is_dir():
+        raise CliError(f"{bad}: exists and is not a folder")
+    ancestor = path.absolute()
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise CliError(f"{bad}: {ancestor} is not a folder")
+    why = _probe(ancestor)
+    if why:
+        raise CliError(f"{bad}: cannot write into {ancestor}: {why}")
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    for dest, kind in OUTPUTS.get(args.command, ()):
+        value = getattr(args, dest, None)
+        if value:
+            check_output("--" + dest.replace("_", "-"), os.fspath(value), kind)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``lcsim`` and return its exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extras = parser.parse_known_args(argv)
+    if extras:  # reported by the sub-command's parser: its usage, its options' suggestions
+        args._commands[args.command].error(f"unrecognized arguments: {' '.join(extras)}")
     try:
+        _check_outputs(args)
         return int(args._run(args) or 0)
     except (CliError, ValueError, FileNotFoundError) as err:
         msg = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__

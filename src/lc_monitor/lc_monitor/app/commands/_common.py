@@ -23,8 +23,8 @@ def add_scenario_arguments(parser: argparse.ArgumentParser, *, duration: bool = 
         "--scenario",
         required=True,
         metavar="NAME|FILE",
-        help="a shipped scenario name (paper, paper-lugre, canudas1995, coulomb-pid, ...) "
-        "or a path to a scenario file (ROS 2 parameters-file format)",
+        help="a shipped scenario name (`lcsim scenarios` lists them: paper, paper-lugre, arm, "
+        "textbook-saturation, ...) or a path to a scenario file (ROS 2 parameters-file format)",
     )
     parser.add_argument(
         "--set",
