@@ -28,6 +28,7 @@ Example
 
 from __future__ import annotations
 
+import difflib
 import math
 from collections.abc import Mapping
 from types import MappingProxyType
@@ -69,6 +70,12 @@ def check_finite(name: str, value: float) -> float:
     if not math.isfinite(f):
         raise ValueError(f"{name} must be finite, got {name}={value!r}")
     return f
+
+
+def _did_you_mean(word: Any, choices: Any) -> str:
+    """``"did you mean X? "`` for the closest name, or ``""`` (before a list of known names)."""
+    close = difflib.get_close_matches(word, list(choices), n=1) if isinstance(word, str) else []
+    return f"did you mean {close[0]}? " if close else ""
 
 
 def _show(value: object, limit: int = 60) -> str:
@@ -142,9 +149,10 @@ class FrictionModel:
         unknown = sorted(set(params) - set(self.DEFAULTS) - set(self._extra_names(params)))
         if unknown:
             known = ", ".join(sorted(self.DEFAULTS))
+            hint = _did_you_mean(unknown[0], sorted(self.DEFAULTS))
             raise ValueError(
                 f"unknown parameter {unknown[0]!r} for friction model {self.name!r} "
-                f"(known: {known})"
+                f"({hint}known: {known})"
             )
         full: dict[str, float] = {}
         for key, default in self.DEFAULTS.items():
@@ -762,7 +770,8 @@ def make_model(name: str, **params: float) -> FrictionModel:
         cls = _CLASSES[name]
     except (KeyError, TypeError):
         raise ValueError(
-            f"unknown friction model {name!r} (known: {', '.join(MODEL_NAMES)})"
+            f"unknown friction model {name!r} ({_did_you_mean(name, MODEL_NAMES)}known: "
+            f"{', '.join(MODEL_NAMES)})"
         ) from None
     return cls(**params)
 

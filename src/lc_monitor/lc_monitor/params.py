@@ -1,8 +1,10 @@
-"""ROS parameter names <-> nested maps (light: imported by the monitor node and the scenarios)."""
+"""ROS parameter names <-> nested maps, and the closest names to a mistyped one (light: imported
+by the monitor node, the scenarios and the CLI dispatcher)."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import difflib
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 STRUCTURED_KEYS = ("linear_plant", "nonlinearity", "box")
@@ -38,3 +40,26 @@ def nest_params(flat: Mapping[str, Any]) -> dict[str, Any]:
             cur = nxt
         cur[parts[-1]] = val
     return out
+
+
+def did_you_mean(word: str, choices: Iterable[str]) -> str:
+    """``"did you mean X?"`` (or ``"X or Y"``) for the names of ``choices`` closest to ``word``;
+    ``""`` when none is close.
+
+    A choice ``word`` is a prefix of comes first (an abbreviation), then the same name with ``_``
+    and ``-`` swapped, then :func:`difflib.get_close_matches` (ratio >= 0.6).
+
+    Examples
+    --------
+    >>> did_you_mean("papper", ["paper", "paper-lugre", "arm"])
+    'did you mean paper?'
+    >>> did_you_mean("paper_lugre", ["paper", "paper-lugre"])
+    'did you mean paper-lugre?'
+    >>> did_you_mean("zzz", ["paper"])
+    ''
+    """
+    names = [str(c) for c in choices]
+    swapped = [c for c in names if c in (word.replace("_", "-"), word.replace("-", "_"))]
+    prefixed = [c for c in names if len(word.lstrip("-")) >= 2 and c.startswith(word)]
+    close = swapped or prefixed or difflib.get_close_matches(word, names, n=1, cutoff=0.6)
+    return f"did you mean {' or '.join(close[:2])}?" if close else ""

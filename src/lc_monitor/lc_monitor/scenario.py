@@ -56,7 +56,7 @@ from friction_plant.lockstep import NodeConfig
 from friction_plant.models import FrictionModel, make_model
 from friction_plant.plant import JOINT_KEYS, Plant, PlantParams, plant_from_parameters
 from lc_monitor.measure import LimitCycleDetector, detector_settings
-from lc_monitor.params import flatten_params, nest_params
+from lc_monitor.params import did_you_mean, flatten_params, nest_params
 from lc_monitor.units import JOINT_TYPES, Units
 from lc_pid.pid import Pid, PidGains
 
@@ -231,6 +231,12 @@ def load_yaml(text: str, origin: str) -> Any:
             loader.dispose()
 
 
+def _hint(word: str, choices: Sequence[str]) -> str:
+    """``"did you mean X? "`` before a message's list of known names, or ``""``."""
+    hint = did_you_mean(word, choices) if len(word) <= MAX_NAME_LENGTH else ""
+    return f"{hint} " if hint else ""
+
+
 def show(value: Any, limit: int = 60) -> str:
     """``repr(value)`` cut to ``limit`` characters, for one-line error messages."""
     if isinstance(value, int) and value.bit_length() > 1000:  # repr fails past 4300 digits
@@ -375,7 +381,8 @@ class ScenarioFile:
             raise ValueError(f"scenario {self.name} has {len(self.joints)} joints ({joints}): "
                              "choose one (lcsim: --joint NAME)")
         if name not in self.joints:
-            raise ValueError(f"no joint {show(name)} in scenario {self.name} (joints: {joints})")
+            raise ValueError(f"no joint {show(name)} in scenario {self.name} "
+                             f"({_hint(str(name), list(self.joints))}joints: {joints})")
         return self.joints[name]
 
     def to_yaml(self) -> str:
@@ -428,9 +435,11 @@ def resolve_scenario_path(name_or_path: str) -> Path:
         return p
     candidate = config_dir() / f"{name_or_path}.yaml"
     if len(name_or_path) > MAX_NAME_LENGTH or not candidate.is_file():
-        name_or_path = show(name_or_path)
-        known = ", ".join(available_scenarios()) or "none installed"
-        raise ValueError(f"unknown scenario {name_or_path} (known: {known})")
+        names = available_scenarios()
+        hint = _hint(name_or_path, names)
+        known = ", ".join(names) or "none installed"
+        raise ValueError(f"unknown scenario {show(name_or_path)} ({hint}known: {known}; "
+                         "lcsim scenarios describes them)")
     return candidate
 
 
@@ -544,7 +553,9 @@ def _check_keys(params: Mapping[str, Any], sec: str, where: str, origin: str) ->
         if key in joints:
             continue
         if _KNOWN[sec] and key not in _KNOWN[sec]:
-            raise ValueError(f"scenario {origin}: unknown key '{where}.{key}'")
+            hint = did_you_mean(f"{where}.{key}", [f"{where}.{k}" for k in sorted(_KNOWN[sec])])
+            raise ValueError(f"scenario {origin}: unknown key '{where}.{key}'"
+                             + (f" ({hint})" if hint else ""))
 
 
 def joint_names(sections: Mapping[str, Any]) -> tuple[str, ...]:
@@ -577,8 +588,8 @@ def joint_sections(sections: Mapping[str, Any], joint: str) -> dict[str, Any]:
     """
     joints = joint_names(sections)
     if joint not in joints:
-        raise ValueError(f"no joint {show(joint)} in this scenario (joints: "
-                         f"{', '.join(joints) or 'none: it is a single-joint scenario'})")
+        raise ValueError(f"no joint {show(joint)} in this scenario ({_hint(str(joint), joints)}"
+                         f"joints: {', '.join(joints) or 'none: it is a single-joint scenario'})")
     out: dict[str, Any] = {}
     for sec, body in sections.items():
         params = copy.deepcopy(dict(body.get("ros__parameters", {})))
@@ -620,7 +631,8 @@ def apply_overrides(sections: dict[str, Any], overrides: Sequence[str]) -> dict[
             raise ValueError(f"override {show(item)} must look like SECTION.KEY=VALUE")
         sec = parts[0]
         if sec not in SECTIONS:
-            raise ValueError(f"override {show(item)}: unknown section '{sec}' (known: "
+            raise ValueError(f"override {show(item)}: unknown section '{sec}' "
+                             f"({_hint(sec, [*SECTIONS, 'friction'])}known: "
                              f"{', '.join(SECTIONS)}, or friction.KEY)")
         value = load_yaml(rhs, f"override {show(item)}") if rhs.strip() else ""
         params = out.setdefault(sec, {"ros__parameters": {}})["ros__parameters"]
@@ -642,7 +654,8 @@ def apply_overrides(sections: dict[str, Any], overrides: Sequence[str]) -> dict[
             continue
         key = ".".join(parts[1:])
         if _KNOWN[sec] and key not in _KNOWN[sec]:
-            raise ValueError(f"override {show(item)}: unknown key '{label}.{key}' (known: "
+            hint = _hint(f"{label}.{key}", [f"{label}.{k}" for k in sorted(_KNOWN[sec])])
+            raise ValueError(f"override {show(item)}: unknown key '{label}.{key}' ({hint}known: "
                              f"{', '.join(sorted(_KNOWN[sec]))})")
         params[key] = value
     return out

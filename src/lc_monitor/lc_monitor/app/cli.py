@@ -12,7 +12,6 @@ any work starts.
 from __future__ import annotations
 
 import argparse
-import difflib
 import importlib
 import os
 import re
@@ -23,6 +22,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from lc_monitor.app.errors import CliError
+from lc_monitor.params import did_you_mean
 
 # Order is the order shown by ``lcsim --help``.
 COMMANDS: tuple[str, ...] = (
@@ -86,20 +86,9 @@ def version() -> str:
         return "unknown (lc_monitor is not installed: make build)"
 
 
-def did_you_mean(word: str, choices: Sequence[str]) -> str:
-    """``" (did you mean X?)"`` for the closest of ``choices`` to ``word``, or ``""``.
-
-    A choice ``word`` is a prefix of comes first (argparse abbreviations are off), then
-    :func:`difflib.get_close_matches`.
-
-    Examples
-    --------
-    >>> did_you_mean("--duraton", ["--duration", "--json"])
-    ' (did you mean --duration?)'
-    """
-    prefixed = [c for c in choices if len(word) > 2 and c.startswith(word)]
-    close = prefixed or difflib.get_close_matches(word, list(choices), n=2, cutoff=0.6)
-    return f" (did you mean {' or '.join(close)}?)" if close else ""
+def _hint(word: str, choices: Sequence[str]) -> str:
+    hint = did_you_mean(word, choices)
+    return f" ({hint})" if hint else ""
 
 
 _INVALID_CHOICE = re.compile(r"invalid choice: '(.*?)' \(choose from (.*)\)")
@@ -124,12 +113,12 @@ class _Parser(argparse.ArgumentParser):
         m = _INVALID_CHOICE.search(message)
         if m:
             choices = re.findall(r"'(.*?)'", m.group(2))
-            message += did_you_mean(m.group(1), choices)
+            message += _hint(m.group(1), choices)
         elif message.startswith("unrecognized arguments: "):
             options = self._option_strings()
             for token in message.removeprefix("unrecognized arguments: ").split():
                 if token.startswith("--"):
-                    hint = did_you_mean(token.split("=", 1)[0], options)
+                    hint = _hint(token.split("=", 1)[0], options)
                     if hint:
                         message += hint
                         break
