@@ -601,6 +601,14 @@ class OrbitResult:
     """Return-map Jacobian ``dP/dq`` at the orbit (unknowns in :attr:`section_state` order)."""
     tol: float = math.nan
     """The Newton target the orbit was solved to."""
+    accept_tol: float = math.nan
+    """The residual up to which a stalled Newton's orbit is accepted (``found``)."""
+
+    @property
+    def converged(self) -> bool:
+        """Newton reached its target: ``residual <= tol`` (an orbit can be ``found`` without it,
+        accepted at ``residual <= accept_tol``)."""
+        return bool(self.residual <= self.tol)
 
     @property
     def max_multiplier(self) -> float:
@@ -631,6 +639,9 @@ class OrbitResult:
             "stable": self.stable,
             "iterations": self.iterations,
             "residual": self.residual,
+            "tol": self.tol,
+            "accept_tol": self.accept_tol,
+            "converged": self.converged,
             "evaluations": self.evaluations,
             "switch_crossed": self.switch_crossed,
             "substep": self.substep,
@@ -917,6 +928,7 @@ def _find_orbit(loop: ClosedLoop, scenario: Scenario, tol: float, accept_tol: fl
         waveform_x=wx,
         jacobian=np.asarray(J, dtype=np.float64) if J is not None else np.empty((0, 0)),
         tol=float(tol),
+        accept_tol=float(accept_tol),
     )
 
 

@@ -15,7 +15,7 @@ import math
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from lc_monitor.recording.reader import Bag, BagMessage, BagTopic
@@ -44,15 +44,32 @@ def schedule(
         yield wall_offset(m.log_time_ns, start_ns, rate), m
 
 
+PROGRESS_PERIOD = 0.5
+"""Wall seconds between two ``progress`` calls of :func:`replay` (at most)."""
+
+
 @dataclass
 class ReplayStats:
-    """What a replay did."""
+    """What a replay did (and, while it runs, has done so far)."""
 
     messages: int = 0
     clock_messages: int = 0
     loops: int = 0
     wall_time: float = 0.0
     skipped_topics: tuple[str, ...] = ()
+    per_topic: dict[str, int] = field(default_factory=dict)
+    """Messages published per topic (bounded: one entry per replayed topic)."""
+    bag_time: float = 0.0
+    """Recorded (log) time played, s, summed over loops."""
+    total_bag_time: float = 0.0
+    """Log-time span of the bag, s (one pass; the progress bar's end)."""
+    interrupted: bool = False
+    """Ctrl-C stopped it (the stats are what was published until then)."""
+
+    @property
+    def achieved_rate(self) -> float:
+        """Recorded seconds played per wall second (NaN before any wall time)."""
+        return self.bag_time / self.wall_time if self.wall_time > 0 else math.nan
 
 
 def _qos_from_recorded(profiles: Sequence[dict[str, Any]]) -> Any:
@@ -89,6 +106,7 @@ def replay(
     log: Callable[[str], None] | None = None,
     max_loops: int | None = None,
     wait_for_subscribers: float = 0.0,
+    progress: Callable[[ReplayStats], None] | None = None,
 ) -> ReplayStats:
     """Publish the bag's messages (rclpy must be initialised by the caller).
 
@@ -111,6 +129,9 @@ def replay(
     wait_for_subscribers
         Up to this many seconds, wait until every publisher has a matched subscriber before
         ``delay`` starts (0: do not wait).
+    progress
+        Called with the running stats (``wall_time``, ``bag_time`` up to date) at most every
+        :data:`PROGRESS_PERIOD` wall seconds while messages are published, and once at the end.
 
     Returns
     -------
@@ -163,28 +184,53 @@ def replay(
             time.sleep(0.05)
         time.sleep(delay)
         clock = Clock()
+        stats.per_topic = dict.fromkeys(pubs, 0)
+        stats.total_bag_time = max(0, (bag.end_ns or bag.start_ns) - bag.start_ns) * 1e-9
         t0 = time.monotonic()
-        while True:
-            last_clock = -1
-            start = time.monotonic()
-            for due, m in schedule(bag.messages(list(pubs) or None), bag.start_ns, rate):
-                pub = pubs.get(m.topic)
-                if pub is None:
-                    continue
-                wait = start + due - time.monotonic()
-                if wait > 0:
-                    time.sleep(wait)
-                if m.log_time_ns > last_clock:
-                    clock.clock.sec, clock.clock.nanosec = divmod(m.log_time_ns, 1_000_000_000)
-                    clock_pub.publish(clock)
-                    stats.clock_messages += 1
-                    last_clock = m.log_time_ns
-                pub.publish(m.data)  # serialized: rclpy sends the bytes as they are
-                stats.messages += 1
-            stats.loops += 1
-            if not loop or (max_loops is not None and stats.loops >= max_loops):
-                break
+        next_report = t0 + PROGRESS_PERIOD
+        played = 0.0  # bag time of the loops already finished
+        last_clock = -1
+        try:
+            while True:
+                last_clock = -1
+                start = time.monotonic()
+                for due, m in schedule(bag.messages(list(pubs) or None), bag.start_ns, rate):
+                    pub = pubs.get(m.topic)
+                    if pub is None:
+                        continue
+                    now = time.monotonic()
+                    wait = start + due - now
+                    if wait > 0:
+                        time.sleep(wait)
+                        now += wait
+                    if progress is not None and now >= next_report:
+                        stats.wall_time = now - t0
+                        stats.bag_time = played + (m.log_time_ns - bag.start_ns) * 1e-9
+                        progress(stats)
+                        next_report = now + PROGRESS_PERIOD
+                    if m.log_time_ns > last_clock:
+                        clock.clock.sec, clock.clock.nanosec = divmod(m.log_time_ns, 1_000_000_000)
+                        clock_pub.publish(clock)
+                        stats.clock_messages += 1
+                        last_clock = m.log_time_ns
+                    pub.publish(m.data)  # serialized: rclpy sends the bytes as they are
+                    stats.messages += 1
+                    stats.per_topic[m.topic] += 1
+                if last_clock >= 0:
+                    played += (last_clock - bag.start_ns) * 1e-9
+                stats.bag_time = played
+                stats.loops += 1
+                if not loop or (max_loops is not None and stats.loops >= max_loops):
+                    break
+        except KeyboardInterrupt:  # the summary still says what was published
+            stats.interrupted = True
+            if last_clock >= 0:
+                stats.bag_time = played + (last_clock - bag.start_ns) * 1e-9
         stats.wall_time = time.monotonic() - t0
+        if progress is not None:
+            progress(stats)
+        if stats.interrupted:
+            return stats
         # Do not destroy publishers with samples in flight: reliable readers would lose the tail.
         from rclpy.duration import Duration
 

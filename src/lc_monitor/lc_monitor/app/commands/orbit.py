@@ -47,6 +47,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--tol", type=positive_float, default=1e-9,
         help="Newton target for the scaled return-map residual (default 1e-9)",
     )
+    parser.add_argument(
+        "--accept-tol", type=positive_float, default=1e-5, metavar="TOL",
+        help="residual up to which an orbit is still accepted when Newton stalls above --tol "
+        "(default 1e-5: the fixed-step integrator snaps events to substeps, so models with "
+        "discrete memory have no exact fixed point closer than ~1e-7..1e-6)",
+    )
 
 
 def _long_simulation(orbit: Any, scenario: Any) -> dict[str, Any]:
@@ -72,7 +78,11 @@ def run(args: argparse.Namespace) -> int:
     from lc_monitor.simulate import stderr_lines
 
     scenario = load_loop(args)
-    orbit = find_orbit(scenario, tol=args.tol, waveform_points=0, progress=stderr_lines())
+    if args.accept_tol < args.tol:
+        raise ValueError(f"--accept-tol must be >= --tol, got --accept-tol {args.accept_tol:g} "
+                         f"< --tol {args.tol:g}")
+    orbit = find_orbit(scenario, tol=args.tol, accept_tol=args.accept_tol, waveform_points=0,
+                       progress=stderr_lines())
     out = orbit.to_dict()
     if orbit.found and args.check:
         from lc_monitor.orbit import check_orbit
@@ -117,6 +127,7 @@ def run(args: argparse.Namespace) -> int:
              else f"after a {orbit.start_time:.4g} s start-up simulation")
     w(f"  Newton iterations {orbit.iterations}, residual {orbit.residual:.2g}, "
       f"{orbit.evaluations} periods integrated, {start}, wall time {orbit.wall_time:.2f} s\n")
+    w(f"  {_convergence(orbit)}\n")
     if "check" in out:
         _write_check(w, out["check"], orbit)
     if "long_simulation" in out:
@@ -145,6 +156,15 @@ def run(args: argparse.Namespace) -> int:
         else:
             w(f"stick-slip map: no cycle ({hd.get('reason', '')})\n")
     return 0
+
+
+def _convergence(orbit: Any) -> str:
+    """Whether Newton reached --tol, or the orbit was accepted below --accept-tol."""
+    if orbit.converged:
+        return f"converged: residual {orbit.residual:.2g} <= tol {orbit.tol:g}"
+    return (f"not converged to tol {orbit.tol:g}; accepted: residual {orbit.residual:.2g} <= "
+            f"accept_tol {orbit.accept_tol:g} (Newton stalled at the fixed-step map's event "
+            "jumps; period and amplitude are accurate to about the residual)")
 
 
 def _write_check(w: Any, ck: dict[str, Any], orbit: Any) -> None:

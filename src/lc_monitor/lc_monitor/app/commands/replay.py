@@ -4,11 +4,18 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Any
 
 from lc_monitor.app.commands._common import positive_float
 
 NAME = "replay"
 HELP = "republish a recorded bag (serialized, recorded types) with /clock, like ros2 bag play"
+
+LINE_PERIOD = 5.0
+"""Seconds between two progress lines when stderr is not a terminal."""
 
 
 def _non_negative(text: str) -> float:
@@ -53,10 +60,67 @@ def run(args: argparse.Namespace) -> int:
     # the dispatcher turns it into exit 130 (no spinning executor to stop here).
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     try:
-        stats = replay(bag, rate=args.rate, loop=args.loop, topics=args.topics,
-                       delay=args.delay, wait_for_subscribers=args.wait_for_subscribers)
+        with _progress(args.loop) as show:
+            stats = replay(bag, rate=args.rate, loop=args.loop, topics=args.topics,
+                           delay=args.delay, wait_for_subscribers=args.wait_for_subscribers,
+                           progress=show)
     finally:
         rclpy.try_shutdown()
-    print(f"replayed {stats.messages} messages (+{stats.clock_messages} /clock) in "
-          f"{stats.wall_time:.2f} s", file=sys.stderr)
-    return 0
+    _summary(stats, args.bag)
+    return 130 if stats.interrupted else 0
+
+
+@contextmanager
+def _progress(loop: bool) -> Iterator[Callable[[Any], None]]:
+    """A progress callback: a rich bar on a terminal, else a line every few seconds."""
+    from rich.console import Console
+
+    console = Console(stderr=True)
+    if not console.is_terminal:
+        last = [-LINE_PERIOD]
+
+        def line(stats: Any) -> None:
+            now = time.monotonic()
+            if now - last[0] >= LINE_PERIOD:
+                last[0] = now
+                console.print(f"lcsim replay: {_where(stats, loop)}, {stats.messages} messages, "
+                              f"{stats.wall_time:.1f} s wall", highlight=False, soft_wrap=True)
+
+        yield line
+        return
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(TextColumn("replay"), BarColumn(), TextColumn("{task.description}"),
+                  TimeElapsedColumn(), console=console, transient=True) as bar:
+        task = bar.add_task("", total=None)
+
+        def update(stats: Any) -> None:
+            total = stats.total_bag_time or None
+            done = stats.bag_time % total if (loop and total) else stats.bag_time
+            bar.update(task, total=total, completed=done,
+                       description=f"{_where(stats, loop)}, {stats.messages} messages")
+
+        yield update
+
+
+def _where(stats: Any, loop: bool) -> str:
+    pass_ = f" (pass {stats.loops + 1})" if loop else ""
+    return f"{stats.bag_time:.1f}/{stats.total_bag_time:.1f} s of the bag{pass_}"
+
+
+def _summary(stats: Any, bag: str) -> None:
+    """Topics and their message counts, duration, achieved rate (stdout)."""
+    w = sys.stdout.write
+    state = "interrupted" if stats.interrupted else "done"
+    loops = f", {stats.loops} passes" if stats.loops > 1 else ""
+    w(f"replay of {bag} {state}: {stats.messages} messages on {len(stats.per_topic)} topics "
+      f"(+{stats.clock_messages} /clock), {stats.bag_time:.3f} s of recorded time in "
+      f"{stats.wall_time:.3f} s wall{loops}\n")
+    rate = stats.achieved_rate
+    msg_rate = stats.messages / stats.wall_time if stats.wall_time > 0 else float("nan")
+    w(f"  rate {rate:.3g}x recorded time, {msg_rate:.0f} messages/s\n")
+    width = max((len(t) for t in stats.per_topic), default=0)
+    for topic, n in sorted(stats.per_topic.items()):
+        w(f"  {topic:<{width}}  {n}\n")
+    for topic in stats.skipped_topics:
+        w(f"  {topic:<{width}}  skipped (type not installed)\n")
