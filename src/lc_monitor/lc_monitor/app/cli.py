@@ -152,6 +152,33 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def command_options() -> dict[str, list[tuple[str, str]]]:
+    """Every command's arguments as ``(spelling, help)``, in ``--help`` order.
+
+    The spelling is what a user types: ``--plot FILE``, ``--json``, ``BAG``; help texts have
+    argparse's ``%(default)s`` expanded. ``tools/cli_reference.py`` writes the README's options
+    list from this, and a test checks the README names every option.
+    """
+    commands = build_parser().get_default("_commands")
+    out: dict[str, list[tuple[str, str]]] = {}
+    for name, p in commands.items():
+        fmt = p._get_formatter()  # argparse's own spelling of each argument, as in --help
+        rows = []
+        for action in p._actions:
+            if isinstance(action, argparse._HelpAction) or action.help == argparse.SUPPRESS:
+                continue
+            if action.option_strings:
+                spelling = ", ".join(action.option_strings)
+                if action.nargs != 0:
+                    spelling += " " + fmt._format_args(action, action.dest.upper())
+            else:
+                spelling = fmt._format_args(action, action.dest.upper())
+            text = (action.help or "") % {"default": action.default, "prog": p.prog}
+            rows.append((spelling, " ".join(text.split())))
+        out[name] = rows
+    return out
+
+
 def _probe(folder: Path) -> str | None:
     """Why nothing can be written into ``folder`` (None: a file was created there)."""
     try:
@@ -204,9 +231,27 @@ def _check_outputs(args: argparse.Namespace) -> None:
             check_output("--" + dest.replace("_", "-"), os.fspath(value), kind)
 
 
+def _refuse_unknown_options(parser: argparse.ArgumentParser, argv: list[str]) -> None:
+    """An unknown ``--option`` of the sub-command is the error, before argparse reports the
+    required ones it then misses (``--scnario paper`` would say "--scenario is required")."""
+    commands = parser.get_default("_commands")
+    name = next((a for a in argv if not a.startswith("-")), None)
+    if name not in commands:
+        return
+    sub = commands[name]
+    known = {s for a in sub._actions for s in a.option_strings}
+    for token in argv[argv.index(name) + 1:]:
+        if token == "--":
+            return
+        if token.startswith("--") and token.split("=", 1)[0] not in known:
+            sub.error(f"unrecognized arguments: {token}")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``lcsim`` and return its exit code."""
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    _refuse_unknown_options(parser, argv)
     args, extras = parser.parse_known_args(argv)
     if extras:  # reported by the sub-command's parser: its usage, its options' suggestions
         args._commands[args.command].error(f"unrecognized arguments: {' '.join(extras)}")

@@ -18,7 +18,7 @@ def add_ros_arguments(parser: argparse.ArgumentParser) -> None:
     """``--domain-id`` and ``--timeout``, shared by ``lcsim param`` and ``lcsim echo``."""
     parser.add_argument("--domain-id", type=int, default=None, metavar="ID",
                         help="ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID, else 0; "
-                        "`lcsim run` prints the one it leased)")
+                        "to reach an `lcsim run`, start it with --domain-id)")
     parser.add_argument("--timeout", type=positive_float, default=5.0, metavar="S",
                         help="seconds to wait for the node or topic to appear and answer "
                         "(default 5)")
