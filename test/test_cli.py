@@ -242,3 +242,19 @@ def test_message_to_plain_keeps_every_field() -> None:
     assert st["level"] == 1 and st["name"] == "/monitor: joint1"
     assert st["values"] == [{"key": "amplitude", "value": "0.07"}]
     assert list(st) == list(DiagnosticStatus.get_fields_and_field_types())
+
+
+def test_an_os_error_on_a_users_path_is_one_line_without_errno(tmp_path, capsys,
+                                                               monkeypatch) -> None:
+    import lc_monitor.app.commands.demo as demo
+
+    target = tmp_path / "missing" / "x.png"
+
+    def write(args: object) -> int:
+        target.write_text("x")  # what a late write into a vanished folder raises
+        return 0
+
+    monkeypatch.setattr(demo, "run", write)
+    rc, _, err = _run(["demo"], capsys)
+    assert rc == 2
+    assert err.strip() == f"lcsim demo: error: {target}: No such file or directory"

@@ -258,7 +258,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         _check_outputs(args)
         return int(args._run(args) or 0)
-    except (CliError, ValueError, FileNotFoundError) as err:
+    except (CliError, ValueError) as err:
         msg = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         print(f"lcsim {args.command}: error: {msg}", file=sys.stderr)
         return 2
@@ -267,6 +267,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return 0
+    except OSError as err:
+        if err.filename is not None:  # a path the user gave: say which, without the Errno
+            msg = f"{err.filename}: {err.strerror}"
+        elif isinstance(err, FileNotFoundError) and str(err).strip():
+            msg = str(err).strip().splitlines()[0]  # raised with our own message
+        else:
+            raise
+        print(f"lcsim {args.command}: error: {msg}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":
