@@ -258,3 +258,4 @@ def test_an_os_error_on_a_users_path_is_one_line_without_errno(tmp_path, capsys,
     rc, _, err = _run(["demo"], capsys)
     assert rc == 2
     assert err.strip() == f"lcsim demo: error: {target}: No such file or directory"
+

@@ -421,3 +421,19 @@ def test_bad_samples() -> None:
         det.update(0.005, 1.0)
     with pytest.raises(ValueError, match="equal length"):
         measure_limit_cycle([0.0, 1.0], [1.0])
+
+
+@pytest.mark.parametrize("scale", [1.0, 1e-200, 1e152, 1e300])
+def test_cycle_spread_of_a_diverging_loop_does_not_overflow(scale) -> None:
+    # issue 16: amplitudes past 1e154 overflowed numpy's std (a RuntimeWarning, then inf)
+    import statistics
+    import warnings
+
+    from lc_monitor.measure import _sample_std
+
+    values = np.array([1.0, 6.3, 40.5, 256.7]) * scale
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        got = _sample_std(values)
+    # the truth: statistics.stdev works in exact fractions
+    assert got == pytest.approx(statistics.stdev(values.tolist()), rel=1e-12)

@@ -177,3 +177,16 @@ def test_lag_split_is_exact_for_quadratic_forcing():
         F1 = g(dt - d1) + (F0 - g(dt - d1)) * math.exp(-(dt - b) / tau)
         F2 = g(dt - d2) + (F1 - g(dt - d2)) * math.exp(-b / tau)
         assert F2 == pytest.approx(exact, rel=1e-12, abs=1e-12)
+
+
+def test_eq23_of_huge_amplitudes_warns_of_nothing_and_is_its_limit() -> None:
+    # issue 16: numpy overflow warnings reached the user's terminal (friction.Z_b=1e300)
+    import warnings
+
+    a = np.array([0.5, 2.0, 1e150, 1e200, 1e300]) * 1.0  # below Z_b, then above it
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        n = P.eq23_printed(a, F_s=1.0, Z_b=1.0, out_of_range="nan")
+    assert np.isnan(n[0])
+    # the truth for A >> Z_b: N -> (4 F_s Z_b + 4 F_s A i) / (pi A^2) -> 0, magnitude ~ 4/(pi A)
+    assert abs(n[2]) <= 2 * 4.0 / (np.pi * 1e150) and n[4] == 0

@@ -120,6 +120,18 @@ _N_LATE = 3  # ... or this many late troughs since the last boundary, wherever t
 _INV_FACT = tuple(1.0 / math.factorial(m) for m in range(_N_MOMENTS))
 
 
+def _sample_std(values: np.ndarray) -> float:
+    """Sample standard deviation (ddof 1) without overflow: scaled by the largest magnitude, so a
+    diverging loop's amplitudes (1e154 and up, whose squares pass the float range) still give
+    their spread instead of a numpy overflow warning and inf."""
+    scale = float(np.max(np.abs(values)))
+    if scale == 0.0:
+        return 0.0
+    if not math.isfinite(scale):  # an inf or NaN value: no spread to speak of
+        return math.nan
+    return scale * float(np.std(values / scale, ddof=1))
+
+
 @dataclass(frozen=True)
 class CycleSummary:
     """One completed cycle (between two consecutive boundaries)."""
@@ -795,9 +807,9 @@ class LimitCycleDetector:
         amplitude = float(amps.mean())
         omegas = _TWO_PI / pers
         ddof_ok = n >= 2
-        period_std = float(pers.std(ddof=1)) if ddof_ok else nan
-        omega_std = float(omegas.std(ddof=1)) if ddof_ok else nan
-        amplitude_std = float(amps.std(ddof=1)) if ddof_ok else nan
+        period_std = _sample_std(pers) if ddof_ok else nan
+        omega_std = _sample_std(omegas) if ddof_ok else nan
+        amplitude_std = _sample_std(amps) if ddof_ok else nan
         if ddof_ok and np.all(amps > 0.0):
             idx = np.arange(n, dtype=np.float64)
             growth = float(np.polyfit(idx, np.log(amps), 1)[0])

@@ -171,8 +171,13 @@ def eq23_printed(A: ArrayLike, *, F_s: float, Z_b: float, out_of_range: str = "r
     _check(F_s, Z_b)
     a = _amps(A)
     _printed_range(a, Z_b, out_of_range)
-    N = (4.0 * F_s * Z_b / (a**2 * np.pi)) + 1j * (4.0 * F_s / (a**2 * np.pi)) * _printed_X(a, Z_b)
-    return np.where(a > Z_b, N, np.nan + 0j)
+    # Only A > Z_b is evaluated (NaN elsewhere computes nothing and warns of nothing); there, an
+    # a**2 past the float range is inf and both terms are 0, their limit (true size < 1e-300).
+    a = np.where(a > Z_b, a, np.nan)
+    with np.errstate(over="ignore"):
+        a2pi = a**2 * np.pi
+    N = (4.0 * F_s * Z_b / a2pi) + 1j * (4.0 * F_s / a2pi) * _printed_X(a, Z_b)
+    return np.where(np.isnan(a), np.nan + 0j, N)
 
 
 # ---------------------------------------------------------------------------- closed form

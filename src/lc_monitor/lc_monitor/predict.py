@@ -461,6 +461,13 @@ def _meets(qn: set, qg: set) -> bool:
     return False
 
 
+
+def _finite_min(values: NDArray[np.float64]) -> float:
+    """Smallest finite value; inf when there is none (an edge of the box where 1 + G N is
+    undefined everywhere, e.g. N beyond the float range, holds no minimum)."""
+    finite = values[np.isfinite(values)]
+    return float(finite.min()) if finite.size else math.inf
+
 def find_limit_cycles(
     G: LoopModel,
     source: DFSource,
@@ -625,7 +632,7 @@ def find_limit_cycles(
     edges = [name for name, idx, line in (
         ("amplitude_min", k[0] <= 1, mag[0, :]), ("amplitude_max", k[0] >= la.size - 2, mag[-1, :]),
         ("omega_min", k[1] <= 1, mag[:, 0]), ("omega_max", k[1] >= lw.size - 2, mag[:, -1]))
-        if idx or float(np.nanmin(line)) <= (1.0 + EDGE_RTOL) * m0]
+        if idx or _finite_min(line) <= (1.0 + EDGE_RTOL) * m0]
     on_edge = "+".join(edges) or None
     u = f" {unit}" if unit else ""
     inv = -1.0 / Nn[np.abs(Nn) > 0]
