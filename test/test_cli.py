@@ -259,3 +259,20 @@ def test_an_os_error_on_a_users_path_is_one_line_without_errno(tmp_path, capsys,
     assert rc == 2
     assert err.strip() == f"lcsim demo: error: {target}: No such file or directory"
 
+
+
+# --- tools/ros-tools-venv.sh refuses bad arguments before building anything ------------------
+
+@pytest.mark.parametrize(("args", "needle"), [
+    ([], "usage:"),
+    (["--ros2cli", "/nonexistent"], "--ros2cli needs --rosidl-runtime-py"),
+    (["--ros2cli", "/nonexistent", "--rosidl-runtime-py", "/nonexistent"], "not a folder"),
+    (["--bogus"], "unknown option --bogus"),
+])
+def test_ros_tools_script_refuses_bad_arguments(args, needle, tmp_path) -> None:
+    import subprocess
+
+    r = subprocess.run(["bash", str(ROOT / "tools" / "ros-tools-venv.sh"), *args],
+                       capture_output=True, text=True, timeout=60, check=False,
+                       cwd=tmp_path)
+    assert r.returncode == 2 and needle in r.stderr, r.stderr
