@@ -638,6 +638,14 @@ class OrbitResult:
     section_template: LoopState | None = field(default=None, repr=False)
     """The loop state on the section (its discrete friction memory is the orbit's): with
     :attr:`section_level` and :attr:`period` it rebuilds the orbit's :class:`ReturnMap`."""
+    accept_tol: float = math.nan
+    """The residual up to which a stalled Newton's orbit is accepted (``found``)."""
+
+    @property
+    def converged(self) -> bool:
+        """Newton reached its target: ``residual <= tol`` (an orbit can be ``found`` without it,
+        accepted at ``residual <= accept_tol``)."""
+        return bool(self.residual <= self.tol)
 
     @property
     def max_multiplier(self) -> float:
@@ -668,6 +676,9 @@ class OrbitResult:
             "stable": self.stable,
             "iterations": self.iterations,
             "residual": self.residual,
+            "tol": self.tol,
+            "accept_tol": self.accept_tol,
+            "converged": self.converged,
             "evaluations": self.evaluations,
             "switch_crossed": self.switch_crossed,
             "substep": self.substep,
@@ -955,6 +966,7 @@ def _find_orbit(loop: ClosedLoop, scenario: Scenario, tol: float, accept_tol: fl
         jacobian=np.asarray(J, dtype=np.float64) if J is not None else np.empty((0, 0)),
         tol=float(tol),
         section_template=pmap.unpack(q),
+        accept_tol=float(accept_tol),
     )
 
 
