@@ -130,7 +130,10 @@ def test_mistyped_friction_parameter_and_joint_are_suggested(capsys) -> None:
 # --- outputs checked before the work ---------------------------------------------------------
 
 def _argv(command: str, option: str, path: Path) -> list[str]:
-    base = {"analyze": ["BAG"], "identify": ["BAG"]}.get(command, ["--scenario", "paper"])
+    base = {"analyze": ["BAG"], "identify": ["BAG"],
+            "continue": ["--scenario", "paper", "--param", "pid.i", "--to", "3"],
+            "map": ["--scenario", "paper", "--vary", "pid.i=1:2:2"]}.get(
+                command, ["--scenario", "paper"])
     return [command, *base, option, str(path)]
 
 
@@ -141,7 +144,8 @@ CASES = [(c, "--" + d.replace("_", "-"), kind) for c, outs in cli.OUTPUTS.items(
 @pytest.mark.parametrize(("command", "option", "kind"), CASES)
 def test_unwritable_outputs_are_refused_before_any_work(command, option, kind, tmp_path,
                                                         capsys, monkeypatch) -> None:
-    module = importlib.import_module(f"lc_monitor.app.commands.{command}")
+    module = importlib.import_module(
+        f"lc_monitor.app.commands.{cli.MODULES.get(command, command)}")
 
     def must_not_run(args: object) -> int:
         raise AssertionError(f"lcsim {command} started its work with a bad {option}")
