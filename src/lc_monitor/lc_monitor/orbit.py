@@ -252,6 +252,18 @@ def _cycle_stats(kind, p, brk, g, fs, y, c, h, nmax, level, out_t, out_max, out_
     return ncr
 
 
+def _refuse_unmodelled(sc: Scenario) -> None:
+    """The compiled continuous PID has no integrator dead band and no friction feed-forward:
+    refuse them rather than return the orbit of a different loop (the sampled ``simulate``
+    runs :class:`lc_pid.pid.Pid`, which has both)."""
+    g = sc.gains
+    for key in ("integrator_dead_band", "friction_feedforward"):
+        if getattr(g, key) > 0.0:
+            raise ValueError(f"the continuous loop (orbits, simulate_continuous) does not model "
+                             f"pid.{key}, got pid.{key}={getattr(g, key)!r}; use the sampled "
+                             "simulation (lcsim simulate)")
+
+
 def _controller_vector(sc: Scenario) -> NDArray[np.float64]:
     g = sc.gains
     aw = {"none": _AW_NONE, "back_calculation": _AW_BACK, "conditional_integration": _AW_COND}
@@ -295,7 +307,9 @@ class ClosedLoop:
     Raises
     ------
     ValueError
-        If the scenario has no mass/PID loop or ``substep`` is not positive.
+        If the scenario has no mass/PID loop, sets a PID feature the compiled loop does not
+        model (``integrator_dead_band``, ``friction_feedforward``), or ``substep`` is not
+        positive.
     """
 
     def __init__(self, scenario: Scenario, substep: float | None = None) -> None:
@@ -304,6 +318,7 @@ class ClosedLoop:
                 f"scenario {scenario.name!r} is a textbook LTI case without a mass/PID loop; "
                 "orbits need a friction_plant + PID scenario"
             )
+        _refuse_unmodelled(scenario)
         self.scenario = scenario
         self.friction = scenario.make_friction()
         self.kind = int(self.friction.kind)
@@ -790,7 +805,8 @@ def find_orbit(
     Raises
     ------
     ValueError
-        On a textbook LTI scenario, non-positive ``tol`` / ``max_iterations``, or, before any
+        On a textbook LTI scenario, a PID integrator dead band or friction feed-forward (not
+        modelled by the continuous loop), non-positive ``tol`` / ``max_iterations``, or, before any
         work, a start-up simulation (``start_time / substep``) over
         :data:`lc_monitor.scenario.MAX_SUBSTEPS` substeps or a shortest period (10 s of search)
         over :data:`lc_monitor.scenario.MAX_PERIOD_SUBSTEPS`.
@@ -1212,6 +1228,7 @@ class ReferenceLoop:
         self.method = method
         self.rtol = float(rtol)
         self.fp = dict(scenario.make_friction().params)
+        _refuse_unmodelled(scenario)
         gains = scenario.gains
         self.filtered = gains.derivative_filter_time_constant > 0.0
         self.names: tuple[str, ...] = ("x", "v", "I", *(("D",) if self.filtered else ()),

@@ -101,6 +101,9 @@ _PID_FIELDS = (
     "tracking_time_constant",
     "derivative_on",
     "derivative_filter_time_constant",
+    "integrator_dead_band",
+    "friction_feedforward",
+    "feedforward_velocity_dead_zone",
 )
 # Keys each section accepts (besides plant.friction.* which the friction model validates).
 _KNOWN: dict[str, frozenset[str]] = {

@@ -303,6 +303,8 @@ def stick_slip_cycle(scenario: Scenario, *, scan: int = 60) -> StickSlipResult:
         notes.append("command clamps are not modelled")
     if g.derivative_filter_time_constant > 0:
         notes.append("the derivative filter is not modelled")
+    if g.integrator_dead_band > 0 or g.friction_feedforward > 0:
+        notes.append("the integrator dead band and the friction feed-forward are not modelled")
     fs, fc = stick_slip_levels(scenario)
     mp = StickSlipMap(scenario, fs, fc)
     # breakaway below the setpoint, slipping up (s0 = +1): y0 < 0

@@ -18,7 +18,8 @@ Topics (relative names)
 Parameters
     One joint (no ``joints`` in the params file): ``p``, ``i``, ``d``, ``u_clamp_min``,
     ``u_clamp_max``, ``antiwindup_strategy``, ``tracking_time_constant``, ``derivative_on``,
-    ``derivative_filter_time_constant``, ``setpoint``, ``joint_name``. Several joints: ``joints``
+    ``derivative_filter_time_constant``, ``integrator_dead_band``, ``friction_feedforward``,
+    ``feedforward_velocity_dead_zone``, ``setpoint``, ``joint_name``. Several joints: ``joints``
     (string array, read-only) and each of those per joint ``J`` as ``J.p``, ``J.i``, ...,
     ``J.setpoint``, starting from the joint's own value in the params file, else the shared one
     (``d: 6.0`` beside ``elbow: {p: 3.0}`` gives ``elbow.d = 6.0``). Required: ``p``, ``i``,
@@ -75,7 +76,8 @@ QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                  history=HistoryPolicy.KEEP_LAST)
 WARN_THROTTLE = 2.0
 GAIN_NAMES = ("p", "i", "d", "u_clamp_min", "u_clamp_max", "antiwindup_strategy",
-              "tracking_time_constant", "derivative_on", "derivative_filter_time_constant")
+              "tracking_time_constant", "derivative_on", "derivative_filter_time_constant",
+              "integrator_dead_band", "friction_feedforward", "feedforward_velocity_dead_zone")
 
 
 
@@ -98,6 +100,12 @@ _LOOP: tuple[tuple[str, Any, str, float | None], ...] = (
      "back-calculation tracking time constant [s]; 0 = control_toolbox default", 0.0),
     ("derivative_on", "measurement", "measurement (u = ... - d v) or error", None),
     ("derivative_filter_time_constant", 0.0, "first-order derivative filter [s]; 0 = none", 0.0),
+    ("integrator_dead_band", 0.0,
+     "integral held while |error| < this [m or rad]; 0 = integrate every error", 0.0),
+    ("friction_feedforward", 0.0,
+     "Coulomb friction estimate fed forward as F sign(velocity) [N or N m]; 0 = off", 0.0),
+    ("feedforward_velocity_dead_zone", 0.0,
+     "feed-forward off while |velocity| <= this [m/s or rad/s]", 0.0),
     ("setpoint", 0.0, "position setpoint [m or rad] (the reference topic overrides it)", None),
 )
 

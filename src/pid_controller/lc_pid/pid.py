@@ -44,7 +44,22 @@ passes ``dt_k = t_k - t_{k-1}``):
       F_k = F_{k-1} + (1 - exp(-dt_k/Tf)) (D_k - F_{k-1}),   F = 0 after reset,
 
   unconditionally stable for any ``dt``. The derivative term is ``d * F_k``.
-* Command: ``v_k = p e_k + I_k + d F_k``, ``u_k = clip(v_k, u_clamp_min, u_clamp_max)``.
+* Integrator dead band (``integrator_dead_band = b > 0``): the increment of an interval is
+  skipped when its held error is inside the band, ``|e_{k-1}| < b`` (the integral is held, not
+  reset), so the integrator cannot wind up on a small stuck error; a cycle smaller than ``b``
+  cannot be sustained by integral action.
+* Coulomb friction feed-forward (``friction_feedforward = F̂_c > 0``)::
+
+      u_ff,k = F̂_c sign(r_k)   if |r_k| > feedforward_velocity_dead_zone,   else 0,
+
+  ``r_k`` the measured velocity (``measurement_rate``; without it the backward difference of
+  ``x``, 0 on the first sample). Why the velocity and not the error: sliding friction opposes
+  the velocity, so only the velocity's sign says which way ``F_c`` acts; ``sign(e)`` pushes
+  with ``F̂_c`` while the mass is stuck or moving away from the setpoint (a relay in the
+  loop). The dead zone keeps the term off while stuck (creep and measurement noise would make it
+  chatter with amplitude ``F̂_c``).
+* Command: ``v_k = p e_k + I_k + d F_k (+ u_ff,k)``, ``u_k = clip(v_k, u_clamp_min,
+  u_clamp_max)``.
 
 Rules (control_toolbox): ``dt == 0`` returns the last command without changing the state,
 except that the very first sample after construction/reset *primes* the controller (stores
@@ -123,6 +138,14 @@ class PidGains:
     derivative_on : {"measurement", "error"}
     derivative_filter_time_constant : float
         First-order derivative filter ``Tf`` [s], >= 0; 0 disables the filter.
+    integrator_dead_band : float
+        Half-width ``b`` of the error band inside which the integral is held [m or rad], >= 0;
+        0 (the default) integrates every error.
+    friction_feedforward : float
+        Coulomb friction estimate ``F̂_c`` fed forward as ``F̂_c sign(v)`` [N or N m], >= 0;
+        0 (the default) disables it.
+    feedforward_velocity_dead_zone : float
+        Speed below which the feed-forward is off [m/s or rad/s], >= 0.
 
     Raises
     ------
@@ -144,9 +167,14 @@ class PidGains:
     tracking_time_constant: float = 0.0
     derivative_on: Literal["measurement", "error"] = "measurement"
     derivative_filter_time_constant: float = 0.0
+    integrator_dead_band: float = 0.0
+    friction_feedforward: float = 0.0
+    feedforward_velocity_dead_zone: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("p", "i", "d", "tracking_time_constant", "derivative_filter_time_constant"):
+        for name in ("p", "i", "d", "tracking_time_constant", "derivative_filter_time_constant",
+                     "integrator_dead_band", "friction_feedforward",
+                     "feedforward_velocity_dead_zone"):
             object.__setattr__(self, name, _finite_nonneg(name, getattr(self, name)))
         lo = _real("u_clamp_min", self.u_clamp_min)
         hi = _real("u_clamp_max", self.u_clamp_max)
@@ -368,7 +396,7 @@ class Pid:
         e = sp - x
         prev_e = self._prev_sp - self._prev_x
         integral = self._integral
-        if not first and g.i != 0.0:
+        if not first and g.i != 0.0 and not abs(prev_e) < g.integrator_dead_band:
             # Integral over [t_{k-1}, t_k] of the held error e_{k-1}, with anti-windup.
             inc = g.i * prev_e * dt
             if g.antiwindup_strategy == "back_calculation":
@@ -392,6 +420,10 @@ class Pid:
         tf = g.derivative_filter_time_constant
         filt = self._filter - math.expm1(-dt / tf) * (raw - self._filter) if tf > 0.0 else raw
         v = g.p * e + integral + g.d * filt
+        if g.friction_feedforward > 0.0:  # skipped at 0: the default stays bit-identical
+            speed = rate if rate is not None else (0.0 if first else (x - self._prev_x) / dt)
+            if abs(speed) > g.feedforward_velocity_dead_zone:
+                v += math.copysign(g.friction_feedforward, speed)
         if not math.isfinite(v):
             # Overflow (huge gains or inputs): keep the state, answer with the last command.
             self.rejected += 1
