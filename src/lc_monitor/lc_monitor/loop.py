@@ -200,6 +200,47 @@ def pid_loop(mass: float, p: float, i: float, d: float, *, input: Input = "posit
     return LoopModel(input=input, num=tuple(numc / lead), den=tuple(denc / lead), label=label)
 
 
+def pid_open_loop(mass: float, p: float, i: float, d: float, *,
+                  derivative_filter: float = 0.0) -> ct.TransferFunction:
+    """The linear loop's open-loop ``L(s) = C(s) / (m s²)`` (friction left out), for margins.
+
+    ``C(s) = p + i/s + d s/(Tf s + 1)``; its gain crossover and phase margin are those of the
+    mass + PID loop without friction (``control.margin(L)``).
+
+    Examples
+    --------
+    >>> gm, pm, wg, wc = ct.margin(pid_open_loop(1.0, 3.0, 4.0, 6.0))
+    >>> round(float(wc), 3)   # |L(j wc)| = 1
+    5.907
+    """
+    cn, cd = _pid_controller_poly(p, i, d, derivative_filter)
+    P = np.polynomial.Polynomial
+    den = mass * P([0.0, 0.0, 1.0]) * cd
+    num, dn = _cancel_common_zero_roots(cn.coef[::-1], den.coef[::-1])
+    return ct.tf(num, dn)
+
+
+def pid_setpoint_response(mass: float, p: float, i: float, d: float, *,
+                          derivative_on: str = "measurement",
+                          derivative_filter: float = 0.0) -> ct.TransferFunction:
+    """``X(s)/R(s)`` of the mass + PID loop without friction (the linear step response).
+
+    Derivative on measurement feeds the setpoint through ``p + i/s`` only; on error through
+    the whole ``C(s)``. The loop's poles are ``1 + L = 0`` either way.
+    """
+    cn, cd = _pid_controller_poly(p, i, d, derivative_filter)
+    P = np.polynomial.Polynomial
+    if derivative_on == "error":
+        ref = cn
+    else:
+        ref = p * P([0.0, 1.0]) + P([i])
+        if derivative_filter > 0:
+            ref = ref * P([1.0, derivative_filter])
+    den = mass * P([0.0, 0.0, 1.0]) * cd + cn
+    num, dn = _cancel_common_zero_roots(ref.coef[::-1], den.coef[::-1])
+    return ct.tf(num, dn)
+
+
 def _cancel_common_zero_roots(num: NDArray[np.float64], den: NDArray[np.float64]):
     num = np.trim_zeros(num, "f")
     den = np.trim_zeros(den, "f")

@@ -21,6 +21,7 @@ COMMANDS: tuple[str, ...] = (
     "simulate",
     "predict",
     "orbit",
+    "tune",
     "report",
     "run",
     "analyze",
