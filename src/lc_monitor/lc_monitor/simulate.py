@@ -54,6 +54,9 @@ class SimResult:
     scenario: Scenario
     wall_time: float
     """Wall-clock seconds the run took."""
+    final_state: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
+    """``(plant.get_state_vector(), pid.get_state())`` after the last step: a ``start`` that
+    continues this run."""
 
 
 def n_samples(duration: float, control_period: float) -> int:
@@ -95,6 +98,7 @@ def simulate(
     duration: float | None = None,
     *,
     progress: Callable[[float, float], None] | None = None,
+    start: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
 ) -> SimResult:
     """Simulate the scenario's plant + PID loop in-process.
 
@@ -106,6 +110,11 @@ def simulate(
         Simulated seconds; default the scenario's ``duration``.
     progress
         Called now and then as ``progress(t, duration)``; see :func:`stderr_progress`.
+    start
+        ``(plant state vector, PID state)`` to start from instead of the scenario's initial
+        state (e.g. another run's :attr:`SimResult.final_state`: new gains switched on while
+        the loop hunts); time restarts at 0 and the first sample's ``dt = 0`` holds the
+        PID's last command.
 
     Returns
     -------
@@ -127,6 +136,9 @@ def simulate(
 
     plant = scenario.make_plant()
     pid = scenario.make_pid()
+    if start is not None:
+        plant.set_state_vector(start[0])
+        pid.set_state(start[1])
     setpoint = scenario.setpoint
     stamps = np.arange(n, dtype=np.int64) * period_ns
     x = np.empty(n)
@@ -168,6 +180,7 @@ def simulate(
         reference=np.full(n, setpoint),
         scenario=scenario,
         wall_time=wall,
+        final_state=(plant.get_state_vector(), pid.get_state()),
     )
 
 

@@ -49,9 +49,9 @@ from lc_monitor.loop import pid_open_loop, pid_setpoint_response
 from lc_monitor.scenario import Scenario
 from lc_monitor.simulate import simulate
 
-__all__ = ["KEEP_PROPERTIES", "Evaluation", "Remedy", "TuneResult", "evaluate",
-           "gain_distance", "linear_property", "remedies", "slowest_period", "tune",
-           "with_gains"]
+__all__ = ["KEEP_PROPERTIES", "Assessment", "Evaluation", "Ray", "Remedy", "TuneResult",
+           "assess", "evaluate", "gain_distance", "linear_property", "max_negative_slope",
+           "orbit_verdict", "remedies", "slowest_period", "tune", "with_gains"]
 
 KEEP_PROPERTIES: tuple[str, ...] = ("crossover", "phase-margin", "settling")
 Keep = Literal["crossover", "phase-margin", "settling"]
@@ -155,10 +155,13 @@ class Evaluation:
     """Simulated time of the deciding run [s]."""
     slowest_period: float = math.nan
     reason: str = ""
+    final_state: tuple[NDArray[np.float64], NDArray[np.float64]] | None = field(
+        default=None, repr=False, compare=False)
+    """Plant and PID state at the end of the run (a ``start`` that continues it)."""
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready."""
-        return asdict(self)
+        return {k: v for k, v in asdict(self).items() if k != "final_state"}
 
 
 def _cycles(t: NDArray[np.float64], x: NDArray[np.float64], r: float, tol: float
@@ -182,7 +185,9 @@ def _cycles(t: NDArray[np.float64], x: NDArray[np.float64], r: float, tol: float
 
 
 def evaluate(scenario: Scenario, *, tol: float | None = None, periods: float = 5.0,
-             max_duration: float = 4000.0, slow_period: float | None = None) -> Evaluation:
+             max_duration: float = 4000.0, slow_period: float | None = None,
+             start: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
+             ) -> Evaluation:
     """Run the loop long enough to say whether it hunts (see the module doc).
 
     Parameters
@@ -197,6 +202,8 @@ def evaluate(scenario: Scenario, *, tol: float | None = None, periods: float = 5
         Longest run [s]; beyond it the case is ``undecided``.
     slow_period : float, optional
         ``T_slow`` if known (default :func:`slowest_period`).
+    start : (plant state, PID state), optional
+        Start there instead of the scenario's initial state (:func:`lc_monitor.simulate.simulate`).
 
     Returns
     -------
@@ -219,7 +226,7 @@ def evaluate(scenario: Scenario, *, tol: float | None = None, periods: float = 5
     band = SETTLING_BAND * step if step > 0 else tol
     while True:
         try:
-            run = simulate(scenario, duration)
+            run = simulate(scenario, duration, start=start)
         except ValueError as err:
             return Evaluation("diverged", duration=duration, slowest_period=t_slow,
                               reason=str(err))
@@ -235,19 +242,100 @@ def evaluate(scenario: Scenario, *, tol: float | None = None, periods: float = 5
             out = np.nonzero(np.abs(x - x_end) > band)[0]
             ts = float(t[out[-1] + 1]) if out.size else 0.0
             return Evaluation("settled", steady_state_error=e_end, settling_time=ts,
-                              duration=duration, slowest_period=t_slow)
+                              duration=duration, slowest_period=t_slow,
+                              final_state=run.final_state)
         cyc = [c for c in _cycles(t, x, r, tol) if c[0] >= 0.5 * duration]
         if len(cyc) >= 2:
             a0, a1 = cyc[-2][2], cyc[-1][2]
             if a1 > tol and abs(a1 - a0) <= SUSTAINED * a1:
                 return Evaluation("hunting", amplitude=a1, period=cyc[-1][1], duration=duration,
-                                  slowest_period=t_slow)
+                                  slowest_period=t_slow, final_state=run.final_state)
         if duration >= max_duration:
             why = (f"stuck at |e| = {abs(e_end):.3g} > tol with the integrator winding" if quiet
                    else "no sustained cycle and not settled (decaying or irregular)")
             return Evaluation("undecided", duration=duration, slowest_period=t_slow,
-                              reason=f"{why} after {duration:.4g} s (max_duration)")
+                              reason=f"{why} after {duration:.4g} s (max_duration)",
+                              final_state=run.final_state)
         duration = min(2.0 * duration, max_duration)
+
+
+def _unmodelled(scenario: Scenario) -> bool:
+    g = scenario.gains
+    return g.integrator_dead_band > 0.0 or g.friction_feedforward > 0.0
+
+
+def orbit_verdict(scenario: Scenario, horizon: float) -> dict[str, Any]:
+    """:func:`lc_monitor.orbit.find_orbit` of the continuous loop: is there a stable orbit?"""
+    from lc_monitor.orbit import find_orbit
+
+    orb = find_orbit(scenario, waveform_points=0, start_time=horizon, tol=1e-7)
+    return {"found": orb.found, "stable_orbit": bool(orb.found and orb.stable),
+            "reason": orb.reason, "period": orb.period, "amplitude": orb.amplitude,
+            "max_abs_multiplier": orb.max_multiplier if orb.multipliers else None}
+
+
+@dataclass(frozen=True)
+class Assessment:
+    """The verdict on one loop from every check (see :func:`assess`)."""
+
+    status: Status
+    amplitude: float
+    """The hunting amplitude (a sampled run's, else the orbit's) [m]; NaN when none."""
+    period: float
+    steady_state_error: float
+    """Of the run from rest (the step), when it settles [m]."""
+    settling_time: float
+    from_rest: Evaluation
+    switched: Evaluation | None
+    """The run that switches these gains on while the original loop hunts."""
+    orbit: dict[str, Any] | None
+    """:func:`orbit_verdict`; None when the continuous loop does not model the PID."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready."""
+        return {"status": self.status, "amplitude": self.amplitude, "period": self.period,
+                "steady_state_error": self.steady_state_error,
+                "settling_time": self.settling_time, "from_rest": self.from_rest.to_dict(),
+                "switched_on_while_hunting": None if self.switched is None
+                else self.switched.to_dict(), "orbit": self.orbit}
+
+
+def assess(scenario: Scenario, *, hunting_start: tuple[NDArray[np.float64],
+           NDArray[np.float64]] | None = None, tol: float | None = None,
+           periods: float = 5.0, max_duration: float = 4000.0) -> Assessment:
+    """Does the loop hunt? Every check must agree that it does not.
+
+    A stable orbit of the continuous loop (:func:`orbit_verdict`; skipped, with None, for an
+    integrator dead band or friction feed-forward, which the continuous loop does not model)
+    means hunting, whatever a run from rest shows (the cycle may coexist with a settling
+    transient). Otherwise two sampled runs (:func:`evaluate`) decide: from rest, and switched
+    on while the original loop hunts (``hunting_start``; the state on its cycle). ``settled``
+    only if every one settles; ``hunting`` if one hunts; else ``diverged`` / ``undecided``.
+    """
+    t_slow = slowest_period(scenario)
+    orbit = None
+    if not _unmodelled(scenario):
+        orbit = orbit_verdict(scenario, max(scenario.duration, 2.0 * periods * t_slow))
+    kw = dict(tol=tol, periods=periods, max_duration=max_duration, slow_period=t_slow)
+    if orbit is not None and orbit["stable_orbit"]:
+        rest = Evaluation("hunting", amplitude=orbit["amplitude"], period=orbit["period"],
+                          slowest_period=t_slow, reason="stable periodic orbit (not run)")
+        return Assessment("hunting", orbit["amplitude"], orbit["period"], math.nan, math.nan,
+                          rest, None, orbit)
+    rest = evaluate(scenario, **kw)
+    switched = None if hunting_start is None else evaluate(scenario, start=hunting_start, **kw)
+    runs = [rest] + ([switched] if switched is not None else [])
+    statuses = {r.status for r in runs}
+    status: Status
+    for status in ("hunting", "diverged", "undecided", "settled"):  # type: ignore[assignment]
+        if status in statuses:
+            break
+    hunt = next((r for r in runs if r.status == "hunting"), None)
+    return Assessment(status, hunt.amplitude if hunt else math.nan,
+                      hunt.period if hunt else math.nan,
+                      rest.steady_state_error if rest.status == "settled" else math.nan,
+                      rest.settling_time if rest.status == "settled" else math.nan,
+                      rest, switched, orbit)
 
 
 # ------------------------------------------------------------------------------ the search
@@ -288,8 +376,8 @@ class TuneResult:
     gains: tuple[float, float, float] = (math.nan, math.nan, math.nan)
     distance: float = math.nan
     kept_after: float = math.nan
-    tuned: Evaluation | None = None
-    orbit: dict[str, Any] = field(default_factory=dict)
+    tuned: Assessment | None = None
+    """The confirming checks (long runs of ``confirm_periods``, the orbit search)."""
     rays: tuple[Ray, ...] = ()
     evaluations: int = 0
     reason: str = ""
@@ -307,8 +395,7 @@ class TuneResult:
                 "gains": {"p": p, "i": i, "d": d}, "distance": self.distance,
                 "kept_property": self.kept_after,
                 "kept_relative_change": self.kept_after / self.kept_before - 1.0,
-                "long_simulation": self.tuned.to_dict() if self.tuned else None,
-                "orbit": self.orbit},
+                "checks": self.tuned.to_dict() if self.tuned else None},
             "rays": [asdict(r) for r in self.rays], "evaluations": self.evaluations,
         }
 
@@ -363,10 +450,12 @@ def tune(scenario: Scenario, *, keep: Keep = "phase-margin", tolerance: float = 
         raise ValueError(f"the linear loop of {scenario.name} has no {keep} (unstable loop?)")
     count = [0]
 
-    def run(s: float, u: NDArray[np.float64], window: float = periods) -> Evaluation:
+    hunting_start = None
+
+    def run(s: float, u: NDArray[np.float64], window: float = periods) -> Assessment:
         p, i, d = g0 * np.exp(s * u)
-        ev = evaluate(with_gains(scenario, p=float(p), i=float(i), d=float(d)), tol=tol,
-                      periods=window, max_duration=max_duration)
+        ev = assess(with_gains(scenario, p=float(p), i=float(i), d=float(d)), tol=tol,
+                    periods=window, max_duration=max_duration, hunting_start=hunting_start)
         count[0] += 1
         if progress is not None:
             progress(f"tune: run {count[0]}: p={p:.4g} i={i:.4g} d={d:.4g}: {ev.status}")
@@ -379,6 +468,7 @@ def tune(scenario: Scenario, *, keep: Keep = "phase-margin", tolerance: float = 
     if original.status != "hunting":
         return TuneResult(**base, found=False, evaluations=count[0],
                           reason=f"the loop does not hunt ({original.status}: nothing to tune)")
+    hunting_start = original.final_state
     s_top = math.log(max_factor)
     grid = np.linspace(0.0, s_top, 121)[1:]
     dirs = [np.asarray(u, dtype=float) / np.linalg.norm(u)
@@ -420,22 +510,12 @@ def tune(scenario: Scenario, *, keep: Keep = "phase-margin", tolerance: float = 
     gains = g0 * np.exp(best * best_u)
     tuned_sc = with_gains(scenario, p=float(gains[0]), i=float(gains[1]), d=float(gains[2]))
     confirm = run(best, best_u, confirm_periods)
-    orbit = _orbit_verdict(tuned_sc, confirm.duration)
-    ok = confirm.status == "settled" and not orbit.get("stable_orbit", False)
+    ok = confirm.status == "settled"
     return TuneResult(**base, found=ok, gains=tuple(float(v) for v in gains),
                       distance=float(best), kept_after=linear_property(tuned_sc, keep),
-                      tuned=confirm, orbit=orbit, rays=tuple(rays), evaluations=count[0],
-                      reason="" if ok else "the confirming run or the orbit search disagrees")
-
-
-def _orbit_verdict(scenario: Scenario, horizon: float) -> dict[str, Any]:
-    """``find_orbit`` of the continuous loop: is there a stable periodic orbit?"""
-    from lc_monitor.orbit import find_orbit
-
-    orb = find_orbit(scenario, waveform_points=0, start_time=horizon, tol=1e-7)
-    return {"found": orb.found, "stable_orbit": bool(orb.found and orb.stable),
-            "reason": orb.reason, "period": orb.period, "amplitude": orb.amplitude,
-            "max_abs_multiplier": orb.max_multiplier if orb.multipliers else None}
+                      tuned=confirm, rays=tuple(rays), evaluations=count[0],
+                      reason="" if ok else f"the confirming check of the nearest settled gains "
+                      f"says {confirm.status}")
 
 
 # ------------------------------------------------------------------------------ the remedies
@@ -445,7 +525,7 @@ class Remedy:
 
     remedy: str
     parameter: str
-    evaluation: Evaluation
+    evaluation: Assessment
     note: str = ""
 
     def to_dict(self) -> dict[str, Any]:
@@ -463,10 +543,13 @@ def max_negative_slope(scenario: Scenario) -> float:
     return float(max(0.0, -slope.min()))
 
 
-def remedies(scenario: Scenario, *, hunting_amplitude: float, tol: float | None = None,
+def remedies(scenario: Scenario, original: Evaluation, *, tol: float | None = None,
              periods: float = 5.0, max_duration: float = 4000.0,
              progress: Callable[[str], None] | None = None) -> list[Remedy]:
-    """The classic remedies evaluated on the scenario's loop (see :func:`evaluate`).
+    """The classic remedies on the scenario's loop, each judged by :func:`assess`.
+
+    ``original`` is the original loop's :func:`evaluate` (its amplitude sizes the dead band, its
+    final state is where the remedies are switched on while hunting).
 
     Parameters chosen (the issue leaves them open): ``i / 4`` and ``i = 0``; ``d`` = 1.2 x the
     steepest negative slope of the sliding friction curve (viscous damping that outweighs the
@@ -479,6 +562,7 @@ def remedies(scenario: Scenario, *, hunting_amplitude: float, tol: float | None 
     from lc_monitor.stickslip import stick_slip_levels
 
     g = scenario.gains
+    hunting_amplitude = original.amplitude if original.status == "hunting" else tol or 1e-3
     fs, fc = stick_slip_levels(scenario)
     vs = float(scenario.make_friction().params.get("v_s", 1e-3))
     slope = max_negative_slope(scenario)
@@ -509,10 +593,11 @@ def remedies(scenario: Scenario, *, hunting_amplitude: float, tol: float | None 
                       "u_ff = F_c_hat sign(v)"))
     out = []
     for name, par, kw, note in cases:
-        ev = evaluate(with_gains(scenario, **kw), tol=tol, periods=periods,
-                      max_duration=max_duration)
+        ev = assess(with_gains(scenario, **kw), tol=tol, periods=periods,
+                    max_duration=max_duration, hunting_start=original.final_state)
         if progress is not None:
             progress(f"remedy {name}: {ev.status}")
-        out.append(Remedy(name, par, ev, note if not ev.reason else
-                          f"{note}; {ev.reason}" if note else ev.reason))
+        why = "; ".join(r.reason for r in (ev.from_rest, ev.switched)
+                        if r is not None and r.reason and r.status != "hunting")
+        out.append(Remedy(name, par, ev, "; ".join(t for t in (note, why) if t)))
     return out

@@ -62,8 +62,7 @@ def run(args: argparse.Namespace) -> int:
     res = tune(scenario, keep=args.keep, tolerance=args.tolerance, max_factor=args.max_factor,
                tol=args.tol, max_duration=args.max_duration, progress=progress)
     rem = [] if args.no_remedies else remedies(
-        scenario, hunting_amplitude=res.original.amplitude if res.original.status == "hunting"
-        else 0.0, tol=args.tol, max_duration=args.max_duration, progress=progress)
+        scenario, res.original, tol=args.tol, max_duration=args.max_duration, progress=progress)
     out = {"scenario": scenario.name, **res.to_dict(), "remedies": [r.to_dict() for r in rem]}
     if args.json:
         print_json(out)
@@ -97,16 +96,18 @@ def _print(scenario: Any, res: Any, rem: list[Any], keep: str) -> None:
     if res.found:
         tp, ti, td = res.gains
         ev = res.tuned
-        orb = res.orbit
+        orb = ev.orbit or {}
+        sw = ev.switched
         con.print(f"tuned gains: p={tp:.4g} i={ti:.4g} d={td:.4g}, distance {res.distance:.3g} "
                   f"(x{math.exp(res.distance):.3g} along the direction), {keep} "
                   f"{_cell(res.kept_after, ku)} ({res.kept_after / res.kept_before - 1:+.1%})")
-        con.print(f"  confirmed: sampled run of {ev.duration:.4g} s (>= 10 periods of the "
-                  f"slowest cycle, {ev.slowest_period:.3g} s) settles, error "
-                  f"{_cell(ev.steady_state_error, xu)}, settling time "
-                  f"{_cell(ev.settling_time, 's')}; orbit search: "
+        con.print(f"  confirmed: sampled run from rest of {ev.from_rest.duration:.4g} s (>= 10 "
+                  f"periods of the slowest cycle, {ev.from_rest.slowest_period:.3g} s) settles, "
+                  f"error {_cell(ev.steady_state_error, xu)}, settling time "
+                  f"{_cell(ev.settling_time, 's')}; switched on while hunting: "
+                  f"{sw.status if sw else '-'}; orbit search: "
                   + ("no periodic orbit" if not orb.get("found") else
-                     f"orbit with max |mu| = {orb.get('max_abs_multiplier')}: "
+                     f"orbit with max |mu| = {orb.get('max_abs_multiplier'):.3g}: "
                      + ("stable" if orb.get("stable_orbit") else "unstable")))
     else:
         con.print(f"tuned gains: none ({res.reason})")
