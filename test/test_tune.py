@@ -120,16 +120,14 @@ def test_remedies_on_canudas(canudas: tuple) -> None:
     # exact Coulomb feed-forward removes the hunting here
     assert rows["Coulomb feed-forward exact"].evaluation.status == "settled"
     # a cycle smaller than the integrator dead band cannot be sustained
-    db = rows["integrator dead band"]
-    b = db.evaluation.from_rest  # noqa: F841 - kept for the message below
-    if db.evaluation.status == "hunting":
-        assert db.evaluation.amplitude >= sc.gains.integrator_dead_band or \
-            db.evaluation.amplitude >= ev.amplitude
+    db = rows["integrator dead band"].evaluation  # b = the original amplitude
+    if db.status == "hunting":
+        assert db.amplitude >= ev.amplitude
     # the +-20 % feed-forwards are reported as an independent run shows them
     for name in ("Coulomb feed-forward -20%", "Coulomb feed-forward +20%"):
         r = rows[name].evaluation
         assert r.status in ("hunting", "settled", "undecided")
-        fs, fc = stick_slip_levels(sc)
+        _, fc = stick_slip_levels(sc)
         err = -0.2 if "-" in name else 0.2
         run = simulate(with_gains(sc, friction_feedforward=fc * (1 + err),
                                   feedforward_velocity_dead_zone=1e-4), r.from_rest.duration)
