@@ -98,8 +98,8 @@ def _print(scenario: Any, res: Any, rem: list[Any], keep: str) -> None:
         ev = res.tuned
         orb = ev.orbit or {}
         sw = ev.switched
-        con.print(f"tuned gains: p={tp:.4g} i={ti:.4g} d={td:.4g}, distance {res.distance:.3g} "
-                  f"(x{math.exp(res.distance):.3g} along the direction), {keep} "
+        con.print(f"tuned gains: p={tp:.4g} i={ti:.4g} d={td:.4g} (x{tp / p:.3g}, x{ti / i:.3g}, "
+                  f"x{td / d:.3g}), distance {res.distance:.3g}, {keep} "
                   f"{_cell(res.kept_after, ku)} ({res.kept_after / res.kept_before - 1:+.1%})")
         con.print(f"  confirmed: sampled run from rest of {ev.from_rest.duration:.4g} s (>= 10 "
                   f"periods of the slowest cycle, {ev.from_rest.slowest_period:.3g} s) settles, "
