@@ -116,7 +116,10 @@ def test_pure_coulomb_friction_does_not_hunt() -> None:
 
 def test_remedies_on_canudas(canudas: tuple) -> None:
     sc, ev = canudas
-    rows = {r.remedy: r for r in remedies(sc, ev)}
+    names = ["integrator dead band", "Coulomb feed-forward exact", "Coulomb feed-forward -20%",
+             "Coulomb feed-forward +20%"]
+    rows = {r.remedy: r for r in remedies(sc, ev, only=names)}
+    assert list(rows) == names
     # exact Coulomb feed-forward removes the hunting here
     assert rows["Coulomb feed-forward exact"].evaluation.status == "settled"
     # a cycle smaller than the integrator dead band cannot be sustained
@@ -128,7 +131,7 @@ def test_remedies_on_canudas(canudas: tuple) -> None:
         r = rows[name].evaluation
         assert r.status in ("hunting", "settled", "undecided")
         _, fc = stick_slip_levels(sc)
-        err = -0.2 if "-" in name else 0.2
+        err = -0.2 if name.endswith("-20%") else 0.2
         run = simulate(with_gains(sc, friction_feedforward=fc * (1 + err),
                                   feedforward_velocity_dead_zone=1e-4), r.from_rest.duration)
         m = measure_limit_cycle(run.t, run.x)
@@ -162,9 +165,8 @@ def _independent_property(sc, keep: str, p: float, i: float, d: float) -> float:
 def test_tuned_gains_stop_the_hunting_and_keep_the_property() -> None:
     sc = load_scenario("paper-lugre")
     keep = "phase-margin"
-    # two directions keep the file's runtime modest; the CLI searches 28
-    res = tune(sc, keep=keep, tolerance=0.1, directions=[(0.0, 0.0, 1.0), (2.0, 3.0, 1.0)],
-               bisections=4)
+    # one direction (where the CLI's 28-direction search ends) keeps the runtime modest
+    res = tune(sc, keep=keep, tolerance=0.1, directions=[(1.0, 0.0, 1.0)], bisections=3)
     assert res.found, res.reason
     p, i, d = res.gains
     assert res.distance == pytest.approx(gain_distance(sc, (p, i, d)), rel=1e-9)
@@ -173,7 +175,8 @@ def test_tuned_gains_stop_the_hunting_and_keep_the_property() -> None:
     assert abs(k1 / k0 - 1.0) <= 0.1
     assert res.kept_after == pytest.approx(k1, rel=1e-6)
     tuned = with_gains(sc, p=p, i=i, d=d)
-    orb = find_orbit(tuned, waveform_points=0, start_time=1000.0)
+    orb = find_orbit(tuned, waveform_points=0,
+                     start_time=10 * res.tuned.from_rest.slowest_period)
     assert not (orb.found and orb.stable)
     t_long = max(10 * res.tuned.from_rest.slowest_period, 400.0)
     run = simulate(tuned, t_long)

@@ -64,7 +64,10 @@ SETTLING_BAND = 0.02
 
 
 def with_gains(scenario: Scenario, **gains: Any) -> Scenario:
-    """The scenario with some :class:`lc_pid.pid.PidGains` fields replaced (validated)."""
+    """The scenario with some :class:`lc_pid.pid.PidGains` fields replaced (validated).
+
+    For the in-process loops only: ``sections`` (what ``to_yaml`` writes) keep the file's gains.
+    """
     return replace(scenario, gains=replace(scenario.gains, **gains))
 
 
@@ -545,6 +548,7 @@ def max_negative_slope(scenario: Scenario) -> float:
 
 def remedies(scenario: Scenario, original: Evaluation, *, tol: float | None = None,
              periods: float = 5.0, max_duration: float = 4000.0,
+             only: Sequence[str] | None = None,
              progress: Callable[[str], None] | None = None) -> list[Remedy]:
     """The classic remedies on the scenario's loop, each judged by :func:`assess`.
 
@@ -557,7 +561,12 @@ def remedies(scenario: Scenario, original: Evaluation, *, tol: float | None = No
     integrator dead band ``b`` = the hunting amplitude;
     anti-windup (both control_toolbox strategies) with ``|u| <= 1.5 F_s``; Coulomb feed-forward
     ``F_c sign(v)`` with exact, -20 % and +20 % ``F_c``, velocity dead zone ``v_s / 10`` (or
-    1e-4) so it is off while stuck.
+    1e-4) so it is off while stuck. ``only`` picks some of them by name (default all).
+
+    Raises
+    ------
+    ValueError
+        If ``only`` names an unknown remedy.
     """
     from lc_monitor.stickslip import stick_slip_levels
 
@@ -591,6 +600,12 @@ def remedies(scenario: Scenario, original: Evaluation, *, tol: float | None = No
                       f"F_c_hat = {ff:.4g}, |v| > {vs / 10:.3g}",
                       {"friction_feedforward": ff, "feedforward_velocity_dead_zone": vs / 10},
                       "u_ff = F_c_hat sign(v)"))
+    if only is not None:
+        unknown = set(only) - {c[0] for c in cases}
+        if unknown:
+            raise ValueError(f"only must name remedies of {[c[0] for c in cases]}, got "
+                             f"{sorted(unknown)}")
+        cases = [c for c in cases if c[0] in only]
     out = []
     for name, par, kw, note in cases:
         ev = assess(with_gains(scenario, **kw), tol=tol, periods=periods,
