@@ -79,6 +79,13 @@ def test_invalid_parameter_sets_rejected_with_reason_node_keeps_running(dds):
     assert not res.successful and "u_clamp" in res.reason, res.reason
     (res,) = _set(dds, pid, [Parameter("antiwindup_strategy", value="bogus")])
     assert not res.successful and "antiwindup_strategy" in res.reason, res.reason
+    for name in ("integrator_dead_band", "friction_feedforward", "feedforward_velocity_dead_zone"):
+        (res,) = _set(dds, pid, [Parameter(name, value=-0.1)])
+        assert not res.successful and name in res.reason, res.reason
+    oks = _set(dds, pid, [Parameter("friction_feedforward", value=0.5),
+                          Parameter("feedforward_velocity_dead_zone", value=1e-3)])
+    assert all(r.successful for r in oks), [r.reason for r in oks]
+    assert _get(dds, pid, ["friction_feedforward", "integrator_dead_band"]) == [0.5, 0.0]
 
     # still alive and still publishing after all of it
     n = len(states)
