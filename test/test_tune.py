@@ -199,4 +199,9 @@ def test_cli_tune_json_and_errors(capsys: pytest.CaptureFixture[str]) -> None:
     assert exc.value.code == 2
     assert main(["tune", "--scenario", "coulomb-pid", "--max-factor", "0.5"]) == 2
     assert "max-factor" in capsys.readouterr().err
+    assert main(["tune", "--scenario", "textbook-saturation"]) == 2
+    err = capsys.readouterr().err
+    assert "textbook" in err and len(err.strip().splitlines()) == 1
+    assert main(["tune", "--scenario", "canudas1995", "--set", "pid.i=0"]) == 2
+    assert "i=0.0" in capsys.readouterr().err
     assert math.isfinite(linear_property(load_scenario("coulomb-pid"), "crossover"))

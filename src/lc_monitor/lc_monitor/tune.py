@@ -215,8 +215,11 @@ def evaluate(scenario: Scenario, *, tol: float | None = None, periods: float = 5
     Raises
     ------
     ValueError
-        On non-positive ``tol``, ``periods`` or ``max_duration``.
+        On a textbook LTI scenario, or non-positive ``tol``, ``periods`` or ``max_duration``.
     """
+    if scenario.linear_plant is not None or scenario.nonlinearity is not None:
+        raise ValueError(f"scenario {scenario.name!r} is a textbook LTI case without a mass/PID "
+                         "loop: nothing to tune")
     step = abs(scenario.setpoint - scenario.x0)
     tol = (1e-3 * step if step > 0 else 1e-3) if tol is None else float(tol)
     for name, val in (("tol", tol), ("periods", periods), ("max_duration", max_duration)):
@@ -437,7 +440,7 @@ def tune(scenario: Scenario, *, keep: Keep = "phase-margin", tolerance: float = 
     Raises
     ------
     ValueError
-        On bad options, or gains that are not all > 0.
+        On bad options, a textbook LTI scenario, or gains that are not all > 0.
     """
     if keep not in KEEP_PROPERTIES:
         raise ValueError(f"keep must be one of {', '.join(KEEP_PROPERTIES)}, got keep={keep!r}")
@@ -445,6 +448,9 @@ def tune(scenario: Scenario, *, keep: Keep = "phase-margin", tolerance: float = 
         raise ValueError(f"tolerance must be in (0, 1), got tolerance={tolerance!r}")
     if not (math.isfinite(max_factor) and max_factor > 1):
         raise ValueError(f"max_factor must be > 1, got max_factor={max_factor!r}")
+    if scenario.linear_plant is not None or scenario.nonlinearity is not None:
+        raise ValueError(f"scenario {scenario.name!r} is a textbook LTI case without a mass/PID "
+                         "loop: nothing to tune")
     g0 = np.array(_pid(scenario))
     if np.any(g0 <= 0):
         raise ValueError(f"tune needs p, i, d > 0, got p={g0[0]}, i={g0[1]}, d={g0[2]}")
