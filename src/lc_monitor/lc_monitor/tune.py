@@ -29,9 +29,16 @@ settling time of the setpoint step), within a relative ``tolerance``. Search: ra
 ``g0 exp(s u)`` along fixed directions ``u`` (the 26 of ``{-1, 0, 1}^3``, and the time-scaling
 direction ``(2, 3, 1)/sqrt(14)`` that keeps the phase margin exactly, both signs); on each, the
 kept property limits ``s`` to ``[0, s_K]`` (a fine grid, linear loop stable), the far end is
-evaluated, and if it does not hunt the boundary is bisected (the nearer end must hunt, the
-farther settle). The nearest settled point over the rays is then confirmed: :func:`find_orbit`
-finds no stable orbit there, and a longer run (``confirm_periods``) settles.
+evaluated, and if it settles the boundary is bisected (the nearer end must hunt, the farther
+settle; ``undecided`` and ``diverged`` count as not settled, so the boundary found errs on the
+safe side). Each point is judged by :func:`assess`: no stable orbit of the continuous loop
+(:func:`lc_monitor.orbit.find_orbit`), and sampled runs that settle both from rest and when the
+gains are switched on while the original loop hunts (a hunting cycle can coexist with a
+settling step response). The nearest settled point over the rays is confirmed by the same
+checks with a longer window (``confirm_periods``).
+
+The continuous loop has no integrator dead band nor friction feed-forward (``find_orbit``
+refuses them), so those remedies are judged by the two sampled runs alone.
 """
 
 from __future__ import annotations
