@@ -571,7 +571,7 @@ def remedies(scenario: Scenario, original: Evaluation, *, tol: float | None = No
     Parameters chosen (the issue leaves them open): ``i / 4`` and ``i = 0``; ``d`` = 1.2 x the
     steepest negative slope of the sliding friction curve (viscous damping that outweighs the
     Stribeck dip), at least ``2 d``, at most ``0.8 x 2 m / T`` (the sampled loop's limit);
-    integrator dead band ``b`` = the hunting amplitude;
+    integrator dead band ``b`` = the hunting amplitude ``A``, and ``2 A``;
     anti-windup (both control_toolbox strategies) with ``|u| <= 1.5 F_s``; Coulomb feed-forward
     ``F_c sign(v)`` with exact, -20 % and +20 % ``F_c``, velocity dead zone ``v_s / 10`` (or
     1e-4) so it is off while stuck. ``only`` picks some of them by name (default all).
@@ -601,7 +601,9 @@ def remedies(scenario: Scenario, original: Evaluation, *, tol: float | None = No
          + (f", capped at 0.8 x the sampling limit 2 m/T = {2 * d_limit / 1.6:.4g}"
             if capped else "")),
         ("integrator dead band", f"b = {hunting_amplitude:.4g}",
-         {"integrator_dead_band": hunting_amplitude}, "b = the hunting amplitude"),
+         {"integrator_dead_band": hunting_amplitude}, "b = the hunting amplitude A"),
+        ("integrator dead band, wider", f"b = {2 * hunting_amplitude:.4g}",
+         {"integrator_dead_band": 2 * hunting_amplitude}, "b = 2 A"),
     ]
     for strat in ("back_calculation", "conditional_integration"):
         cases.append((f"anti-windup {strat}", f"|u| <= {1.5 * fs:.4g}",
