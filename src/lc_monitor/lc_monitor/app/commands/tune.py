@@ -71,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cell(value: float, unit: str = "", digits: int = 4) -> str:
+def _cell(value: float | None, unit: str = "", digits: int = 4) -> str:
     return "-" if value is None or not math.isfinite(value) else fmt(float(value), unit, digits)
 
 
@@ -107,7 +107,7 @@ def _print(scenario: Any, res: Any, rem: list[Any], keep: str) -> None:
                   f"{_cell(ev.settling_time, 's')}; switched on while hunting: "
                   f"{sw.status if sw else '-'}; orbit search: "
                   + ("no periodic orbit" if not orb.get("found") else
-                     f"orbit with max |mu| = {orb.get('max_abs_multiplier'):.3g}: "
+                     f"orbit with max |mu| = {_cell(orb.get('max_abs_multiplier'), '', 3)}: "
                      + ("stable" if orb.get("stable_orbit") else "unstable")))
     else:
         con.print(f"tuned gains: none ({res.reason})")
