@@ -126,9 +126,13 @@ def linear_property(scenario: Scenario, keep: Keep, gains: Sequence[float] | Non
     if not _linear_stable(m, p, i, d):
         return math.nan
     if keep == "settling":
-        info = ct.step_info(pid_setpoint_response(m, p, i, d, derivative_on=scenario.gains
-                                                  .derivative_on, derivative_filter=tf_))
-        return float(info["SettlingTime"])
+        sys_ = pid_setpoint_response(m, p, i, d, derivative_on=scenario.gains.derivative_on,
+                                     derivative_filter=tf_)
+        # An explicit horizon of 25 time constants of the slowest pole: python-control's own
+        # choice can end before a slow step reaches its rise threshold (then step_info fails).
+        sigma = float(np.min(np.abs(np.real(ct.poles(sys_)))))
+        tvec = np.linspace(0.0, 25.0 / sigma, 20001)
+        return float(ct.step_info(sys_, T=tvec)["SettlingTime"])
     _, pm, _, wc = ct.margin(pid_open_loop(m, p, i, d, derivative_filter=tf_))
     return float(wc if keep == "crossover" else pm)
 
