@@ -42,7 +42,7 @@ def saved(monkeypatch: pytest.MonkeyPatch) -> list[Any]:
 
 def _plot_axes(fig: Any) -> list[Any]:
     """The axes that hold data (not colour bars or empty helpers)."""
-    return [ax for ax in fig.axes if ax.has_data()]
+    return [ax for ax in fig.axes if ax.has_data() and not hasattr(ax, "_colorbar")]
 
 
 def _x_labelled(ax: Any, fig: Any) -> bool:
@@ -214,3 +214,36 @@ def test_identify_report_figures(tmp_path: Path, saved: list[Any]) -> None:
         check_labels(fig)
     labels = [ax.get_ylabel() for f in saved for ax in f.axes]
     assert any("[m]" in t for t in labels) and any("[N]" in t for t in labels), labels
+
+
+# ------------------------------------------------------------- lcsim map and lcsim continue
+def test_map_heatmap(tmp_path: Path, saved: list[Any]) -> None:
+    from lc_monitor.sweep.grid import Grid, parse_axis
+    from lc_monitor.sweep.heatmap import plot_map
+    from lc_monitor.units import Units
+
+    grid = Grid((parse_axis("pid.i=0:8:5"), parse_axis("pid.d=2:26:4")))
+    status = np.zeros((5, 4), dtype=int)   # hunting everywhere ...
+    status[0, :] = 1                       # ... but without integral action (settled)
+    amplitude = np.where(status == 0, 0.05, np.nan)
+    u = Units.of("prismatic")
+    plot_map(tmp_path / "map.png", grid, status, amplitude, title="a map", unit=u.position,
+             axis_units=[u.of_key(a.key) for a in grid.axes])
+    (fig,) = saved
+    check_labels(fig)
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "pid.i [N/(m·s)]" and ax.get_ylabel() == "pid.d [N·s/m]"
+    assert any("[m]" in a.get_ylabel() for a in fig.axes[1:])   # the colour bar's amplitude
+
+
+def test_continuation_branch_plot(tmp_path: Path, saved: list[Any]) -> None:
+    from lc_monitor.app.commands.continuation import plot_branch
+    from lc_monitor.continuation import continue_orbit
+    from lc_monitor.scenario import load_scenario
+
+    sc = load_scenario("canudas1995")
+    branch = continue_orbit(sc, "pid.i", 4.3, max_points=4)
+    plot_branch(branch, str(tmp_path / "branch.png"), sc.units)
+    (fig,) = saved
+    check_labels(fig)
+    assert fig.axes[0].get_xlabel() == f"pid.i [{sc.units.of_key('pid.i')}]"

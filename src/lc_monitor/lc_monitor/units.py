@@ -61,6 +61,31 @@ class Units:
             return Units("rad", "rad/s", "N·m", "kg·m²")
         return Units("m", "m/s", "N", "kg")
 
+    def of_key(self, key: str) -> str:
+        """The unit of a scenario key's value, for an axis label (``pid.i``: ``N/(m·s)``);
+        ``"-"`` for a ratio key (``plant.friction.F_s/F_c``), ``"scenario units"`` when the
+        key or the loop's units are not known.
+
+        Examples
+        --------
+        >>> Units.of("prismatic").of_key("pid.d"), Units.of("revolute").of_key("plant.mass")
+        ('N·s/m', 'kg·m²')
+        """
+        if "/" in key.rsplit(".", 1)[-1]:
+            return "-"
+        x, v, f, m = self.position, self.velocity, self.force, self.mass
+        if not (self.known and x):
+            return "scenario units"
+        key = key if not key.startswith("friction.") else f"plant.{key}"
+        table = {"pid.p": f"{f}/{x}", "pid.i": f"{f}/({x}·s)", "pid.d": f"{f}·s/{x}",
+                 "pid.setpoint": x, "plant.mass": m, "plant.external_force": f,
+                 "plant.friction.F_s": f, "plant.friction.F_c": f, "plant.friction.v_s": v,
+                 "plant.friction.sigma0": f"{f}/{x}", "plant.friction.sigma1": f"{f}·s/{x}",
+                 "plant.friction.sigma2": f"{f}·s/{x}", "plant.friction.sigma": f"{f}·s/{x}",
+                 "pid.integrator_dead_band": x, "pid.friction_feedforward": f,
+                 "pid.feedforward_velocity_dead_zone": v}
+        return table.get(key, "scenario units")
+
     def suffix(self, quantity: str) -> str:
         """``" <unit>"`` of ``quantity`` (``position``, ``velocity``, ``force``, ``mass``),
         ``""`` when dimensionless, ``" (units unknown)"`` when unknown: append it to a number.

@@ -37,6 +37,7 @@ def plot_map(
     overlay: Overlay = None,
     overlay_label: str = "continuation",
     unit: str = "",
+    axis_units: Sequence[str] = (),
 ) -> None:
     """Write the map's heatmap (2-D) or amplitude curve (1-D) as a PNG.
 
@@ -59,6 +60,8 @@ def plot_map(
         Legend label of ``overlay`` points.
     unit : str
         Position unit for the colour bar.
+    axis_units : sequence of str
+        The unit of each axis's key (:meth:`lc_monitor.units.Units.of_key`), for the labels.
     """
     import matplotlib
 
@@ -82,7 +85,7 @@ def plot_map(
                             markeredgecolor="k", label=s)
             for k, b in enumerate(boundary):
                 ax.axvline(b[0], color="k", ls="--", label="grid boundary" if k == 0 else None)
-            ax.set_xlabel(grid.axes[0].key)
+            ax.set_xlabel(_axis_label(grid, 0, axis_units))
             ax.set_ylabel(f"amplitude (half peak-to-peak){f' [{unit}]' if unit else ''}")
             handles = []
         else:
@@ -113,8 +116,8 @@ def plot_map(
                 ax.contour(xv, yv, np.ma.masked_invalid(hunt), levels=[0.5], colors="k",
                            linewidths=1.5)
                 handles.append(plt.Line2D([], [], color="k", label="hunting boundary (grid)"))
-            ax.set_xlabel(grid.axes[0].key)
-            ax.set_ylabel(grid.axes[1].key)
+            ax.set_xlabel(_axis_label(grid, 0, axis_units))
+            ax.set_ylabel(_axis_label(grid, 1, axis_units))
         if overlay is not None:
             if callable(overlay):
                 overlay(ax)
@@ -147,3 +150,9 @@ def _edges(v: np.ndarray) -> np.ndarray:
         return np.array([v[0] - half, v[0] + half])
     mid = 0.5 * (v[1:] + v[:-1])
     return np.concatenate(([v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]))
+
+
+def _axis_label(grid: Grid, k: int, units: Sequence[str]) -> str:
+    """``key [unit]`` of axis ``k`` (the key alone when no unit is given)."""
+    key = grid.axes[k].key
+    return f"{key} [{units[k]}]" if k < len(units) and units[k] else key

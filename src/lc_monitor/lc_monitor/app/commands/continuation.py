@@ -187,7 +187,7 @@ def plot_branch(branch: Any, path: str, units: Any) -> None:
         ax.plot([b.value], [amp], m, color=c, ms=7, ls="none",
                 label=label if b.kind not in seen else None)
         seen.add(b.kind)
-    ax.set_xlabel(f"{branch.key} [{_param_unit(branch.key, units)}]")
+    ax.set_xlabel(f"{branch.key} [{units.of_key(branch.key)}]")
     ax.set_ylabel(f"amplitude, half peak-to-peak [{branch.position_unit}]")
     ax.set_title(f"{branch.scenario}: periodic orbit continued in {branch.key}")
     ax.grid(True, alpha=0.3)
@@ -195,14 +195,3 @@ def plot_branch(branch: Any, path: str, units: Any) -> None:
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
-
-
-def _param_unit(key: str, units: Any) -> str:
-    """The parameter's unit for the axis label, from the loop's units (or "scenario units")."""
-    x, v, f, m = units.position, units.velocity, units.force, units.mass
-    table = {"pid.p": f"{f}/{x}", "pid.i": f"{f}/({x}·s)", "pid.d": f"{f}·s/{x}",
-             "pid.setpoint": x, "plant.mass": m, "plant.external_force": f,
-             "plant.friction.F_s": f, "plant.friction.F_c": f, "plant.friction.v_s": v,
-             "plant.friction.sigma0": f"{f}/{x}", "plant.friction.sigma1": f"{f}·s/{x}",
-             "plant.friction.sigma2": f"{f}·s/{x}"}
-    return table.get(key, "scenario units") if units.known and x else "scenario units"

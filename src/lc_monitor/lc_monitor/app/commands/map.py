@@ -130,6 +130,7 @@ def _run(args: argparse.Namespace, plan: Any, scenario: Any) -> int:
                  title=f"{scenario.name.split('/')[0]}: {plan.settings.method}, "
                  f"{' x '.join(f'{a.key} ({len(a.values)})' for a in plan.grid.axes)}",
                  boundary=doc["boundary"], unit=scenario.units.position,
+                 axis_units=[scenario.units.of_key(a.key) for a in plan.grid.axes],
                  overlay=args.overlay_points)
     if args.json:
         sys.stdout.write(summary.document.read_text())
