@@ -109,11 +109,12 @@ def _check_plot_path(path: str) -> None:
 
 
 def _print(branch: Any) -> None:
-    from rich.console import Console
     from rich.markup import escape
     from rich.table import Table
 
-    console = Console(highlight=False)
+    from lc_monitor.app.commands._common import console
+
+    console = console()
     x_u = branch.position_unit
     console.print(escape(f"scenario {branch.scenario}: {branch.friction_model} friction; "
                          f"continuation of the periodic orbit in {branch.key} from "

@@ -50,15 +50,16 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(rows)
         return 0
-    from rich.console import Console
     from rich.table import Table
+
+    from lc_monitor.app.commands._common import console
 
     table = Table(title=f"shipped scenarios ({config_dir()})", title_justify="left")
     for col in ("name", "kind", "description", "path"):
         table.add_column(col, overflow="fold")
     for r in rows:
         table.add_row(r["name"], r["kind"], r["description"], r["path"])
-    console = Console()
+    console = console()
     console.print(table)
     console.print("use one: lcsim simulate --scenario NAME; your own copy: --scenario "
                   "PATH.yaml", highlight=False)

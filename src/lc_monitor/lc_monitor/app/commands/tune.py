@@ -76,10 +76,11 @@ def _cell(value: float | None, unit: str = "", digits: int = 4) -> str:
 
 
 def _print(scenario: Any, res: Any, rem: list[Any], keep: str) -> None:
-    from rich.console import Console
     from rich.table import Table
 
-    con = Console(highlight=False)
+    from lc_monitor.app.commands._common import console
+
+    con = console()
     xu = scenario.units.position
     o = res.original
     p, i, d = res.original_gains
