@@ -86,6 +86,7 @@ from lc_monitor.scenario import (
     apply_overrides,
     scenario_from_sections,
     show,
+    yaml_number,
 )
 
 __all__ = [
@@ -108,15 +109,6 @@ _LOOP_CACHE = 8  # loops kept by value (bounded memory; a step uses at most thre
 
 
 # ---------------------------------------------------------------------------- the family
-def _yaml_number(value: float) -> str:
-    """``value`` as a YAML float (PyYAML reads ``1e-05`` without a dot as a string)."""
-    text = repr(float(value))
-    if "e" in text and "." not in text.split("e")[0]:
-        mant, exp = text.split("e")
-        text = f"{mant}.0e{exp}"
-    return text
-
-
 class ParameterFamily:
     """A scenario with one scalar key as the parameter: its scenario and loop at any value.
 
@@ -175,7 +167,7 @@ class ParameterFamily:
         """The scenario with the key set to ``value`` (ValueError if it is invalid there)."""
         if not math.isfinite(value):
             raise ValueError(f"{self.key} must be finite, got {self.key}={value!r}")
-        secs = apply_overrides(self._sections, [f"{self.key}={_yaml_number(value)}"])
+        secs = apply_overrides(self._sections, [f"{self.key}={yaml_number(value)}"])
         return scenario_from_sections(secs, self.name)
 
     def loop(self, value: float) -> ClosedLoop:

@@ -248,6 +248,22 @@ def show(value: Any, limit: int = 60) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
+def yaml_number(value: float) -> str:
+    """A float as YAML reads it back exactly (PyYAML takes ``1e-05`` for a string), for
+    overrides built from numbers (``pid.i=1.0e-05``).
+
+    Examples
+    --------
+    >>> yaml_number(1e-05), yaml_number(0.25)
+    ('1.0e-05', '0.25')
+    """
+    text = repr(float(value))
+    if "e" in text and "." not in text.split("e")[0]:
+        mant, exp = text.split("e")
+        text = f"{mant}.0e{exp}"
+    return text
+
+
 def config_dir() -> Path:
     """Return the folder holding the installed scenario files (``share/lc_monitor/config``)."""
     here = Path(__file__).resolve().parent.parent / "config"

@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from lc_monitor.scenario import yaml_number
+
 __all__ = ["MAX_POINTS", "Axis", "Grid", "GridPoint", "parse_axis", "yaml_number"]
 
 MAX_POINTS = 1_000_000
@@ -33,15 +35,6 @@ MAX_POINTS = 1_000_000
 
 def _full_key(key: str) -> str:
     return "plant." + key if key.startswith("friction.") else key
-
-
-def yaml_number(value: float) -> str:
-    """A float as YAML reads it back exactly (PyYAML takes ``1e-05`` for a string)."""
-    text = repr(float(value))
-    if "e" in text and "." not in text.split("e")[0]:
-        mant, exp = text.split("e")
-        text = f"{mant}.0e{exp}"
-    return text
 
 
 @dataclass(frozen=True)
