@@ -369,3 +369,21 @@ def test_the_clock_rule_refuses_any_other_clock_writer() -> None:
     with pytest.raises(ClockConflict, match=r"\(/plant\)"):   # another node of our name
         check_clock_writers(["/plant", "/plant"], "/plant")
     assert issubclass(ClockConflict, ValueError)              # run_node: one line, exit 2
+
+
+def test_a_clock_writer_of_unknown_node_is_a_conflict_only_when_it_stays() -> None:
+    """A writer the graph cannot name yet (being discovered, or a killed process's stale
+    announcement) is tolerated for the grace period; a named one never is."""
+    from friction_plant.lockstep import ClockConflict, ClockWriterCheck
+
+    unknown = "_NODE_NAMESPACE_UNKNOWN_/_NODE_NAME_UNKNOWN_"
+    check = ClockWriterCheck(grace=30.0)
+    check(["/plant", unknown], "/plant", now=100.0)
+    check(["/plant", unknown], "/plant", now=129.9)
+    check(["/plant"], "/plant", now=130.0)                    # gone: the grace starts again
+    check(["/plant", unknown], "/plant", now=140.0)
+    check(["/plant", unknown], "/plant", now=169.9)
+    with pytest.raises(ClockConflict, match="_NODE_NAME_UNKNOWN_"):
+        check(["/plant", unknown], "/plant", now=170.0)
+    with pytest.raises(ClockConflict, match=r"\(/arm2/plant\)"):   # named: at once
+        ClockWriterCheck()(["/plant", "/arm2/plant", unknown], "/plant", now=0.0)

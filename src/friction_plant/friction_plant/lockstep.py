@@ -168,6 +168,57 @@ def check_clock_writers(writers: Sequence[str], own: str) -> None:
         "own ROS_DOMAIN_ID; lcsim run leases one per run); the plant stops stepping")
 
 
+UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
+"""The node name the ROS graph gives an endpoint whose node it has not (yet) learned."""
+UNKNOWN_WRITER_GRACE = 30.0
+"""Seconds a ``/clock`` writer of unknown node may be seen before it counts as a conflict: longer
+than Fast DDS's default participant lease (20 s), within which a killed process's announcements
+can still reach a new participant of the same domain."""
+
+
+class ClockWriterCheck:
+    """:func:`check_clock_writers` that tolerates, for a while, writers of unknown node.
+
+    A writer the graph names ``_NODE_NAME_UNKNOWN_`` is a participant being discovered, or the
+    stale announcement of a process killed on this domain (seen once under load: the lock-step
+    plant stopped at t = 0.3 s over such a writer). A named other writer is a conflict at once;
+    one of unknown node only when it has been seen for ``grace`` seconds.
+
+    Examples
+    --------
+    >>> check = ClockWriterCheck(grace=30.0)
+    >>> check(["/plant", "_NODE_NAMESPACE_UNKNOWN_/_NODE_NAME_UNKNOWN_"], "/plant", now=0.0)
+    >>> check(["/plant", "_NODE_NAMESPACE_UNKNOWN_/_NODE_NAME_UNKNOWN_"], "/plant", now=29.0)
+    >>> try:
+    ...     check(["/plant", "_NODE_NAMESPACE_UNKNOWN_/_NODE_NAME_UNKNOWN_"], "/plant", now=31.0)
+    ... except ClockConflict:
+    ...     print("conflict")
+    conflict
+    """
+
+    def __init__(self, grace: float = UNKNOWN_WRITER_GRACE) -> None:
+        self.grace = grace
+        self._unknown_since: float | None = None
+
+    def __call__(self, writers: Sequence[str], own: str, *, now: float) -> None:
+        """Check ``writers`` (as :func:`check_clock_writers`) at monotonic time ``now``.
+
+        Raises
+        ------
+        ClockConflict
+            A named writer but ours, or one of unknown node seen for ``grace`` seconds.
+        """
+        named = [w for w in writers if not w.endswith(UNKNOWN_NODE)]
+        if len(named) == len(writers):
+            self._unknown_since = None
+        else:
+            if self._unknown_since is None:
+                self._unknown_since = now
+            if now - self._unknown_since < self.grace:
+                writers = named
+        check_clock_writers(writers, own)
+
+
 class Stepper:
     """The plant node's lock-step / real-time / watchdog state machine, for one or more joints.
 

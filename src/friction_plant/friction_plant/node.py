@@ -99,10 +99,10 @@ from sensor_msgs.msg import JointState
 from friction_plant.cdr import CdrTemplate, JointStateDecoder, joint_state_template
 from friction_plant.lockstep import (
     JOINT_TYPES,
+    ClockWriterCheck,
     NodeConfig,
     Notice,
     Stepper,
-    check_clock_writers,
 )
 from friction_plant.models import MODEL_NAMES, make_model
 from friction_plant.plant import (
@@ -249,6 +249,7 @@ class PlantNode(Node):
         # Build everything once: a bad params file stops the node with the core's reason.
         cfg, built = self._build(self._values())
         self._stepper = Stepper(cfg, [j.plant for j in built])
+        self._clock_check = ClockWriterCheck()
         self._friction_sig = [(j.plant.friction.name, dict(j.plant.friction.params))
                               for j in built]
         self._joint_types = [j.joint_type for j in built]
@@ -512,7 +513,7 @@ class PlantNode(Node):
             return
         infos = self.get_publishers_info_by_topic("/clock")
         writers = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos]
-        check_clock_writers(writers, self.get_fully_qualified_name())
+        self._clock_check(writers, self.get_fully_qualified_name(), now=time.monotonic())
 
     def _on_lockstep_timer(self) -> None:
         st = self._stepper
