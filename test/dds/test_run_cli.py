@@ -130,13 +130,15 @@ def test_a_node_that_dies_ends_the_run_with_one_line_and_status_3(tmp_path, exe)
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          start_new_session=True)
     try:
-        deadline = time.monotonic() + 90
+        deadline = time.monotonic() + 240   # a cold numba cache on a loaded machine is slow
         # wait until the monitor has the loop's model (the plant's and the pid's parameters
         # read, its log line written): every node is up and serving
         monitor_log = log_dir / "monitor.log"
         while time.monotonic() < deadline and not (
                 monitor_log.exists() and "prediction: joint1: " in monitor_log.read_text()):
             time.sleep(0.2)
+        assert monitor_log.exists() and "prediction: joint1: " in monitor_log.read_text(), \
+            list(log_dir.glob("*.log"))
         pid = _node_pid(str(log_dir), exe)
         assert pid is not None, list(log_dir.glob("*.log"))
         groups = set(_processes_mentioning(str(log_dir)))  # each node leads its own group
