@@ -119,10 +119,16 @@ def test_replay_summary_counts_what_a_subscriber_received(dds, tmp_path: Path) -
     obs.create_subscription(JointState, "/joint_states", got.append,
                             QoSProfile(depth=1000, history=HistoryPolicy.KEEP_ALL,
                                        reliability=ReliabilityPolicy.RELIABLE))
+    # --wait-for-subscribers waits until every topic it publishes has one, /clock included:
+    # subscribed to both, the replay starts once they match (not after the whole wait)
+    from rosgraph_msgs.msg import Clock
+
+    obs.create_subscription(Clock, "/clock", lambda _m: None, 10)
     env = {**os.environ, "ROS_DOMAIN_ID": str(dds.domain_id),
            "ROS_LOG_DIR": str(dds.tmp / "roslog")}
     proc = subprocess.Popen([sys.executable, "-m", "lc_monitor", "replay", str(bag),
-                             "--rate", "4", "--wait-for-subscribers", str(DEADLINE)],
+                             "--rate", "4", "--topics", "/joint_states",
+                             "--wait-for-subscribers", str(DEADLINE)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
         assert dds.spin_until(lambda: proc.poll() is not None and len(got) >= recorded,
