@@ -122,10 +122,10 @@ def fmt(value: Any, unit: str = "", digits: int = 5) -> str:
     return f"{value}{(' ' + unit) if unit else ''}"
 
 
-def console(**kwargs: Any) -> Any:
-    """A rich console on stdout: a terminal's width, else 120 columns (a log or a pipe would
-    get 80, which wraps the tables' cells into many lines)."""
+def console(pipe_width: int = 120, **kwargs: Any) -> Any:
+    """A rich console on stdout: a terminal's width, else ``pipe_width`` columns (a log or a
+    pipe would get 80, which wraps the tables' cells into many lines)."""
     from rich.console import Console
 
     kwargs.setdefault("highlight", False)
-    return Console(file=sys.stdout, width=None if sys.stdout.isatty() else 120, **kwargs)
+    return Console(file=sys.stdout, width=None if sys.stdout.isatty() else pipe_width, **kwargs)

@@ -27,7 +27,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-from lc_monitor.app.commands._common import add_scenario_arguments, fmt, print_json
+from lc_monitor.app.commands._common import (
+    add_scenario_arguments,
+    console,
+    fmt,
+    print_json,
+)
 
 NAME = "run"
 HELP = "run plant, PID and monitor as ROS 2 nodes over DDS and compare with the in-process loop"
@@ -596,14 +601,6 @@ def _rel(a: Any, b: Any) -> float | None:
     return r if math.isfinite(r) else None
 
 
-def _console() -> Any:
-    from rich.console import Console
-
-    # a log or a pipe gets plain text; a terminal gets the table's box drawing and colour
-    return Console(file=sys.stdout, highlight=False, markup=False, soft_wrap=True,
-                   width=None if sys.stdout.isatty() else 100)
-
-
 def _print_joints(out: dict[str, Any], references: dict[str, dict[str, Any]],
                   views: dict[str, dict[str, Any]], units: Any, *, realtime: bool,
                   levels: dict[str, str], messages: dict[str, str]) -> None:
@@ -612,7 +609,8 @@ def _print_joints(out: dict[str, Any], references: dict[str, dict[str, Any]],
     from rich import box
     from rich.table import Table
 
-    con = _console()
+    # a log or a pipe gets plain text; a terminal gets the table's box drawing and colour
+    con = console(pipe_width=100, markup=False, soft_wrap=True)
     con.print(f"lcsim run {out['scenario']}: {len(out['joints'])} joints, "
               f"{out['duration']:.6g} s simulated ({out['mode']}) in {out['wall_time']:.1f} s "
               f"wall, {fmt(out['steps_per_second'], digits=4)} steps/s (simulated control steps "
@@ -673,7 +671,8 @@ def _print_summary(out: dict[str, Any], online: dict[str, Any],
     from rich.table import Table
 
     units = scenario.units
-    con = _console()
+    # a log or a pipe gets plain text; a terminal gets the table's box drawing and colour
+    con = console(pipe_width=100, markup=False, soft_wrap=True)
     con.print(f"lcsim run {out['scenario']}: {out['duration']:.6g} s simulated "
               f"({out['mode']}) in {out['wall_time']:.1f} s wall, "
               f"{fmt(out['steps_per_second'], digits=4)} steps/s (simulated control steps per "
