@@ -62,7 +62,7 @@ from __future__ import annotations
 import math
 import time
 from collections import OrderedDict
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -307,7 +307,8 @@ class Branch:
     bifurcations: tuple[Bifurcation, ...]
     end: str
     """``reached`` (the target value), ``left`` (the branch turned and left the interval
-    between start and target on the start side), ``lost``, ``max_points`` or ``budget``."""
+    between start and target on the start side), ``lost``, ``max_points``, ``budget`` or
+    ``stopped`` (at a kind of ``stop_at``)."""
     end_reason: str
     evaluations: int
     """Return-map evaluations (periods integrated)."""
@@ -550,7 +551,10 @@ def continue_orbit(
     accept_tol: float = 1e-5,
     max_corrector: int = 8,
     max_period: float | None = None,
+    max_period_factor: float = 50.0,
     refine: bool = True,
+    max_work: float | None = None,
+    stop_at: Collection[str] = (),
     progress: Callable[[str], None] | None = None,
 ) -> Branch:
     """Follow the scenario's periodic orbit in ``key`` from its value in the scenario to ``to``.
@@ -579,9 +583,18 @@ def continue_orbit(
         Corrector periods per attempt at most.
     max_period : float, optional
         The orbit is declared lost (period growing without bound) beyond this period, s
-        (default 50x the start period).
+        (default ``max_period_factor`` times the start period).
+    max_period_factor : float
+        The default ``max_period`` in start periods.
     refine : bool
         Refine folds by the secant method on the tangent (else interpolate).
+    max_work : float, optional
+        Work budget in integrator substeps (default the CLI's ``MAX_SUBSTEPS``); checked
+        between points, so the last point may overrun it by one corrector.
+    stop_at : collection of str
+        Bifurcation kinds (:data:`BIFURCATION_KINDS`) at which to stop: the branch ends
+        ``stopped`` at the first one found (``lcsim map`` stops at the hunting boundary
+        rather than follow the unstable companion back).
     progress : callable, optional
         Called with a one-line status after every point.
 
@@ -608,6 +621,14 @@ def continue_orbit(
                          f"min_step={min_step!r}, step={step!r}, max_step={max_step!r}")
     if int(max_points) < 2:
         raise ValueError(f"max_points must be >= 2, got max_points={max_points!r}")
+    unknown = sorted(set(stop_at) - set(BIFURCATION_KINDS))
+    if unknown:
+        raise ValueError(f"stop_at: unknown bifurcation kind(s) {', '.join(unknown)} (known: "
+                         f"{', '.join(BIFURCATION_KINDS)})")
+    if not (math.isfinite(max_period_factor) and max_period_factor > 1.0):
+        raise ValueError(f"max_period_factor must be finite and > 1, got {max_period_factor!r}")
+    if max_work is not None and not (math.isfinite(max_work) and max_work > 0):
+        raise ValueError(f"max_work must be finite and > 0, got max_work={max_work!r}")
     if orbit is None:
         orbit = _start_orbit(scenario, tol)
     if not orbit.found:
@@ -617,7 +638,8 @@ def continue_orbit(
                          max_corrector=int(max_corrector), progress=progress)
     try:
         return _follow(cont, family, orbit, scenario, to, step, max_step, min_step,
-                       int(max_points), max_period, refine, t_wall)
+                       int(max_points), max_period, max_period_factor, refine, t_wall,
+                       MAX_SUBSTEPS if max_work is None else float(max_work), frozenset(stop_at))
     finally:
         cont.pool.shutdown(wait=True)
 
@@ -635,12 +657,14 @@ def _start_orbit(scenario: Scenario, tol: float) -> OrbitResult:
 
 def _follow(cont: _Continuation, family: ParameterFamily, orbit: OrbitResult,
             scenario: Scenario, to: float, step: float, max_step: float, min_step: float,
-            max_points: int, max_period: float | None, refine: bool, t_wall: float) -> Branch:
+            max_points: int, max_period: float | None, max_period_factor: float, refine: bool,
+            t_wall: float,
+            budget: float, stop_at: frozenset[str]) -> Branch:
     key = family.key
     lam0 = family.start
     direction = 1.0 if to > lam0 else -1.0
     lo, hi = min(lam0, to), max(lam0, to)
-    T_max = 50.0 * orbit.period if max_period is None else float(max_period)
+    T_max = max_period_factor * orbit.period if max_period is None else float(max_period)
     q0 = np.array(list(orbit.section_state.values()), dtype=np.float64)
     y0 = np.concatenate([q0 / cont.S, [lam0 / cont.S_lam]])
     pm0, res0, g0 = cont.evaluate(y0, cont.template0)
@@ -656,7 +680,6 @@ def _follow(cont: _Continuation, family: ParameterFamily, orbit: OrbitResult,
     ds = step
     end, end_reason = "max_points", f"{max_points} points computed"
     last_fail = ""
-    budget = MAX_SUBSTEPS
     while len(points) < max_points:
         if cont.spent() > budget:
             end, end_reason = "budget", f"work budget of {budget:.3g} substeps used"
@@ -703,9 +726,14 @@ def _follow(cont: _Continuation, family: ParameterFamily, orbit: OrbitResult,
         elif pt.amplitude < 1e-3 * cont.start_amplitude:
             lost = (f"the orbit shrinks onto the equilibrium (amplitude {pt.amplitude:.3g} at "
                     f"{key}={pt.value:.6g})")
+        n_bifs = len(bifs)
         _find_bifurcations(cont, sa, new, a, pt, bifs, refine, points, states)
         points.append(pt)
         states.append(new)
+        hit = next((b for b in bifs[n_bifs:] if b.kind in stop_at), None)
+        if hit is not None:
+            end, end_reason = "stopped", f"stopped at the {hit.kind} at {key}={hit.value:.6g}"
+            break
         if cont.progress is not None:
             cont.progress(f"continuation: {len(points)} points, {key}={pt.value:.6g}, "
                           f"amplitude {pt.amplitude:.5g}, period {pt.period:.5g} s, "

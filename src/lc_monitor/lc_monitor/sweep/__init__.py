@@ -5,6 +5,7 @@ settled, undecided or diverged, computed on a Dask distributed cluster (no rclpy
 * :mod:`~lc_monitor.sweep.point`: one point's verdict and numbers (orbit, stick-slip map or
   sampled simulation; "no hunting" only from a settled run);
 * :mod:`~lc_monitor.sweep.runner`: the cluster, the per-point cache, the streamed table;
+* :mod:`~lc_monitor.sweep.boundary`: the hunting boundary between grid points, by continuation;
 * :mod:`~lc_monitor.sweep.heatmap`: the heatmap PNG with the hunting boundary (matplotlib lazily).
 """
 
@@ -15,6 +16,8 @@ from lc_monitor._lazy import lazy_exports
 _EXPORTS = {
     "Axis": "lc_monitor.sweep.grid",
     "Grid": "lc_monitor.sweep.grid",
+    "boundary_segments": "lc_monitor.sweep.boundary",
+    "refine_segment": "lc_monitor.sweep.boundary",
     "parse_axis": "lc_monitor.sweep.grid",
     "METHODS": "lc_monitor.sweep.point",
     "MapSettings": "lc_monitor.sweep.point",

@@ -1,6 +1,12 @@
 """The heatmap PNG of a map: amplitude where the loop hunts, the other statuses in flat colours,
 and the hunting boundary drawn from the grid (the contour between hunting and settled cells).
 
+``refined`` is the boundary located by continuation (``run_map(..., refine_boundary=True)``,
+``map.json``'s ``continuation_boundary``): one marker per segment, its shape by kind (a fold, an
+orbit lost, a turn at a stick transition, a loss of stability, a cross where the period was
+still growing without bound); a ring on a grid point where a stable hunting cycle coexists with
+the settled run from rest.
+
 ``overlay`` is the hook for boundaries computed elsewhere (fold points from ``lcsim continue``):
 a sequence of ``(value, value)`` points (``(value,)`` on a 1-D map) drawn as a labelled line, or
 a callable given the matplotlib ``Axes`` to draw whatever it likes. matplotlib is imported here,
@@ -10,7 +16,7 @@ lazily, inside :func:`plot_map`.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -23,6 +29,14 @@ __all__ = ["Overlay", "plot_map"]
 Overlay = Sequence[Sequence[float]] | Callable[[Any], None] | None
 """Extra boundary: points in axis values, or ``draw(ax)``."""
 
+_REFINED = {  # kind: (marker, colour, legend)
+    "fold": ("D", "#e6550d", "fold (continuation)"),
+    "nonsmooth_turn": ("d", "#e6550d", "turn at a stick transition (continuation)"),
+    "lost": ("v", "#756bb1", "orbit lost (continuation)"),
+    "stability_loss": ("^", "#d62728", "stability lost (continuation)"),
+    "persists": ("o", "#e6550d", "a stable cycle coexists (continuation)"),
+    "period_diverges": ("X", "#636363", "period grows without bound (continuation)"),
+}
 _FLAT = {"settled": "#d9d9d9", "undecided": "#fdd49e", "diverged": "#000000", "error": "#e41a1c"}
 
 
@@ -36,6 +50,7 @@ def plot_map(
     boundary: Sequence[Sequence[float]] = (),
     overlay: Overlay = None,
     overlay_label: str = "continuation",
+    refined: Sequence[Mapping[str, Any]] = (),
     unit: str = "",
     axis_units: Sequence[str] = (),
 ) -> None:
@@ -58,6 +73,8 @@ def plot_map(
         A boundary from elsewhere (see the module docstring).
     overlay_label : str
         Legend label of ``overlay`` points.
+    refined : sequence of dict
+        The boundary items located by continuation (see the module docstring).
     unit : str
         Position unit for the colour bar.
     axis_units : sequence of str
@@ -118,6 +135,7 @@ def plot_map(
                 handles.append(plt.Line2D([], [], color="k", label="hunting boundary (grid)"))
             ax.set_xlabel(_axis_label(grid, 0, axis_units))
             ax.set_ylabel(_axis_label(grid, 1, axis_units))
+        _draw_refined(ax, grid, refined, handles, plt)
         if overlay is not None:
             if callable(overlay):
                 overlay(ax)
@@ -141,6 +159,47 @@ def plot_map(
         fig.savefig(os.fspath(path))
     finally:
         plt.close(fig)
+
+
+def _refined_point(grid: Grid, item: Mapping[str, Any]) -> list[float] | None:
+    """Where an item is drawn: its boundary point; for ``persists`` the neighbour it reached, for
+    ``period_diverges`` where the continuation stopped."""
+    if item.get("point") is not None:
+        return [float(v) for v in item["point"]]
+    at = {"persists": "to", "period_diverges": "reached"}.get(str(item.get("kind")))
+    if at is None or item.get(at) is None:
+        return None
+    frm = item.get("from") or {}
+    try:
+        pt = [float(frm[a.key]) for a in grid.axes]
+        pt[grid.keys.index(item["axis"])] = float(item[at])
+    except (KeyError, ValueError, TypeError):
+        return None
+    return pt
+
+
+def _draw_refined(ax: Any, grid: Grid, refined: Sequence[Mapping[str, Any]], handles: list[Any],
+                  plt: Any) -> None:
+    by_kind: dict[str, list[list[float]]] = {}
+    for item in refined:
+        pt = _refined_point(grid, item)
+        if pt is not None and item.get("kind") in _REFINED:
+            by_kind.setdefault(str(item["kind"]), []).append(pt)
+    for kind, pts in by_kind.items():
+        marker, colour, label = _REFINED[kind]
+        arr = np.asarray(pts, dtype=float)
+        hollow = kind == "persists"
+        if len(grid.axes) == 1:
+            for k, v in enumerate(arr[:, 0]):
+                ax.axvline(v, color=colour, lw=1.5, ls=":" if hollow else "-",
+                           label=label if k == 0 else None)
+            continue
+        ax.plot(arr[:, 0], arr[:, 1], marker, ls="none", ms=8 if hollow else 6,
+                mfc="none" if hollow else colour, mec=colour if hollow else "k",
+                mew=1.5 if hollow else 0.5)
+        handles.append(plt.Line2D([], [], marker=marker, ls="none",
+                                  mfc="none" if hollow else colour,
+                                  mec=colour if hollow else "k", label=label))
 
 
 def _edges(v: np.ndarray) -> np.ndarray:

@@ -142,6 +142,8 @@ class MapSummary:
     """Status codes (index into :data:`~lc_monitor.sweep.point.STATUSES`, -1 error), grid
     shape."""
     amplitude: np.ndarray = field(default_factory=lambda: np.empty(0))
+    refined: list[dict[str, Any]] = field(default_factory=list)
+    """The boundary located by continuation, one item per segment (``refine_boundary``)."""
 
     @property
     def table(self) -> Path:
@@ -234,12 +236,17 @@ def _cache_path(out: Path, key: str) -> Path:
     return out / CACHE / key[:2] / f"{key}.json"
 
 
-def _read_cache(path: Path) -> dict[str, Any] | None:
+def _read_json(path: Path) -> dict[str, Any] | None:
     try:
         data = json.loads(path.read_text())
     except (OSError, ValueError):
         return None  # absent, or cut short by an interruption: computed again
-    if not isinstance(data, dict) or any(k not in data for k in RESULT_FIELDS):
+    return data if isinstance(data, dict) else None
+
+
+def _read_cache(path: Path) -> dict[str, Any] | None:
+    data = _read_json(path)
+    if data is None or any(k not in data for k in RESULT_FIELDS):
         return None
     return data
 
@@ -266,6 +273,8 @@ def run_map(
     *,
     window: int | None = None,
     progress: Callable[[int, int, dict[str, Any]], None] | None = None,
+    refine_boundary: bool = False,
+    boundary_progress: Callable[[int, int, dict[str, Any]], None] | None = None,
 ) -> MapSummary:
     """Compute every point of ``plan`` on ``client``'s cluster, streaming rows to ``OUT/map.csv``.
 
@@ -279,6 +288,12 @@ def run_map(
         Most tasks in flight (default 4 per worker thread).
     progress : callable, optional
         ``progress(done, total, row)`` after each point (cached ones included).
+    refine_boundary : bool
+        Then locate the hunting boundary between neighbouring hunting and settled (or diverged)
+        points by continuation (:mod:`lc_monitor.sweep.boundary`), one task per segment, cached
+        like the points; the items go to ``map.json`` under ``continuation_boundary``.
+    boundary_progress : callable, optional
+        ``boundary_progress(done, total, item)`` after each segment.
 
     Returns
     -------
@@ -366,9 +381,115 @@ def run_map(
             if pending:
                 client.cancel(list(pending))
             raise
+    if refine_boundary:
+        summary.refined = _refine(plan, summary, client, out_dir, window, boundary_progress)
     _write_document(plan, summary, errors)
     summary.wall_time = time.perf_counter() - t0
     return summary
+
+
+def _boundary_version() -> str:
+    import importlib
+
+    h = hashlib.sha256(code_version().encode())
+    for name in ("lc_monitor.continuation", "lc_monitor.sweep.boundary"):
+        h.update(Path(str(importlib.import_module(name).__file__)).read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _refine(plan: MapPlan, summary: MapSummary, client: Any, out_dir: Path, window: int,
+            progress: Callable[[int, int, dict[str, Any]], None] | None) -> list[dict[str, Any]]:
+    """Every boundary segment continued on the cluster (cached; bounded window in flight)."""
+    from distributed import as_completed
+
+    from lc_monitor.sweep.boundary import boundary_segments, refine_segment
+
+    grid = plan.grid
+    segments = boundary_segments(grid, summary.status)
+    if not segments:
+        return []
+    wanted = {s.inside for s in segments} | {s.outside for s in segments}
+    points = {pt.index: pt for pt in plan.points() if pt.index in wanted}
+    version = _boundary_version()
+    items: list[dict[str, Any] | None] = [None] * len(segments)
+    pending: dict[Any, tuple[int, Path]] = {}
+    ac = as_completed()
+    done = 0
+
+    def base(k: int) -> dict[str, Any]:
+        seg = segments[k]
+        ax = grid.axes[seg.axis]
+        return {"axis": ax.key, "from": points[seg.inside].values,
+                "to": ax.values[seg.outside[seg.axis]], "outside_status": seg.outside_status}
+
+    def finish(k: int, res: dict[str, Any], cached: bool) -> None:
+        nonlocal done
+        seg = segments[k]
+        item = {**base(k), **res, "cached": cached, "point": None}
+        if res.get("value") is not None:
+            pt = [float(v) for v in points[seg.inside].values.values()]
+            pt[seg.axis] = float(res["value"])
+            item["point"] = pt
+        items[k] = item
+        done += 1
+        if progress is not None:
+            progress(done, len(segments), item)
+
+    def collect_one() -> None:
+        fut = next(ac)
+        k, path = pending.pop(fut)
+        try:
+            res = fut.result()
+        except Exception as err:  # a segment that fails says why; the map stands
+            msg = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            res = {"kind": "unresolved", "value": None,
+                   "description": f"continuation failed: {type(err).__name__}: {msg}"}
+        else:
+            _write_cache(path, res)
+        fut.release()
+        finish(k, res, False)
+
+    try:
+        for k, seg in enumerate(segments):
+            inside, outside = points[seg.inside], points[seg.outside]
+            ax = grid.axes[seg.axis]
+            beyond = _beyond(grid, summary.status, seg)
+            key = hashlib.sha256("\n".join((inside.key, outside.key, ax.key, repr(beyond),
+                                             version)).encode()).hexdigest()
+            path = _cache_path(out_dir, "b" + key)
+            hit = _read_json(path)
+            if hit is not None and "kind" in hit:
+                finish(k, hit, True)
+                continue
+            num = ax.ratio[0] if ax.ratio is not None else ax.key
+            fut = client.submit(refine_segment, inside.scenario, num,
+                                float(inside.values[ax.key]), float(outside.values[ax.key]),
+                                beyond=beyond, ratio=ax.ratio
+                                is not None, key=f"lcsim-boundary-{key}", pure=False)
+            pending[fut] = (k, path)
+            ac.add(fut)
+            while len(pending) >= window:
+                collect_one()
+        while pending:
+            collect_one()
+    except BaseException:
+        if pending:
+            client.cancel(list(pending))
+        raise
+    return [it for it in items if it is not None]
+
+
+def _beyond(grid: Grid, status: np.ndarray, seg: Any) -> float:
+    """The axis value of the last non-hunting point in a row from the segment's neighbour."""
+    hunt = STATUSES.index("hunting")
+    step = seg.outside[seg.axis] - seg.inside[seg.axis]
+    j = list(seg.outside)
+    while 0 <= j[seg.axis] + step < grid.shape[seg.axis]:
+        j[seg.axis] += step
+        if status[tuple(j)] == hunt:
+            j[seg.axis] -= step
+            break
+    return float(grid.axes[seg.axis].values[j[seg.axis]])
 
 
 def grid_boundary(grid: Grid, status: np.ndarray) -> list[list[float]]:
@@ -436,6 +557,7 @@ def _write_document(plan: MapPlan, summary: MapSummary,
             first = False
         tail = {
             "boundary": grid_boundary(grid, summary.status),
+            "continuation_boundary": summary.refined,
             "counts": summary.counts,
             "total": summary.total,
             "computed": summary.computed,

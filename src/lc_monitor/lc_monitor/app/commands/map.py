@@ -45,6 +45,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "scenario's duration); a loop not settled by then is undecided")
     parser.add_argument("--settle-tolerance", type=positive_float, default=0.02, metavar="F",
                         help="settling band |r - x| <= F |r - x0| (default 0.02)")
+    parser.add_argument("--boundary", choices=("grid", "continuation"), default="grid",
+                        help="grid: the midpoints between hunting and settled points (default); "
+                        "continuation: also locate the boundary on every such pair (and "
+                        "hunting/diverged) by continuing the hunting orbit towards the "
+                        "neighbour: a fold, the orbit lost, stability lost, a period growing "
+                        "without bound, or a stable cycle that coexists with the neighbour's "
+                        "run from rest (up to about 10 s of one core per pair)")
     parser.add_argument("--no-plot", action="store_true", help="skip the heatmap PNG")
     parser.add_argument("--overlay", default=None, metavar="FILE.json",
                         help="also draw these boundary points on the heatmap (e.g. folds from "
@@ -118,8 +125,10 @@ def _run(args: argparse.Namespace, plan: Any, scenario: Any) -> int:
 
     out = Path(args.out)
     show = sys.stderr.isatty() and not args.json
+    refine = args.boundary == "continuation"
     with open_client(args.scheduler, args.workers) as client, _progress(show) as bar:
-        summary = run_map(plan, out, client, progress=bar)
+        summary = run_map(plan, out, client, progress=bar.points, refine_boundary=refine,
+                          boundary_progress=bar.segments)
     doc = read_document(summary.document)
     png = None
     if not args.no_plot:
@@ -131,7 +140,7 @@ def _run(args: argparse.Namespace, plan: Any, scenario: Any) -> int:
                  f"{' x '.join(f'{a.key} ({len(a.values)})' for a in plan.grid.axes)}",
                  boundary=doc["boundary"], unit=scenario.units.position,
                  axis_units=[scenario.units.of_key(a.key) for a in plan.grid.axes],
-                 overlay=args.overlay_points)
+                 overlay=args.overlay_points, refined=doc.get("continuation_boundary", ()))
     if args.json:
         sys.stdout.write(summary.document.read_text())
         return 0
@@ -149,18 +158,44 @@ def _run(args: argparse.Namespace, plan: Any, scenario: Any) -> int:
           f"{pts}{more}\n")
     else:
         w("  hunting boundary: none on this grid (no hunting point next to a settled one)\n")
+    if refine:
+        _write_refined(w, doc.get("continuation_boundary", []))
     w(f"  table {summary.table}, document {summary.document}"
       f"{f', heatmap {png}' if png else ''}\n")
     return 0
 
 
+def _write_refined(w: Any, items: list[dict[str, Any]]) -> None:
+    """The boundary located by continuation, a line per segment (at most 12), then a count."""
+    if not items:
+        w("  boundary by continuation: no segment (no hunting point next to a settled or "
+          "diverged one)\n")
+        return
+    counts: dict[str, int] = {}
+    for it in items:
+        counts[it["kind"]] = counts.get(it["kind"], 0) + 1
+    w(f"  boundary by continuation ({len(items)} segments: "
+      + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())) + "):\n")
+    for it in items[:12]:
+        frm = ", ".join(f"{k}={fmt(v, digits=4)}" for k, v in it["from"].items())
+        where = (f"{it['kind']} at {it['axis']}={fmt(it['value'], digits=6)}"
+                 if it.get("value") is not None else it["kind"])
+        past = (f"; past the {it['outside_status']} neighbour, where a stable cycle coexists "
+                "with the run from rest" if it.get("past_neighbour") else "")
+        w(f"    from ({frm}) towards {it['axis']}={fmt(it['to'], digits=4)} "
+          f"({it['outside_status']}): {where}{past}\n")
+    if len(items) > 12:
+        w(f"    ... ({len(items)} in all, every one in map.json's continuation_boundary)\n")
+
+
 class _progress:
-    """A rich progress bar on stderr fed by ``run_map`` (a no-op when not shown)."""
+    """Rich progress bars on stderr fed by ``run_map``: the points, then the boundary segments
+    (one live display; a no-op when not shown)."""
 
     def __init__(self, show: bool) -> None:
         self.show = show
         self._bar: Any = None
-        self._task: Any = None
+        self._tasks: dict[str, Any] = {}
 
     def __enter__(self) -> _progress:
         if self.show:
@@ -174,18 +209,27 @@ class _progress:
                 TimeRemainingColumn,
             )
 
-            self._bar = Progress(TextColumn("map"), BarColumn(), MofNCompleteColumn(),
-                                 TextColumn("{task.fields[last]}"), TimeElapsedColumn(),
-                                 TimeRemainingColumn(), console=Console(stderr=True))
+            self._bar = Progress(TextColumn("{task.description}"), BarColumn(),
+                                 MofNCompleteColumn(), TextColumn("{task.fields[last]}"),
+                                 TimeElapsedColumn(), TimeRemainingColumn(),
+                                 console=Console(stderr=True))
             self._bar.__enter__()
         return self
 
-    def __call__(self, done: int, total: int, row: dict[str, Any]) -> None:
+    def _update(self, label: str, done: int, total: int, last: Any) -> None:
         if self._bar is None:
             return
-        if self._task is None:
-            self._task = self._bar.add_task("map", total=total, last="")
-        self._bar.update(self._task, completed=done, last=str(row.get("status", "")))
+        if label not in self._tasks:
+            self._tasks[label] = self._bar.add_task(label, total=total, last="")
+        self._bar.update(self._tasks[label], completed=done, last=str(last or ""))
+
+    def points(self, done: int, total: int, row: dict[str, Any]) -> None:
+        """After each point."""
+        self._update("map", done, total, row.get("status"))
+
+    def segments(self, done: int, total: int, item: dict[str, Any]) -> None:
+        """After each boundary segment."""
+        self._update("boundary", done, total, item.get("kind"))
 
     def __exit__(self, *exc: object) -> None:
         if self._bar is not None:
