@@ -11,6 +11,9 @@ Three pieces, all free of rclpy:
 - :class:`ProcessGroup` starts node processes, each in its own session (so a Ctrl-C in the
   terminal reaches only us, and we decide how to stop them), and stops them by SIGINT to each
   process group, escalating to SIGTERM and SIGKILL, and reaps every child (PID 1 here does not).
+  On Linux each child also gets SIGTERM from the kernel when we die without stopping it
+  (SIGKILL, the OOM killer): ``PR_SET_PDEATHSIG``, set by a tiny exec shim
+  (:data:`DIE_WITH_PARENT_SHIM`), so a killed run leaves no orphaned nodes on its domain.
 """
 
 from __future__ import annotations
@@ -20,10 +23,12 @@ import errno
 import fcntl
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -230,6 +235,49 @@ class NodeProcess:
         return self.popen.poll()
 
 
+#: Run as ``python -I -S -c SHIM PARENT_PID ARGV...`` in place of ``ARGV``: ask the kernel for
+#: SIGTERM when our parent dies (``prctl(PR_SET_PDEATHSIG)``; kept across ``execve`` of a
+#: non-setuid file), give up at once if the parent died before that took effect (we were then
+#: reparented: ``getppid()`` differs), reset what Python's start-up ignores and Popen's
+#: ``restore_signals`` had reset (SIGPIPE, SIGXFSZ: ignored dispositions survive ``execve``),
+#: then become ``ARGV`` (same pid: it stays the leader of its session). An exec shim, not
+#: ``preexec_fn``: that runs Python in a forked copy of a process that has threads (the run's
+#: DDS participant), which Popen documents as unsafe (a lock held by another thread at fork
+#: time deadlocks the child), and it rules out Popen's vfork. ``-S``: no site, so no ``.pth``
+#: re-exec of the venv's Python; the shim needs the standard library only.
+DIE_WITH_PARENT_SHIM = (
+    "import ctypes, os, signal, sys\n"
+    "ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)\n"  # 1: PR_SET_PDEATHSIG
+    "if os.getppid() != int(sys.argv[1]):\n"
+    "    os._exit(1)\n"
+    "signal.signal(signal.SIGPIPE, signal.SIG_DFL)\n"
+    "signal.signal(signal.SIGXFSZ, signal.SIG_DFL)\n"
+    "try:\n"
+    "    os.execvp(sys.argv[2], sys.argv[2:])\n"
+    "except OSError as err:\n"
+    "    print(f'lcsim launcher: cannot execute {sys.argv[2]!r}: {err}', file=sys.stderr)\n"
+    "    os._exit(127)\n"
+)
+
+
+def _die_with_parent(argv: list[str], env: Mapping[str, str]) -> list[str]:
+    """``argv`` wrapped in :data:`DIE_WITH_PARENT_SHIM` where that is safe, else ``argv``.
+
+    Only on Linux (``PR_SET_PDEATHSIG`` is Linux's; macOS and others have no such request, a
+    watcher process would be needed: there a killed run still orphans its nodes) and only from
+    the main thread: the signal fires when the *thread* that forked the child exits, so a child
+    started from a short-lived thread would be stopped when that thread ends. Python's main
+    thread lives until the interpreter exits.
+    """
+    if not sys.platform.startswith("linux") \
+            or threading.current_thread() is not threading.main_thread():
+        return argv
+    # Popen raises for a missing executable; keep that (the shim could only log it).
+    if shutil.which(argv[0], path=env.get("PATH", os.defpath)) is None:
+        raise FileNotFoundError(errno.ENOENT, "No such file or directory", argv[0])
+    return [sys.executable, "-I", "-S", "-c", DIE_WITH_PARENT_SHIM, str(os.getpid()), *argv]
+
+
 def _signal_group(pgid: int, sig: int) -> None:
     with contextlib.suppress(ProcessLookupError, PermissionError):
         os.killpg(pgid, sig)
@@ -252,6 +300,14 @@ class ProcessGroup:
     Each child gets ``start_new_session=True``, so it is the leader of its own process group and
     ``os.killpg(pid, SIGINT)`` reaches it and any children it spawns; rclpy turns SIGINT into a
     clean shutdown (no ``/dev/shm`` leftovers, unlike SIGKILL).
+
+    On Linux, a child started from the main thread gets SIGTERM from the kernel when this
+    process dies without :meth:`stop` (``PR_SET_PDEATHSIG``, :data:`DIE_WITH_PARENT_SHIM`); the
+    nodes shut down on SIGTERM as on SIGINT (the recorder finishes its bag). Call :meth:`start`
+    from the main thread: the request is tied to the thread that forks, so from any other
+    thread it is not made (the child is then stopped only by :meth:`stop`). It reaches the
+    child itself, not its group: a node's own children are its business (the monitor's worker
+    asks for the same signal itself).
     """
 
     def __init__(self, domain_id: int, *, log_dir: str | Path | None = None,
@@ -270,7 +326,12 @@ class ProcessGroup:
 
     def start(self, name: str, argv: Sequence[str],
               env: Mapping[str, str] | None = None) -> NodeProcess:
-        """Start ``argv`` as process ``name`` in its own session (``env``: extra variables)."""
+        """Start ``argv`` as process ``name`` in its own session (``env``: extra variables).
+
+        On Linux, from the main thread, the process also dies (SIGTERM) with us (class notes).
+        """
+        full_env = {**self.env, **(env or {})}
+        command = _die_with_parent(list(argv), full_env)  # before the log is opened: may raise
         log_path = None
         out: IO[bytes] | int | None = None
         log = None
@@ -279,7 +340,7 @@ class ProcessGroup:
             log = open(log_path, "ab")  # closed in stop()
             out = log
         popen = subprocess.Popen(
-            list(argv), env={**self.env, **(env or {})}, stdin=subprocess.DEVNULL, stdout=out,
+            command, env=full_env, stdin=subprocess.DEVNULL, stdout=out,
             stderr=subprocess.STDOUT if out is not None else None, start_new_session=True)
         proc = NodeProcess(name, list(argv), popen, log_path, log)
         self.processes.append(proc)
