@@ -2,16 +2,25 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
 import sys
+import threading
 import time
+from typing import Any
 
 import pytest
 import yaml
 
-from lc_monitor.app.launcher import DomainLease, ProcessGroup, node_sections, params_file
+from lc_monitor.app.launcher import (
+    DIE_WITH_PARENT_SHIM,
+    DomainLease,
+    ProcessGroup,
+    node_sections,
+    params_file,
+)
 from lc_monitor.scenario import load_scenario
 
 
@@ -95,6 +104,120 @@ def test_sigint_stops_a_well_behaved_child_cleanly(tmp_path):
         assert time.monotonic() < deadline, "sleeper never started"
         time.sleep(0.05)
     assert group.stop(grace=30.0) == {"sleeper": 0}
+
+
+def _state(pid: int) -> str:
+    """A process's state letter ("Z": a zombie), "gone" once it is reaped."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0]
+    except FileNotFoundError:
+        return "gone"
+
+
+def _wait_dead(pid: int, timeout: float) -> str:
+    deadline = time.monotonic() + timeout
+    while _state(pid) not in ("gone", "Z") and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return _state(pid)
+
+
+def _launcher_with_child(child_code: str, lease_id: int | None = None) -> tuple[Any, int]:
+    """A launcher process (its own session) that starts ``child_code`` through a ProcessGroup
+    and then sleeps; it and the child's pid once the child said "ready"."""
+    lease = f"DomainLease({lease_id})" if lease_id is not None else "None"
+    code = ("import time\n"
+            "from lc_monitor.app.launcher import DomainLease, ProcessGroup\n"
+            f"lease = {lease}\n"
+            f"g = ProcessGroup(lease.domain_id if lease else 42, lease=lease)\n"
+            f"p = g.start_python('child', ['-c', {child_code!r}])\n"
+            "print(p.pid, flush=True)\n"
+            "time.sleep(600)\n")
+    parent = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                              start_new_session=True)
+    assert parent.stdout is not None
+    line = parent.stdout.readline()  # the child's pid, then its "ready" (shared stdout)
+    assert line.strip().isdigit(), line
+    assert parent.stdout.readline().strip() == b"ready"
+    return parent, int(line)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_a_child_dies_with_its_killed_launcher():
+    # The launcher is SIGKILLed: no stop(), no cleanup; the kernel must end the child.
+    parent, child = _launcher_with_child(
+        "import time; print('ready', flush=True); time.sleep(600)")
+    try:
+        os.kill(parent.pid, signal.SIGKILL)
+        parent.wait()
+        assert _wait_dead(child, 60.0) in ("gone", "Z")  # a zombie of init: never reaped here
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(child, signal.SIGKILL)
+        if parent.poll() is None:
+            os.killpg(parent.pid, signal.SIGKILL)
+            parent.wait()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_the_shim_runs_nothing_once_its_launcher_is_gone(tmp_path):
+    # The shim's race check: a parent pid other than its own parent's is a launcher that died
+    # (the child was reparented) before the death signal was asked for.
+    marker = tmp_path / "ran"
+    command = [sys.executable, "-c", f"open({str(marker)!r}, 'w').close()"]
+    shim = [sys.executable, "-I", "-S", "-c", DIE_WITH_PARENT_SHIM]
+    gone = subprocess.run([*shim, str(os.getpid() + 1), *command], timeout=60)
+    assert gone.returncode == 1 and not marker.exists()
+    alive = subprocess.run([*shim, str(os.getpid()), *command], timeout=60)
+    assert alive.returncode == 0 and marker.exists()  # the same command with us as the parent
+
+
+def test_a_child_started_from_a_thread_outlives_the_thread(tmp_path):
+    # The death signal follows the thread that forked: from a short-lived thread it would stop
+    # the child when the thread ends, so there the group does not ask for it.
+    group = ProcessGroup(42, log_dir=tmp_path)
+    started: list[Any] = []
+    code = ("import signal, sys, time\n"
+            "signal.signal(signal.SIGUSR1, lambda *a: sys.exit(0))\n"
+            "print('ready', flush=True)\ntime.sleep(600)\n")
+    thread = threading.Thread(target=lambda: started.append(group.start_python("child",
+                                                                                ["-c", code])))
+    try:
+        thread.start()
+        thread.join()
+        deadline = time.monotonic() + 60.0
+        # the OS thread is gone (its exit would have sent the signal) and the child is ready
+        while os.path.exists(f"/proc/self/task/{thread.native_id}") or "ready" not in (
+                tmp_path / "child.log").read_text():
+            assert time.monotonic() < deadline, "thread still there or child never ready"
+            time.sleep(0.05)
+        os.kill(started[0].pid, signal.SIGUSR1)
+        assert started[0].popen.wait(timeout=60) == 0  # alive until asked: not SIGTERMed
+    finally:
+        group.stop(grace=1.0)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_a_killed_launchers_children_keep_its_domain_lease(lock_dir):
+    # A child that survives its launcher (here: it ignores SIGTERM) still holds the lease.
+    parent, child = _launcher_with_child(
+        "import signal, time; signal.signal(signal.SIGTERM, signal.SIG_IGN); "
+        "print('ready', flush=True); time.sleep(600)", lease_id=9)
+    try:
+        os.kill(parent.pid, signal.SIGKILL)
+        parent.wait()
+        with pytest.raises(RuntimeError, match="9"):
+            DomainLease(9)
+        assert _state(child) not in ("gone", "Z")
+        os.killpg(child, signal.SIGKILL)
+        assert _wait_dead(child, 60.0) in ("gone", "Z")
+        DomainLease(9).release()  # the lock died with its last holder
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(child, signal.SIGKILL)
+        if parent.poll() is None:
+            os.killpg(parent.pid, signal.SIGKILL)
+            parent.wait()
 
 
 def test_params_file_round_trips_node_sections(tmp_path):

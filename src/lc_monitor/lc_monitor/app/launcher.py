@@ -4,8 +4,10 @@ Three pieces, all free of rclpy:
 
 - :class:`DomainLease` allocates a ``ROS_DOMAIN_ID`` no other run on this host is using: one
   ``flock``-ed lock file per id. The lock dies with the process that holds it, so a crashed run
-  never leaks an id. ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` does *not* separate two runs on
-  one host (measured, see ROS-NOTES), distinct domain ids do.
+  never leaks an id; a :class:`ProcessGroup` given the lease passes the lock to its children,
+  so the id stays taken until the last of them is gone too.
+  ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` does *not* separate two runs on one host
+  (measured, see ROS-NOTES), distinct domain ids do.
 - :func:`resolve_executable` finds an executable the way ``ros2 run`` does: the package prefix
   from the ament index plus ``lib/<pkg>/<exe>``.
 - :class:`ProcessGroup` starts node processes, each in its own session (so a Ctrl-C in the
@@ -155,6 +157,16 @@ class DomainLease:
         """True while the lease is held."""
         return self._fd is not None
 
+    def fileno(self) -> int:
+        """The locked file's descriptor (``ValueError`` once released).
+
+        ``flock`` locks belong to the open file, so a child that inherits this descriptor holds
+        the lock with us: it is freed when the last holder closes it or dies.
+        """
+        if self._fd is None:
+            raise ValueError("the lease was released")
+        return self._fd
+
     def __enter__(self) -> DomainLease:
         return self
 
@@ -294,6 +306,10 @@ class ProcessGroup:
         Where each process's stdout+stderr go (``<name>.log``); None: inherit ours.
     env : mapping or None
         Extra environment variables.
+    lease : DomainLease or None
+        The lease of ``domain_id``: every child inherits its lock (:meth:`DomainLease.fileno`),
+        so no other run can take the id while any of them lives, also after we died without
+        stopping them (the children then still take their SIGTERM handling to exit).
 
     Notes
     -----
@@ -311,8 +327,10 @@ class ProcessGroup:
     """
 
     def __init__(self, domain_id: int, *, log_dir: str | Path | None = None,
-                 env: Mapping[str, str] | None = None) -> None:
+                 env: Mapping[str, str] | None = None,
+                 lease: DomainLease | None = None) -> None:
         self.domain_id = domain_id
+        self.lease = lease
         self.log_dir = Path(log_dir) if log_dir is not None else None
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -341,7 +359,8 @@ class ProcessGroup:
             out = log
         popen = subprocess.Popen(
             command, env=full_env, stdin=subprocess.DEVNULL, stdout=out,
-            stderr=subprocess.STDOUT if out is not None else None, start_new_session=True)
+            stderr=subprocess.STDOUT if out is not None else None, start_new_session=True,
+            pass_fds=(self.lease.fileno(),) if self.lease is not None else ())
         proc = NodeProcess(name, list(argv), popen, log_path, log)
         self.processes.append(proc)
         return proc

@@ -338,8 +338,9 @@ def run(args: argparse.Namespace) -> int:
                              subscribers=3 if record else 2, extra=extra)
     pfile = params_file(sections, run_dir / "params.yaml")
     tty = sys.stderr.isatty()
+    # The nodes hold the lease with us: if we are killed, the id stays taken until they are gone.
     group = ProcessGroup(lease.domain_id, log_dir=run_dir,
-                         env={"ROS_LOG_DIR": str(run_dir / "ros")})
+                         env={"ROS_LOG_DIR": str(run_dir / "ros")}, lease=lease)
     watcher: _Watcher | None = None
     old_term = signal.signal(signal.SIGTERM, _on_sigterm)
     # SIGINT stops the run also when it was started as a shell's background job, which starts
