@@ -180,16 +180,23 @@ def test_a_child_started_from_a_thread_outlives_the_thread(tmp_path):
     code = ("import signal, sys, time\n"
             "signal.signal(signal.SIGUSR1, lambda *a: sys.exit(0))\n"
             "print('ready', flush=True)\ntime.sleep(600)\n")
-    thread = threading.Thread(target=lambda: started.append(group.start_python("child",
-                                                                                ["-c", code])))
+    log = tmp_path / "child.log"
+
+    def start_and_wait() -> None:
+        # the thread ends only once the child runs its own code: any death signal is set then
+        started.append(group.start_python("child", ["-c", code]))
+        deadline = time.monotonic() + 60.0
+        while "ready" not in log.read_text() and time.monotonic() < deadline:
+            time.sleep(0.05)
+
+    thread = threading.Thread(target=start_and_wait)
     try:
         thread.start()
         thread.join()
+        assert "ready" in log.read_text(), "child never ready"
         deadline = time.monotonic() + 60.0
-        # the OS thread is gone (its exit would have sent the signal) and the child is ready
-        while os.path.exists(f"/proc/self/task/{thread.native_id}") or "ready" not in (
-                tmp_path / "child.log").read_text():
-            assert time.monotonic() < deadline, "thread still there or child never ready"
+        while os.path.exists(f"/proc/self/task/{thread.native_id}"):  # its exit is complete
+            assert time.monotonic() < deadline, "thread still there"
             time.sleep(0.05)
         os.kill(started[0].pid, signal.SIGUSR1)
         assert started[0].popen.wait(timeout=60) == 0  # alive until asked: not SIGTERMed
