@@ -8,6 +8,7 @@ would exceed the number the plant published and its detector would see time goin
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
@@ -172,6 +173,77 @@ def _live_in_groups(groups: set[int]) -> list[int]:
         if fields[0] != "Z" and int(fields[2]) in groups:
             out.append(int(d))
     return out
+
+
+def _children_of(pid: int) -> list[int]:
+    """Live processes whose parent is ``pid``."""
+    out = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if fields[0] != "Z" and int(fields[1]) == pid:
+            out.append(int(d))
+    return out
+
+
+def test_a_killed_run_leaves_no_nodes_running_nor_its_domain_free(tmp_path):
+    # `lcsim run` SIGKILLed runs none of its cleanup: the kernel sends each node SIGTERM (its
+    # death signal), each stops as on SIGINT (the recorder finishes its bag), and the domain
+    # stays leased until the last one is gone (they hold the lease's lock).
+    from lc_monitor.app.launcher import DomainLease
+    from lc_monitor.recording.reader import open_bag
+
+    log_dir, bag = tmp_path / "run", tmp_path / "bag"
+    cmd = [sys.executable, "-m", "lc_monitor", "run", "--scenario", "paper", "--duration",
+           "1000", "--no-reference", "--record", str(bag), "--log-dir", str(log_dir)]
+    with open(tmp_path / "lcsim.err", "wb") as err:  # a file: nobody reads a pipe after the kill
+        p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
+    groups: set[int] = set()
+    try:
+        deadline = time.monotonic() + 240   # a cold numba cache on a loaded machine is slow
+        plant_log = log_dir / "plant.log"
+        # the plant's t = 0: every node (the recorder too) is up and matched
+        while time.monotonic() < deadline and not (
+                plant_log.exists() and "subscribers matched: t = 0" in plant_log.read_text()):
+            assert p.poll() is None, (tmp_path / "lcsim.err").read_text()[-2000:]
+            time.sleep(0.2)
+        assert plant_log.exists() and "t = 0" in plant_log.read_text(), \
+            (tmp_path / "lcsim.err").read_text()[-2000:]
+        groups = set(_children_of(p.pid))  # each node leads its own group
+        assert len(groups) == 4, groups  # recorder, monitor, pid, plant
+        with open(f"/proc/{min(groups)}/environ", "rb") as f:
+            env = dict(kv.split(b"=", 1) for kv in f.read().split(b"\0") if b"=" in kv)
+        domain_id = int(env[b"ROS_DOMAIN_ID"])
+        os.kill(p.pid, signal.SIGKILL)
+        p.wait()
+        try:  # lcsim is gone: while any node lives the id must still be taken
+            DomainLease(domain_id).release()
+            taken = False
+        except RuntimeError:
+            taken = True
+        assert taken or _live_in_groups(groups) == [], "the domain was free while nodes ran"
+        deadline = time.monotonic() + 60
+        while _live_in_groups(groups) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert _live_in_groups(groups) == []
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+        for g in groups:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(g, signal.SIGKILL)
+    DomainLease(domain_id).release()  # free once the last node is gone
+    for name in ("recorder", "monitor", "pid", "plant"):
+        assert "Traceback" not in (log_dir / f"{name}.log").read_text(), name
+    recorded = open_bag(bag)  # metadata.yaml written, its counts the file's
+    assert recorded.metadata is not None and not recorded.truncated
+    assert recorded.topics["/joint_states"].message_count > 0
 
 
 def test_arm_run_warns_for_the_hunting_joint_only(tmp_path):
