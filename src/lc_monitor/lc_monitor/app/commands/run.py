@@ -9,7 +9,9 @@ runs the same three nodes: one plant and one PID for every joint, the monitor wi
 it is; the reference is every joint's in-process loop. The run ends when the monitor has consumed
 the last sample, or when the plant has logged its ``end_time`` and the monitor then reports no
 newer sample for :data:`DRAIN` s; on Ctrl-C or SIGTERM; then every process group gets
-SIGINT (escalating to SIGTERM/SIGKILL) and is reaped. A node that dies during the run ends it the
+SIGINT (escalating to SIGTERM/SIGKILL) and is reaped; should this process be killed without
+that, the kernel sends every node SIGTERM, and they keep the domain leased until they are gone
+(:class:`~lc_monitor.app.launcher.ProcessGroup`). A node that dies during the run ends it the
 same way, with one line naming the node and its log file and exit status :data:`EXIT_NODE_DIED`
 (the statuses are in the command's ``--help``).
 """
