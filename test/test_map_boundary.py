@@ -99,7 +99,8 @@ def test_a_fold_past_a_diverged_neighbour_is_a_coexisting_cycle(client, tmp_path
     # with the neighbour at the grid's end the orbit is followed to it, and persists there
     short = MapPlan("canudas1995", Grid((parse_axis("pid.i=19,21"),)), MapSettings())
     (end,) = run_map(short, tmp_path / "short", client, refine_boundary=True).refined
-    assert end["kind"] == "persists" and end["value"] is None and end["reached"] == pytest.approx(21.0)
+    assert end["kind"] == "persists" and end["value"] is None
+    assert end["reached"] == pytest.approx(21.0)
     # the cycle the run from rest missed at i = 21: found from near the setpoint, stable
     near = load_scenario("canudas1995", ["pid.i=21", "plant.x0=0.99"])
     orb = find_orbit(near, tol=1e-9, waveform_points=0, seed="simulation")

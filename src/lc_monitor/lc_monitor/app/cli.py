@@ -68,7 +68,9 @@ EXAMPLES: dict[str, tuple[str, ...]] = {
     "identify": ("lcsim identify bags/paper --out identified.yaml",),
     "map": ("lcsim map --scenario canudas1995 --vary pid.i=0:12:7 --out map-i",
             "lcsim map --scenario canudas1995 --vary pid.i=1:12:4 --vary pid.d=2:20:4 "
-            "--scheduler tcp://10.0.0.5:8786"),
+            "--scheduler tcp://10.0.0.5:8786",
+            "lcsim map --scenario paper-lugre --vary pid.d=0:1:5 --vary pid.i=2:6:5 "
+            "--boundary continuation --out map-d"),
     "replay": ("lcsim replay bags/paper --rate 2 --topics /joint_states",),
     "param": ("lcsim param list /pid", "lcsim param get /pid p",
               "lcsim param set /pid p 5.0     # like: ros2 param set /pid p 5.0"),
