@@ -142,6 +142,14 @@ def _launcher_with_child(child_code: str, lease_id: int | None = None) -> tuple[
     return parent, int(line)
 
 
+def _kill_both(parent: subprocess.Popen[bytes], child: int) -> None:
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(child, signal.SIGKILL)
+    if parent.poll() is None:
+        os.killpg(parent.pid, signal.SIGKILL)
+        parent.wait()
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
 def test_a_child_dies_with_its_killed_launcher():
     # The launcher is SIGKILLed: no stop(), no cleanup; the kernel must end the child.
@@ -152,11 +160,7 @@ def test_a_child_dies_with_its_killed_launcher():
         parent.wait()
         assert _wait_dead(child, 60.0) in ("gone", "Z")  # a zombie of init: never reaped here
     finally:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(child, signal.SIGKILL)
-        if parent.poll() is None:
-            os.killpg(parent.pid, signal.SIGKILL)
-            parent.wait()
+        _kill_both(parent, child)
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
@@ -220,11 +224,7 @@ def test_a_killed_launchers_children_keep_its_domain_lease(lock_dir):
         assert _wait_dead(child, 60.0) in ("gone", "Z")
         DomainLease(9).release()  # the lock died with its last holder
     finally:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(child, signal.SIGKILL)
-        if parent.poll() is None:
-            os.killpg(parent.pid, signal.SIGKILL)
-            parent.wait()
+        _kill_both(parent, child)
 
 
 def test_params_file_round_trips_node_sections(tmp_path):

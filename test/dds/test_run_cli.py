@@ -16,6 +16,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 
 import pytest
 
@@ -160,8 +161,8 @@ def test_a_node_that_dies_ends_the_run_with_one_line_and_status_3(tmp_path, exe)
     assert _live_in_groups(groups) == []  # nor anything they spawned (the prediction worker)
 
 
-def _live_in_groups(groups: set[int]) -> list[int]:
-    out = []
+def _live_processes() -> Iterator[tuple[int, int, int]]:
+    """``(pid, parent pid, process group)`` of every process that is not a zombie."""
     for d in os.listdir("/proc"):
         if not d.isdigit():
             continue
@@ -170,25 +171,17 @@ def _live_in_groups(groups: set[int]) -> list[int]:
                 fields = f.read().rsplit(")", 1)[1].split()
         except OSError:
             continue
-        if fields[0] != "Z" and int(fields[2]) in groups:
-            out.append(int(d))
-    return out
+        if fields[0] != "Z":
+            yield int(d), int(fields[1]), int(fields[2])
+
+
+def _live_in_groups(groups: set[int]) -> list[int]:
+    return [pid for pid, _, pgid in _live_processes() if pgid in groups]
 
 
 def _children_of(pid: int) -> list[int]:
     """Live processes whose parent is ``pid``."""
-    out = []
-    for d in os.listdir("/proc"):
-        if not d.isdigit():
-            continue
-        try:
-            with open(f"/proc/{d}/stat") as f:
-                fields = f.read().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if fields[0] != "Z" and int(fields[1]) == pid:
-            out.append(int(d))
-    return out
+    return [p for p, ppid, _ in _live_processes() if ppid == pid]
 
 
 def test_a_killed_run_leaves_no_nodes_running_nor_its_domain_free(tmp_path):

@@ -266,6 +266,47 @@ def _csv_value(v: Any) -> Any:
     return v
 
 
+def _first_line(err: BaseException) -> str:
+    msg = str(err).strip()
+    return f"{type(err).__name__}: {msg.splitlines()[0] if msg else type(err).__name__}"
+
+
+def _in_window(client: Any, tasks: Iterator[tuple[Any, Callable[..., Any], tuple[Any, ...],
+                                                  dict[str, Any], str]],
+               window: int, done: Callable[[Any, Any, BaseException | None], None]) -> None:
+    """Submit ``(tag, fn, args, kwargs, key)`` tasks with at most ``window`` in flight and call
+    ``done(tag, result, error)`` as each ends (an ``Exception`` in a task is its ``error``); on
+    any exit by an exception (Ctrl-C included) cancel what is in flight."""
+    from distributed import as_completed
+
+    pending: dict[Any, Any] = {}
+    ac = as_completed()
+
+    def collect_one() -> None:
+        fut = next(ac)
+        tag = pending.pop(fut)
+        try:
+            res, err = fut.result(), None
+        except Exception as e:  # the task's own failure: the caller records it
+            res, err = None, e
+        fut.release()
+        done(tag, res, err)
+
+    try:
+        for tag, fn, args, kwargs, key in tasks:
+            fut = client.submit(fn, *args, key=key, pure=False, **kwargs)
+            pending[fut] = tag
+            ac.add(fut)
+            while len(pending) >= window:
+                collect_one()
+        while pending:
+            collect_one()
+    except BaseException:
+        if pending:
+            client.cancel(list(pending))
+        raise
+
+
 def run_map(
     plan: MapPlan,
     out: str | os.PathLike[str],
@@ -306,8 +347,6 @@ def run_map(
     KeyboardInterrupt
         After cancelling the tasks in flight; the rows written so far stay in the table.
     """
-    from distributed import as_completed
-
     t0 = time.perf_counter()
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -322,8 +361,6 @@ def run_map(
     columns = [*index_cols, *grid.keys, *RESULT_FIELDS, "cached", "key"]
     errors: dict[tuple[int, ...], dict[str, Any]] = {}
     done = 0
-    pending: dict[Any, PlannedPoint] = {}
-    ac = as_completed()
 
     def record(pt: PlannedPoint, res: dict[str, Any], cached: bool) -> None:
         nonlocal done
@@ -340,47 +377,31 @@ def run_map(
         if progress is not None:
             progress(done, grid.size, row)
 
-    def collect_one() -> None:
-        fut = next(ac)
-        pt = pending.pop(fut)
-        try:
-            res = fut.result()
-        except Exception as err:  # a point that fails is a row saying why, not a lost map
-            msg = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-            res = {**dict.fromkeys(RESULT_FIELDS), "status": "error",
-                   "reason": f"{type(err).__name__}: {msg}"}
+    def collected(pt: PlannedPoint, res: Any, err: BaseException | None) -> None:
+        if err is not None:  # a point that fails is a row saying why, not a lost map
+            res = {**dict.fromkeys(RESULT_FIELDS), "status": "error", "reason": _first_line(err)}
             errors[pt.index] = res
             summary.errors += 1
         else:
             _write_cache(_cache_path(out_dir, pt.key), res)
             summary.computed += 1
-        fut.release()
         record(pt, res, False)
+
+    def tasks() -> Iterator[tuple[Any, Callable[..., Any], tuple[Any, ...], dict[str, Any], str]]:
+        for pt in plan.points():
+            hit = _read_cache(_cache_path(out_dir, pt.key))
+            if hit is not None:
+                summary.cached += 1
+                record(pt, hit, True)
+                continue
+            yield pt, evaluate_point, (pt.scenario, plan.settings), {}, f"lcsim-map-{pt.key}"
 
     with open(out_dir / TABLE, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=columns)
         writer.writeheader()
         fh.flush()
-        try:
-            for pt in plan.points():
-                hit = _read_cache(_cache_path(out_dir, pt.key))
-                if hit is not None:
-                    summary.cached += 1
-                    record(pt, hit, True)
-                    continue
-                fut = client.submit(evaluate_point, pt.scenario, plan.settings,
-                                    key=f"lcsim-map-{pt.key}", pure=False)
-                pending[fut] = pt
-                ac.add(fut)
-                while len(pending) >= window:
-                    collect_one()
-            while pending:
-                collect_one()
-        except BaseException:
-            # Ctrl-C or a bad point: stop the work in flight; rows so far are in the table
-            if pending:
-                client.cancel(list(pending))
-            raise
+        # Ctrl-C or a bad point: the work in flight is cancelled; rows so far are in the table
+        _in_window(client, tasks(), window, collected)
     if refine_boundary:
         summary.refined = _refine(plan, summary, client, out_dir, window, boundary_progress)
     _write_document(plan, summary, errors)
@@ -400,8 +421,6 @@ def _boundary_version() -> str:
 def _refine(plan: MapPlan, summary: MapSummary, client: Any, out_dir: Path, window: int,
             progress: Callable[[int, int, dict[str, Any]], None] | None) -> list[dict[str, Any]]:
     """Every boundary segment continued on the cluster (cached; bounded window in flight)."""
-    from distributed import as_completed
-
     from lc_monitor.sweep.boundary import boundary_segments, refine_segment
 
     grid = plan.grid
@@ -412,8 +431,6 @@ def _refine(plan: MapPlan, summary: MapSummary, client: Any, out_dir: Path, wind
     points = {pt.index: pt for pt in plan.points() if pt.index in wanted}
     version = _boundary_version()
     items: list[dict[str, Any] | None] = [None] * len(segments)
-    pending: dict[Any, tuple[int, Path]] = {}
-    ac = as_completed()
     done = 0
 
     def base(k: int) -> dict[str, Any]:
@@ -435,21 +452,16 @@ def _refine(plan: MapPlan, summary: MapSummary, client: Any, out_dir: Path, wind
         if progress is not None:
             progress(done, len(segments), item)
 
-    def collect_one() -> None:
-        fut = next(ac)
-        k, path = pending.pop(fut)
-        try:
-            res = fut.result()
-        except Exception as err:  # a segment that fails says why; the map stands
-            msg = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+    def collected(tag: tuple[int, Path], res: Any, err: BaseException | None) -> None:
+        k, path = tag
+        if err is not None:  # a segment that fails says why; the map stands
             res = {"kind": "unresolved", "value": None,
-                   "description": f"continuation failed: {type(err).__name__}: {msg}"}
+                   "description": f"continuation failed: {_first_line(err)}"}
         else:
             _write_cache(path, res)
-        fut.release()
         finish(k, res, False)
 
-    try:
+    def tasks() -> Iterator[tuple[Any, Callable[..., Any], tuple[Any, ...], dict[str, Any], str]]:
         for k, seg in enumerate(segments):
             inside, outside = points[seg.inside], points[seg.outside]
             ax = grid.axes[seg.axis]
@@ -462,20 +474,12 @@ def _refine(plan: MapPlan, summary: MapSummary, client: Any, out_dir: Path, wind
                 finish(k, hit, True)
                 continue
             num = ax.ratio[0] if ax.ratio is not None else ax.key
-            fut = client.submit(refine_segment, inside.scenario, num,
-                                float(inside.values[ax.key]), float(outside.values[ax.key]),
-                                beyond=beyond, ratio=ax.ratio
-                                is not None, key=f"lcsim-boundary-{key}", pure=False)
-            pending[fut] = (k, path)
-            ac.add(fut)
-            while len(pending) >= window:
-                collect_one()
-        while pending:
-            collect_one()
-    except BaseException:
-        if pending:
-            client.cancel(list(pending))
-        raise
+            yield ((k, path), refine_segment,
+                   (inside.scenario, num, float(inside.values[ax.key]),
+                    float(outside.values[ax.key])),
+                   {"beyond": beyond, "ratio": ax.ratio is not None}, f"lcsim-boundary-{key}")
+
+    _in_window(client, tasks(), window, collected)
     return [it for it in items if it is not None]
 
 
