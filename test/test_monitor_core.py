@@ -288,6 +288,28 @@ def test_published_prediction_matches_the_simulated_cycle():
     assert p.df_state == "none" and math.isfinite(p.closest_residual)
 
 
+@pytest.mark.parametrize("sets", [["pid.integrator_dead_band=0.02"],
+                                  ["pid.friction_feedforward=1.0",
+                                   "pid.feedforward_velocity_dead_zone=1e-4"]])
+def test_a_remedy_set_on_the_pid_node_is_in_the_prediction(sets):
+    """The pid node's integrator dead band or feed-forward (as its parameters) reaches the
+    headline, which then agrees with the sampled loop that has them (lc_pid.Pid)."""
+    from lc_monitor.simulate import simulate
+
+    sc = load_scenario("paper-lugre", sets)
+    flat = _flat("paper-lugre", sets)
+    p = predict_sections({"plant": flat["plant"], "pid": flat["pid"]})
+    sim = simulate(sc, 200.0)
+    meas = measure_limit_cycle(sim.t, sim.x)
+    assert p.state == "ok" and p.method == "exact-orbit" and p.stable, p.reason
+    assert abs(p.amplitude / meas.amplitude - 1) < 0.01
+    assert abs(p.period / meas.period - 1) < 0.01
+    # and it is not the loop without the remedy: the feed-forward halves the period
+    plain = _flat("paper-lugre")
+    base = predict_sections({"plant": plain["plant"], "pid": plain["pid"]})
+    assert (abs(p.period / base.period - 1) > 0.5) == ("pid.friction_feedforward=1.0" in sets)
+
+
 def test_stick_slip_map_published_with_a_label_when_the_orbit_is_not_found(monkeypatch):
     import lc_monitor.orbit as orbit_mod
     from lc_monitor.orbit import OrbitResult

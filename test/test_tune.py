@@ -66,10 +66,34 @@ def test_new_gains_reject_bad_values(key: str) -> None:
         PidGains(p=1.0, i=1.0, d=1.0, **{key: -1.0})
 
 
-def test_orbit_refuses_features_it_does_not_model() -> None:
-    sc = load_scenario("canudas1995", ["pid.friction_feedforward=1.0"])
-    with pytest.raises(ValueError, match="friction_feedforward"):
-        find_orbit(sc)
+@pytest.mark.parametrize("name, sets", [
+    ("canudas1995", ["pid.integrator_dead_band=0.03"]),
+    ("paper-lugre", ["pid.integrator_dead_band=0.02"]),
+    ("paper-lugre", ["pid.friction_feedforward=1.0", "pid.feedforward_velocity_dead_zone=1e-4"]),
+    # exact Coulomb feed-forward on canudas1995 leaves a 0.1 mm, 0.19 s micro-cycle
+    ("canudas1995", ["pid.friction_feedforward=1.0", "pid.feedforward_velocity_dead_zone=1e-4"]),
+])
+def test_orbit_with_dead_band_or_feed_forward_is_the_sampled_pids_cycle(name, sets) -> None:
+    # The continuous loop's dead band and feed-forward against lc_pid.Pid's (a separate
+    # implementation) in the sampled lock-step loop: the same stable cycle, to the hold's
+    # effect, O(control period / period).
+    from lc_monitor.orbit import compare_sampled
+
+    sc = load_scenario(name, sets)
+    orb = find_orbit(sc, tol=1e-9, waveform_points=0)
+    assert orb.found and orb.stable and orb.residual < 1e-8, orb.reason
+    cmp = compare_sampled(orb, sc)
+    assert cmp["detected"]
+    tol = max(0.01, 3.0 * sc.control_period / orb.period)
+    assert abs(cmp["amplitude_rel_diff"]) < tol and abs(cmp["period_rel_diff"]) < tol, cmp
+
+
+def test_a_dead_band_wider_than_the_sticking_error_leaves_no_orbit() -> None:
+    # paper-lugre sticks at |e| ~ 0.05 m: with the band wider, the integral never moves the
+    # stuck mass, so there is no cycle; the sampled loop settles too
+    sc = load_scenario("paper-lugre", ["pid.integrator_dead_band=0.06"])
+    assert not find_orbit(sc, waveform_points=0).found
+    assert assess(sc).status == "settled"
 
 
 def test_scenario_keys_reach_the_gains() -> None:
@@ -120,8 +144,9 @@ def test_remedies_on_canudas(canudas: tuple) -> None:
              "Coulomb feed-forward +20%"]
     rows = {r.remedy: r for r in remedies(sc, ev, only=names)}
     assert list(rows) == names
-    # exact Coulomb feed-forward removes the hunting here
-    assert rows["Coulomb feed-forward exact"].evaluation.status == "settled"
+    # exact Coulomb feed-forward leaves at most a micro-cycle (0.1 mm against 64 mm)
+    exact = rows["Coulomb feed-forward exact"].evaluation
+    assert exact.status == "settled" or exact.amplitude < ev.amplitude / 100
     # a cycle smaller than the integrator dead band cannot be sustained
     db = rows["integrator dead band"].evaluation  # b = the original amplitude
     if db.status == "hunting":
@@ -132,8 +157,10 @@ def test_remedies_on_canudas(canudas: tuple) -> None:
         assert r.status in ("hunting", "settled", "undecided")
         _, fc = stick_slip_levels(sc)
         err = -0.2 if name.endswith("-20%") else 0.2
+        # the orbit's verdict runs nothing (duration 0): then 20 of its periods, 200 s at least
+        dur = r.from_rest.duration or max(200.0, 20.0 * r.period)
         run = simulate(with_gains(sc, friction_feedforward=fc * (1 + err),
-                                  feedforward_velocity_dead_zone=1e-4), r.from_rest.duration)
+                                  feedforward_velocity_dead_zone=1e-4), dur)
         m = measure_limit_cycle(run.t, run.x)
         if r.from_rest.status == "hunting":
             assert m.detected and m.amplitude == pytest.approx(r.from_rest.amplitude, rel=0.1)

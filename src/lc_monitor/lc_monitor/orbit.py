@@ -117,7 +117,8 @@ AMPLITUDE_CONVENTION = (
 )
 
 # controller parameter vector layout (g[...])
-_G_P, _G_I, _G_D, _G_UMIN, _G_UMAX, _G_AW, _G_TT, _G_TF, _G_R, _G_FEXT, _G_M = range(11)
+(_G_P, _G_I, _G_D, _G_UMIN, _G_UMAX, _G_AW, _G_TT, _G_TF, _G_R, _G_FEXT, _G_M, _G_DB, _G_FF,
+ _G_FFVZ) = range(14)
 _AW_NONE, _AW_BACK, _AW_COND = 0.0, 1.0, 2.0
 # controller state c[...]
 _C_I, _C_D = 0, 1
@@ -127,16 +128,69 @@ EXPECTED_PERIODS = 20
 
 
 @njit(cache=True)
-def _command(g, x, v, integ, dfilt):
+def _command(g, x, v, integ, dfilt, ff):
     e = g[_G_R] - x
     dterm = dfilt if g[_G_TF] > 0.0 else -v
     vc = g[_G_P] * e + integ + g[_G_D] * dterm
+    if ff != 0.0:  # skipped at 0: the default loop stays bit-identical
+        vc += ff
     u = min(max(vc, g[_G_UMIN]), g[_G_UMAX])
     return u, vc, e
 
 
 @njit(cache=True)
+def _outside(a0, a1, b):
+    """For ``a(s) = a0 + s (a1 - a0)`` on ``s in [0, 1]``: the measure of ``a >= b``, of
+    ``a <= -b`` and the integrals of ``a`` over each (``b >= 0``)."""
+    da = a1 - a0
+    if da == 0.0:
+        up = 1.0 if a0 >= b else 0.0
+        dn = 1.0 if a0 <= -b else 0.0
+        return up, dn, up * a0, dn * a0
+    sb = (b - a0) / da
+    sm = (-b - a0) / da
+    if da > 0.0:
+        u1, u2 = min(max(sb, 0.0), 1.0), 1.0
+        d1, d2 = 0.0, min(max(sm, 0.0), 1.0)
+    else:
+        u1, u2 = 0.0, min(max(sb, 0.0), 1.0)
+        d1, d2 = min(max(sm, 0.0), 1.0), 1.0
+    up = u2 - u1
+    dn = d2 - d1
+    return up, dn, up * (a0 + da * 0.5 * (u1 + u2)), dn * (a0 + da * 0.5 * (d1 + d2))
+
+
+@njit(cache=True)
+def _feedforward(g, v0, v1):
+    """Coulomb feed-forward ``F_c sign(v)`` outside ``|v| <= dead zone`` (lc_pid.pid.Pid),
+    averaged over a substep on which ``v`` goes linearly from ``v0`` to ``v1``: the switch
+    lands inside the substep, so the return map stays continuous (its Jacobian by differences
+    is then meaningful) instead of jumping with the substep grid."""
+    if g[_G_FF] <= 0.0:
+        return 0.0
+    up, dn, _, _ = _outside(v0, v1, g[_G_FFVZ])
+    return g[_G_FF] * (up - dn)
+
+
+@njit(cache=True)
+def _banded_rate(g, e0, e1, em, u, vc):
+    """The integral's mean rate over a substep with the integrator dead band ``b``: the error
+    (linear from ``e0`` to ``e1``) is integrated only where ``|e| >= b`` (lc_pid.pid.Pid holds
+    the integral inside the band), the switch placed inside the substep as for the
+    feed-forward."""
+    up, dn, iu, idn = _outside(e0, e1, g[_G_DB])
+    w = up + dn
+    if g[_G_AW] == _AW_BACK and g[_G_I] != 0.0:
+        return g[_G_I] * (iu + idn) + w * (u - vc) / g[_G_TT]
+    if g[_G_AW] == _AW_COND and u != vc and em * vc > 0.0:
+        return 0.0
+    return g[_G_I] * (iu + idn)
+
+
+@njit(cache=True)
 def _integral_rate(g, e, u, vc):
+    if abs(e) < g[_G_DB]:  # integrator dead band: the integral is held (lc_pid.pid.Pid)
+        return 0.0
     if g[_G_AW] == _AW_BACK and g[_G_I] != 0.0:
         return g[_G_I] * e + (u - vc) / g[_G_TT]
     if g[_G_AW] == _AW_COND and u != vc and e * vc > 0.0:
@@ -159,7 +213,8 @@ def _substep(kind, p, brk, g, fs, y, c, h):
     """One midpoint substep of the continuous closed loop; returns the applied command."""
     x = y[kernels.Y_X]
     v = y[kernels.Y_V]
-    u0, vc0, e0 = _command(g, x, v, c[_C_I], c[_C_D])
+    ff0 = _feedforward(g, v, v)
+    u0, vc0, e0 = _command(g, x, v, c[_C_I], c[_C_D], ff0)
     a0 = (u0 + g[_G_FEXT] - y[kernels.Y_FLAST]) / g[_G_M]
     xm = x + 0.5 * h * v
     vm = v + 0.5 * h * a0
@@ -168,12 +223,15 @@ def _substep(kind, p, brk, g, fs, y, c, h):
     dm = c[_C_D]
     if tf > 0.0:
         dm = c[_C_D] + (1.0 - math.exp(-0.5 * h / tf)) * (-v - c[_C_D])
-    u, vc, _ = _command(g, xm, vm, im, dm)
+    u, vc, _ = _command(g, xm, vm, im, dm, _feedforward(g, v, v + h * a0))
     kernels.plant_advance(kind, p, brk, fs, y, u, g[_G_FEXT], g[_G_M], h, 1)
     x1 = y[kernels.Y_X]
     v1 = y[kernels.Y_V]
     em = g[_G_R] - 0.5 * (x + x1)
-    c[_C_I] += h * _integral_rate(g, em, u, vc)
+    if g[_G_DB] > 0.0:
+        c[_C_I] += h * _banded_rate(g, g[_G_R] - x, g[_G_R] - x1, em, u, vc)
+    else:
+        c[_C_I] += h * _integral_rate(g, em, u, vc)
     if tf > 0.0:
         c[_C_D] += (1.0 - math.exp(-h / tf)) * (-0.5 * (v + v1) - c[_C_D])
     return u
@@ -258,22 +316,22 @@ def _cycle_stats(kind, p, brk, g, fs, y, c, h, nmax, level, out_t, out_max, out_
 
 
 def _refuse_unmodelled(sc: Scenario) -> None:
-    """The compiled continuous PID has no integrator dead band and no friction feed-forward:
-    refuse them rather than return the orbit of a different loop (the sampled ``simulate``
-    runs :class:`lc_pid.pid.Pid`, which has both)."""
+    """The reference ODE (solve_ivp) has no integrator dead band and no friction feed-forward,
+    whose switches a variable-step solver would step across blindly: refuse them rather than
+    integrate a different loop (the compiled loop and the sampled ``simulate`` have both)."""
     g = sc.gains
     for key in ("integrator_dead_band", "friction_feedforward"):
         if getattr(g, key) > 0.0:
-            raise ValueError(f"the continuous loop (orbits, simulate_continuous) does not model "
-                             f"pid.{key}, got pid.{key}={getattr(g, key)!r}; use the sampled "
-                             "simulation (lcsim simulate)")
+            raise ValueError(f"the reference ODE does not model pid.{key}, got "
+                             f"pid.{key}={getattr(g, key)!r}; use the compiled loop "
+                             "(ClosedLoop, find_orbit) or the sampled simulation")
 
 
 def _controller_vector(sc: Scenario) -> NDArray[np.float64]:
     g = sc.gains
     aw = {"none": _AW_NONE, "back_calculation": _AW_BACK, "conditional_integration": _AW_COND}
     tt = g.effective_tracking_time_constant if g.antiwindup_strategy == "back_calculation" else 1.0
-    out = np.zeros(11)
+    out = np.zeros(14)
     out[_G_P], out[_G_I], out[_G_D] = g.p, g.i, g.d
     out[_G_UMIN], out[_G_UMAX] = g.u_clamp_min, g.u_clamp_max
     out[_G_AW] = aw[g.antiwindup_strategy]
@@ -282,6 +340,9 @@ def _controller_vector(sc: Scenario) -> NDArray[np.float64]:
     out[_G_R] = sc.setpoint
     out[_G_FEXT] = sc.external_force
     out[_G_M] = sc.mass
+    out[_G_DB] = g.integrator_dead_band
+    out[_G_FF] = g.friction_feedforward
+    out[_G_FFVZ] = g.feedforward_velocity_dead_zone
     return out
 
 
@@ -312,9 +373,7 @@ class ClosedLoop:
     Raises
     ------
     ValueError
-        If the scenario has no mass/PID loop, sets a PID feature the compiled loop does not
-        model (``integrator_dead_band``, ``friction_feedforward``), or ``substep`` is not
-        positive.
+        If the scenario has no mass/PID loop, or ``substep`` is not positive.
     """
 
     def __init__(self, scenario: Scenario, substep: float | None = None) -> None:
@@ -323,7 +382,6 @@ class ClosedLoop:
                 f"scenario {scenario.name!r} is a textbook LTI case without a mass/PID loop; "
                 "orbits need a friction_plant + PID scenario"
             )
-        _refuse_unmodelled(scenario)
         self.scenario = scenario
         self.friction = scenario.make_friction()
         self.kind = int(self.friction.kind)
@@ -756,6 +814,11 @@ def _seed_from_map(loop: ClosedLoop) -> tuple[LoopState, float, float] | None:
 
     sc = loop.scenario
     if loop.kind not in (kernels.LUGRE, kernels.PAPER):
+        return None
+    if sc.gains.integrator_dead_band > 0.0 or sc.gains.friction_feedforward > 0.0:
+        # the map's cycle is the loop's without them: a wrong period guess makes Newton's
+        # return skip a crossing (measured: paper-lugre with feed-forward converged on its
+        # 4.96 s cycle traversed twice)
         return None
     try:
         ss = stick_slip_cycle(sc)

@@ -389,10 +389,13 @@ class PredictionResult:
     """Unit of velocity (``m/s``, ``rad/s``; ``""`` for a dimensionless loop)."""
     force_unit: str = ""
     """Unit of the friction force (``N``, ``N·m``; ``""`` for a dimensionless loop)."""
+    notes: tuple[str, ...] = ()
+    """What the describing functions' loop leaves out of the scenario's PID."""
 
     def to_dict(self) -> dict[str, Any]:
         """``{"scenario", "predictions": [...], "no_intersection": [...], "box", ...}``."""
         return {
+            "notes": list(self.notes),
             "scenario": self.scenario,
             "predictions": [e.to_dict() for e in self.estimates],
             "no_intersection": [n.to_dict() for n in self.no_intersection],
@@ -834,7 +837,22 @@ def predict_scenario(scenario: Any, *, inputs: Sequence[str] = ("position", "vel
         no_intersection=tuple(misses), box=bx, loops=loops, sources=tuple(sources),
         elapsed=time.perf_counter() - t0, position_unit=unit,
         velocity_unit=scenario.units.velocity, force_unit=scenario.units.force,
+        notes=_df_notes(scenario),
     )
+
+
+def _df_notes(scenario: Any) -> tuple[str, ...]:
+    """The PID features the describing functions' linear loop ``G`` does not contain (the
+    exact orbit models them)."""
+    g = getattr(scenario, "gains", None)
+    if g is None:
+        return ()
+    left = [f"pid.{k}" for k in ("integrator_dead_band", "friction_feedforward")
+            if getattr(g, k, 0.0) > 0.0]
+    if not left:
+        return ()
+    return (f"the describing functions' loop G is the PID without {' and '.join(left)} (a "
+            f"second nonlinearity); the exact orbit includes {'it' if len(left) == 1 else 'them'}",)
 
 
 # ---------------------------------------------------------------------------------------------

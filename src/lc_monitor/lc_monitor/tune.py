@@ -37,8 +37,8 @@ gains are switched on while the original loop hunts (a hunting cycle can coexist
 settling step response). The nearest settled point over the rays is confirmed by the same
 checks with a longer window (``confirm_periods``).
 
-The continuous loop has no integrator dead band nor friction feed-forward (``find_orbit``
-refuses them), so those remedies are judged by the two sampled runs alone.
+The integrator dead band and the friction feed-forward are judged the same way: the continuous
+loop models both (their switches placed inside the substep, as :mod:`lc_monitor.orbit` says).
 """
 
 from __future__ import annotations
@@ -276,11 +276,6 @@ def evaluate(scenario: Scenario, *, tol: float | None = None, periods: float = 5
         duration = min(2.0 * duration, max_duration)
 
 
-def _unmodelled(scenario: Scenario) -> bool:
-    g = scenario.gains
-    return g.integrator_dead_band > 0.0 or g.friction_feedforward > 0.0
-
-
 def orbit_verdict(scenario: Scenario, horizon: float) -> dict[str, Any]:
     """:func:`lc_monitor.orbit.find_orbit` of the continuous loop: is there a stable orbit?"""
     from lc_monitor.orbit import find_orbit
@@ -306,7 +301,7 @@ class Assessment:
     switched: Evaluation | None
     """The run that switches these gains on while the original loop hunts."""
     orbit: dict[str, Any] | None
-    """:func:`orbit_verdict`; None when the continuous loop does not model the PID."""
+    """:func:`orbit_verdict`."""
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready."""
@@ -322,17 +317,14 @@ def assess(scenario: Scenario, *, hunting_start: tuple[NDArray[np.float64],
            periods: float = 5.0, max_duration: float = 4000.0) -> Assessment:
     """Does the loop hunt? Every check must agree that it does not.
 
-    A stable orbit of the continuous loop (:func:`orbit_verdict`; skipped, with None, for an
-    integrator dead band or friction feed-forward, which the continuous loop does not model)
-    means hunting, whatever a run from rest shows (the cycle may coexist with a settling
+    A stable orbit of the continuous loop (:func:`orbit_verdict`) means hunting, whatever a
+    run from rest shows (the cycle may coexist with a settling
     transient). Otherwise two sampled runs (:func:`evaluate`) decide: from rest, and switched
     on while the original loop hunts (``hunting_start``; the state on its cycle). ``settled``
     only if every one settles; ``hunting`` if one hunts; else ``diverged`` / ``undecided``.
     """
     t_slow = slowest_period(scenario)
-    orbit = None
-    if not _unmodelled(scenario):
-        orbit = orbit_verdict(scenario, max(scenario.duration, 2.0 * periods * t_slow))
+    orbit = orbit_verdict(scenario, max(scenario.duration, 2.0 * periods * t_slow))
     kw = dict(tol=tol, periods=periods, max_duration=max_duration, slow_period=t_slow)
     if orbit is not None and orbit["stable_orbit"]:
         rest = Evaluation("hunting", amplitude=orbit["amplitude"], period=orbit["period"],

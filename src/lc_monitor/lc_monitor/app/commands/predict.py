@@ -92,6 +92,7 @@ def _print(scenario: Any, cycles: Any, plot: str | None) -> None:
         err = cycles.error_vs_orbit
         vs = ("" if err is None else f"; error vs orbit: amplitude {err['amplitude']:+.1%}, "
               f"period {err['period']:+.1%}")
+        vs += "".join(f"; {n}" for n in ss.notes)
         print(f"  {STICK_SLIP_METHOD:16s} {'':8s} A = {ss.amplitude:.6g}{x_u}, "
               f"w = {ss.omega:.6g} rad/s, T = {ss.period:.5g} s, "
               f"{'stable' if ss.stable else 'UNSTABLE'} (fast estimate{vs})")
@@ -110,5 +111,7 @@ def _print(scenario: Any, cycles: Any, plot: str | None) -> None:
     for n in result.no_intersection:
         edge = f" [ON THE {n.on_edge} EDGE]" if n.on_edge else ""
         print(f"  {n.method:16s} {n.input:8s} no intersection{edge}: {n.reason}")
+    for note in result.notes:
+        print(f"  note: {note}")
     if plot:
         print(f"  plot: {plot}")
