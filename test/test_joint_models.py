@@ -212,6 +212,19 @@ def test_file_mechanics_plus_jtc_effort_gains_make_the_joints_model(tmp_path) ->
     assert "\n" not in m.line and m.line.startswith("prediction: elbow: ")
 
 
+def test_a_controllers_error_deadband_is_the_models_integrator_dead_band(tmp_path) -> None:
+    # control_toolbox holds the integral where |e| <= error_deadband: our integrator dead band
+    book = ModelBook(model_file=read_model_file(_write(tmp_path, ARM)), controllers=[JTC])
+    book.on_parameters(JTC, _jtc(["elbow"], elbow__p=50.0, elbow__i=10.0, elbow__d=2.0,
+                                 elbow__error_deadband=2e-3))
+    m = book.model("elbow")
+    assert m.ok and m.sections["pid"]["integrator_dead_band"] == 2e-3
+    assert any("error_deadband=0.002" in n for n in m.notes)
+    book.on_parameters(JTC, _jtc(["elbow"], elbow__p=50.0, elbow__i=10.0, elbow__d=2.0,
+                                 elbow__error_deadband=1e-16))  # the default: none
+    assert "integrator_dead_band" not in book.model("elbow").sections["pid"]
+
+
 def test_predicted_cycle_from_file_and_controller_equals_the_equivalent_scenario_file(
         tmp_path) -> None:
     """The independent path: the same loop written by hand as one single-joint scenario file,
@@ -282,7 +295,7 @@ def test_first_listed_controller_that_runs_a_force_loop_wins(tmp_path) -> None:
      "has no command_interfaces"),
     (_jtc(["elbow"], elbow__i_clamp_max=2.0), "gains.elbow.i_clamp_max=2 is not modelled"),
     (_jtc(["elbow"], elbow__i_clamp=3.0), "gains.elbow.i_clamp=3 is not modelled"),
-    (_jtc(["elbow"], elbow__error_deadband=1e-3), "gains.elbow.error_deadband=0.001"),
+    (_jtc(["elbow"], elbow__error_deadband=-1e-3), "gains.elbow.error_deadband must be >= 0"),
     (_jtc(["elbow"], elbow__p=-1.0), "gains.elbow.p must be finite and >= 0"),
     (_jtc(["elbow"], elbow__d="x"), "gains.elbow.d must be a number"),
     ({"joints": ["elbow"], "interface_name": "effort"}, "forwards effort commands"),

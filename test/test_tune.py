@@ -88,6 +88,26 @@ def test_orbit_with_dead_band_or_feed_forward_is_the_sampled_pids_cycle(name, se
     assert abs(cmp["amplitude_rel_diff"]) < tol and abs(cmp["period_rel_diff"]) < tol, cmp
 
 
+def test_the_dead_band_that_stops_the_hunting_is_a_fold_the_sampled_loop_confirms() -> None:
+    # Continuation in the dead band b (now a key of the continuous loop) finds where the
+    # hunting cycle ends; the sampled lock-step loop (lc_pid.Pid) hunts just below it and
+    # settles just above (600 s runs from rest: 29 periods).
+    from lc_monitor.continuation import continue_orbit
+
+    sc = load_scenario("paper-lugre", ["pid.integrator_dead_band=0.045"])
+    br = continue_orbit(sc, "pid.integrator_dead_band", 0.06, max_points=60,
+                        stop_at=("fold",))
+    (fold,) = br.folds
+    assert 0.045 < fold.value < 0.06
+    for b, hunts in ((fold.value - 0.001, True), (fold.value + 0.001, False)):
+        run = simulate(load_scenario("paper-lugre", [f"pid.integrator_dead_band={b!r}"]), 600.0)
+        late = run.t > 300.0
+        m = measure_limit_cycle(run.t[late], run.x[late])
+        assert m.detected == hunts, (b, m)
+        if not hunts:
+            assert np.ptp(run.x[run.t > 400.0]) < 1e-6
+
+
 def test_a_dead_band_wider_than_the_sticking_error_leaves_no_orbit() -> None:
     # paper-lugre sticks at |e| ~ 0.05 m: with the band wider, the integral never moves the
     # stuck mass, so there is no cycle; the sampled loop settles too

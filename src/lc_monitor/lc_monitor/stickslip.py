@@ -285,7 +285,8 @@ def stick_slip_cycle(scenario: Scenario, *, scan: int = 60) -> StickSlipResult:
     Raises
     ------
     ValueError
-        On a textbook LTI scenario, ``i = 0`` or ``scan < 8``, or when the slip scans pass
+        On a textbook LTI scenario, ``i = 0``, an integrator dead band or a friction
+        feed-forward (the map has neither), ``scan < 8``, or when the slip scans pass
         :data:`MAX_SCAN_SAMPLES` grid samples.
     """
     t0 = time.perf_counter()
@@ -303,8 +304,12 @@ def stick_slip_cycle(scenario: Scenario, *, scan: int = 60) -> StickSlipResult:
         notes.append("command clamps are not modelled")
     if g.derivative_filter_time_constant > 0:
         notes.append("the derivative filter is not modelled")
-    if g.integrator_dead_band > 0 or g.friction_feedforward > 0:
-        notes.append("the integrator dead band and the friction feed-forward are not modelled")
+    left = [f"pid.{k}" for k in ("integrator_dead_band", "friction_feedforward")
+            if getattr(g, k) > 0]
+    if left:
+        # not a note: the cycle they change or remove would be reported as if they were absent
+        raise ValueError(f"the stick-slip map does not model {' or '.join(left)} (the exact "
+                         "orbit does)")
     fs, fc = stick_slip_levels(scenario)
     mp = StickSlipMap(scenario, fs, fc)
     # breakaway below the setpoint, slipping up (s0 = +1): y0 < 0

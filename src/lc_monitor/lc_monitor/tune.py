@@ -143,8 +143,11 @@ def slowest_period(scenario: Scenario) -> float:
 
     g = scenario.gains
     if g.i > 0.0:
+        # the map has no dead band nor feed-forward; the loop without them sets the time scale
+        # (a dead band only holds the integral longer, the feed-forward shortens the slips)
+        base = with_gains(scenario, integrator_dead_band=0.0, friction_feedforward=0.0)
         try:
-            ss = stick_slip_cycle(scenario)
+            ss = stick_slip_cycle(base)
         except ValueError:
             ss = None
         if ss is not None and ss.found and math.isfinite(ss.period):

@@ -217,6 +217,8 @@ def _pick(cycles: Any, revision: int) -> Prediction:
 
     Headline: the exact orbit when found; else a valid DF root; else the stick-slip map (each
     fallback says the orbit was not found); else ``state="none"`` with every method's reason.
+    A DF whose loop leaves out part of the PID (an integrator dead band, a friction
+    feed-forward: ``df.notes``) is no fallback: its root would be another loop's cycle.
     """
     from lc_monitor.predict import ORBIT_METHOD, STICK_SLIP_METHOD
 
@@ -242,7 +244,8 @@ def _pick(cycles: Any, revision: int) -> Prediction:
     if orbit is not None:
         kw["orbit_reason"] = str(orbit.reason)
         no_orbit = f"exact orbit not found: {orbit.reason}"
-    if kw["df_state"] == "roots":
+    df_left_out = tuple(getattr(cycles.df, "notes", ()))
+    if kw["df_state"] == "roots" and not df_left_out:
         return Prediction(state="ok", amplitude=kw["df_amplitude"], omega=kw["df_omega"],
                           period=kw["df_period"], stable=kw["df_stable"],
                           reliable=kw["df_reliable"], method=kw["df_method"],
@@ -251,7 +254,7 @@ def _pick(cycles: Any, revision: int) -> Prediction:
         return Prediction(state="ok", amplitude=float(ss.amplitude), omega=float(ss.omega),
                           period=float(ss.period), stable=ss.stable, method=STICK_SLIP_METHOD,
                           count=1, reason=no_orbit, **kw)
-    why = [f"DF: {kw['df_reason']}"]
+    why = [f"DF: {kw['df_reason']}" if not df_left_out else f"DF: not used: {df_left_out[0]}"]
     if kw.get("stick_slip_reason"):
         why.append(f"stick-slip map: {kw['stick_slip_reason']}")
     if no_orbit:

@@ -96,7 +96,7 @@ __all__ = [
 #: Control period used when no source gives one [s] (the scenario default).
 DEFAULT_CONTROL_PERIOD = 0.005
 #: Error deadbands up to this are taken as none (pid_controller's default 1e-16 only skips
-#: integrating an exactly zero error).
+#: integrating an exactly zero error); larger ones are the model's ``integrator_dead_band``.
 NEGLIGIBLE_DEADBAND = 1e-12
 #: Mechanics keys of the plant part (besides ``friction``); ``control_period`` is its own part.
 MECHANICS_KEYS = (*PLANT_KEYS, "joint_type")
@@ -763,9 +763,8 @@ def _ros2_control_gains(node: str, params: Mapping[str, Any], dof: str, *,
         return (f"{node}: the integral clamp {pre}{name}={num[name]:g} is not modelled (it "
                 "bounds the integral term)")
     deadband = num.get("error_deadband", 0.0)
-    if abs(deadband) > NEGLIGIBLE_DEADBAND:
-        return (f"{node}: {pre}error_deadband={deadband:g} is not modelled (integration stops "
-                "inside it)")
+    if deadband < 0.0:
+        return f"{node}: {pre}error_deadband must be >= 0, got {pre}error_deadband={deadband:g}"
     strategy = raw.get("antiwindup_strategy", "legacy")  # absent: a release before strategies
     if strategy == "legacy":
         strategy = "none"
@@ -773,6 +772,12 @@ def _ros2_control_gains(node: str, params: Mapping[str, Any], dof: str, *,
                   "previous one): a phase lead w T in the integral term",)
     values: dict[str, Any] = {"p": num["p"], "i": i_gain, "d": num["d"],
                               "antiwindup_strategy": strategy, "derivative_on": derivative_on}
+    if deadband > NEGLIGIBLE_DEADBAND:
+        # control_toolbox skips the sample's whole integral increment where |e| <= b; ours
+        # where |e| < b: the same law but on the band's edge
+        values["integrator_dead_band"] = deadband
+        notes += (f"{pre}error_deadband={deadband:g}: the integral is held where |e| <= "
+                  f"{deadband:g} (modelled as integrator_dead_band)",)
     for key in ("u_clamp_min", "u_clamp_max", "tracking_time_constant"):
         if key in num:
             values[key] = num[key]

@@ -96,9 +96,13 @@ def run(args: argparse.Namespace) -> int:
     if args.better:
         from lc_monitor.stickslip import stick_slip_cycle
 
-        ss = stick_slip_cycle(scenario)
-        hd = ss.to_dict()
-        if orbit.found and ss.found:
+        try:
+            ss = stick_slip_cycle(scenario)
+        except ValueError as err:  # e.g. an integrator dead band: the map has none
+            ss, hd = None, {"found": False, "applicable": False, "reason": str(err)}
+        else:
+            hd = ss.to_dict()
+        if orbit.found and ss is not None and ss.found:
             hd["amplitude_rel_error"] = ss.amplitude / orbit.amplitude - 1.0
             hd["period_rel_error"] = ss.period / orbit.period - 1.0
         out["stick_slip_map"] = hd
@@ -153,6 +157,8 @@ def run(args: argparse.Namespace) -> int:
               f"({hd.get('amplitude_rel_error', float('nan')):+.2%}), period "
               f"{fmt(hd['period'], 's')} ({hd.get('period_rel_error', float('nan')):+.2%})"
               " vs the orbit\n")
+        elif hd.get("applicable") is False:
+            w(f"stick-slip map: not applicable ({hd.get('reason', '')})\n")
         else:
             w(f"stick-slip map: no cycle ({hd.get('reason', '')})\n")
     return 0
