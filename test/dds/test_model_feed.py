@@ -252,6 +252,19 @@ def test_monitor_node_predicts_from_the_model_file_and_controller_gains_live(dds
         f"{statuses.get('/monitor: elbow')}\n{dds.log_of(mon)}")
     assert "gains p=45, i=20, d=4 from /joint_trajectory_controller" in dds.log_of(mon)
 
+    # a live error_deadband reaches the model as its integrator dead band: the stick-slip map,
+    # which has none, now declines to answer for this loop, naming it
+    fut = cli.set_parameters([Parameter("gains.elbow.error_deadband", value=0.01)])
+    assert dds.spin_until(fut.done, 60.0) and fut.result().results[0].successful
+
+    def declined() -> bool:
+        v = statuses.get("/monitor: elbow", {}).get("values", {})
+        return "pid.integrator_dead_band" in v.get("predicted_stick_slip_reason", "")
+
+    assert dds.spin_until(declined, 120.0), (
+        f"{statuses.get('/monitor: elbow')}\n{dds.log_of(mon)}")
+    assert "error_deadband=0.01" in dds.log_of(mon)
+
     # the monitor's own model parameters, live
     me = AsyncParameterClient(obs, "/monitor")
     assert dds.spin_until(me.services_are_ready, 60.0)
