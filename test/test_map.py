@@ -230,3 +230,20 @@ def test_cli_errors_exit_2_with_one_line(argv, needle, capsys, tmp_path):
     assert rc == 2
     assert err.count("\n") == 1 and err.startswith("lcsim map: error:") and needle in err
     assert not (tmp_path / "o").exists()
+
+
+def test_a_cycle_inside_the_settle_band_makes_a_settled_run_undecided():
+    # F_s/F_c = 1.01 on canudas1995: the stick-slip map predicts a stable 1.3 mm cycle of
+    # 752 s, inside the 2 cm settle band and past the orbit search's horizon; F_s = F_c has none
+    from lc_monitor.stickslip import stick_slip_cycle
+    from lc_monitor.sweep.point import evaluate_point
+
+    near = load_scenario(SCENARIO, ["plant.friction.F_s=1.01"])
+    ss = stick_slip_cycle(near)
+    assert ss.found and ss.stable and ss.amplitude < 0.02
+    res = evaluate_point(near, MapSettings(method="orbit"))
+    assert res["status"] == "undecided" and res["hunting"] is None
+    assert "inside the settle band" in res["reason"] and "settled" in res["reason"]
+    coulomb = evaluate_point(load_scenario(SCENARIO, ["plant.friction.F_s=1.0"]),
+                             MapSettings(method="orbit"))
+    assert coulomb["status"] == "settled"

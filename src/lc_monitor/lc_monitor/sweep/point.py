@@ -32,8 +32,12 @@ grows without bound: above the linear stability limit ``i > p d / m`` the fricti
 bounded cycle only for a while).
 
 What "settled" cannot see: a cycle smaller than ``tol`` whose period is longer than the
-method's reach (the orbit's ``horizon``) stays inside the band and is reported settled, "no cycle
-larger than tol" (the reason says so); the stick-slip map has no such limit in period.
+method's reach (the orbit's ``horizon``) stays inside the band. With ``orbit``, a settled run
+is therefore checked against the stick-slip map (no limit in period): when it predicts a stable
+cycle smaller than ``tol`` the point is ``undecided``, with both reasons (canudas1995 at
+``F_s/F_c = 1.01``: 1.3 mm, 752 s). A larger predicted cycle does not overrule the run, which
+would have shown it (the map neglects pre-slide damping and can predict a cycle where the loop
+settles: paper-lugre at d = 26). ``stickslip`` calls its own stable cycle hunting.
 
 The settling time is the last time the position was farther than ``tol`` from its final value
 (0 if never); the steady-state error is ``r - x`` at the end of the settled run (exact without
@@ -314,6 +318,12 @@ def _cycle_or_settle(sc: Scenario, settings: MapSettings, horizon: float) -> dic
             return result
         note = (f"unstable orbit (max |mu| {orb.max_multiplier:.3g}); " if orb.found
                 else f"no orbit ({orb.reason}); ")
+        out = _settle_continuous(sc, settings, horizon, result, note)
+        hidden = _inside_band(sc, settings) if out["status"] == "settled" else ""
+        if hidden:
+            out.update(status="undecided", hunting=None, steady_state_error=None,
+                       settling_time=None, reason=f"{hidden}; {out['reason']}")
+        return out
     else:
         from lc_monitor.stickslip import stick_slip_cycle
 
@@ -330,6 +340,23 @@ def _cycle_or_settle(sc: Scenario, settings: MapSettings, horizon: float) -> dic
             note = (f"unstable stick-slip cycle (|P'| {abs(ss.multiplier):.3g}); " if ss.found
                     else f"no stick-slip cycle ({ss.reason}); ")
     return _settle_continuous(sc, settings, horizon, result, note)
+
+
+def _inside_band(sc: Scenario, settings: MapSettings) -> str:
+    """Why a settled verdict cannot be trusted: the stick-slip map predicts a stable cycle
+    smaller than the settle band (which a settle run cannot see), or ``""``."""
+    from lc_monitor.stickslip import stick_slip_cycle
+
+    try:
+        ss = stick_slip_cycle(sc)
+    except ValueError:
+        return ""
+    band = _band(sc, settings)
+    if not (ss.found and ss.stable and ss.amplitude < band):
+        return ""
+    return (f"the stick-slip map predicts a stable cycle of {ss.amplitude:.3g} (period "
+            f"{ss.period:.4g} s) inside the settle band {band:.3g}, which no run from rest "
+            "within it can show and the orbit search did not find")
 
 
 def warm() -> None:
