@@ -125,7 +125,13 @@ def refine_segment(scenario: Scenario, key: str, start: float, to: float, *,
         orbit was continued to), ``past_neighbour`` (the cycle outlives the
         neighbour: it coexists with what the run from rest reached there), ``description``, the
         ``amplitude`` and ``period`` of the orbit there (or at the last point reached),
-        ``evaluations`` and ``wall_time``.
+        ``evaluations`` and ``wall_time``. A continuation that cannot start (no orbit at the
+        hunting point, a bad key) is ``unresolved`` with the reason, not an exception.
+
+    Raises
+    ------
+    ValueError
+        ``beyond`` on the start's side of the neighbour.
     """
     from lc_monitor.continuation import ParameterFamily, continue_orbit
 
@@ -202,8 +208,8 @@ def refine_segment(scenario: Scenario, key: str, start: float, to: float, *,
         last = pts[-1]
         out.update(amplitude=last.amplitude, period=last.period,
                    description=f"not located: the continuation ended {br.end} at "
-                   f"{key}={last.value:.6g} (period {last.period:.4g} s) before the "
-                   f"neighbour: {br.end_reason}")
+                   f"{key}={last.value:.6g} (period {last.period:.4g} s) before "
+                   f"{key}={far * scale:.6g}: {br.end_reason}")
     if out["value"] is not None:
         out["past_neighbour"] = abs(out["value"] - start) > abs(to - start)
         if out["past_neighbour"]:
