@@ -102,7 +102,10 @@ def test_nan_commands_never_reach_the_integrator(dds):
     """
     sc = load_scenario("paper-lugre")
     sections = node_sections(sc.sections, duration=0.5, subscribers=1)
-    sections["plant"].update(command_timeout=0.0, lockstep_timeout=0.02)
+    # Each NaN sample costs one lock-step wait (the plant waits for a valid command, then
+    # holds); a valid command later than the wait is held too, so the wait must outlast the
+    # test node's worst latency: 20 ms once held 3 samples under two busy cores
+    sections["plant"].update(command_timeout=0.0, lockstep_timeout=0.5)
     params = dds.params(sections)
     obs = dds.node("controller")
     pub = obs.create_publisher(JointState, "joint_commands", 100)
