@@ -320,11 +320,11 @@ def _refuse_unmodelled(sc: Scenario) -> None:
     whose switches a variable-step solver would step across blindly: refuse them rather than
     integrate a different loop (the compiled loop and the sampled ``simulate`` have both)."""
     g = sc.gains
-    for key in ("integrator_dead_band", "friction_feedforward"):
-        if getattr(g, key) > 0.0:
-            raise ValueError(f"the reference ODE does not model pid.{key}, got "
-                             f"pid.{key}={getattr(g, key)!r}; use the compiled loop "
-                             "(ClosedLoop, find_orbit) or the sampled simulation")
+    if g.switching_terms:
+        key = g.switching_terms[0]
+        raise ValueError(f"the reference ODE does not model pid.{key}, got "
+                         f"pid.{key}={getattr(g, key)!r}; use the compiled loop "
+                         "(ClosedLoop, find_orbit) or the sampled simulation")
 
 
 def _controller_vector(sc: Scenario) -> NDArray[np.float64]:
@@ -815,7 +815,7 @@ def _seed_from_map(loop: ClosedLoop) -> tuple[LoopState, float, float] | None:
     sc = loop.scenario
     if loop.kind not in (kernels.LUGRE, kernels.PAPER):
         return None
-    if sc.gains.integrator_dead_band > 0.0 or sc.gains.friction_feedforward > 0.0:
+    if sc.gains.switching_terms:
         # the map's cycle is the loop's without them: a wrong period guess makes Newton's
         # return skip a crossing (measured: paper-lugre with feed-forward converged on its
         # 4.96 s cycle traversed twice)

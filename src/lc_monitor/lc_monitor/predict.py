@@ -847,8 +847,7 @@ def _df_notes(scenario: Any) -> tuple[str, ...]:
     g = getattr(scenario, "gains", None)
     if g is None:
         return ()
-    left = [f"pid.{k}" for k in ("integrator_dead_band", "friction_feedforward")
-            if getattr(g, k, 0.0) > 0.0]
+    left = [f"pid.{k}" for k in g.switching_terms]
     if not left:
         return ()
     return (f"the describing functions' loop G is the PID without {' and '.join(left)} (a "

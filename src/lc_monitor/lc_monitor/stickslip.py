@@ -304,8 +304,7 @@ def stick_slip_cycle(scenario: Scenario, *, scan: int = 60) -> StickSlipResult:
         notes.append("command clamps are not modelled")
     if g.derivative_filter_time_constant > 0:
         notes.append("the derivative filter is not modelled")
-    left = [f"pid.{k}" for k in ("integrator_dead_band", "friction_feedforward")
-            if getattr(g, k) > 0]
+    left = [f"pid.{k}" for k in g.switching_terms]
     if left:
         # not a note: the cycle they change or remove would be reported as if they were absent
         raise ValueError(f"the stick-slip map does not model {' or '.join(left)} (the exact "

@@ -221,6 +221,13 @@ class PidGains:
             return math.sqrt(self.d / self.i)
         return self.p / self.i
 
+    @property
+    def switching_terms(self) -> tuple[str, ...]:
+        """The terms set here that switch on the error or the velocity, which a linear PID
+        has not: ``integrator_dead_band``, ``friction_feedforward`` (empty by default)."""
+        return tuple(k for k in ("integrator_dead_band", "friction_feedforward")
+                     if getattr(self, k) > 0.0)
+
 
 class Pid:
     """Discrete PID controller; see the module docstring for the exact discretisation.

@@ -318,12 +318,6 @@ def _cycle_or_settle(sc: Scenario, settings: MapSettings, horizon: float) -> dic
             return result
         note = (f"unstable orbit (max |mu| {orb.max_multiplier:.3g}); " if orb.found
                 else f"no orbit ({orb.reason}); ")
-        out = _settle_continuous(sc, settings, horizon, result, note)
-        hidden = _inside_band(sc, settings) if out["status"] == "settled" else ""
-        if hidden:
-            out.update(status="undecided", hunting=None, steady_state_error=None,
-                       settling_time=None, reason=f"{hidden}; {out['reason']}")
-        return out
     else:
         from lc_monitor.stickslip import stick_slip_cycle
 
@@ -339,7 +333,14 @@ def _cycle_or_settle(sc: Scenario, settings: MapSettings, horizon: float) -> dic
                 return result
             note = (f"unstable stick-slip cycle (|P'| {abs(ss.multiplier):.3g}); " if ss.found
                     else f"no stick-slip cycle ({ss.reason}); ")
-    return _settle_continuous(sc, settings, horizon, result, note)
+    out = _settle_continuous(sc, settings, horizon, result, note)
+    # the stick-slip method's own map said no stable cycle: only the orbit's verdict is checked
+    hidden = (_inside_band(sc, settings)
+              if settings.method == "orbit" and out["status"] == "settled" else "")
+    if hidden:
+        out.update(status="undecided", hunting=None, steady_state_error=None,
+                   settling_time=None, reason=f"{hidden}; {out['reason']}")
+    return out
 
 
 def _inside_band(sc: Scenario, settings: MapSettings) -> str:

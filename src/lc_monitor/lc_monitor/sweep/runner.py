@@ -24,7 +24,7 @@ import math
 import os
 import signal
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Collection, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -61,18 +61,21 @@ CODE_MODULES: tuple[str, ...] = (
     "friction_plant.plant", "lc_pid.pid",
 )
 """The modules whose source is the code version in a point's cache key."""
+BOUNDARY_MODULES: tuple[str, ...] = ("lc_monitor.continuation", "lc_monitor.sweep.boundary")
+"""With :data:`CODE_MODULES`, the code version in a boundary segment's cache key."""
 
 TABLE = "map.csv"
 DOCUMENT = "map.json"
 CACHE = "cache"
 
 
-def code_version() -> str:
-    """A hash of the source of :data:`CODE_MODULES` (changes whenever their code does)."""
+def code_version(modules: Sequence[str] = CODE_MODULES) -> str:
+    """A hash of the source of ``modules`` (default :data:`CODE_MODULES`; changes whenever
+    their code does)."""
     import importlib
 
     h = hashlib.sha256()
-    for name in CODE_MODULES:
+    for name in modules:
         mod = importlib.import_module(name)
         h.update(name.encode())
         h.update(Path(str(mod.__file__)).read_bytes())
@@ -106,13 +109,16 @@ class MapPlan:
     overrides: tuple[str, ...] = ()
     joint: str | None = None
 
-    def points(self) -> Iterator[PlannedPoint]:
-        """Every point, lazily, in grid order."""
+    def points(self, only: Collection[tuple[int, ...]] | None = None
+               ) -> Iterator[PlannedPoint]:
+        """Every point (or those whose index is in ``only``), lazily, in grid order."""
         path = resolve_scenario_path(self.scenario)
         base = read_sections(path)
         code = code_version()
         settings = json.dumps(self.settings.to_dict(), sort_keys=True)
         for index, values in self.grid.points():
+            if only is not None and index not in only:
+                continue
             ovs = self.grid.overrides(values, self.overrides,
                                       lambda o: apply_overrides(base, o))
             sections = apply_overrides(base, ovs)
@@ -409,15 +415,6 @@ def run_map(
     return summary
 
 
-def _boundary_version() -> str:
-    import importlib
-
-    h = hashlib.sha256(code_version().encode())
-    for name in ("lc_monitor.continuation", "lc_monitor.sweep.boundary"):
-        h.update(Path(str(importlib.import_module(name).__file__)).read_bytes())
-    return h.hexdigest()[:16]
-
-
 def _refine(plan: MapPlan, summary: MapSummary, client: Any, out_dir: Path, window: int,
             progress: Callable[[int, int, dict[str, Any]], None] | None) -> list[dict[str, Any]]:
     """Every boundary segment continued on the cluster (cached; bounded window in flight)."""
@@ -428,8 +425,8 @@ def _refine(plan: MapPlan, summary: MapSummary, client: Any, out_dir: Path, wind
     if not segments:
         return []
     wanted = {s.inside for s in segments} | {s.outside for s in segments}
-    points = {pt.index: pt for pt in plan.points() if pt.index in wanted}
-    version = _boundary_version()
+    points = {pt.index: pt for pt in plan.points(only=wanted)}
+    version = code_version((*CODE_MODULES, *BOUNDARY_MODULES))
     items: list[dict[str, Any] | None] = [None] * len(segments)
     done = 0
 
