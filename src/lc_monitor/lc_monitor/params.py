@@ -1,9 +1,10 @@
-"""ROS parameter names <-> nested maps, and the closest names to a mistyped one (light: imported
-by the monitor node, the scenarios and the CLI dispatcher)."""
+"""ROS parameter names <-> nested maps, the closest names to a mistyped one, and plain JSON values
+(light: imported by the monitor node, the scenarios, the maps and the CLI dispatcher)."""
 
 from __future__ import annotations
 
 import difflib
+import math
 from collections.abc import Iterable, Mapping
 from typing import Any
 
@@ -63,3 +64,20 @@ def did_you_mean(word: str, choices: Iterable[str]) -> str:
     prefixed = [c for c in names if len(word.lstrip("-")) >= 2 and c.startswith(word)]
     close = swapped or prefixed or difflib.get_close_matches(word, names, n=1, cutoff=0.6)
     return f"did you mean {' or '.join(close[:2])}?" if close else ""
+
+
+def json_safe(obj: Any) -> Any:
+    """Replace non-finite floats by None and numpy scalars by Python ones, recursively (tuples
+    become lists): what ``json.dumps(..., allow_nan=False)`` takes."""
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_safe(v) for v in obj]
+    if hasattr(obj, "item") and not isinstance(obj, str | bytes):
+        try:
+            obj = obj.item()
+        except (ValueError, TypeError):
+            pass
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj

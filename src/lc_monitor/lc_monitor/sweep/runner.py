@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from lc_monitor.params import json_safe
 from lc_monitor.scenario import (
     Scenario,
     apply_overrides,
@@ -516,19 +517,6 @@ def grid_boundary(grid: Grid, status: np.ndarray) -> list[list[float]]:
                     point.append(float(vals[ax][int(next(rest))]))
             out.append(point)
     return sorted(out)
-
-
-def json_safe(obj: Any) -> Any:
-    """Non-finite floats as None, numpy scalars and tuples as plain JSON values, recursively."""
-    if isinstance(obj, dict):
-        return {str(k): json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [json_safe(v) for v in obj]
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def _write_document(plan: MapPlan, summary: MapSummary,

@@ -6,7 +6,10 @@ import argparse
 import json
 import math
 import sys
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
+
+from lc_monitor.params import json_safe
 
 if TYPE_CHECKING:
     from lc_monitor.scenario import Scenario, ScenarioFile
@@ -87,20 +90,19 @@ def positive_float(text: str) -> float:
     return value
 
 
-def json_safe(obj: Any) -> Any:
-    """Replace non-finite floats by None and numpy scalars by Python ones, recursively."""
-    if isinstance(obj, dict):
-        return {str(k): json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [json_safe(v) for v in obj]
-    if hasattr(obj, "item") and not isinstance(obj, str | bytes):
+def int_at_least(low: int) -> Callable[[str], int]:
+    """An argparse ``type``: an integer ``>= low`` (else one line naming the value)."""
+
+    def parse(text: str) -> int:
         try:
-            obj = obj.item()
-        except (ValueError, TypeError):
-            pass
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {text}")
+        return value
+
+    return parse
 
 
 def print_json(obj: Any) -> None:

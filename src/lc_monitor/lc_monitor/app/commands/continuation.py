@@ -11,6 +11,7 @@ from typing import Any
 from lc_monitor.app.commands._common import (
     add_joint_argument,
     add_scenario_arguments,
+    int_at_least,
     load_loop,
     positive_float,
     print_json,
@@ -19,16 +20,6 @@ from lc_monitor.app.commands._common import (
 NAME = "continue"
 HELP = ("follow the periodic orbit in one scenario key (pseudo-arclength continuation through "
         "folds): the branch, its stability and the bifurcations")
-
-
-def _points(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 2:
-        raise argparse.ArgumentTypeError(f"must be >= 2, got {text}")
-    return value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -46,7 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plot", metavar="FILE",
                         help="write amplitude vs parameter (stable solid, unstable dashed, "
                         "bifurcations marked) to FILE (.png, .svg, .pdf)")
-    parser.add_argument("--max-points", type=_points, default=200, metavar="N",
+    parser.add_argument("--max-points", type=int_at_least(2), default=200, metavar="N",
                         help="branch points at most (default 200)")
     parser.add_argument("--step", type=positive_float, default=0.05, metavar="DS",
                         help="initial arclength step in the scaled unknowns (default 0.05: "

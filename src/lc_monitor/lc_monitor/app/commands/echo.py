@@ -5,27 +5,18 @@ from __future__ import annotations
 import argparse
 import sys
 
+from lc_monitor.app.commands._common import int_at_least
 from lc_monitor.app.commands.param import add_ros_arguments
 
 NAME = "echo"
 HELP = "print a topic's messages as YAML documents (like ros2 topic echo; no ros2cli needed)"
 
 
-def _count(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text}")
-    return n
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``lcsim echo``."""
     parser.add_argument("topic", metavar="TOPIC", help="topic name, e.g. /diagnostics")
     parser.add_argument("--once", action="store_true", help="print one message, then exit")
-    parser.add_argument("--count", type=_count, default=None, metavar="N",
+    parser.add_argument("--count", type=int_at_least(1), default=None, metavar="N",
                         help="print N messages, then exit (default: until Ctrl-C)")
     add_ros_arguments(parser)
 
