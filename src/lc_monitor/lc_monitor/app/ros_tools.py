@@ -10,7 +10,6 @@ refused by the node, ``lcsim param set /pid p 5`` sets 5.0).
 
 from __future__ import annotations
 
-import difflib
 import importlib
 import math
 import time
@@ -26,6 +25,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from lc_monitor.params import did_you_mean
 
 __all__ = ["PARAMETER_TYPE_NAMES", "Graph", "NodeNotFound", "echo", "format_value",
            "get_parameters", "list_parameters", "message_to_plain", "parse_value",
@@ -104,8 +105,9 @@ def _fq(name: str) -> str:
 
 
 def _close(word: str, names: list[str]) -> str:
-    close = difflib.get_close_matches(word, names, n=1, cutoff=0.6)
-    return f"did you mean {close[0]}? " if close else ""
+    """The CLI's suggestion (:func:`lc_monitor.params.did_you_mean`) with a separating space."""
+    hint = did_you_mean(word, names)
+    return f"{hint} " if hint else ""
 
 
 class Graph:
