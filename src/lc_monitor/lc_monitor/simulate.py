@@ -303,7 +303,8 @@ def _zoom_cycle(ax: Any, result: SimResult, lc: Any, unit: str, orbit: Any = Non
     keep = t >= t[-1] - 2.5 * T
     ax.plot(t[keep], x[keep], lw=0.9)
     _band(ax, lc, unit)
-    if orbit is not None and getattr(orbit, "found", False):
+    found = orbit is not None and getattr(orbit, "found", False)
+    if found:
         xu = f" {unit}" if unit else ""
         for k, y in enumerate((orbit.x_max, orbit.x_min)):
             ax.axhline(y, color="k", ls="--", lw=0.9,
@@ -321,7 +322,6 @@ def _zoom_cycle(ax: Any, result: SimResult, lc: Any, unit: str, orbit: Any = Non
                 va="bottom", fontsize=9)
     ax.set_xlabel(label("time t", "s"))
     ax.set_ylabel(label("position x", unit))
-    found = orbit is not None and getattr(orbit, "found", False)
     ax.set_title("measured and predicted cycle, zoomed" if found else "measured cycle, zoomed")
     ax.legend(loc="lower right", fontsize=8)
     ax.grid(alpha=0.3)
