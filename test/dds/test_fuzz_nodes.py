@@ -52,7 +52,10 @@ ARRAY_OPTIONS = [[], [""], ["jtc"], ["/arm/jtc", "pid_controller"], ["1bad"], ["
                  ["joint1=revolute"], ["a", "a"]]
 
 
-def _wait(dds, fut, what: str, timeout: float = 30.0) -> Any:
+def _wait(dds, fut, what: str, timeout: float = 120.0) -> Any:
+    # generous: the lock-step plant's back-pressure (a reader behind on /joint_states) holds
+    # its executor, so its parameter services answer only once the reader caught up; under two
+    # busy cores a 30 s wait once ran out in a fresh-clone make test
     assert dds.spin_until(fut.done, timeout), f"{what} timed out\n{dds.logs()}"
     return fut.result()
 
